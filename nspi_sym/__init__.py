@@ -1,0 +1,42 @@
+"""nspi_sym: task-hierarchical robot control by null-space projection with PD, path-integral
+and iLQR task controllers, derived symbolically with CasADi and compiled to C."""
+
+from . import models
+from .compile import BatchEvaluator, BufferedCall, compile_function
+from .derive import TaskTerms, derive
+from .errors import CompileError, ConfigError, DerivationError, ModelError, NspiError
+from .hierarchy import Hierarchy, Level
+from .params import Parameter, ParameterSet, parameter
+from .pd import PD
+from .simulate import SimulationResult, simulate
+from .system import Agent, ControlAffineSystem, compose
+from .task import Task, stack
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "Agent",
+    "BatchEvaluator",
+    "BufferedCall",
+    "CompileError",
+    "ConfigError",
+    "ControlAffineSystem",
+    "DerivationError",
+    "Hierarchy",
+    "Level",
+    "ModelError",
+    "NspiError",
+    "PD",
+    "Parameter",
+    "ParameterSet",
+    "SimulationResult",
+    "Task",
+    "TaskTerms",
+    "compile_function",
+    "compose",
+    "derive",
+    "models",
+    "parameter",
+    "simulate",
+    "stack",
+]

@@ -1,0 +1,277 @@
+"""Task hierarchies composed by null-space projection (the paper's Section III).
+
+Levels 1..K in decreasing priority, each a task and its controller. The input is
+
+    u = Σ_k N_k u_k,   N_1 = I.
+
+Projectors (built from each task's input matrix Λ, as in the paper's examples):
+
+* ``projector="successive"`` (the paper's): N_k = N_{k−1} (I − Λ_{k−1}⁺ Λ_{k−1}). Level 1 is
+  protected exactly from every lower level (Λ_1 N_k = 0 for k ≥ 2), but a level j ≥ 2 is
+  protected from level k > j only when the factors commute: Λ_j N_k = Λ_j N_{k−1}(I − ...)
+  need not vanish.
+* ``projector="augmented"``: N_k = I − Λ̄_{k−1}⁺ Λ̄_{k−1} with Λ̄_{k−1} = [Λ_1; ...; Λ_{k−1}]
+  stacked, so Λ_j N_k = 0 for every j < k: strict priority at every level.
+
+Pseudo-inverses are rank-revealing (exact, ``damping=0``) or damped (``damping=μ>0``), see
+:mod:`nspi_sym.linalg`; with damping, a higher task's acceleration moves by at most
+μ/2 · ‖u_lower‖ per lower level (the leak bound derived there).
+
+Activation (set-based tasks): with a hard 0/1 activation a = diag(a_i), a level uses Λ_a =
+diag(a)Λ, u_k = Λ_a⁺ diag(a)(…) and I − Λ_a⁺Λ_a, so an inactive row contributes no input and
+no projection, exactly. With a smooth activation (``Task.smooth``) the level blends instead:
+u_k = Λ⁺ diag(a)(…) and factor I − Λ⁺ diag(a) Λ: continuous in the state (for gradient-based
+controllers), but only a projector where every a_i ∈ {0, 1}; in the transition band strict
+priority is approximate.
+
+Everything is one SX expression, so the whole hierarchy evaluates as one compiled call.
+Controllers that are not PD (path integral, iLQR) are *external*: their level's input u_k is a
+free input ``v_k`` (n_u numbers) of the hierarchy's functions, chosen at run time.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .derive import TaskTerms, derive
+from .errors import ConfigError, ModelError
+from .linalg import pinv
+from .params import ParameterSet, parameter
+from .pd import PD, gain_matrix
+from .system import ControlAffineSystem
+from .task import Task, stack
+
+
+@dataclass
+class Level:
+    """One level of a hierarchy: a task (or several of equal rank, stacked) and its controller."""
+
+    task: Task | Sequence[Task]
+    controller: object
+
+    def __post_init__(self):
+        if not isinstance(self.task, Task):
+            tasks = list(self.task)
+            if not all(isinstance(t, Task) for t in tasks):
+                raise ConfigError("Level.task must be a Task or a list of Tasks")
+            self.task = stack(tasks)
+
+
+@dataclass
+class LevelTerms:
+    """SX expressions of one level inside a built hierarchy."""
+
+    index: int
+    task: Task
+    controller: object
+    terms: TaskTerms
+    activation: ca.SX  # m × 1, entries in [0, 1]
+    Lambda: ca.SX  # m × n_u, rows scaled by activation (hard) or raw (smooth)
+    delta: ca.SX  # m × 1
+    sigma: ca.SX  # m × 1
+    error: ca.SX  # m × 1, σ_d − σ
+    u: ca.SX = field(default=None)  # n_u × 1, the level's own input (before projection)
+    N: ca.SX = field(default=None)  # n_u × n_u, projector applied to u
+    factor: ca.SX = field(default=None)  # I − Λ⁺Λ (activated), used for the levels below
+    external_slice: slice | None = None  # where its v_k sits in v
+
+
+class Hierarchy:
+    """A strict-priority task hierarchy on ``system``.
+
+    Parameters
+    ----------
+    system : the control-affine system.
+    levels : sequence of :class:`Level` (or ``(task, controller)`` pairs), highest priority first.
+    projector : "successive" (the paper's) or "augmented"; see the module docstring.
+    damping : μ ≥ 0 of the damped pseudo-inverse; 0 selects the exact rank-revealing one.
+    rank_tol : relative threshold below which a row counts as dependent (rank-revealing form).
+    """
+
+    def __init__(self, system: ControlAffineSystem, levels, projector: str = "successive",
+                 damping: float = 0.0, rank_tol: float = 1e-9, name: str = "hierarchy"):
+        if not isinstance(system, ControlAffineSystem):
+            raise ConfigError(f"system must be a ControlAffineSystem, got {type(system).__name__}")
+        if projector not in ("successive", "augmented"):
+            raise ConfigError(f"projector={projector!r} must be 'successive' or 'augmented'")
+        if not (np.isfinite(damping) and damping >= 0):
+            raise ConfigError(f"damping={damping!r} must be a finite number >= 0")
+        if not (0 < rank_tol < 1):
+            raise ConfigError(f"rank_tol={rank_tol!r} must be in (0, 1)")
+        levels = [lv if isinstance(lv, Level) else Level(*lv) for lv in levels]
+        if not levels:
+            raise ConfigError("a hierarchy needs at least one level")
+        self.system = system
+        self.name = name
+        self.projector = projector
+        self.damping = float(damping)
+        self.rank_tol = float(rank_tol)
+        self.params = ParameterSet()
+        self.params.merge(system.params)
+        names = [lv.task.name for lv in levels]
+        if len(set(names)) != len(names):
+            raise ConfigError(f"task names must be unique within a hierarchy, got {names}")
+        for lv in levels:
+            self.params.merge(lv.task.params)
+        self.levels: list[LevelTerms] = []
+        self._build(levels)
+
+    # ------------------------------------------------------------------ build
+    def _pinv(self, A):
+        return pinv(A, self.damping, self.rank_tol)
+
+    def _build(self, levels: list[Level]) -> None:
+        system = self.system
+        nu = system.nu
+        I = ca.SX.eye(nu)
+        mem_parts, mem_next_parts, v_parts = [], [], []
+        gains = []
+        n_ext = 0
+        for k, lv in enumerate(levels):
+            task, ctrl = lv.task, lv.controller
+            terms = derive(system, task.h, task.params, name=task.name)
+            m = task.dim
+            a = task.activation if task.activation is not None else ca.SX.ones(m, 1)
+            sigma = terms.expr["h"]
+            err = task.target - sigma
+            Lam = terms.expr["Lambda"]
+            delta = terms.expr["delta"]
+            A = ca.diag(a)
+            if task.smooth:
+                Lam_pinv = self._pinv(Lam)
+                factor = I - ca.mtimes([Lam_pinv, A, Lam])
+                Lam_used = ca.mtimes(A, Lam)
+            else:
+                Lam_used = ca.mtimes(A, Lam)
+                Lam_pinv = self._pinv(Lam_used)
+                factor = I - ca.mtimes(Lam_pinv, Lam_used)
+            entry = LevelTerms(k, task, ctrl, terms, a, Lam_used, delta, sigma, err)
+            if getattr(ctrl, "external", False):
+                v_k = ca.SX.sym(f"v_{task.name}", nu)
+                v_parts.append(v_k)
+                entry.u = v_k
+                entry.external_slice = slice(n_ext, n_ext + nu)
+                n_ext += nu
+            elif isinstance(ctrl, PD):
+                kp_par, kd_par = ctrl.gain_parameters(task.name, m)
+                gains += [kp_par, kd_par]
+                Kp, Kd = gain_matrix(kp_par, m), gain_matrix(kd_par, m)
+                if terms.relative_degree == 2:
+                    if ctrl.derivative == "analytic":
+                        err_rate = -terms.expr["hdot"]
+                    else:
+                        prev = ca.SX.sym(f"prev_err_{task.name}", m)
+                        fd_dt = parameter(f"{task.name}.fd_dt", 0.01)
+                        gains.append(fd_dt)
+                        mem_parts.append(prev)
+                        mem_next_parts.append(err)
+                        err_rate = (err - prev) / fd_dt.symbol
+                    rhs = ca.mtimes(Kp, err) + ca.mtimes(Kd, err_rate) - delta
+                else:
+                    rhs = ca.mtimes(Kp, err) - delta
+                entry.u = ca.mtimes([Lam_pinv, A, rhs])
+            else:
+                raise ConfigError(
+                    f"level {k + 1} ({task.name}): controller {ctrl!r} is not a PD, PathIntegral or ILQR controller"
+                )
+            entry.factor = factor
+            self.levels.append(entry)
+        for par in gains:
+            self.params.add(par)
+        # projectors
+        N = I
+        stacked = []
+        for k, entry in enumerate(self.levels):
+            if k == 0:
+                entry.N = I
+            elif self.projector == "successive":
+                N = ca.mtimes(N, self.levels[k - 1].factor)
+                entry.N = N
+            else:
+                stacked.append(self.levels[k - 1].Lambda)
+                Lbar = ca.vertcat(*stacked)
+                entry.N = I - ca.mtimes(self._pinv(Lbar), Lbar)
+        self.mem = ca.vertcat(*mem_parts) if mem_parts else ca.SX(0, 1)
+        self.mem_next = ca.vertcat(*mem_next_parts) if mem_next_parts else ca.SX(0, 1)
+        self.v = ca.vertcat(*v_parts) if v_parts else ca.SX(0, 1)
+        self.u = sum((ca.mtimes(e.N, e.u) for e in self.levels[1:]), self.levels[0].u)
+        self.p = self.params.symbol
+        self.xdot = system.f + ca.mtimes(system.G, self.u)
+        self._functions = {}
+
+    # ------------------------------------------------------------------ sizes
+    @property
+    def n_mem(self) -> int:
+        return int(self.mem.numel())
+
+    @property
+    def n_v(self) -> int:
+        return int(self.v.numel())
+
+    @property
+    def external_levels(self) -> list[LevelTerms]:
+        return [e for e in self.levels if e.external_slice is not None]
+
+    def level(self, name_or_index) -> LevelTerms:
+        if isinstance(name_or_index, int):
+            return self.levels[name_or_index]
+        for e in self.levels:
+            if e.task.name == name_or_index:
+                return e
+        raise ConfigError(f"no level with task {name_or_index!r}; tasks are {[e.task.name for e in self.levels]}")
+
+    @property
+    def inputs(self) -> list[ca.SX]:
+        """The symbolic inputs of every hierarchy function: x, mem, v, p."""
+        return [self.system.x, self.mem, self.v, self.p]
+
+    def function(self, name: str, outputs: Sequence[ca.SX], out_names: Sequence[str] | None = None) -> ca.Function:
+        """A casadi.Function of (x, mem, v, p) returning ``outputs`` (dense)."""
+        outs = [ca.densify(o) for o in outputs]
+        return ca.Function(f"{self.name}_{name}", self.inputs, outs, ["x", "mem", "v", "p"],
+                           list(out_names) if out_names else [f"o{i}" for i in range(len(outs))])
+
+    def control_function(self) -> ca.Function:
+        """(x, mem, v, p) -> (u, mem_next): the hierarchy's input and the PD memory update."""
+        if "control" not in self._functions:
+            self._functions["control"] = self.function("control", [self.u, self.mem_next], ["u", "mem_next"])
+        return self._functions["control"]
+
+    def diagnostics_function(self) -> ca.Function:
+        """(x, mem, v, p) -> (error norms per level, activation per level (max over rows), clearance, goal error)."""
+        if "diag" not in self._functions:
+            errs = ca.vertcat(*(ca.norm_2(e.error) for e in self.levels))
+            acts = ca.vertcat(*(ca.mmax(e.activation) if e.activation.numel() > 1 else e.activation for e in self.levels))
+            clear = [e.task.clearance for e in self.levels if e.task.clearance is not None]
+            clearance = ca.vertcat(*clear) if clear else ca.SX(0, 1)
+            self._functions["diag"] = self.function("diagnostics", [errs, acts, clearance], ["errors", "activation", "clearance"])
+        return self._functions["diag"]
+
+    def task_acceleration(self, level) -> ca.SX:
+        """δ_k + Λ_k u: the level's task acceleration (σ̇ for first-order tasks) under the full input.
+
+        Uses the raw Λ_k (not activation-scaled), i.e. the physical task acceleration.
+        """
+        e = self.level(level)
+        return e.delta + ca.mtimes(e.terms.expr["Lambda"], self.u)
+
+    def parameter_vector(self, values=None) -> np.ndarray:
+        return self.params.vector(values)
+
+    def initial_memory(self, x0, p) -> np.ndarray:
+        """PD memory at the start: the current errors, so finite-difference rates start at zero."""
+        if self.n_mem == 0:
+            return np.zeros(0)
+        f = ca.Function("mem0", [self.system.x, self.p], [self.mem_next])
+        return np.asarray(f(x0, p)).ravel()
+
+    def describe(self) -> str:
+        lines = [f"hierarchy {self.name!r} on {self.system!r}, projector={self.projector}, damping={self.damping}"]
+        for e in self.levels:
+            lines.append(f"  level {e.index + 1}: task {e.task.name!r} (dim {e.task.dim}, relative degree "
+                         f"{e.terms.relative_degree}) controlled by {e.controller!r}")
+        return "\n".join(lines)

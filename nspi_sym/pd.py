@@ -1,0 +1,71 @@
+"""The PD task controller, the paper's eq. (q ddot PD).
+
+Relative degree 2:  u_k = Λ_k⁺ (σ̈_d + K_p σ̃ + K_d dσ̃/dt − δ_k),   σ̃ = σ_d − σ.
+Relative degree 1:  u_k = Λ_k⁺ (σ̇_d + K_p σ̃ − δ_k).
+
+Targets are constant, so σ̈_d = σ̇_d = 0. dσ̃/dt is either analytic, −L_f h (exact, since
+L_G h ≡ 0 for a second-order task), or the backward difference (σ̃_t − σ̃_{t−Δt})/Δt that the
+authors' reference code uses (``derivative="finite_difference"``), which needs the previous
+σ as controller memory. Gains are scalars, vectors (diagonal) or m × m matrices, in
+1/s² (K_p) and 1/s (K_d) for second-order tasks, 1/s (K_p) for first-order ones.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from .errors import ConfigError
+from .params import Parameter, parameter
+
+
+class PD:
+    """PD task controller with gains ``kp``, ``kd``; see the module docstring."""
+
+    external = False
+
+    def __init__(self, kp, kd=0.0, derivative: str = "analytic"):
+        if derivative not in ("analytic", "finite_difference"):
+            raise ConfigError(f"derivative={derivative!r} must be 'analytic' or 'finite_difference'")
+        self.kp = _gain_value(kp, "kp")
+        self.kd = _gain_value(kd, "kd")
+        self.derivative = derivative
+
+    def gain_parameters(self, task_name: str, dim: int) -> tuple[Parameter, Parameter]:
+        """Gains as named parameters ``{task}.kp`` / ``{task}.kd``, validated against the task dimension."""
+        return (_gain_parameter(self.kp, f"{task_name}.kp", dim), _gain_parameter(self.kd, f"{task_name}.kd", dim))
+
+    def __repr__(self) -> str:
+        return f"PD(kp={self.kp.tolist()}, kd={self.kd.tolist()}, derivative={self.derivative!r})"
+
+
+def _gain_value(value, what: str) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{what}={value!r} must be a number, a vector or a square matrix") from None
+    if arr.ndim > 2 or not np.all(np.isfinite(arr)):
+        raise ConfigError(f"{what}={value!r} must be a finite number, vector or square matrix")
+    return arr
+
+
+def _gain_parameter(value: np.ndarray, name: str, dim: int) -> Parameter:
+    if value.ndim == 0 or value.size == 1:
+        return parameter(name, float(value.reshape(-1)[0]))
+    if value.ndim == 1 and value.size == dim:
+        return parameter(name, value)
+    if value.ndim == 2 and value.shape == (dim, dim):
+        return parameter(name, value.reshape(-1, order="F"))
+    raise ConfigError(
+        f"gain {name} has shape {value.shape}; the task has dimension {dim}, so give a scalar, "
+        f"a vector of {dim} or a {dim}×{dim} matrix"
+    )
+
+
+def gain_matrix(par: Parameter, dim: int) -> ca.SX:
+    """The SX gain matrix (dim × dim) of a gain parameter made by :meth:`PD.gain_parameters`."""
+    if par.size == 1:
+        return par.symbol * ca.SX.eye(dim)
+    if par.size == dim:
+        return ca.diag(par.symbol)
+    return ca.reshape(par.symbol, dim, dim)

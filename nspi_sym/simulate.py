@@ -1,0 +1,177 @@
+"""Closed-loop simulation of a hierarchy: explicit Euler (the paper's) or RK4.
+
+At every step t_i = i·Δt each external controller (path integral, iLQR) is asked for its
+level's input v_k from the current state, the hierarchy computes u = Σ N_k u_k, and the state
+advances one step. With RK4 the external inputs are held over the step while the PD levels
+are re-evaluated at every stage. PD finite-difference memory advances once per step.
+
+Input limits: u is clipped elementwise to [u_min, u_max] *after* the projection. Clipping
+can re-introduce components in a higher task's directions, so with active limits strict
+priority holds only approximately; leave them off (the default) for the exact hierarchy.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .compile import BufferedCall, compile_function
+from .errors import ConfigError
+from .hierarchy import Hierarchy
+
+
+@dataclass
+class SimulationResult:
+    """One closed-loop run. Arrays are indexed by step; ``x`` and diagnostics have N+1 rows."""
+
+    t: np.ndarray  # (N+1,) s
+    x: np.ndarray  # (N+1, n_x)
+    u: np.ndarray  # (N, n_u)
+    errors: np.ndarray  # (N+1, K): ‖σ_d − σ‖ per level
+    activation: np.ndarray  # (N+1, K): activation per level (max over rows)
+    clearance: np.ndarray  # (N+1, n_c): distance to obstacle surfaces (m), negative inside
+    controller_ms: np.ndarray  # (N,): wall time of computing u at each step
+    level_names: list[str]
+    params: dict
+    stats: dict = field(default_factory=dict)  # per-step controller statistics (e.g. PI ESS)
+
+    @property
+    def final_errors(self) -> np.ndarray:
+        return self.errors[-1]
+
+    @property
+    def min_clearance(self) -> float:
+        return float(np.min(self.clearance)) if self.clearance.size else float("inf")
+
+    def to_npz_dict(self) -> dict:
+        out = {k: getattr(self, k) for k in ("t", "x", "u", "errors", "activation", "clearance", "controller_ms")}
+        for key, val in self.stats.items():
+            out[f"stats_{key}"] = np.asarray(val)
+        return out
+
+
+def _step_function(h: Hierarchy, method: str) -> ca.Function:
+    x, mem, v, p = h.inputs
+    dt = ca.SX.sym("dt")
+    lo = ca.SX.sym("u_min", h.system.nu)
+    hi = ca.SX.sym("u_max", h.system.nu)
+    clipped = ca.fmin(ca.fmax(h.u, lo), hi)
+    rhs = h.system.f + ca.mtimes(h.system.G, clipped)
+    F = ca.Function("rhs", [x, mem, v, p, lo, hi], [rhs, clipped])
+    if method == "euler":
+        xdot, u = F(x, mem, v, p, lo, hi)
+        x_next = x + dt * xdot
+    elif method == "rk4":
+        k1, u = F(x, mem, v, p, lo, hi)
+        k2, _ = F(x + dt / 2 * k1, mem, v, p, lo, hi)
+        k3, _ = F(x + dt / 2 * k2, mem, v, p, lo, hi)
+        k4, _ = F(x + dt * k3, mem, v, p, lo, hi)
+        x_next = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    else:
+        raise ConfigError(f"method={method!r} must be 'euler' or 'rk4'")
+    return ca.Function(f"{h.name}_step_{method}", [x, mem, v, p, dt, lo, hi],
+                       [x_next, u, h.mem_next], ["x", "mem", "v", "p", "dt", "u_min", "u_max"],
+                       ["x_next", "u", "mem_next"])
+
+
+def simulate(
+    hierarchy: Hierarchy,
+    x0,
+    T: float,
+    dt: float,
+    method: str = "euler",
+    params: dict | None = None,
+    seed: int | None = 0,
+    input_limits=None,
+    progress=None,
+) -> SimulationResult:
+    """Simulate ``hierarchy`` from ``x0`` for ``T`` seconds with step ``dt`` (s).
+
+    ``params`` overrides parameter values by name (see ``hierarchy.params.names``).
+    ``seed`` seeds every stochastic controller (each external level gets its own stream).
+    ``input_limits`` is ``(u_min, u_max)`` (each a number or an n_u vector) or None.
+    ``progress`` is an optional callable ``progress(step, n_steps)``.
+    """
+    h = hierarchy
+    if not isinstance(h, Hierarchy):
+        raise ConfigError(f"simulate() needs a Hierarchy, got {type(h).__name__}")
+    if not (np.isfinite(T) and T > 0):
+        raise ConfigError(f"T={T!r} must be a finite number > 0 (s)")
+    if not (np.isfinite(dt) and dt > 0):
+        raise ConfigError(f"dt={dt!r} must be a finite number > 0 (s)")
+    if dt > T:
+        raise ConfigError(f"dt={dt} is larger than T={T}; choose dt <= T")
+    x = h.system.check_state(x0, "x0")
+    nu = h.system.nu
+    if input_limits is None:
+        lo, hi = np.full(nu, -np.inf), np.full(nu, np.inf)
+    else:
+        try:
+            lo_, hi_ = input_limits
+        except (TypeError, ValueError):
+            raise ConfigError("input_limits must be a pair (u_min, u_max)") from None
+        lo = np.broadcast_to(np.asarray(lo_, dtype=float), (nu,)).copy()
+        hi = np.broadcast_to(np.asarray(hi_, dtype=float), (nu,)).copy()
+        if np.any(lo > hi):
+            raise ConfigError(f"input_limits: u_min {lo.tolist()} exceeds u_max {hi.tolist()}")
+    values = dict(params or {})
+    for e in h.levels:
+        name = f"{e.task.name}.fd_dt"
+        if name in h.params and name not in values:
+            values[name] = dt
+    p = h.parameter_vector(values)
+    n_steps = int(round(T / dt))
+    step = BufferedCall(compile_function(_step_function(h, method)))
+    diag = BufferedCall(compile_function(h.diagnostics_function()))
+    mem = h.initial_memory(x, p)
+    v = np.zeros(h.n_v)
+    ss = np.random.SeedSequence(seed)
+    streams = ss.spawn(max(1, len(h.external_levels)))
+    policies = []
+    for e, stream in zip(h.external_levels, streams):
+        pol = e.controller.bind(h, e.index)
+        pol.reset(x0=x, mem=mem, t0=0.0, T=n_steps * dt, dt=dt, p=p, rng=np.random.default_rng(stream),
+                  method=method, input_limits=(lo, hi))
+        policies.append((e, pol))
+    K = len(h.levels)
+    X = np.empty((n_steps + 1, h.system.nx))
+    U = np.empty((n_steps, nu))
+    E = np.empty((n_steps + 1, K))
+    A = np.empty((n_steps + 1, K))
+    n_c = h.diagnostics_function().nnz_out(2)
+    C = np.empty((n_steps + 1, n_c))
+    ms = np.empty(n_steps)
+    X[0] = x
+    dt_arr = np.array([dt])
+    for i in range(n_steps + 1):
+        err, act, clear = diag(X[i], mem, v, p)
+        E[i], A[i], C[i] = err, act, clear
+        if i == n_steps:
+            break
+        t0 = time.perf_counter()
+        for e, pol in policies:
+            v[e.external_slice] = pol.command(i, i * dt, X[i], mem)
+        x_next, u, mem_next = step(X[i], mem, v, p, dt_arr, lo, hi)
+        ms[i] = (time.perf_counter() - t0) * 1e3
+        U[i] = u
+        if not np.all(np.isfinite(x_next)):
+            raise FloatingPointError(
+                f"state became non-finite at step {i + 1} (t = {(i + 1) * dt:g} s): {x_next.tolist()}; "
+                f"reduce dt or check the task gains"
+            )
+        X[i + 1] = x_next
+        mem = mem_next.copy()
+        if progress is not None:
+            progress(i + 1, n_steps)
+    stats = {}
+    for e, pol in policies:
+        for key, val in getattr(pol, "stats", {}).items():
+            stats[f"{e.task.name}.{key}"] = np.asarray(val)
+    return SimulationResult(
+        t=np.arange(n_steps + 1) * dt, x=X, u=U, errors=E, activation=A, clearance=C,
+        controller_ms=ms, level_names=[e.task.name for e in h.levels],
+        params=h.params.unpack(p), stats=stats,
+    )

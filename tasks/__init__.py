@@ -1,0 +1,27 @@
+"""The task library: reusable task maps σ = h(x) with symbolic parameters.
+
+Installed as :mod:`nspi_sym.tasks`. Every constructor takes the system (and, for a composed
+system, which agents) and returns a :class:`nspi_sym.Task` whose numbers (obstacle centre,
+goal, desired distance...) are named parameters, changeable without re-deriving.
+"""
+
+from .activation import hard_activation, smooth_activation
+from .arm import end_effector_position, joint_centering, link_point_obstacle
+from .heading import heading
+from .obstacle import obstacle_distance
+from .position import centroid, position
+from .spacing import formation_offsets, half_squared_distance
+
+__all__ = [
+    "centroid",
+    "end_effector_position",
+    "formation_offsets",
+    "half_squared_distance",
+    "hard_activation",
+    "heading",
+    "joint_centering",
+    "link_point_obstacle",
+    "obstacle_distance",
+    "position",
+    "smooth_activation",
+]

@@ -1,0 +1,54 @@
+"""Inter-agent tasks: the paper's σ₃ = ½‖p⁽¹⁾ − p⁽²⁾‖², and formation offsets."""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from nspi_sym.errors import ModelError
+from nspi_sym.params import ParameterSet, parameter
+from nspi_sym.task import Task
+
+from ._agents import agent_names, agent_position
+
+
+def half_squared_distance(system, pairs=None, distance: float = 4.0, name: str = "spacing") -> Task:
+    """σ = ½‖p⁽ⁱ⁾ − p⁽ʲ⁾‖² (m²) for each pair (i, j), desired value l²/2 with l = ``distance`` (m).
+
+    ``pairs`` defaults to consecutive agents (1,2), (2,3), ... Parameter ``{name}.distance``.
+    """
+    names = agent_names(system, None)
+    if pairs is None:
+        pairs = list(zip(names[:-1], names[1:]))
+    if not pairs:
+        raise ModelError("half_squared_distance needs at least two agents (or explicit pairs)")
+    l = parameter(f"{name}.distance", distance)
+    rows = []
+    for a, b in pairs:
+        d = agent_position(system, a) - agent_position(system, b)
+        rows.append(0.5 * ca.dot(d, d))
+    return Task(name=name, h=ca.vertcat(*rows), target=0.5 * l.symbol**2, params=ParameterSet([l]))
+
+
+def formation_offsets(system, offsets, reference=None, name: str = "formation") -> Task:
+    """σ = [p⁽ⁱ⁾ − p⁽ʳᵉᶠ⁾]_i (m) for every agent i ≠ ref, desired values ``offsets`` (m).
+
+    ``offsets`` maps agent name -> planar offset from the reference agent (default the first).
+    Parameter ``{name}.offsets`` (stacked).
+    """
+    names = agent_names(system, None)
+    ref = reference if reference is not None else names[0]
+    ref = system.agent(ref).name
+    others = [a for a in names if a != ref]
+    if isinstance(offsets, dict):
+        missing = [a for a in others if a not in offsets]
+        if missing:
+            raise ModelError(f"formation_offsets: no offset for agents {missing}; give one per non-reference agent")
+        flat = [float(v) for a in others for v in offsets[a]]
+    else:
+        flat = [float(v) for row in offsets for v in row]
+    if len(flat) != 2 * len(others):
+        raise ModelError(f"formation_offsets: need {len(others)} planar offsets for agents {others}, got {len(flat) / 2:g}")
+    off = parameter(f"{name}.offsets", flat)
+    pref = agent_position(system, ref)
+    h = ca.vertcat(*(agent_position(system, a) - pref for a in others))
+    return Task(name=name, h=h, target=off.symbol, params=ParameterSet([off]))
