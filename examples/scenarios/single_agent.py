@@ -1,0 +1,71 @@
+"""The paper's single-agent example: a unicycle, an obstacle in the way, a goal behind it.
+
+Level 1: distance to the obstacle, PD (K_p = 3, K_d = 0), active within 10 m while heading
+toward it, desired distance 12 m. Level 2: position to the goal, PD (K_p = 0.04, K_d = 0.05)
+or path integral (ŝ² = 0.1, α = 10, L = 0.07‖p − p_g‖², φ = L, M = 10⁴, shrinking horizon).
+T = 10 s, Δt = 0.01 s, explicit Euler. Numbers from ``shared/reference/scenarios.md``.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+import nspi_sym as ns
+from nspi_sym import tasks
+from nspi_sym.scenario import Scenario, ScenarioParam, Setup, level_controller, sampling_parameters
+
+PARAMETERS = {
+    "start": ScenarioParam([0.0, 0.0, 1.0, 0.0], "initial state [p_x, p_y, s, θ]", "m, m, m/s, rad"),
+    "goal": ScenarioParam([40.0, 0.0], "goal position p_g", "m"),
+    "obstacle_centre": ScenarioParam([20.0, 0.0], "obstacle centre c", "m"),
+    "obstacle_radius": ScenarioParam(8.0, "obstacle radius r", "m"),
+    "safe_distance": ScenarioParam(12.0, "desired distance σ₁,d from the centre", "m"),
+    "threshold": ScenarioParam(10.0, "obstacle task active within this distance (and heading toward it)", "m"),
+    "activation": ScenarioParam("hard", "obstacle task activation", choices=("hard", "smooth")),
+    "obstacle_kp": ScenarioParam(3.0, "obstacle task K_p", "1/s²"),
+    "obstacle_kd": ScenarioParam(0.0, "obstacle task K_d", "1/s"),
+    "goal_kp": ScenarioParam(0.04, "goal task K_p (PD)", "1/s²"),
+    "goal_kd": ScenarioParam(0.05, "goal task K_d (PD)", "1/s"),
+    "derivative": ScenarioParam("analytic", "PD error rate", choices=("analytic", "finite_difference")),
+    "cost_weight": ScenarioParam(0.07, "running cost L = w‖p − p_g‖²", "1/(m² s)"),
+    "T": ScenarioParam(10.0, "duration", "s"),
+    "dt": ScenarioParam(0.01, "time step Δt (explicit Euler)", "s"),
+    "tolerance": ScenarioParam(5.0, "success: distance to goal at T within this", "m"),
+    **sampling_parameters(),
+}
+
+
+def build(values: dict, controller: str) -> Setup:
+    system = ns.models.unicycle()
+    obstacle = tasks.obstacle_distance(
+        system, centre=values["obstacle_centre"], radius=values["obstacle_radius"],
+        safe_distance=values["safe_distance"], threshold=values["threshold"], activation=values["activation"],
+    )
+    goal = tasks.position(system, goal=values["goal"])
+    p = system.select("position")
+    goal_symbol = goal.params["goal.goal"].symbol
+    weight = ns.parameter("cost.weight", values["cost_weight"])
+    cost = weight.symbol * ca.sumsqr(p - goal_symbol)
+    goal_ctrl = level_controller(
+        controller, ns.PD(values["goal_kp"], values["goal_kd"], values["derivative"]), values,
+        running_cost=cost, terminal_cost=cost, cost_params=[weight],
+    )
+    hierarchy = ns.Hierarchy(system, [
+        (obstacle, ns.PD(values["obstacle_kp"], values["obstacle_kd"], values["derivative"])),
+        (goal, goal_ctrl),
+    ], name="single_agent")
+    return Setup(
+        hierarchy=hierarchy, x0=np.array(values["start"]), T=values["T"], dt=values["dt"],
+        tolerance=values["tolerance"], goal_level="goal",
+        obstacles=[(tuple(values["obstacle_centre"]), values["obstacle_radius"])],
+        goal=tuple(values["goal"]), agent_positions=[system.group_index("position")],
+    )
+
+
+SCENARIO = Scenario(
+    name="single-agent",
+    description="Paper §V-A: one unicycle, obstacle avoidance (PD) above move-to-goal (PD, PI or iLQR)",
+    parameters=PARAMETERS,
+    build_fn=build,
+)

@@ -1,0 +1,80 @@
+"""The paper's two-agent example: two unicycles, obstacle, centroid to a goal, spacing kept.
+
+Level 1: per-agent obstacle distance, PD (K_p = 3, K_d = 0), block-diagonal over agents.
+Level 2: centroid to p_g = (40, −5), PD or path integral (ŝ² = 0.1, α = 10,
+L = 0.04‖σ₂ − p_g‖², M = 10⁴, shrinking horizon). Level 3: σ₃ = ½‖p⁽¹⁾ − p⁽²⁾‖² to l²/2,
+l = 4 m, PD (K_p = 1, K_d = 1). T = 10 s, Δt = 0.1 s. Starts (0, −7) and (0, −3), s = 1, θ = 0.
+The centroid's PD gains are the single-agent goal gains (K_p = 0.04, K_d = 0.05); the
+reference gives none for this case.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+import nspi_sym as ns
+from nspi_sym import tasks
+from nspi_sym.scenario import Scenario, ScenarioParam, Setup, level_controller, sampling_parameters
+
+PARAMETERS = {
+    "start": ScenarioParam([0.0, -7.0, 1.0, 0.0, 0.0, -3.0, 1.0, 0.0],
+                           "initial state [x⁽¹⁾; x⁽²⁾], each [p_x, p_y, s, θ]", "m, m, m/s, rad"),
+    "goal": ScenarioParam([40.0, -5.0], "goal of the centroid p_g", "m"),
+    "obstacle_centre": ScenarioParam([20.0, 0.0], "obstacle centre c", "m"),
+    "obstacle_radius": ScenarioParam(8.0, "obstacle radius r", "m"),
+    "safe_distance": ScenarioParam(12.0, "desired distance σ₁,d from the centre", "m"),
+    "threshold": ScenarioParam(10.0, "obstacle task active within this distance (and heading toward it)", "m"),
+    "activation": ScenarioParam("hard", "obstacle task activation", choices=("hard", "smooth")),
+    "obstacle_kp": ScenarioParam(3.0, "obstacle task K_p", "1/s²"),
+    "obstacle_kd": ScenarioParam(0.0, "obstacle task K_d", "1/s"),
+    "goal_kp": ScenarioParam(0.04, "centroid task K_p (PD)", "1/s²"),
+    "goal_kd": ScenarioParam(0.05, "centroid task K_d (PD)", "1/s"),
+    "spacing": ScenarioParam(4.0, "desired distance l between the agents", "m"),
+    "spacing_kp": ScenarioParam(1.0, "spacing task K_p", "1/s²"),
+    "spacing_kd": ScenarioParam(1.0, "spacing task K_d", "1/s"),
+    "derivative": ScenarioParam("analytic", "PD error rate", choices=("analytic", "finite_difference")),
+    "cost_weight": ScenarioParam(0.04, "running cost L = w‖σ₂ − p_g‖²", "1/(m² s)"),
+    "T": ScenarioParam(10.0, "duration", "s"),
+    "dt": ScenarioParam(0.1, "time step Δt (explicit Euler)", "s"),
+    "tolerance": ScenarioParam(5.0, "success: centroid distance to goal at T within this", "m"),
+    **sampling_parameters(),
+}
+
+
+def build(values: dict, controller: str) -> Setup:
+    system = ns.compose([ns.models.unicycle(), ns.models.unicycle()], names=["agent1", "agent2"])
+    obstacle = tasks.obstacle_distance(
+        system, centre=values["obstacle_centre"], radius=values["obstacle_radius"],
+        safe_distance=values["safe_distance"], threshold=values["threshold"], activation=values["activation"],
+    )
+    centroid = tasks.centroid(system, goal=values["goal"])
+    spacing = tasks.half_squared_distance(system, distance=values["spacing"])
+    goal_symbol = centroid.params["centroid.goal"].symbol
+    weight = ns.parameter("cost.weight", values["cost_weight"])
+    cost = weight.symbol * ca.sumsqr(centroid.h - goal_symbol)
+    centroid_ctrl = level_controller(
+        controller, ns.PD(values["goal_kp"], values["goal_kd"], values["derivative"]), values,
+        running_cost=cost, terminal_cost=cost, cost_params=[weight],
+    )
+    hierarchy = ns.Hierarchy(system, [
+        (obstacle, ns.PD(values["obstacle_kp"], values["obstacle_kd"], values["derivative"])),
+        (centroid, centroid_ctrl),
+        (spacing, ns.PD(values["spacing_kp"], values["spacing_kd"], values["derivative"])),
+    ], name="two_agents")
+    return Setup(
+        hierarchy=hierarchy, x0=np.array(values["start"]), T=values["T"], dt=values["dt"],
+        tolerance=values["tolerance"], goal_level="centroid",
+        obstacles=[(tuple(values["obstacle_centre"]), values["obstacle_radius"])],
+        goal=tuple(values["goal"]),
+        agent_positions=[system.group_index("position", a) for a in ("agent1", "agent2")],
+        spacing_pairs=[(0, 1)],
+    )
+
+
+SCENARIO = Scenario(
+    name="two-agents",
+    description="Paper §V-B: two unicycles, obstacle avoidance (PD) above centroid-to-goal (PD, PI or iLQR) above spacing (PD)",
+    parameters=PARAMETERS,
+    build_fn=build,
+)

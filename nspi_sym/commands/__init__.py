@@ -1,0 +1,1 @@
+"""One module per ``nspi`` subcommand; each defines ``register(subparsers)``."""

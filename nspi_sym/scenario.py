@@ -1,0 +1,198 @@
+"""Scenarios: named, parameterised problem set-ups that the CLI and campaigns run.
+
+A :class:`Scenario` declares its parameters (name, default, unit, doc) and a ``build``
+function that turns parameter values and a controller kind ("pd", "pi", "ilqr") into a
+:class:`Setup`: the hierarchy, the start state, the horizon and what counts as success.
+The paper's scenarios live in ``examples/scenarios/`` (installed as ``nspi_sym.scenarios``).
+"""
+
+from __future__ import annotations
+
+import ast
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from .errors import ConfigError
+from .hierarchy import Hierarchy
+from .pd import PD
+
+CONTROLLERS = ("pd", "pi", "ilqr")
+
+
+@dataclass(frozen=True)
+class ScenarioParam:
+    """One scenario parameter: its default (which fixes its type), unit and meaning."""
+
+    default: object
+    doc: str
+    unit: str = ""
+    choices: tuple | None = None
+
+    def check(self, name: str, value):
+        """``value`` converted to this parameter's type, or a clear :class:`ConfigError`."""
+        d = self.default
+        if self.choices is not None and value not in self.choices:
+            raise ConfigError(f"parameter {name!r} = {value!r} must be one of {list(self.choices)}")
+        if isinstance(d, bool):
+            if isinstance(value, bool) or value in (0, 1):
+                return bool(value)
+            raise ConfigError(f"parameter {name!r} must be True or False, got {value!r}")
+        if isinstance(d, int):
+            if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+                return int(value)
+            if isinstance(value, float) and value.is_integer():
+                return int(value)
+            raise ConfigError(f"parameter {name!r} must be an integer, got {value!r}")
+        if isinstance(d, float):
+            if isinstance(value, (int, float, np.number)) and not isinstance(value, bool) and np.isfinite(value):
+                return float(value)
+            raise ConfigError(f"parameter {name!r} must be a finite number, got {value!r}")
+        if isinstance(d, str):
+            if isinstance(value, str):
+                return value
+            raise ConfigError(f"parameter {name!r} must be a string, got {value!r}")
+        if isinstance(d, (list, tuple)):
+            if not isinstance(value, (list, tuple)) or len(value) != len(d):
+                raise ConfigError(f"parameter {name!r} must be a list of {len(d)} numbers like {list(d)}, got {value!r}")
+            try:
+                out = [float(v) for v in value]
+            except (TypeError, ValueError):
+                raise ConfigError(f"parameter {name!r} must be a list of numbers, got {value!r}") from None
+            if not all(np.isfinite(out)):
+                raise ConfigError(f"parameter {name!r} must be finite, got {value!r}")
+            return out
+        return value
+
+
+@dataclass
+class Setup:
+    """Everything needed to simulate one scenario with one controller kind."""
+
+    hierarchy: Hierarchy
+    x0: np.ndarray
+    T: float
+    dt: float
+    tolerance: float  # m: success when the goal task's error at T is within it (and no collision)
+    goal_level: str  # name of the task whose error decides success
+    obstacles: list[tuple[tuple[float, float], float]] = field(default_factory=list)  # (centre, radius), m
+    goal: tuple[float, float] | None = None
+    agent_positions: list[list[int]] = field(default_factory=list)  # state indices of each agent's (px, py)
+    params: dict = field(default_factory=dict)  # hierarchy parameter overrides
+    method: str = "euler"
+    spacing_pairs: list[tuple[int, int]] = field(default_factory=list)  # agent index pairs to report distances of
+
+
+@dataclass
+class Scenario:
+    """A named scenario: ``build(values, controller) -> Setup``."""
+
+    name: str
+    description: str
+    parameters: dict[str, ScenarioParam]
+    build_fn: Callable[[dict, str], Setup]
+
+    def values(self, overrides: Mapping[str, object] | None = None) -> dict:
+        """Defaults with ``overrides`` applied, each checked against its declared type."""
+        overrides = dict(overrides or {})
+        unknown = sorted(set(overrides) - set(self.parameters))
+        if unknown:
+            raise ConfigError(
+                f"scenario {self.name!r} has no parameter(s) {unknown}; valid names: {sorted(self.parameters)}"
+            )
+        out = {k: (list(p.default) if isinstance(p.default, (list, tuple)) else p.default) for k, p in self.parameters.items()}
+        for k, v in overrides.items():
+            out[k] = self.parameters[k].check(k, v)
+        return out
+
+    def build(self, controller: str = "pd", overrides: Mapping[str, object] | None = None) -> Setup:
+        if controller not in CONTROLLERS:
+            raise ConfigError(f"controller {controller!r} is not one of {list(CONTROLLERS)}")
+        return self.build_fn(self.values(overrides), controller)
+
+    def describe(self) -> dict:
+        return {
+            "name": self.name,
+            "description": self.description,
+            "parameters": {
+                k: {"value": p.default if not isinstance(p.default, tuple) else list(p.default), "unit": p.unit, "doc": p.doc}
+                for k, p in self.parameters.items()
+            },
+        }
+
+
+def parse_assignment(text: str) -> tuple[str, object]:
+    """Parse ``NAME=VALUE`` with VALUE a Python literal (number, list, True/False, string).
+
+    Values are read with :func:`ast.literal_eval`, never evaluated as code; a bare word that
+    is not a literal is taken as a string.
+    """
+    if "=" not in text:
+        raise ConfigError(f"--set {text!r}: expected NAME=VALUE, e.g. --set goal=[40,0]")
+    name, raw = text.split("=", 1)
+    name, raw = name.strip(), raw.strip()
+    if not name:
+        raise ConfigError(f"--set {text!r}: the name before '=' is empty")
+    try:
+        value = ast.literal_eval(raw)
+    except (ValueError, SyntaxError):
+        if raw.replace("_", "").replace("-", "").isalnum():
+            value = raw
+        else:
+            raise ConfigError(f"--set {name}: {raw!r} is not a literal (number, list, True/False or a word)") from None
+    return name, value
+
+
+def level_controller(kind: str, pd: PD, values: dict, running_cost: ca.SX, terminal_cost: ca.SX | None,
+                     cost_params=()):
+    """The controller of a scenario's optimised level for ``kind``.
+
+    ``pd`` is its PD controller; the path-integral and iLQR controllers minimise the scenario's
+    running cost L(x) and terminal cost φ(x) with the scenario's sampling/solver values
+    (samples, noise_variance, alpha, horizon, importance_sampling, block...).
+    """
+    if kind == "pd":
+        return pd
+    if kind == "pi":
+        from .path_integral import PathIntegral
+
+        return PathIntegral(
+            samples=values["samples"],
+            noise_variance=values["noise_variance"],
+            alpha=values["alpha"],
+            running_cost=running_cost,
+            terminal_cost=terminal_cost,
+            horizon=None if values["horizon"] == 0 else values["horizon"],
+            importance_sampling=values["importance_sampling"],
+            params=cost_params,
+            threads=values.get("threads") or None,
+        )
+    if kind == "ilqr":
+        from .ilqr import ILQR
+
+        return ILQR(
+            horizon=values["ilqr_horizon"],
+            alpha=values["alpha"],
+            running_cost=running_cost,
+            terminal_cost=terminal_cost,
+            max_iterations=values["ilqr_max_iterations"],
+            params=cost_params,
+        )
+    raise ConfigError(f"controller {kind!r} is not one of {list(CONTROLLERS)}")
+
+
+def sampling_parameters(samples: int = 10_000, noise_variance: float = 0.1, alpha: float = 10.0,
+                        horizon: int = 0) -> dict[str, ScenarioParam]:
+    """The parameters every scenario with a path-integral / iLQR level shares."""
+    return {
+        "samples": ScenarioParam(samples, "path integral: Monte Carlo samples M per control step"),
+        "noise_variance": ScenarioParam(noise_variance, "path integral: noise variance ŝ² (ŝ = diffusion coefficient)"),
+        "alpha": ScenarioParam(alpha, "control cost weight α of (α/2)‖ũ‖²; λ = α ŝ²"),
+        "horizon": ScenarioParam(horizon, "path integral: rollout steps H; 0 = shrinking horizon to T (the paper's)", "steps"),
+        "importance_sampling": ScenarioParam(False, "path integral: sample around the warm-started nominal input"),
+        "threads": ScenarioParam(0, "path integral: sampler threads (0 = all cores)"),
+        "ilqr_horizon": ScenarioParam(100, "iLQR: receding horizon H", "steps"),
+        "ilqr_max_iterations": ScenarioParam(20, "iLQR: iterations per control step"),
+    }
