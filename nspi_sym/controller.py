@@ -6,7 +6,9 @@ time by a policy:
 
     policy = controller.bind(hierarchy, level_index)
     policy.reset(x0=..., mem=..., t0=0.0, T=..., dt=..., p=..., rng=..., method=..., input_limits=...)
-    v_k = policy.command(step, t, x, mem)   # every control step, n_u numbers
+    v_k = policy.command(step, t, x, mem[, v=v])   # every control step, n_u numbers
+                                           # (v: the current inputs of all external levels,
+                                           # passed when command() accepts it)
     policy.stats                           # dict name -> list, one entry per step
 
 Inside its rollouts or its model, the policy sees the rest of the hierarchy as drift:

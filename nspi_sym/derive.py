@@ -28,8 +28,9 @@ _ZERO_TOL = 1e-12
 
 def _free_symbols_check(system: ControlAffineSystem, expr: ca.SX, params: ParameterSet, what: str) -> None:
     if ca.depends_on(expr, system.u):
+        used = [str(system.u[i]) for i in range(system.nu) if ca.depends_on(expr, system.u[i])]
         raise DerivationError(
-            f"{what} depends on the input u; a task map must be a function of the state (usually of q only)"
+            f"{what} depends on the input(s) {used}; a task map must be a function of the state (usually of q only)"
         )
     allowed = {system.x[i].element_hash() for i in range(system.nx)}
     allowed |= {s.element_hash() for s in params.symbols()}
@@ -47,7 +48,7 @@ def _rows_identically_zero(expr: ca.SX, inputs: list[ca.SX], samples: list[list[
     expr = ca.simplify(expr)
     rows = []
     fun = ca.Function("zero_probe", inputs, [expr])
-    values = [np.abs(np.asarray(fun(*point))) for point in samples]
+    values = [np.abs(fun(*point).full()) for point in samples]
     for i in range(expr.size1()):
         structural = all(expr[i, j].is_zero() for j in range(expr.size2()))
         numeric = all(float(np.max(v[i, :])) <= _ZERO_TOL for v in values) if expr.size2() else True
@@ -155,6 +156,15 @@ def derive(system: ControlAffineSystem, h, params: ParameterSet | None = None, n
         degree, delta, Lam = 2, ca.mtimes(ca.jacobian(Lf_h, x), f), Lg_Lf_h
     else:
         first = [i for i, z in enumerate(zero1) if not z]
+        rest = [i for i, z in enumerate(zero1) if z]
+        Lg_Lf_rest = ca.mtimes(ca.jacobian(Lf_h[rest], x), G)
+        unreached = [i for i, z in zip(rest, _rows_identically_zero(Lg_Lf_rest, inputs, samples)) if z]
+        if unreached:
+            raise DerivationError(
+                f"task map {name!r}: rows {unreached} have L_G h ≡ 0 and L_G L_f h ≡ 0 on system "
+                f"{system.name!r}, so their relative degree is above 2 or undefined (the input never reaches "
+                f"them); rows {first} have relative degree 1"
+            )
         raise DerivationError(
             f"task map {name!r}: rows {first} have relative degree 1 and the others 2 on system "
             f"{system.name!r}; split them into separate tasks of one relative degree each"

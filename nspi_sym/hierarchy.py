@@ -38,7 +38,7 @@ import casadi as ca
 import numpy as np
 
 from .derive import TaskTerms, derive
-from .errors import ConfigError, ModelError
+from .errors import ConfigError, DerivationError, ModelError
 from .linalg import pinv
 from .params import ParameterSet, parameter
 from .pd import PD, gain_matrix
@@ -133,7 +133,16 @@ class Hierarchy:
         n_ext = 0
         for k, lv in enumerate(levels):
             task, ctrl = lv.task, lv.controller
-            terms = derive(system, task.h, task.params, name=task.name)
+            try:
+                terms = derive(system, task.h, task.params, name=task.name)
+            except DerivationError as exc:
+                raise DerivationError(f"level {k + 1} (task {task.name!r}): {exc}") from None
+            except ModelError as exc:
+                raise ModelError(
+                    f"level {k + 1} (task {task.name!r}) does not fit system {system.name!r}: {exc}. "
+                    f"Was the task built for another system? Build it from this system's symbols "
+                    f"(e.g. tasks.position(system, ...))"
+                ) from None
             m = task.dim
             a = task.activation if task.activation is not None else ca.SX.ones(m, 1)
             sigma = terms.expr["h"]
@@ -151,6 +160,7 @@ class Hierarchy:
                 factor = I - ca.mtimes(Lam_pinv, Lam_used)
             entry = LevelTerms(k, task, ctrl, terms, a, Lam_used, delta, sigma, err)
             if getattr(ctrl, "external", False):
+                self.params.merge(getattr(ctrl, "params", ParameterSet()))
                 v_k = ca.SX.sym(f"v_{task.name}", nu)
                 v_parts.append(v_k)
                 entry.u = v_k
@@ -158,7 +168,13 @@ class Hierarchy:
                 n_ext += nu
             elif isinstance(ctrl, PD):
                 kp_par, kd_par = ctrl.gain_parameters(task.name, m)
-                gains += [kp_par, kd_par]
+                if terms.relative_degree == 1 and np.any(ctrl.kd != 0):
+                    raise ConfigError(
+                        f"level {k + 1} ({task.name}): the task has relative degree 1 on system {system.name!r}, "
+                        f"so its PD law is first order, u = Λ⁺(K_p σ̃ − δ), with no derivative term; "
+                        f"kd={ctrl.kd.tolist()} would be ignored, give kd=0"
+                    )
+                gains += [kp_par, kd_par] if terms.relative_degree == 2 else [kp_par]
                 Kp, Kd = gain_matrix(kp_par, m), gain_matrix(kd_par, m)
                 if terms.relative_degree == 2:
                     if ctrl.derivative == "analytic":
@@ -182,6 +198,16 @@ class Hierarchy:
             self.levels.append(entry)
         for par in gains:
             self.params.add(par)
+        if self.projector == "augmented":
+            smooth = [e.task.name for e in self.levels[:-1] if e.task.smooth]
+            if smooth:
+                raise ConfigError(
+                    f"projector='augmented' cannot blend the smooth activation of level(s) {smooth}: the "
+                    f"stacked projector I − Λ̄⁺Λ̄ does not change when a row is scaled by its activation, so "
+                    f"a smooth task would project wherever its activation is numerically nonzero (far outside "
+                    f"its threshold) and jump where it underflows; use projector='successive' (the paper's) "
+                    f"or a hard activation"
+                )
         # projectors
         N = I
         stacked = []
@@ -267,7 +293,7 @@ class Hierarchy:
         if self.n_mem == 0:
             return np.zeros(0)
         f = ca.Function("mem0", [self.system.x, self.p], [self.mem_next])
-        return np.asarray(f(x0, p)).ravel()
+        return f(x0, p).full().ravel()
 
     def describe(self) -> str:
         lines = [f"hierarchy {self.name!r} on {self.system!r}, projector={self.projector}, damping={self.damping}"]

@@ -49,10 +49,40 @@ def pinv_rank_revealing(A: ca.SX, rank_tol: float = 1e-9) -> ca.SX:
 
 
 def pinv_damped(A: ca.SX, damping: float) -> ca.SX:
-    """Damped least-squares inverse Aᵀ (A Aᵀ + μ² I)⁻¹ with μ = ``damping`` > 0."""
+    """Damped least-squares inverse Aᵀ (A Aᵀ + μ² I)⁻¹ with μ = ``damping`` > 0.
+
+    A Aᵀ + μ² I is symmetric positive definite (eigenvalues ≥ μ²), so it is solved by a
+    Cholesky factorisation, which is backward stable. (CasADi's SX ``solve`` factorises by
+    Gram–Schmidt QR, whose error grows with the square of the condition number: for a
+    rank-deficient A and μ = 1e-3 it returned A⁺_μ with errors ~1e-4 where Cholesky's are ~1e-10.)
+    """
     m = A.size1()
+    if m == 0:
+        return ca.SX(A.size2(), 0)
     M = ca.mtimes(A, A.T) + damping**2 * ca.SX.eye(m)
-    return ca.solve(M, A).T
+    return _spd_solve(M, A, damping**2).T
+
+
+def _spd_solve(M: ca.SX, B: ca.SX, floor: float) -> ca.SX:
+    """M⁻¹ B for a symmetric positive definite M whose eigenvalues are all ≥ ``floor`` > 0.
+
+    Cholesky M = L Lᵀ, then two triangular solves. A pivot is never below the smallest
+    eigenvalue in exact arithmetic, so clamping it at ``floor`` only guards against round-off.
+    """
+    m = M.size1()
+    L = [[None] * m for _ in range(m)]
+    for j in range(m):
+        d = M[j, j] - sum((L[j][k] * L[j][k] for k in range(j)), ca.SX(0))
+        L[j][j] = ca.sqrt(ca.fmax(d, floor))
+        for i in range(j + 1, m):
+            L[i][j] = (M[i, j] - sum((L[i][k] * L[j][k] for k in range(j)), ca.SX(0))) / L[j][j]
+    Y = [None] * m  # L Y = B
+    for i in range(m):
+        Y[i] = (B[i, :] - sum((L[i][k] * Y[k] for k in range(i)), ca.SX.zeros(1, B.size2()))) / L[i][i]
+    X = [None] * m  # Lᵀ X = Y
+    for i in reversed(range(m)):
+        X[i] = (Y[i] - sum((L[k][i] * X[k] for k in range(i + 1, m)), ca.SX.zeros(1, B.size2()))) / L[i][i]
+    return ca.vertcat(*X)
 
 
 def pinv(A: ca.SX, damping: float = 0.0, rank_tol: float = 1e-9) -> ca.SX:

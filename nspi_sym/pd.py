@@ -55,7 +55,9 @@ def _gain_parameter(value: np.ndarray, name: str, dim: int) -> Parameter:
     if value.ndim == 1 and value.size == dim:
         return parameter(name, value)
     if value.ndim == 2 and value.shape == (dim, dim):
-        return parameter(name, value.reshape(-1, order="F"))
+        # Row-major, like numpy's ravel(): overriding ``{name}`` with a matrix by name
+        # (ParameterSet.vector ravels in C order) then gives that matrix, not its transpose.
+        return parameter(name, value.reshape(-1))
     raise ConfigError(
         f"gain {name} has shape {value.shape}; the task has dimension {dim}, so give a scalar, "
         f"a vector of {dim} or a {dim}×{dim} matrix"
@@ -68,4 +70,4 @@ def gain_matrix(par: Parameter, dim: int) -> ca.SX:
         return par.symbol * ca.SX.eye(dim)
     if par.size == dim:
         return ca.diag(par.symbol)
-    return ca.reshape(par.symbol, dim, dim)
+    return ca.reshape(par.symbol, dim, dim).T  # stored row-major: K[i, j] = p[i·dim + j]

@@ -83,6 +83,9 @@ class Setup:
     params: dict = field(default_factory=dict)  # hierarchy parameter overrides
     method: str = "euler"
     spacing_pairs: list[tuple[int, int]] = field(default_factory=list)  # agent index pairs to report distances of
+    # Optional casadi.Function x -> (2 × P) planar points drawn joined by lines (an arm's base,
+    # joints and end effector) in plots and animations; the path of its last point is drawn.
+    chain: object = None
 
 
 @dataclass

@@ -12,6 +12,7 @@ priority holds only approximately; leave them off (the default) for the exact hi
 
 from __future__ import annotations
 
+import inspect
 import time
 from dataclasses import dataclass, field
 
@@ -51,6 +52,30 @@ class SimulationResult:
         for key, val in self.stats.items():
             out[f"stats_{key}"] = np.asarray(val)
         return out
+
+
+def _number(value, what: str) -> float:
+    if isinstance(value, bool):
+        raise ConfigError(f"{what}={value!r} must be a number (s)")
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{what}={value!r} must be a number (s)") from None
+
+
+def _limit_vector(value, nu: int, what: str, names: list[str]) -> np.ndarray:
+    """One side of ``input_limits`` as an n_u vector (a number is broadcast), or a clear error."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"input_limits: {what}={value!r} must be a number or {nu} numbers {names}") from None
+    if arr.ndim > 1 or arr.size not in (1, nu):
+        raise ConfigError(
+            f"input_limits: {what} has shape {arr.shape}; give a number or {nu} numbers, one per input {names}"
+        )
+    if np.any(np.isnan(arr)):
+        raise ConfigError(f"input_limits: {what}={arr.tolist()} contains NaN; use ±inf for an unlimited input")
+    return np.broadcast_to(arr.reshape(-1), (nu,)).copy()
 
 
 def _step_function(h: Hierarchy, method: str) -> ca.Function:
@@ -98,6 +123,7 @@ def simulate(
     h = hierarchy
     if not isinstance(h, Hierarchy):
         raise ConfigError(f"simulate() needs a Hierarchy, got {type(h).__name__}")
+    T, dt = _number(T, "T"), _number(dt, "dt")
     if not (np.isfinite(T) and T > 0):
         raise ConfigError(f"T={T!r} must be a finite number > 0 (s)")
     if not (np.isfinite(dt) and dt > 0):
@@ -113,8 +139,8 @@ def simulate(
             lo_, hi_ = input_limits
         except (TypeError, ValueError):
             raise ConfigError("input_limits must be a pair (u_min, u_max)") from None
-        lo = np.broadcast_to(np.asarray(lo_, dtype=float), (nu,)).copy()
-        hi = np.broadcast_to(np.asarray(hi_, dtype=float), (nu,)).copy()
+        lo = _limit_vector(lo_, nu, "u_min", h.system.input_names)
+        hi = _limit_vector(hi_, nu, "u_max", h.system.input_names)
         if np.any(lo > hi):
             raise ConfigError(f"input_limits: u_min {lo.tolist()} exceeds u_max {hi.tolist()}")
     values = dict(params or {})
@@ -124,6 +150,10 @@ def simulate(
             values[name] = dt
     p = h.parameter_vector(values)
     n_steps = int(round(T / dt))
+    if abs(n_steps * dt - T) > 1e-9 * T:
+        raise ConfigError(
+            f"T={T!r} is not a whole number of steps dt={dt!r} ({T / dt:.4g} steps); choose T = N·dt"
+        )
     step = BufferedCall(compile_function(_step_function(h, method)))
     diag = BufferedCall(compile_function(h.diagnostics_function()))
     mem = h.initial_memory(x, p)
@@ -135,7 +165,8 @@ def simulate(
         pol = e.controller.bind(h, e.index)
         pol.reset(x0=x, mem=mem, t0=0.0, T=n_steps * dt, dt=dt, p=p, rng=np.random.default_rng(stream),
                   method=method, input_limits=(lo, hi))
-        policies.append((e, pol))
+        takes_v = "v" in inspect.signature(pol.command).parameters
+        policies.append((e, pol, takes_v))
     K = len(h.levels)
     X = np.empty((n_steps + 1, h.system.nx))
     U = np.empty((n_steps, nu))
@@ -152,8 +183,11 @@ def simulate(
         if i == n_steps:
             break
         t0 = time.perf_counter()
-        for e, pol in policies:
-            v[e.external_slice] = pol.command(i, i * dt, X[i], mem)
+        for e, pol, takes_v in policies:
+            if takes_v:
+                v[e.external_slice] = pol.command(i, i * dt, X[i], mem, v=v)
+            else:
+                v[e.external_slice] = pol.command(i, i * dt, X[i], mem)
         x_next, u, mem_next = step(X[i], mem, v, p, dt_arr, lo, hi)
         ms[i] = (time.perf_counter() - t0) * 1e3
         U[i] = u
@@ -167,7 +201,7 @@ def simulate(
         if progress is not None:
             progress(i + 1, n_steps)
     stats = {}
-    for e, pol in policies:
+    for e, pol, _ in policies:
         for key, val in getattr(pol, "stats", {}).items():
             stats[f"{e.task.name}.{key}"] = np.asarray(val)
     return SimulationResult(

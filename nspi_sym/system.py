@@ -99,7 +99,8 @@ class ControlAffineSystem:
         self.u = _check_symbols(u, "u")
         clash = set(_hashes(self.x)) & set(_hashes(self.u))
         if clash:
-            raise ModelError("x and u share symbols; states and inputs must be distinct symbols")
+            shared = [str(self.u[i]) for i, h in enumerate(_hashes(self.u)) if h in clash]
+            raise ModelError(f"x and u share the symbol(s) {shared}; states and inputs must be distinct symbols")
         self.params = params if isinstance(params, ParameterSet) else ParameterSet(params)
         nx, nu = self.nx, self.nu
         f = _as_sx(f, "f")
@@ -112,8 +113,9 @@ class ControlAffineSystem:
             raise ModelError(f"G has shape {G.shape}; it must be ({nx}, {nu}) = (n_x, n_u)")
         for expr, what in ((f, "f"), (G, "G")):
             if ca.depends_on(expr, self.u):
+                used = [str(self.u[i]) for i in range(nu) if ca.depends_on(expr, self.u[i])]
                 raise ModelError(
-                    f"{what} depends on the input u; a control-affine system needs f(x) and G(x) free of u"
+                    f"{what} depends on the input(s) {used}; a control-affine system needs f(x) and G(x) free of u"
                 )
         allowed = set(_hashes(self.x)) | {s.element_hash() for s in self.params.symbols()}
         for expr, what in ((f, "f"), (G, "G")):

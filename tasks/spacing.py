@@ -39,6 +39,8 @@ def formation_offsets(system, offsets, reference=None, name: str = "formation") 
     ref = reference if reference is not None else names[0]
     ref = system.agent(ref).name
     others = [a for a in names if a != ref]
+    if not others:
+        raise ModelError(f"formation_offsets needs at least two agents; system {system.name!r} has only {names}")
     if isinstance(offsets, dict):
         missing = [a for a in others if a not in offsets]
         if missing:

@@ -28,6 +28,8 @@ PARAMETERS = {
     "goal_kp": ScenarioParam(0.04, "goal task K_p (PD)", "1/s²"),
     "goal_kd": ScenarioParam(0.05, "goal task K_d (PD)", "1/s"),
     "derivative": ScenarioParam("analytic", "PD error rate", choices=("analytic", "finite_difference")),
+    "damping": ScenarioParam(0.0, "pseudo-inverse damping μ (0 = exact rank-revealing, the paper's)"),
+    "projector": ScenarioParam("successive", "null-space projector", choices=("successive", "augmented")),
     "cost_weight": ScenarioParam(0.07, "running cost L = w‖p − p_g‖²", "1/(m² s)"),
     "T": ScenarioParam(10.0, "duration", "s"),
     "dt": ScenarioParam(0.01, "time step Δt (explicit Euler)", "s"),
@@ -54,7 +56,7 @@ def build(values: dict, controller: str) -> Setup:
     hierarchy = ns.Hierarchy(system, [
         (obstacle, ns.PD(values["obstacle_kp"], values["obstacle_kd"], values["derivative"])),
         (goal, goal_ctrl),
-    ], name="single_agent")
+    ], projector=values["projector"], damping=values["damping"], name="single_agent")
     return Setup(
         hierarchy=hierarchy, x0=np.array(values["start"]), T=values["T"], dt=values["dt"],
         tolerance=values["tolerance"], goal_level="goal",

@@ -34,6 +34,8 @@ PARAMETERS = {
     "spacing_kp": ScenarioParam(1.0, "spacing task K_p", "1/s²"),
     "spacing_kd": ScenarioParam(1.0, "spacing task K_d", "1/s"),
     "derivative": ScenarioParam("analytic", "PD error rate", choices=("analytic", "finite_difference")),
+    "damping": ScenarioParam(0.0, "pseudo-inverse damping μ (0 = exact rank-revealing, the paper's)"),
+    "projector": ScenarioParam("successive", "null-space projector", choices=("successive", "augmented")),
     "cost_weight": ScenarioParam(0.04, "running cost L = w‖σ₂ − p_g‖²", "1/(m² s)"),
     "T": ScenarioParam(10.0, "duration", "s"),
     "dt": ScenarioParam(0.1, "time step Δt (explicit Euler)", "s"),
@@ -61,7 +63,7 @@ def build(values: dict, controller: str) -> Setup:
         (obstacle, ns.PD(values["obstacle_kp"], values["obstacle_kd"], values["derivative"])),
         (centroid, centroid_ctrl),
         (spacing, ns.PD(values["spacing_kp"], values["spacing_kd"], values["derivative"])),
-    ], name="two_agents")
+    ], projector=values["projector"], damping=values["damping"], name="two_agents")
     return Setup(
         hierarchy=hierarchy, x0=np.array(values["start"]), T=values["T"], dt=values["dt"],
         tolerance=values["tolerance"], goal_level="centroid",

@@ -1,0 +1,408 @@
+"""Path-integral control of one hierarchy level (the paper's Section IV).
+
+Level k sees the rest of the hierarchy as drift: dx = f̃ dt + G̃ (ũ dt + ŝ dw) with
+f̃ = f + Σ_{i≠k} G N_i u_i and G̃ = G N_k. With λ = α ŝ², the optimal input of
+min E[φ(x_T) + ∫ (L(x) + α/2 ‖ũ‖²) dt] is estimated from M rollouts of the uncontrolled
+dynamics (the paper's eq. (u after discretization)):
+
+    ũ_t = (ŝ / √Δt) · 𝒢 G̃ · Σ_j w_j ε_{j,0} / Σ_j w_j,   w_j = exp(−(S_j − min S)/λ),
+    S_j = φ(x_T) + Σ_{i=1}^{τ} L(x_i) Δt,
+
+where ε_{j,0} is sample j's first-step noise and 𝒢 = G̃⁽²⁾⁺ (a pseudo-inverse: N_k is rank
+deficient while a higher task is active); 𝒢 G̃⁽²⁾ projects onto the row space of G̃⁽²⁾, the
+rows of G̃ that the input drives. The rollouts re-evaluate every other level's PD controller,
+activation and projector at every step: one rollout step *is* one Euler step of the closed
+loop with this level's input set to ū_t + ŝ ε_t / √Δt.
+
+Importance sampling (``importance_sampling=True``): rollouts are sampled around a nominal
+input sequence ū (warm-started from the previous control step, shifted by one step). By
+Girsanov's theorem the uncontrolled path measure P and the sampling measure Q_ū differ by
+dP/dQ = exp(−Σ (ū_t/ŝ)·ε_t √Δt − ½ Σ ‖ū_t/ŝ‖² Δt), so the unbiased weights use
+
+    S̃_j = S_j + Σ_t (α ŝ ū_t·ε_{j,t} √Δt + (α/2) ‖ū_t‖² Δt),
+
+and the update is ū_t ← ū_t + (ŝ/√Δt) Σ_j w_j ε_{j,t} / Σ_j w_j for every t of the horizon.
+
+Horizons: ``horizon=None`` is the paper's shrinking horizon (each step rolls out from t to
+the final time T); an integer H is a fixed receding horizon (MPPI-style).
+
+Sampler: NumPy owns noise, weights and the update. One rollout step (dynamics, every level's
+controller, projectors, costs) is an SX function, folded over a block of B steps with
+``mapaccum`` and mapped over a chunk of samples with ``map``, compiled to C and called with
+zero copies through ``Function.buffer()``. Samples are split into fixed chunks; worker
+threads take chunks w, w + T, ...; each chunk has its own random stream, so results are
+identical for a given seed whatever the number of threads. Only a chunk's state and one
+block of its noise are held at once (plus ε_0, or all noise when importance sampling needs it).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from concurrent.futures import ThreadPoolExecutor
+
+import casadi as ca
+import numpy as np
+
+from .compile import compile_function
+from .controller import ExternalController, Policy
+from .errors import ConfigError, ModelError
+from .params import ParameterSet
+
+
+class PathIntegral(ExternalController):
+    """Path-integral controller for one hierarchy level.
+
+    Parameters
+    ----------
+    samples : M, Monte Carlo rollouts per control step (≥ 1).
+    noise : ŝ > 0, the diffusion coefficient (input units per √s); or give ``noise_variance`` = ŝ².
+    alpha : α > 0, weight of the control cost (α/2)‖ũ‖².
+    lam : λ > 0. Any two of (ŝ, α, λ) fix the third through λ = α ŝ²; giving all three
+        inconsistently is an error.
+    running_cost : L(x), a scalar SX expression of the system's state (and parameters), 1/s.
+    terminal_cost : φ(x_T), a scalar SX expression (default 0).
+    horizon : None (shrinking to T, the paper's) or H ≥ 1 steps (receding).
+    importance_sampling : sample around the warm-started nominal sequence (see module doc).
+    params : extra parameters the costs use (e.g. a cost weight), as Parameters.
+    threads : sampler threads (default: all cores).
+    block : B, rollout steps folded into one compiled call.
+    chunk : samples per compiled call (fixed, so results do not depend on ``threads``).
+    keep_noise : keep every rollout's whole noise sequence after each step (``policy.noise``),
+        for inspection; always on with importance sampling, which needs it for the update.
+    """
+
+    def __init__(self, samples: int = 10_000, noise: float | None = None, noise_variance: float | None = None,
+                 alpha: float | None = None, lam: float | None = None, running_cost=None, terminal_cost=None,
+                 horizon: int | None = None, importance_sampling: bool = False, params=(),
+                 threads: int | None = None, block: int = 20, chunk: int = 256, keep_noise: bool = False):
+        if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 1:
+            raise ConfigError(f"samples={samples!r} must be an integer >= 1 (M, the number of rollouts)")
+        if noise is not None and noise_variance is not None:
+            if not math.isclose(noise**2, noise_variance, rel_tol=1e-12):
+                raise ConfigError(f"noise={noise} and noise_variance={noise_variance} disagree (ŝ² must equal the variance)")
+        if noise_variance is not None:
+            if not (np.isfinite(noise_variance) and noise_variance > 0):
+                raise ConfigError(f"noise_variance={noise_variance!r} must be > 0 (ŝ²)")
+            noise = math.sqrt(noise_variance)
+        for name, value in (("noise", noise), ("alpha", alpha), ("lam", lam)):
+            if value is not None and not (np.isfinite(value) and value > 0):
+                raise ConfigError(f"{name}={value!r} must be a finite number > 0")
+        given = sum(v is not None for v in (noise, alpha, lam))
+        if given < 2:
+            raise ConfigError("give two of noise (ŝ) or noise_variance (ŝ²), alpha (α), lam (λ); λ = α ŝ²")
+        if noise is None:
+            noise = math.sqrt(lam / alpha)
+        elif alpha is None:
+            alpha = lam / noise**2
+        elif lam is None:
+            lam = alpha * noise**2
+        elif not math.isclose(lam, alpha * noise**2, rel_tol=1e-9):
+            raise ConfigError(f"lam={lam} must equal alpha·noise² = {alpha * noise**2} (λ = α ŝ²); give only two of them")
+        if horizon is not None and (not isinstance(horizon, (int, np.integer)) or isinstance(horizon, bool) or horizon < 1):
+            raise ConfigError(f"horizon={horizon!r} must be None (shrinking to T) or an integer >= 1 (steps)")
+        if not isinstance(block, int) or block < 1:
+            raise ConfigError(f"block={block!r} must be an integer >= 1")
+        if not isinstance(chunk, int) or chunk < 1:
+            raise ConfigError(f"chunk={chunk!r} must be an integer >= 1")
+        if threads is not None and (not isinstance(threads, int) or threads < 1):
+            raise ConfigError(f"threads={threads!r} must be None (all cores) or an integer >= 1")
+        if running_cost is None:
+            raise ConfigError("running_cost is required: a scalar SX expression L(x) of the system's state")
+        self.samples = int(samples)
+        self.noise = float(noise)
+        self.alpha = float(alpha)
+        self.lam = float(lam)
+        self.running_cost = _scalar_expr(running_cost, "running_cost")
+        self.terminal_cost = _scalar_expr(0 if terminal_cost is None else terminal_cost, "terminal_cost")
+        self.horizon = None if horizon is None else int(horizon)
+        self.importance_sampling = bool(importance_sampling)
+        self.params = params if isinstance(params, ParameterSet) else ParameterSet(params)
+        self.threads = threads
+        self.block = int(block)
+        self.chunk = int(chunk)
+        self.keep_noise = bool(keep_noise)
+
+    @property
+    def noise_variance(self) -> float:
+        return self.noise**2
+
+    def __repr__(self) -> str:
+        hz = "shrinking" if self.horizon is None else self.horizon
+        return (f"PathIntegral(M={self.samples}, ŝ²={self.noise_variance:g}, α={self.alpha:g}, λ={self.lam:g}, "
+                f"horizon={hz}, importance_sampling={self.importance_sampling})")
+
+    def bind(self, hierarchy, level_index: int) -> "PathIntegralPolicy":
+        return PathIntegralPolicy(self, hierarchy, level_index)
+
+
+def _scalar_expr(expr, what: str) -> ca.SX:
+    if isinstance(expr, ca.MX):
+        raise ModelError(f"{what} is an MX expression; write costs with the system's SX symbols")
+    try:
+        out = ca.SX(expr)
+    except Exception:
+        raise ModelError(f"{what} must be a scalar SX expression of the state, got {type(expr).__name__}") from None
+    if out.numel() != 1:
+        raise ModelError(f"{what} has shape {out.shape}; a cost must be a scalar expression of x")
+    return out
+
+
+class PathIntegralPolicy(Policy):
+    """The sampler of one :class:`PathIntegral` level, bound to a hierarchy."""
+
+    def __init__(self, ctrl: PathIntegral, hierarchy, level_index: int):
+        self.ctrl = ctrl
+        self.h = hierarchy
+        self.level = hierarchy.levels[level_index]
+        if self.level.external_slice is None or self.level.controller is not ctrl:
+            raise ConfigError(f"level {level_index + 1} of the hierarchy is not controlled by this PathIntegral")
+        system = hierarchy.system
+        allowed = {system.x[i].element_hash() for i in range(system.nx)}
+        allowed |= {s.element_hash() for s in hierarchy.params.symbols()}
+        for expr, what in ((ctrl.running_cost, "running_cost"), (ctrl.terminal_cost, "terminal_cost")):
+            if ca.depends_on(expr, system.u):
+                raise ModelError(f"{what} depends on the input u; PI costs are functions of the state")
+            free = [str(s) for s in ca.symvar(expr) if s.element_hash() not in allowed]
+            if free:
+                raise ModelError(
+                    f"{what} uses symbol(s) {free} that are neither states nor parameters of the hierarchy; "
+                    f"pass extra cost parameters with PathIntegral(params=[...])"
+                )
+        self.nx, self.nu = system.nx, system.nu
+        self.n_mem = hierarchy.n_mem
+        self.nz = self.nx + self.n_mem + 1
+        self.stats = {"ess": [], "entropy": [], "dropped": [], "min_cost": [], "rollout_ms": [], "horizon": []}
+        self._kernel = compile_function(self._block_function())
+        self._projector = ca.Function("pi_G2", hierarchy.inputs, [ca.mtimes(system.G, self.level.N)[system.actuated_rows(), :]])
+        self._pool = None
+
+    # ---------------------------------------------------------------- symbolic
+    def _block_function(self) -> ca.Function:
+        h, ctrl = self.h, self.ctrl
+        x, mem, v, p = h.inputs
+        nx, nu, nm = self.nx, self.nu, self.n_mem
+        z = ca.SX.sym("z", self.nz)
+        eps = ca.SX.sym("eps", nu)
+        ubar = ca.SX.sym("ubar", nu)
+        mask = ca.SX.sym("mask")
+        consts = ca.SX.sym("consts", 4)  # [dt, ŝ, α, importance sampling on]
+        dt, s_hat, alpha, is_on = consts[0], consts[1], consts[2], consts[3]
+        sl = self.level.external_slice
+        v_k = ubar + s_hat * eps / ca.sqrt(dt)
+        parts = []
+        if sl.start > 0:
+            parts.append(v[: sl.start])
+        parts.append(v_k)
+        if sl.stop < h.n_v:
+            parts.append(v[sl.stop :])
+        v_full = ca.vertcat(*parts)
+        xs, ms, S = z[:nx], z[nx : nx + nm], z[nx + nm]
+        u = ca.substitute(h.u, ca.vertcat(x, mem, v), ca.vertcat(xs, ms, v_full))
+        mem_next = ca.substitute(h.mem_next, ca.vertcat(x, mem), ca.vertcat(xs, ms))
+        xdot = ca.substitute(h.system.f + ca.mtimes(h.system.G, u), x, xs)
+        x_next = xs + mask * dt * xdot
+        L_next = ca.substitute(ctrl.running_cost, x, x_next)
+        correction = is_on * (alpha * s_hat * ca.dot(ubar, eps) * ca.sqrt(dt) + 0.5 * alpha * ca.dot(ubar, ubar) * dt)
+        S_next = S + mask * (L_next * dt + correction)
+        m_next = ca.if_else(mask > 0, mem_next, ms) if nm else ca.SX(0, 1)
+        step = ca.Function("pi_step", [z, eps, ubar, mask, mem, v, p, consts], [ca.vertcat(x_next, m_next, S_next)])
+        B = ctrl.block
+        acc = step.mapaccum("pi_acc", B)
+        Z0 = ca.MX.sym("z0", self.nz)
+        E = ca.MX.sym("E", nu, B)
+        Ub = ca.MX.sym("Ubar", nu, B)
+        Mk = ca.MX.sym("mask", 1, B)
+        Mm = ca.MX.sym("mem", nm)
+        V = ca.MX.sym("v", h.n_v)
+        P = ca.MX.sym("p", h.params.size)
+        C = ca.MX.sym("consts", 4)
+        term_w = ca.MX.sym("terminal")
+        traj = acc(Z0, E, Ub, Mk, ca.repmat(Mm, 1, B), ca.repmat(V, 1, B), ca.repmat(P, 1, B), ca.repmat(C, 1, B))
+        zB = traj[:, B - 1]
+        phi = ca.Function("pi_phi", [x, p], [ctrl.terminal_cost])
+        zB_out = ca.vertcat(zB[: self.nz - 1], zB[self.nz - 1] + term_w * phi(zB[:nx], P))
+        blk = ca.Function("pi_block", [Z0, E, Ub, Mk, Mm, V, P, C, term_w], [zB_out])
+        # Expanding the folded block to SX unrolls the B steps into straight-line code, which
+        # ran ~1.5x faster than the looped mapaccum here; cse() merges repeated subexpressions.
+        blk = blk.expand()
+        blk_sx = ca.Function("pi_block_sx", blk.sx_in(), [ca.cse(o) for o in blk.call(blk.sx_in())])
+        return blk_sx.map(f"pi_block_map{ctrl.chunk}", "serial", ctrl.chunk, [2, 3, 4, 5, 6, 7, 8], [])
+
+    # ---------------------------------------------------------------- run time
+    def reset(self, *, x0, mem, t0, T, dt, p, rng, method="euler", input_limits=None) -> None:
+        if method != "euler":
+            raise ConfigError(f"PathIntegral rollouts use explicit Euler like the paper; simulate with method='euler', not {method!r}")
+        ctrl = self.ctrl
+        self.dt = float(dt)
+        self.n_total = int(round((T - t0) / dt))
+        self.p = np.ascontiguousarray(p, dtype=float)
+        if self.p.size != self.h.params.size:
+            raise ConfigError(f"p has {self.p.size} entries; the hierarchy has {self.h.params.size} parameters")
+        M, c = ctrl.samples, ctrl.chunk
+        self.n_chunks = -(-M // c)
+        self.M_pad = self.n_chunks * c
+        seeds = np.random.SeedSequence(int(rng.integers(2**63))).spawn(self.n_chunks)
+        self.rngs = [np.random.Generator(np.random.PCG64(s)) for s in seeds]
+        self.threads = max(1, min(ctrl.threads or os.cpu_count() or 1, self.n_chunks))
+        B = ctrl.block
+        H_max = self.n_total if ctrl.horizon is None else ctrl.horizon
+        self.H_max = H_max
+        self.n_blocks_max = -(-H_max // B)
+        self.nominal = np.zeros((self.n_blocks_max * B, self.nu))
+        self.eps0 = np.zeros((self.M_pad, self.nu))
+        self.S = np.zeros(self.M_pad)
+        keep = ctrl.importance_sampling or ctrl.keep_noise
+        self.noise_all = np.zeros((self.M_pad, self.n_blocks_max * B, self.nu)) if keep else None
+        self._scratch = [
+            (np.zeros((c, B, self.nu)), np.zeros((c, self.nz)), np.zeros((c, self.nz)), self._kernel.buffer())
+            for _ in range(self.threads)
+        ]
+        self.consts = np.array([self.dt, ctrl.noise, ctrl.alpha, 1.0 if ctrl.importance_sampling else 0.0])
+        self._terminal_on, self._terminal_off = np.ones(1), np.zeros(1)  # kept alive: buffers hold raw pointers
+        if self._pool is not None:
+            self._pool.shutdown()
+        self._pool = ThreadPoolExecutor(max_workers=self.threads) if self.threads > 1 else None
+        for key in self.stats:
+            self.stats[key] = []
+
+    def command(self, step: int, t: float, x, mem, v=None) -> np.ndarray:
+        ctrl = self.ctrl
+        H = (self.n_total - step) if ctrl.horizon is None else ctrl.horizon
+        if H < 1:
+            raise ConfigError(f"step {step} is past the final time; the shrinking horizon has no steps left")
+        B = ctrl.block
+        n_blocks = -(-H // B)
+        x = np.asarray(x, dtype=float)
+        mem = np.asarray(mem, dtype=float)
+        v_now = np.zeros(self.h.n_v) if v is None else np.array(v, dtype=float)
+        z0 = np.concatenate([x, mem, [0.0]])
+        masks = (np.arange(n_blocks * B) < H).astype(float).reshape(n_blocks, B)
+        nominal = self.nominal[: n_blocks * B]
+        nominal_blocks = [nominal[b * B : (b + 1) * B].copy() for b in range(n_blocks)]  # (B, n_u) C order = CasADi's (n_u × B)
+        mask_blocks = [np.ascontiguousarray(masks[b]) for b in range(n_blocks)]
+        t0 = time.perf_counter()
+        args = (z0, n_blocks, nominal_blocks, mask_blocks, mem, v_now)
+        if self._pool is None:
+            self._work(0, *args)
+        else:
+            list(self._pool.map(lambda w: self._work(w, *args), range(self.threads)))
+        rollout_ms = (time.perf_counter() - t0) * 1e3
+        S = self.S[: ctrl.samples]
+        finite = np.isfinite(S)
+        dropped = int(ctrl.samples - finite.sum())
+        if dropped == ctrl.samples:
+            raise FloatingPointError(
+                f"all {ctrl.samples} rollout costs are non-finite at t = {t:g} s; the dynamics or the cost diverge "
+                f"within the horizon (reduce the noise, the horizon or dt)"
+            )
+        w = normalised_weights(S, ctrl.lam)
+        ess = 1.0 / float(np.sum(w**2))
+        nz = w[w > 0]
+        entropy = float(-np.sum(nz * np.log(nz)))
+        scale = ctrl.noise / math.sqrt(self.dt)
+        if ctrl.importance_sampling:
+            noise = self.noise_all[: ctrl.samples, : n_blocks * B]
+            delta = scale * np.tensordot(w, noise, axes=(0, 0))  # (steps, nu)
+            self.nominal[: n_blocks * B] += delta * masks.reshape(-1, 1)
+            u_tilde = self.nominal[0].copy()
+            self.nominal[:-1] = self.nominal[1:].copy()
+            self.nominal[-1] = 0.0
+        else:
+            u_tilde = scale * (w @ self.eps0[: ctrl.samples])
+        G2 = self._projector(x, mem, v_now, self.p).full()
+        u_tilde = np.linalg.pinv(G2, rcond=1e-10) @ (G2 @ u_tilde)
+        self.stats["ess"].append(ess)
+        self.stats["entropy"].append(entropy)
+        self.stats["dropped"].append(dropped)
+        self.stats["min_cost"].append(float(np.min(S[finite])))
+        self.stats["rollout_ms"].append(rollout_ms)
+        self.stats["horizon"].append(H)
+        return u_tilde
+
+    def _work(self, worker: int, z0, n_blocks, nominal_blocks, mask_blocks, mem, v_now) -> None:
+        ctrl = self.ctrl
+        c, B = ctrl.chunk, ctrl.block
+        noise, z_a, z_b, (buf, trigger) = self._scratch[worker]
+        M = ctrl.samples
+        for k in range(worker, self.n_chunks, self.threads):
+            rng = self.rngs[k]
+            rows = slice(k * c, (k + 1) * c)
+            valid = min(c, M - k * c)
+            z_a[:] = z0
+            buf.set_arg(4, memoryview(mem))
+            buf.set_arg(5, memoryview(v_now))
+            buf.set_arg(6, memoryview(self.p))
+            buf.set_arg(7, memoryview(self.consts))
+            for b in range(n_blocks):
+                if self.noise_all is not None:
+                    block_noise = self.noise_all[rows, b * B : (b + 1) * B]
+                    rng.standard_normal(out=noise[:valid])
+                    noise[valid:] = 0.0
+                    block_noise[...] = noise
+                else:
+                    rng.standard_normal(out=noise[:valid])
+                    noise[valid:] = 0.0
+                if b == 0:
+                    self.eps0[rows] = noise[:, 0, :]
+                buf.set_arg(0, memoryview(z_a.reshape(-1)))
+                buf.set_arg(1, memoryview(noise.reshape(-1)))
+                buf.set_arg(2, memoryview(nominal_blocks[b].reshape(-1)))
+                buf.set_arg(3, memoryview(mask_blocks[b]))
+                buf.set_arg(8, memoryview(self._terminal_on if b == n_blocks - 1 else self._terminal_off))
+                buf.set_res(0, memoryview(z_b.reshape(-1)))
+                trigger()
+                z_a, z_b = z_b, z_a
+            self.S[rows] = z_a[:, -1]
+        # keep the swapped buffers consistent for the next call
+        self._scratch[worker] = (noise, z_a, z_b, (buf, trigger))
+
+
+def normalised_weights(S: np.ndarray, lam: float) -> np.ndarray:
+    """w_j = exp(−(S_j − min S)/λ) / Σ_i exp(−(S_i − min S)/λ); non-finite costs get weight 0.
+
+    Shifting by the minimum keeps the largest weight at exactly 1 before normalising, so
+    the sum is ≥ 1 and nothing underflows to 0/0 however large the costs are.
+    """
+    S = np.asarray(S, dtype=float)
+    finite = np.isfinite(S)
+    if not finite.any():
+        raise FloatingPointError("every rollout cost is non-finite; no weights can be formed")
+    shifted = np.where(finite, S - np.min(S[finite]), np.inf)
+    w = np.exp(-shifted / lam)
+    return w / np.sum(w)
+
+
+def bench_pi_step(scenario: str, samples=None, horizon: int = 100, repeat: int = 20, state=None,
+                  threads=None, overrides=None) -> dict:
+    """Time one full PI control step (noise, rollouts, weights, input) of ``scenario``."""
+    from . import scenarios
+
+    if repeat < 1:
+        raise ConfigError(f"repeat={repeat} must be >= 1")
+    values = dict(overrides or {})
+    if samples is not None:
+        values["samples"] = samples
+    values["horizon"] = horizon
+    if threads:
+        values["threads"] = threads
+    setup = scenarios.get(scenario).build("pi", values)
+    h = setup.hierarchy
+    level = h.external_levels[0]
+    policy = level.controller.bind(h, level.index)
+    x0 = setup.x0 if state is None else h.system.check_state(state, "state")
+    p = h.parameter_vector(setup.params)
+    mem = h.initial_memory(x0, p)
+    policy.reset(x0=x0, mem=mem, t0=0.0, T=setup.T, dt=setup.dt, p=p, rng=np.random.default_rng(0))
+    policy.command(0, 0.0, x0, mem)  # warm-up
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        policy.command(0, 0.0, x0, mem)
+        times.append((time.perf_counter() - t0) * 1e3)
+    med = float(np.median(times))
+    M = level.controller.samples
+    return {"median_ms": med, "p95_ms": float(np.percentile(times, 95)),
+            "sample_steps_per_s": M * horizon / (med / 1e3), "samples": M, "horizon": horizon,
+            "threads": policy.threads, "scenario": scenario}

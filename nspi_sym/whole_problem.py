@@ -1,0 +1,223 @@
+"""Whole-problem iLQR: every task folded into one cost, solved on the plain system.
+
+The classic alternative to a task hierarchy: forget priorities and projections, write one
+cost for all tasks and let iLQR find the inputs u of the system ẋ = f(x) + G(x)u directly,
+as a receding-horizon controller. From a scenario :class:`~nspi_sym.scenario.Setup`:
+
+* the goal task (``setup.goal_level``) contributes the running cost L(x) and terminal cost
+  φ(x) of its controller when it has them (a setup built for ``"ilqr"`` or ``"pi"``), else
+  ``goal_weight · ‖σ_d − σ‖²`` for both;
+* every task with a clearance (obstacle avoidance) becomes a one-sided penalty
+  ``obstacle_weight · Σ_i max(0, σ_d,i − σ_i)²``: zero beyond the task's desired distance,
+  quadratic inside it, whatever the heading (no activation switch);
+* every other task (e.g. the two-agent spacing) adds ``task_weight · ‖σ_d − σ‖²``;
+* the input costs α/2‖u‖².
+
+    min Σ_{t<H} (L + penalties + α/2‖u_t‖²)(x_t) Δt + φ(x_H),  x_{t+1} = x_t + Δt (f + G u_t)
+
+(RK4 instead of Euler when the setup says so). :func:`simulate_whole_problem` runs it in
+closed loop and returns the same :class:`~nspi_sym.SimulationResult` as
+:func:`nspi_sym.simulate`, with errors and clearance from the hierarchy's diagnostics, so
+campaigns can compare it with any hierarchy controller.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import casadi as ca
+import numpy as np
+
+from .compile import BufferedCall, compile_function
+from .errors import ConfigError
+from .ilqr import (STAT_KEYS, ILQR, ILQRSolver, LineSearch, OptimalControlProblem, Regularisation, check_bounds,
+                   record_stats)
+from .params import ParameterSet
+from .simulate import SimulationResult
+
+DEFAULT_GOAL_WEIGHT = 0.07  # 1/(m² s): the single-agent scenario's L = 0.07‖p − p_g‖²
+DEFAULT_OBSTACLE_WEIGHT = 10.0  # 1/(m² s)
+DEFAULT_TASK_WEIGHT = 0.1  # [cost]/([σ]² s)
+
+
+def _positive(value, name: str, allow_zero: bool = True) -> float:
+    ok = isinstance(value, (int, float, np.number)) and not isinstance(value, bool) and math.isfinite(value)
+    if not ok or value < 0 or (value == 0 and not allow_zero):
+        raise ConfigError(f"{name}={value!r} must be a finite number {'>= 0' if allow_zero else '> 0'}")
+    return float(value)
+
+
+def whole_problem_costs(setup, *, goal_weight: float | None = None, obstacle_weight: float = DEFAULT_OBSTACLE_WEIGHT,
+                        task_weight: float = DEFAULT_TASK_WEIGHT):
+    """(L(x), φ(x), extra parameters) of the folded cost, before the input term; see the module docstring."""
+    h = setup.hierarchy
+    obstacle_weight = _positive(obstacle_weight, "obstacle_weight")
+    task_weight = _positive(task_weight, "task_weight")
+    goal = h.level(setup.goal_level)
+    ctrl = goal.controller
+    extra = []
+    if goal_weight is None and getattr(ctrl, "running_cost", None) is not None:
+        L = ca.SX(ctrl.running_cost)
+        phi = ca.SX(getattr(ctrl, "terminal_cost", None) if getattr(ctrl, "terminal_cost", None) is not None else 0)
+        extra = list(getattr(ctrl, "params", []) or [])
+    else:
+        w = DEFAULT_GOAL_WEIGHT if goal_weight is None else _positive(goal_weight, "goal_weight")
+        L = w * ca.sumsqr(goal.error)
+        phi = L
+    for e in h.levels:
+        if e is goal:
+            continue
+        if e.task.clearance is not None:
+            L = L + obstacle_weight * ca.sumsqr(ca.fmax(0, e.error))
+        else:
+            L = L + task_weight * ca.sumsqr(e.error)
+    return L, phi, extra
+
+
+def whole_problem(setup, *, alpha: float | None = None, method: str | None = None, **weights):
+    """The folded problem as an :class:`~nspi_sym.ilqr.OptimalControlProblem` and its parameters.
+
+    Returns (problem, parameter ParameterSet of the extra cost parameters). The problem's p is
+    [dt; hierarchy parameters; extra cost parameters].
+    """
+    h = setup.hierarchy
+    sys = h.system
+    L, phi, extra = whole_problem_costs(setup, **weights)
+    ctrl = h.level(setup.goal_level).controller
+    if alpha is None:
+        alpha = getattr(ctrl, "alpha", 10.0)
+    alpha = _positive(alpha, "alpha", allow_zero=False)
+    known = {s.element_hash() for s in h.params.symbols()}
+    cost_params = ParameterSet([par for par in extra if par.symbol[0].element_hash() not in known])
+    u = ca.SX.sym("u", sys.nu)
+    dt = ca.SX.sym("dt")
+    fG = ca.Function("fG", [sys.x, h.p], [sys.f, sys.G])
+
+    def rhs(xx):
+        f, G = fG(xx, h.p)
+        return f + ca.mtimes(G, u)
+
+    x = sys.x
+    method = method or setup.method
+    if method == "euler":
+        x_next = x + dt * rhs(x)
+    elif method == "rk4":
+        k1 = rhs(x)
+        k2 = rhs(x + dt / 2 * k1)
+        k3 = rhs(x + dt / 2 * k2)
+        k4 = rhs(x + dt * k3)
+        x_next = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    else:
+        raise ConfigError(f"method={method!r} must be 'euler' or 'rk4'")
+    running = (L + 0.5 * alpha * ca.sumsqr(u)) * dt
+    problem = OptimalControlProblem(x, u, x_next, running, phi, p=ca.vertcat(dt, h.p, cost_params.symbol),
+                                    name=f"{h.name}_whole")
+    return problem, cost_params
+
+
+def simulate_whole_problem(
+    setup,
+    seed: int | None = 0,
+    *,
+    horizon: int | None = None,
+    max_iterations: int | None = None,
+    alpha: float | None = None,
+    goal_weight: float | None = None,
+    obstacle_weight: float = DEFAULT_OBSTACLE_WEIGHT,
+    task_weight: float = DEFAULT_TASK_WEIGHT,
+    initial_noise: float = 0.0,
+    input_limits=None,
+    warm_start: bool = True,
+    regularisation: Regularisation | None = None,
+    line_search: LineSearch | None = None,
+    cost_tolerance: float = 1e-9,
+    gradient_tolerance: float = 1e-6,
+    bounds_mode: str = "box",
+    T: float | None = None,
+    progress=None,
+) -> SimulationResult:
+    """Closed-loop receding-horizon whole-problem iLQR on ``setup`` (see the module docstring).
+
+    ``horizon`` and ``max_iterations`` default to the goal level's ILQR controller's (a setup
+    built for ``"ilqr"``), else 100 and 20. ``seed`` seeds the Gaussian noise of standard
+    deviation ``initial_noise`` added to the first initial guess (0 = deterministic).
+    ``input_limits`` = (u_min, u_max) are box constraints of the iLQR problem and clip the
+    applied input. ``T`` overrides the setup's duration (s). Errors, activation and
+    clearance are the hierarchy's diagnostics evaluated on the states.
+    """
+    h = setup.hierarchy
+    sys = h.system
+    ctrl = h.level(setup.goal_level).controller
+    if horizon is None:
+        horizon = ctrl.horizon if isinstance(ctrl, ILQR) else 100
+    if max_iterations is None:
+        max_iterations = ctrl.max_iterations if isinstance(ctrl, ILQR) else 20
+    T = setup.T if T is None else T
+    dt = setup.dt
+    if not (isinstance(T, (int, float)) and math.isfinite(T) and T > 0):
+        raise ConfigError(f"T={T!r} must be a finite number > 0 (s)")
+    if dt > T:
+        raise ConfigError(f"dt={dt} is larger than T={T}; choose dt <= T")
+    initial_noise = _positive(initial_noise, "initial_noise")
+    bounds = check_bounds(input_limits, sys.nu, "input_limits")
+    problem, cost_params = whole_problem(setup, alpha=alpha, goal_weight=goal_weight,
+                                         obstacle_weight=obstacle_weight, task_weight=task_weight)
+    solver = ILQRSolver(problem, horizon, max_iterations=max_iterations, regularisation=regularisation,
+                        line_search=line_search, cost_tolerance=cost_tolerance,
+                        gradient_tolerance=gradient_tolerance, bounds=bounds, bounds_mode=bounds_mode)
+    values = dict(setup.params or {})
+    for e in h.levels:
+        name = f"{e.task.name}.fd_dt"
+        if name in h.params and name not in values:
+            values[name] = dt
+    p_h = h.parameter_vector(values)
+    P = np.concatenate([[dt], p_h, cost_params.vector()])
+    x = sys.check_state(setup.x0, "setup.x0")
+    step = BufferedCall(compile_function(problem.dynamics_function()))
+    diag = BufferedCall(compile_function(h.diagnostics_function()))
+    mem = h.initial_memory(x, p_h)
+    v = np.zeros(h.n_v)
+    n_steps = int(round(T / dt))
+    nx, nu, K = sys.nx, sys.nu, len(h.levels)
+    n_c = h.diagnostics_function().nnz_out(2)
+    X = np.empty((n_steps + 1, nx))
+    U = np.empty((n_steps, nu))
+    E = np.empty((n_steps + 1, K))
+    A = np.empty((n_steps + 1, K))
+    C = np.empty((n_steps + 1, n_c))
+    ms = np.empty(n_steps)
+    stats = {k: [] for k in STAT_KEYS}
+    rng = np.random.default_rng(seed)
+    guess = initial_noise * rng.standard_normal((horizon, nu)) if initial_noise > 0 else np.zeros((horizon, nu))
+    lo, hi = bounds if bounds is not None else (np.full(nu, -np.inf), np.full(nu, np.inf))
+    X[0] = x
+    for i in range(n_steps + 1):
+        err, act, clear = diag(X[i], mem, v, p_h)
+        E[i], A[i], C[i] = err, act, clear
+        if i == n_steps:
+            break
+        t0 = time.perf_counter()
+        res = solver.solve(X[i], guess, P)
+        u = np.clip(res.U[0], lo, hi)
+        ms[i] = (time.perf_counter() - t0) * 1e3
+        if warm_start:
+            guess[:-1] = res.U[1:]
+            guess[-1] = res.U[-1]
+        else:
+            guess[:] = 0.0
+        (x_next,) = step(X[i], u, P)
+        if not np.all(np.isfinite(x_next)):
+            raise FloatingPointError(f"state became non-finite at step {i + 1} (t = {(i + 1) * dt:g} s)")
+        U[i] = u
+        X[i + 1] = x_next
+        record_stats(stats, res)
+        if progress is not None:
+            progress(i + 1, n_steps)
+    params = h.params.unpack(p_h)
+    params.update({k: np.asarray(v_) for k, v_ in cost_params.unpack(cost_params.vector()).items()})
+    return SimulationResult(
+        t=np.arange(n_steps + 1) * dt, x=X, u=U, errors=E, activation=A, clearance=C, controller_ms=ms,
+        level_names=[e.task.name for e in h.levels], params=params,
+        stats={f"whole.{k}": np.asarray(v_) for k, v_ in stats.items()},
+    )

@@ -1,0 +1,246 @@
+"""Path-integral controller: estimator, weights, sampler invariances, bad input."""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import nspi_sym as ns
+from nspi_sym import tasks
+from nspi_sym.errors import ConfigError, ModelError
+from nspi_sym.path_integral import PathIntegral, normalised_weights
+
+
+def _single_agent(pi: PathIntegral | None = None, **pi_kwargs):
+    system = ns.models.unicycle()
+    obstacle = tasks.obstacle_distance(system)
+    goal = tasks.position(system, goal=(40.0, 0.0))
+    p = system.select("position")
+    cost = 0.07 * ca.sumsqr(p - goal.params["goal.goal"].symbol)
+    if pi is None:
+        opts = dict(samples=50, noise_variance=0.1, alpha=10.0, running_cost=cost, terminal_cost=cost, chunk=16, block=3)
+        opts.update(pi_kwargs)
+        pi = PathIntegral(**opts)
+    h = ns.Hierarchy(system, [(obstacle, ns.PD(3.0, 0.0)), (goal, pi)])
+    return h, pi, cost
+
+
+def _bound(h, x0, T=1.0, dt=0.01, seed=0, **kwargs):
+    level = h.external_levels[0]
+    policy = level.controller.bind(h, level.index)
+    p = h.parameter_vector()
+    mem = h.initial_memory(x0, p)
+    policy.reset(x0=np.asarray(x0, float), mem=mem, t0=0.0, T=T, dt=dt, p=p, rng=np.random.default_rng(seed), **kwargs)
+    return policy, p, mem
+
+
+# a state where the obstacle task is active (within 10 m, heading toward the centre)
+ACTIVE = np.array([11.0, 1.0, 1.5, 0.1])
+
+
+def brute_force_control(h, x0, noise, dt, s_hat, lam, running, terminal, p):
+    """The paper's estimator, written out sample by sample and step by step in NumPy."""
+    control = h.control_function()
+    system = h.system
+    xdot = ca.Function("xdot", [system.x, system.u], [system.f + ca.mtimes(system.G, system.u)])
+    L = ca.Function("L", [system.x, h.p], [running])
+    phi = ca.Function("phi", [system.x, h.p], [terminal])
+    M, H, nu = noise.shape
+    S = np.zeros(M)
+    for j in range(M):
+        x = np.array(x0, dtype=float)
+        for t in range(H):
+            v = s_hat * noise[j, t] / math.sqrt(dt)
+            u, _ = control(x, np.zeros(0), v, p)
+            x = x + dt * xdot(x, u).full().ravel()
+            S[j] += float(L(x, p)) * dt
+        S[j] += float(phi(x, p))
+    w = np.exp(-(S - S.min()) / lam)
+    u_tilde = s_hat / math.sqrt(dt) * (w @ noise[:, 0, :]) / w.sum()
+    G2 = ca.Function("G2", h.inputs, [ca.mtimes(system.G, h.levels[1].N)[system.actuated_rows(), :]])(
+        x0, np.zeros(0), np.zeros(h.n_v), p).full()
+    return np.linalg.pinv(G2, rcond=1e-10) @ (G2 @ u_tilde), S
+
+
+def test_estimator_matches_brute_force_numpy():
+    h, pi, cost = _single_agent(keep_noise=True)
+    T, dt = 0.07, 0.01  # 7 steps: not a multiple of the block (3); 50 samples: not of the chunk (16)
+    policy, p, mem = _bound(h, ACTIVE, T=T, dt=dt)
+    u = policy.command(0, 0.0, ACTIVE, mem)
+    noise = policy.noise_all[: pi.samples, :7]
+    ref, S_ref = brute_force_control(h, ACTIVE, noise, dt, pi.noise, pi.lam, cost, cost, p)
+    np.testing.assert_allclose(policy.S[: pi.samples], S_ref, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(u, ref, rtol=1e-9, atol=1e-12)
+    # the obstacle task is active here, so the projector is rank deficient: u is in its range
+    assert h.diagnostics_function()(ACTIVE, mem, np.zeros(h.n_v), p)[1][0] == 1
+
+
+def test_shrinking_horizon_counts_down_and_receding_is_fixed():
+    h, pi, _ = _single_agent(samples=20)
+    res = ns.simulate(h, [0, 0, 1, 0], T=0.05, dt=0.01, seed=3)
+    assert list(res.stats["goal.horizon"]) == [5, 4, 3, 2, 1]
+    h, pi, _ = _single_agent(samples=20, horizon=4)
+    res = ns.simulate(h, [0, 0, 1, 0], T=0.05, dt=0.01, seed=3)
+    assert list(res.stats["goal.horizon"]) == [4] * 5
+
+
+def test_weights_stay_finite_for_huge_costs():
+    S = np.array([1e6, 1e6 + 1.0, 2e6, 5e5 + 3.0])
+    w = normalised_weights(S, lam=1.0)
+    assert np.all(np.isfinite(w)) and math.isclose(w.sum(), 1.0)
+    assert w.argmax() == 3 and w[3] > 0
+    w = normalised_weights(np.array([1e6, 1e6]), lam=1e-3)
+    np.testing.assert_allclose(w, [0.5, 0.5])
+
+
+def test_non_finite_costs_are_dropped_and_all_non_finite_is_an_error():
+    w = normalised_weights(np.array([np.nan, 1.0, np.inf, 2.0]), lam=1.0)
+    assert w[0] == 0 and w[2] == 0 and math.isclose(w.sum(), 1.0)
+    with pytest.raises(FloatingPointError, match="non-finite"):
+        normalised_weights(np.array([np.nan, np.inf]), lam=1.0)
+
+
+def test_dropped_samples_are_counted_in_stats():
+    system = ns.models.double_integrator(dim=1)
+    x = system.x
+    task = ns.Task("p", h=x[0], target=[1.0])
+    # log(p) is NaN for p < 0: rollouts that cross zero get a non-finite cost
+    pi = PathIntegral(samples=64, noise_variance=1.0, alpha=1.0, running_cost=ca.log(x[0]), chunk=16, block=4)
+    h = ns.Hierarchy(system, [(task, pi)])
+    policy, p, mem = _bound(h, [0.05, 0.0], T=0.2, dt=0.01)
+    policy.command(0, 0.0, np.array([0.05, 0.0]), mem)
+    dropped = policy.stats["dropped"][0]
+    assert 0 < dropped < 64
+    assert np.isfinite(policy.stats["ess"][0])
+    policy, p, mem = _bound(h, [-1.0, 0.0], T=0.2, dt=0.01)
+    with pytest.raises(FloatingPointError, match="non-finite"):
+        policy.command(0, 0.0, np.array([-1.0, 0.0]), mem)
+
+
+def test_thread_count_does_not_change_results():
+    outs = []
+    for threads in (1, 2, 3):
+        h, pi, _ = _single_agent(samples=100, threads=threads)
+        res = ns.simulate(h, ACTIVE, T=0.05, dt=0.01, seed=11)
+        outs.append(res.x)
+    np.testing.assert_array_equal(outs[0], outs[1])
+    np.testing.assert_array_equal(outs[0], outs[2])
+
+
+def test_seed_fixes_the_result_and_different_seeds_differ():
+    runs = []
+    for seed in (5, 5, 6):
+        h, _, _ = _single_agent(samples=40)
+        runs.append(ns.simulate(h, ACTIVE, T=0.05, dt=0.01, seed=seed).u)
+    np.testing.assert_array_equal(runs[0], runs[1])
+    assert not np.array_equal(runs[0], runs[2])
+
+
+def test_memory_is_bounded_without_importance_sampling():
+    h, pi, _ = _single_agent(samples=50)
+    policy, p, mem = _bound(h, ACTIVE, T=1.0, dt=0.01)
+    assert policy.noise_all is None
+    noise, z_a, z_b, _ = policy._scratch[0]
+    assert noise.shape == (pi.chunk, pi.block, 2)  # one block of one chunk at a time
+    assert policy.eps0.shape == (policy.M_pad, 2)
+
+
+def test_importance_sampling_weights_are_unbiased():
+    """Around a nominal ū ≠ 0, the IS-corrected estimate agrees with the plain one (both → ũ*)."""
+    system = ns.models.double_integrator(dim=1)
+    x = system.x
+    task = ns.Task("p", h=x[0], target=[0.0])
+    cost = 2.0 * x[0] ** 2
+    estimates = {}
+    for label, nominal in (("plain", None), ("is", 0.8)):
+        pi = PathIntegral(samples=40_000, noise_variance=0.5, alpha=2.0, running_cost=cost, terminal_cost=cost,
+                          importance_sampling=nominal is not None, chunk=512, block=5)
+        h = ns.Hierarchy(system, [(task, pi)])
+        policy, p, mem = _bound(h, [1.0, 0.0], T=0.1, dt=0.01, seed=1)
+        if nominal is not None:
+            policy.nominal[:] = nominal
+        estimates[label] = policy.command(0, 0.0, np.array([1.0, 0.0]), mem)
+    # Monte Carlo error of each estimate is ~ ŝ/√dt / √ESS ≈ 0.04 here
+    assert abs(estimates["plain"][0] - estimates["is"][0]) < 0.15
+    assert abs(estimates["is"][0] - 0.8) > 0.3  # the correction matters: not just the nominal back
+
+
+def test_pi_in_the_middle_keeps_strict_priority():
+    """Two agents: PI on the centroid between obstacle (PD) and spacing (PD)."""
+    from nspi_sym import scenarios
+
+    setup = scenarios.get("two-agents").build("pi", {"samples": 32})
+    h = setup.hierarchy
+    rng = np.random.default_rng(0)
+    acc = ca.Function("acc", h.inputs, [h.task_acceleration(0), h.levels[0].activation])
+    p = h.parameter_vector()
+    checked = 0
+    for _ in range(200):
+        x = np.concatenate([[rng.uniform(10, 14), rng.uniform(-4, 4), rng.uniform(0.5, 2), rng.uniform(-0.5, 0.5)]
+                            for _ in range(2)])
+        a1, act = acc(x, np.zeros(0), np.zeros(h.n_v), p)
+        if float(np.min(act.full())) < 1:
+            continue
+        for _ in range(3):
+            v = rng.normal(scale=5.0, size=h.n_v)
+            a2, _ = acc(x, np.zeros(0), v, p)
+            np.testing.assert_allclose(a2.full(), a1.full(), atol=1e-9)
+        checked += 1
+    assert checked > 5
+
+
+def test_several_pi_levels_in_one_hierarchy():
+    system = ns.compose([ns.models.unicycle(), ns.models.unicycle()], names=["a", "b"])
+    centroid = tasks.centroid(system, goal=(5.0, 0.0))
+    spacing = tasks.half_squared_distance(system, distance=2.0)
+    c_cost = ca.sumsqr(centroid.h - centroid.params["centroid.goal"].symbol)
+    s_cost = (spacing.h[0] - 2.0) ** 2
+    pi1 = PathIntegral(samples=64, noise_variance=0.1, alpha=10.0, running_cost=c_cost, horizon=10, chunk=32)
+    pi2 = PathIntegral(samples=64, noise_variance=0.1, alpha=10.0, running_cost=s_cost, horizon=10, chunk=32)
+    h = ns.Hierarchy(system, [(centroid, pi1), (spacing, pi2)])
+    assert h.n_v == 8
+    x0 = [0, -1, 0.5, 0, 0, 1, 0.5, 0]
+    r1 = ns.simulate(h, x0, T=0.5, dt=0.1, seed=2)
+    r2 = ns.simulate(h, x0, T=0.5, dt=0.1, seed=2)
+    np.testing.assert_array_equal(r1.x, r2.x)
+    assert set(r1.stats) >= {"centroid.ess", "spacing.ess"}
+    assert len(r1.stats["spacing.ess"]) == 5
+    assert np.all(np.isfinite(r1.x))
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(samples=0), "samples"),
+        (dict(noise_variance=0.0), "noise_variance"),
+        (dict(noise_variance=None, noise=-1.0), "noise"),
+        (dict(alpha=0.0), "alpha"),
+        (dict(alpha=None, lam=-1.0), "lam"),
+        (dict(horizon=0), "horizon"),
+        (dict(noise_variance=0.1, alpha=10.0, lam=3.0), "lam"),
+        (dict(noise_variance=None, alpha=None), "two of"),
+        (dict(running_cost=ca.SX.sym("x", 2)), "scalar"),
+        (dict(running_cost=ca.MX.sym("m")), "MX"),
+    ],
+)
+def test_bad_input_is_rejected(kwargs, match):
+    opts = dict(samples=10, noise_variance=0.1, alpha=10.0, running_cost=ca.SX(1.0))
+    opts.update(kwargs)
+    with pytest.raises((ConfigError, ModelError), match=match):
+        PathIntegral(**opts)
+
+
+def test_cost_of_foreign_symbols_or_input_is_rejected():
+    system = ns.models.unicycle()
+    goal = tasks.position(system)
+    bad = PathIntegral(samples=10, noise_variance=0.1, alpha=10.0, running_cost=ca.SX.sym("stranger") ** 2)
+    h = ns.Hierarchy(system, [(goal, bad)])
+    with pytest.raises(ModelError, match="stranger"):
+        bad.bind(h, 0)
+    uses_u = PathIntegral(samples=10, noise_variance=0.1, alpha=10.0, running_cost=system.u[0] ** 2)
+    h = ns.Hierarchy(system, [(goal, uses_u)])
+    with pytest.raises(ModelError, match="input u"):
+        uses_u.bind(h, 0)
