@@ -174,8 +174,9 @@ def main(argv=None) -> dict:
         "chunk_sweep_1thread_median_s": chunks,
         "flags": list(DEFAULT_FLAGS),
         "compiler": find_compiler(),
-        "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": sys.version.split()[0],
-                    "casadi": ca.__version__, "numpy": np.__version__, "nspi_sym": nspi_sym.__version__},
+        "machine": {"cpus": os.cpu_count(), "load_average_1min": os.getloadavg()[0], "platform": platform.platform(),
+                    "python": sys.version.split()[0], "casadi": ca.__version__, "numpy": np.__version__,
+                    "nspi_sym": nspi_sym.__version__},
     }
     batch.close()
     batch1.close()

@@ -408,7 +408,7 @@ def _execute_dask(tasks, client, on_result) -> dict:
         for task in tasks:
             key = f"nspi-trial-{task['controller']}-{task['index']}-{uuid.uuid4().hex[:8]}"
             futures[client.submit(runner.run_trial, task, key=key, pure=False)] = task
-        for fut in as_completed(list(futures)):
+        for fut in as_completed(list(futures), loop=client.loop):
             task = futures[fut]
             try:
                 result = fut.result()

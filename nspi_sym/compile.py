@@ -19,6 +19,7 @@ Memory layout: CasADi is column-major, so the samples of a mapped input of size 
 from __future__ import annotations
 
 import hashlib
+import itertools
 import os
 import shutil
 import subprocess
@@ -34,6 +35,8 @@ import numpy as np
 from .errors import CompileError, ConfigError
 
 DEFAULT_FLAGS = ("-O3", "-march=native", "-fno-math-errno", "-fno-trapping-math")
+AUTO_CHUNK_MIN = 1024  # samples per chunk chosen by BatchEvaluator(chunk=None): at least ...
+AUTO_CHUNK_MAX = 8192  # ... and at most
 _warned_no_compiler = False
 _lock = threading.Lock()
 _loaded: dict[str, ca.Function] = {}
@@ -192,21 +195,33 @@ class BatchEvaluator:
 
     The function is mapped over a fixed ``chunk`` of samples and that map is compiled (a
     compiled map costs ~15 ns per sample of overhead; mapping an already compiled function in
-    CasADi's interpreter costs ~130 ns). Worker ``w`` of ``threads`` evaluates chunks w, w + T,
-    ...; a last partial chunk goes through a small scratch buffer. ``mapped_inputs`` lists the
-    inputs that vary per sample (arrays of shape (N, n_in)); the others are shared by every
-    sample. Outputs are arrays of shape (N, n_out) in C order, written in place. The result for
-    each sample does not depend on the thread count or the chunk size.
+    CasADi's interpreter costs ~130 ns). ``threads`` workers (worker 0 is the calling thread)
+    take the next free chunk until none is left, and the call returns when every chunk is done,
+    so a worker the OS has not scheduled yet (a busy machine) delays nobody. A last partial
+    chunk goes through a small scratch buffer. ``mapped_inputs`` lists the inputs that vary per
+    sample (arrays of shape (N, n_in)); the others are shared by every sample. Outputs are
+    arrays of shape (N, n_out) in C order, written in place. The result for each sample does
+    not depend on the thread count or the chunk size. After :meth:`close` the calling thread
+    does all the work.
+
+    ``chunk=None`` (default) picks few, equal chunks: one per thread, between
+    :data:`AUTO_CHUNK_MIN` and :data:`AUTO_CHUNK_MAX` samples each. Every chunk costs a few µs
+    of Python (binding the buffers), so 512-sample chunks cost ~25% at N = 10⁴ for a cheap
+    function (benchmarks/bench_task_terms.py).
     """
 
     def __init__(self, fn: ca.Function, n: int, mapped_inputs=None, threads: int | None = None,
-                 chunk: int = 512, compile: bool = True):
+                 chunk: int | None = None, compile: bool = True):
         if n < 1:
             raise ConfigError(f"BatchEvaluator: n={n} must be >= 1")
-        if chunk < 1:
+        if chunk is not None and chunk < 1:
             raise ConfigError(f"BatchEvaluator: chunk={chunk} must be >= 1")
         self.fn = fn
         self.n = int(n)
+        if chunk is None:
+            want = max(1, int(threads or os.cpu_count() or 1))
+            chunk = min(max(-(-self.n // want), AUTO_CHUNK_MIN), AUTO_CHUNK_MAX)
+            chunk = -(-self.n // -(-self.n // chunk))  # equal chunks, no short tail
         self.chunk = min(int(chunk), self.n)
         self.mapped = set(range(fn.n_in())) if mapped_inputs is None else set(mapped_inputs)
         self.in_sizes = [fn.nnz_in(i) for i in range(fn.n_in())]
@@ -221,7 +236,7 @@ class BatchEvaluator:
         self._tail = tail if tail != self.chunk else 0
         self._scratch_in = [np.zeros(self.chunk * s) for s in self.in_sizes]
         self._scratch_out = [np.zeros(self.chunk * s) for s in self.out_sizes]
-        self._pool = ThreadPoolExecutor(max_workers=self.threads) if self.threads > 1 else None
+        self._pool = ThreadPoolExecutor(max_workers=self.threads - 1) if self.threads > 1 else None
         self._call_lock = threading.Lock()
 
     def __call__(self, *args, out=None) -> list[np.ndarray]:
@@ -236,44 +251,87 @@ class BatchEvaluator:
             out = [np.empty((self.n, s)) for s in self.out_sizes]
         outs_flat = [o.reshape(-1) for o in out]
         for i, o in enumerate(outs_flat):
-            if o.size != self.n * self.out_sizes[i] or not np.shares_memory(o, out[i]):
+            if o.dtype != np.float64 or o.size != self.n * self.out_sizes[i] or not np.shares_memory(o, out[i]):
                 raise ConfigError(f"{fn.name()}: out[{i}] must be a contiguous float64 array of shape ({self.n}, {self.out_sizes[i]})")
         with self._call_lock:
-            if self._pool is None:
-                self._work(0, flat, outs_flat)
-            else:
-                list(self._pool.map(lambda w: self._work(w, flat, outs_flat), range(self.threads)))
+            job = _Job(self.n_chunks, flat, outs_flat)
+            pool = self._pool
+            helpers = [pool.submit(self._work, w, job) for w in range(1, self.threads)] if pool is not None else []
+            self._work(0, job)
+            # wait for the chunks the other workers took; a worker that has not started took none
+            job.finished.wait()
+            if job.error is not None:
+                for fut in helpers:  # let every worker stop before the buffers are reused
+                    fut.result()
+                raise job.error
         return out
 
-    def _work(self, worker: int, flat, outs_flat) -> None:
+    def _work(self, worker: int, job: "_Job") -> None:
         buf, trigger = self._buffers[worker]
         c = self.chunk
-        for k in range(worker, self.n_chunks, self.threads):
-            a = k * c
-            partial = self._tail and k == self.n_chunks - 1
-            for i, arr in enumerate(flat):
-                s = self.in_sizes[i]
-                if i not in self.mapped:
-                    buf.set_arg(i, memoryview(arr))
-                elif partial:
-                    scratch = self._scratch_in[i]
-                    scratch[: self._tail * s] = arr[a * s :]
-                    buf.set_arg(i, memoryview(scratch))
-                else:
-                    buf.set_arg(i, memoryview(arr[a * s : (a + c) * s]))
+        flat, outs_flat = job.flat, job.outs_flat
+        while True:
+            k = next(job.counter)  # the next chunk nobody has taken (atomic: itertools.count holds the GIL)
+            if k >= self.n_chunks:
+                return
+            try:
+                self._chunk(buf, trigger, k, c, flat, outs_flat)
+            except BaseException as exc:  # noqa: BLE001 - re-raised in the calling thread
+                job.fail(exc)
+                return
+            job.chunk_done()
+
+    def _chunk(self, buf, trigger, k: int, c: int, flat, outs_flat) -> None:
+        a = k * c
+        partial = self._tail and k == self.n_chunks - 1
+        for i, arr in enumerate(flat):
+            s = self.in_sizes[i]
+            if i not in self.mapped:
+                buf.set_arg(i, memoryview(arr))
+            elif partial:
+                scratch = self._scratch_in[i]
+                scratch[: self._tail * s] = arr[a * s :]
+                buf.set_arg(i, memoryview(scratch))
+            else:
+                buf.set_arg(i, memoryview(arr[a * s : (a + c) * s]))
+        for i, arr in enumerate(outs_flat):
+            s = self.out_sizes[i]
+            buf.set_res(i, memoryview(self._scratch_out[i] if partial else arr[a * s : (a + c) * s]))
+        trigger()
+        if partial:
             for i, arr in enumerate(outs_flat):
                 s = self.out_sizes[i]
-                buf.set_res(i, memoryview(self._scratch_out[i] if partial else arr[a * s : (a + c) * s]))
-            trigger()
-            if partial:
-                for i, arr in enumerate(outs_flat):
-                    s = self.out_sizes[i]
-                    arr[a * s :] = self._scratch_out[i][: self._tail * s]
+                arr[a * s :] = self._scratch_out[i][: self._tail * s]
 
     def close(self):
         if self._pool is not None:
             self._pool.shutdown(wait=False)
             self._pool = None
+
+
+class _Job:
+    """One BatchEvaluator call: the chunk counter shared by the workers and their completion."""
+
+    def __init__(self, n_chunks: int, flat, outs_flat):
+        self.counter = itertools.count()
+        self.flat, self.outs_flat = flat, outs_flat
+        self.n_chunks = n_chunks
+        self.done = 0
+        self.error: BaseException | None = None
+        self.finished = threading.Event()
+        self._lock = threading.Lock()
+
+    def chunk_done(self) -> None:
+        with self._lock:
+            self.done += 1
+            if self.done == self.n_chunks:
+                self.finished.set()
+
+    def fail(self, exc: BaseException) -> None:
+        with self._lock:
+            if self.error is None:
+                self.error = exc
+        self.finished.set()
 
 
 def _map_inputs(fn: ca.Function, n: int, mapped: list[bool]) -> ca.Function:

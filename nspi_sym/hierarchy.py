@@ -4,25 +4,31 @@ Levels 1..K in decreasing priority, each a task and its controller. The input is
 
     u = Σ_k N_k u_k,   N_1 = I.
 
-Projectors (built from each task's input matrix Λ, as in the paper's examples):
+Projectors (built from each task's input matrix Λ, as in the paper's examples); F_k = I − Λ_k⁺Λ_k
+(with Λ_k activation-scaled, see below) is an orthogonal projector with Λ_k F_k = 0:
 
-* ``projector="successive"`` (the paper's): N_k = N_{k−1} (I − Λ_{k−1}⁺ Λ_{k−1}). Level 1 is
-  protected exactly from every lower level (Λ_1 N_k = 0 for k ≥ 2), but a level j ≥ 2 is
-  protected from level k > j only when the factors commute: Λ_j N_k = Λ_j N_{k−1}(I − ...)
-  need not vanish.
+* ``projector="successive"`` (the paper's): N_k = N_{k−1} F_{k−1} = F_1 F_2 ⋯ F_{k−1}. Level 1 is
+  protected exactly from every lower level (Λ_1 N_k = 0 for k ≥ 2), but for k ≥ 3 N_k is in
+  general not a projector (F_1 F_2 idempotent only if F_1, F_2 commute) and a level j ≥ 2 is
+  not protected from a level k > j: Λ_2 N_3 = Λ_2 F_1 F_2 ≠ 0 whenever level 1 is active. In
+  the paper's two-agent example the spacing task moves the centroid's acceleration
+  (tests/test_hierarchy.py pins this; docs/hierarchy.md explains it).
 * ``projector="augmented"``: N_k = I − Λ̄_{k−1}⁺ Λ̄_{k−1} with Λ̄_{k−1} = [Λ_1; ...; Λ_{k−1}]
-  stacked, so Λ_j N_k = 0 for every j < k: strict priority at every level.
+  stacked, so Λ_j N_k = 0 for every j < k: strict priority at every level. For two levels
+  both coincide.
 
 Pseudo-inverses are rank-revealing (exact, ``damping=0``) or damped (``damping=μ>0``), see
-:mod:`nspi_sym.linalg`; with damping, a higher task's acceleration moves by at most
-μ/2 · ‖u_lower‖ per lower level (the leak bound derived there).
+:mod:`nspi_sym.linalg`. With damping, ‖Λ_j N_k‖ ≤ μ/2 (j = 1 with the successive projector,
+every j < k with the augmented one), so changing the lower levels' inputs by Δu_k moves the
+active rows of δ_j + Λ_j u by at most (μ/2) Σ_{k>j} ‖Δu_k‖.
 
 Activation (set-based tasks): with a hard 0/1 activation a = diag(a_i), a level uses Λ_a =
 diag(a)Λ, u_k = Λ_a⁺ diag(a)(…) and I − Λ_a⁺Λ_a, so an inactive row contributes no input and
 no projection, exactly. With a smooth activation (``Task.smooth``) the level blends instead:
 u_k = Λ⁺ diag(a)(…) and factor I − Λ⁺ diag(a) Λ: continuous in the state (for gradient-based
-controllers), but only a projector where every a_i ∈ {0, 1}; in the transition band strict
-priority is approximate.
+controllers), but only a projector where every a_i ∈ {0, 1} (and Λ has full row rank); in the
+transition band strict priority is approximate. The augmented projector cannot blend (I − Λ̄⁺Λ̄
+does not change when a row is scaled), so a smooth level above the last is refused there.
 
 Everything is one SX expression, so the whole hierarchy evaluates as one compiled call.
 Controllers that are not PD (path integral, iLQR) are *external*: their level's input u_k is a

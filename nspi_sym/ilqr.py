@@ -345,7 +345,7 @@ def _box_qp(Q: ca.SX, g: ca.SX, Qux: ca.SX, lo: ca.SX, hi: ca.SX):
     return k, K, ca.logic_and(ok, ok_k)
 
 
-def _backward_functions(prob: OptimalControlProblem, H: int, box: bool) -> ca.Function:
+def _backward_function(prob: OptimalControlProblem, H: int, box: bool) -> ca.Function:
     """(X, U, p, mu, lo, hi) -> (k, K, grad, pgrad, dv, status) over the whole horizon, one call."""
     nx, nu, n_p = prob.nx, prob.nu, prob.n_p
     x, u, p = prob.x, prob.u, prob.p
@@ -472,6 +472,28 @@ def _forward_function(prob: OptimalControlProblem, H: int) -> ca.Function:
     )
 
 
+def objective_function(problem: OptimalControlProblem, horizon: int) -> ca.Function:
+    """(x0, U, p) -> (J, ∂J/∂U) by CasADi's reverse-mode AD through the rollout.
+
+    Independent of the iLQR backward pass: for other optimisers (e.g. scipy's L-BFGS-B) and
+    for checking the solver. ``U`` is n_u × H (the memory of an (H, n_u) C-ordered array).
+    No bounds are applied.
+    """
+    H = _check_int(horizon, "horizon")
+    nx, nu, n_p = problem.nx, problem.nu, problem.n_p
+    x, u, p = problem.x, problem.u, problem.p
+    step = ca.Function(f"{problem.name}_obj_step", [x, ca.vertcat(u, p)],
+                       [ca.densify(problem.x_next), ca.densify(problem.running_cost)])
+    phi = ca.Function(f"{problem.name}_obj_phi", [x, p], [ca.densify(problem.terminal_cost)])
+    x0 = ca.MX.sym("x0", nx)
+    Um = ca.MX.sym("U", nu, H)
+    pm = ca.MX.sym("p", n_p)
+    Xn, ln = step.mapaccum(f"{problem.name}_obj_scan", H, 1, {})(x0, ca.vertcat(Um, ca.repmat(pm, 1, H)))
+    J = ca.sum2(ln) + phi(Xn[:, H - 1], pm)
+    return ca.Function(f"{problem.name}_objective_H{H}", [x0, Um, pm], [J, ca.gradient(J, Um)],
+                       ["x0", "U", "p"], ["J", "dJ_dU"])
+
+
 class _Bound:
     """A compiled function whose inputs and outputs are bound once to fixed NumPy arrays.
 
@@ -572,7 +594,7 @@ class ILQRSolver:
         self.bounds_mode = bounds_mode
         box = checked is not None and bounds_mode == "box"
         build = compile_function if compile else (lambda f: f)
-        self._bwd_fn = build(_backward_functions(problem, H, box))
+        self._bwd_fn = build(_backward_function(problem, H, box))
         self._fwd_fn = build(_forward_function(problem, H))
         # state, bound to the compiled code once
         self.x0 = np.zeros(nx)
@@ -896,17 +918,14 @@ class ILQR(ExternalController):
         self.gradient_tolerance = _check_tolerance(gradient_tolerance, "gradient_tolerance")
         if bounds_mode not in BOUNDS_MODES:
             raise ConfigError(f"bounds_mode={bounds_mode!r} must be one of {list(BOUNDS_MODES)}")
-        self.bounds = bounds
         if bounds is not None:
-            # n_u is known at bind time; check the pair's shape and order now where possible
+            # order and NaN are checked now, the length against n_u when the level is bound
             try:
-                lo_, hi_ = bounds
-                if np.any(np.asarray(lo_, dtype=float) > np.asarray(hi_, dtype=float)):
-                    raise ConfigError(f"bounds: lower {np.asarray(lo_).tolist()} exceeds upper {np.asarray(hi_).tolist()}")
-            except (TypeError, ValueError) as exc:
-                if isinstance(exc, ConfigError):
-                    raise
+                n = max(np.size(bounds[0]), np.size(bounds[1]))
+            except (TypeError, IndexError, KeyError):
                 raise ConfigError(f"bounds={bounds!r} must be a pair (lower, upper) of numbers or vectors") from None
+            check_bounds(bounds, n, "bounds")
+        self.bounds = bounds
         self.bounds_mode = bounds_mode
         self.warm_start = bool(warm_start)
         self.initial_noise = _check_tolerance(initial_noise, "initial_noise")

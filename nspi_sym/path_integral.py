@@ -46,6 +46,7 @@ import casadi as ca
 import numpy as np
 
 from .compile import compile_function
+from .lanes import lane_fold_kernel
 from .controller import ExternalController, Policy
 from .errors import ConfigError, ModelError
 from .params import ParameterSet
@@ -71,12 +72,17 @@ class PathIntegral(ExternalController):
     chunk : samples per compiled call (fixed, so results do not depend on ``threads``).
     keep_noise : keep every rollout's whole noise sequence after each step (``policy.noise``),
         for inspection; always on with importance sampling, which needs it for the update.
+    backend : "lanes" (SIMD code over ``lanes`` samples at once, :mod:`nspi_sym.lanes`),
+        "casadi" (CasADi's generated code of the mapped block) or "auto" (lanes when they
+        compile). Results are reproducible for a given seed and backend; the backends lay
+        the noise out differently, so the same seed gives different draws on each.
     """
 
     def __init__(self, samples: int = 10_000, noise: float | None = None, noise_variance: float | None = None,
                  alpha: float | None = None, lam: float | None = None, running_cost=None, terminal_cost=None,
                  horizon: int | None = None, importance_sampling: bool = False, params=(),
-                 threads: int | None = None, block: int = 20, chunk: int = 256, keep_noise: bool = False):
+                 threads: int | None = None, block: int = 20, chunk: int = 256, keep_noise: bool = False,
+                 backend: str = "auto", lanes: int = 8):
         if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 1:
             raise ConfigError(f"samples={samples!r} must be an integer >= 1 (M, the number of rollouts)")
         if noise is not None and noise_variance is not None:
@@ -123,6 +129,12 @@ class PathIntegral(ExternalController):
         self.block = int(block)
         self.chunk = int(chunk)
         self.keep_noise = bool(keep_noise)
+        if backend not in ("auto", "lanes", "casadi"):
+            raise ConfigError(f"backend={backend!r} must be 'auto', 'lanes' or 'casadi'")
+        if not isinstance(lanes, int) or lanes < 1:
+            raise ConfigError(f"lanes={lanes!r} must be an integer >= 1")
+        self.backend = backend
+        self.lanes = lanes
 
     @property
     def noise_variance(self) -> float:
@@ -174,12 +186,31 @@ class PathIntegralPolicy(Policy):
         self.n_mem = hierarchy.n_mem
         self.nz = self.nx + self.n_mem + 1
         self.stats = {"ess": [], "entropy": [], "dropped": [], "min_cost": [], "rollout_ms": [], "horizon": []}
-        self._kernel = compile_function(self._block_function())
+        step, final = self._step_functions()
+        self._lanes = None
+        if ctrl.backend in ("auto", "lanes"):
+            self._lanes = lane_fold_kernel(step, final, ctrl.lanes, e_single=True)
+            if self._lanes is None and ctrl.backend == "lanes":
+                raise ConfigError("backend='lanes' needs a C compiler and glibc's vector math library (libmvec)")
+        self.backend = "lanes" if self._lanes is not None else "casadi"
+        self.L = ctrl.lanes if self._lanes is not None else 1
+        # the lane kernel reads float32 noise (NumPy draws it faster; the rollouts stay float64)
+        self.noise_dtype = np.float32 if self._lanes is not None else np.float64
+        self.chunk = -(-ctrl.chunk // self.L) * self.L
+        if self._lanes is None:
+            self._kernel = self._casadi_block(step, final)
         self._projector = ca.Function("pi_G2", hierarchy.inputs, [ca.mtimes(system.G, self.level.N)[system.actuated_rows(), :]])
         self._pool = None
 
     # ---------------------------------------------------------------- symbolic
-    def _block_function(self) -> ca.Function:
+    def _step_functions(self) -> tuple[ca.Function, ca.Function]:
+        """SX functions of one rollout step and of the terminal cost.
+
+        step(z, ε, ū, mask, mem, v, p, consts, term) -> z⁺ with z = [x; mem; S]: one Euler step of
+        the closed loop with this level's input ū + ŝ ε/√Δt (the other external levels held at
+        v), S += mask·(L(x⁺)Δt + importance-sampling correction). final(z, mem, v, p, consts,
+        term) -> z with S += term·φ(x). consts = [Δt, ŝ, α, importance sampling on].
+        """
         h, ctrl = self.h, self.ctrl
         x, mem, v, p = h.inputs
         nx, nu, nm = self.nx, self.nu, self.n_mem
@@ -187,7 +218,8 @@ class PathIntegralPolicy(Policy):
         eps = ca.SX.sym("eps", nu)
         ubar = ca.SX.sym("ubar", nu)
         mask = ca.SX.sym("mask")
-        consts = ca.SX.sym("consts", 4)  # [dt, ŝ, α, importance sampling on]
+        consts = ca.SX.sym("consts", 4)
+        term = ca.SX.sym("terminal")
         dt, s_hat, alpha, is_on = consts[0], consts[1], consts[2], consts[3]
         sl = self.level.external_slice
         v_k = ubar + s_hat * eps / ca.sqrt(dt)
@@ -207,28 +239,30 @@ class PathIntegralPolicy(Policy):
         correction = is_on * (alpha * s_hat * ca.dot(ubar, eps) * ca.sqrt(dt) + 0.5 * alpha * ca.dot(ubar, ubar) * dt)
         S_next = S + mask * (L_next * dt + correction)
         m_next = ca.if_else(mask > 0, mem_next, ms) if nm else ca.SX(0, 1)
-        step = ca.Function("pi_step", [z, eps, ubar, mask, mem, v, p, consts], [ca.vertcat(x_next, m_next, S_next)])
-        B = ctrl.block
+        z_next = ca.cse(ca.vertcat(x_next, m_next, S_next))
+        step = ca.Function("pi_step", [z, eps, ubar, mask, mem, v, p, consts, term], [z_next])
+        phi = ca.substitute(ctrl.terminal_cost, x, xs)
+        final = ca.Function("pi_final", [z, mem, v, p, consts, term],
+                            [ca.vertcat(z[: self.nz - 1], S + term * phi)])
+        return step, final
+
+    def _casadi_block(self, step: ca.Function, final: ca.Function) -> ca.Function:
+        """CasADi backend: step folded over B steps (mapaccum), then final, mapped over a chunk."""
+        h, ctrl = self.h, self.ctrl
+        B, nu = ctrl.block, self.nu
         acc = step.mapaccum("pi_acc", B)
         Z0 = ca.MX.sym("z0", self.nz)
         E = ca.MX.sym("E", nu, B)
         Ub = ca.MX.sym("Ubar", nu, B)
         Mk = ca.MX.sym("mask", 1, B)
-        Mm = ca.MX.sym("mem", nm)
-        V = ca.MX.sym("v", h.n_v)
-        P = ca.MX.sym("p", h.params.size)
-        C = ca.MX.sym("consts", 4)
-        term_w = ca.MX.sym("terminal")
-        traj = acc(Z0, E, Ub, Mk, ca.repmat(Mm, 1, B), ca.repmat(V, 1, B), ca.repmat(P, 1, B), ca.repmat(C, 1, B))
-        zB = traj[:, B - 1]
-        phi = ca.Function("pi_phi", [x, p], [ctrl.terminal_cost])
-        zB_out = ca.vertcat(zB[: self.nz - 1], zB[self.nz - 1] + term_w * phi(zB[:nx], P))
-        blk = ca.Function("pi_block", [Z0, E, Ub, Mk, Mm, V, P, C, term_w], [zB_out])
-        # Expanding the folded block to SX unrolls the B steps into straight-line code, which
-        # ran ~1.5x faster than the looped mapaccum here; cse() merges repeated subexpressions.
-        blk = blk.expand()
-        blk_sx = ca.Function("pi_block_sx", blk.sx_in(), [ca.cse(o) for o in blk.call(blk.sx_in())])
-        return blk_sx.map(f"pi_block_map{ctrl.chunk}", "serial", ctrl.chunk, [2, 3, 4, 5, 6, 7, 8], [])
+        consts = [ca.MX.sym("mem", self.n_mem), ca.MX.sym("v", h.n_v), ca.MX.sym("p", h.params.size),
+                  ca.MX.sym("consts", 4), ca.MX.sym("terminal")]
+        traj = acc(Z0, E, Ub, Mk, *(ca.repmat(c, 1, B) for c in consts))
+        z_out = final(traj[:, B - 1], *consts)
+        blk = ca.Function("pi_block", [Z0, E, Ub, Mk, *consts], [z_out]).expand()
+        # expand() unrolls the fold into straight-line SX (faster than the looped mapaccum here)
+        blk = ca.Function("pi_block_sx", blk.sx_in(), [ca.cse(o) for o in blk.call(blk.sx_in())])
+        return compile_function(blk.map(f"pi_block_map{self.chunk}", "serial", self.chunk, [2, 3, 4, 5, 6, 7, 8], []))
 
     # ---------------------------------------------------------------- run time
     def reset(self, *, x0, mem, t0, T, dt, p, rng, method="euler", input_limits=None) -> None:
@@ -240,7 +274,8 @@ class PathIntegralPolicy(Policy):
         self.p = np.ascontiguousarray(p, dtype=float)
         if self.p.size != self.h.params.size:
             raise ConfigError(f"p has {self.p.size} entries; the hierarchy has {self.h.params.size} parameters")
-        M, c = ctrl.samples, ctrl.chunk
+        M, c, L = ctrl.samples, self.chunk, self.L
+        G = c // L
         self.n_chunks = -(-M // c)
         self.M_pad = self.n_chunks * c
         seeds = np.random.SeedSequence(int(rng.integers(2**63))).spawn(self.n_chunks)
@@ -248,24 +283,35 @@ class PathIntegralPolicy(Policy):
         self.threads = max(1, min(ctrl.threads or os.cpu_count() or 1, self.n_chunks))
         B = ctrl.block
         H_max = self.n_total if ctrl.horizon is None else ctrl.horizon
-        self.H_max = H_max
         self.n_blocks_max = -(-H_max // B)
         self.nominal = np.zeros((self.n_blocks_max * B, self.nu))
-        self.eps0 = np.zeros((self.M_pad, self.nu))
+        # lane-major storage: sample j = (group g, lane l) with j = g·L + l
+        self.eps0 = np.zeros((self.M_pad // L, self.nu, L), dtype=self.noise_dtype)
         self.S = np.zeros(self.M_pad)
         keep = ctrl.importance_sampling or ctrl.keep_noise
-        self.noise_all = np.zeros((self.M_pad, self.n_blocks_max * B, self.nu)) if keep else None
-        self._scratch = [
-            (np.zeros((c, B, self.nu)), np.zeros((c, self.nz)), np.zeros((c, self.nz)), self._kernel.buffer())
-            for _ in range(self.threads)
-        ]
+        self.noise_all = np.zeros((self.M_pad // L, self.n_blocks_max * B, self.nu, L), dtype=self.noise_dtype) if keep else None
+        self._scratch = []
+        for _ in range(self.threads):
+            bufs = {"noise": np.zeros((G, B, self.nu, L), dtype=self.noise_dtype), "z_a": np.zeros((G, self.nz, L)),
+                    "z_b": np.zeros((G, self.nz, L))}
+            if self._lanes is None:
+                bufs["casadi"] = self._kernel.buffer()
+            self._scratch.append(bufs)
         self.consts = np.array([self.dt, ctrl.noise, ctrl.alpha, 1.0 if ctrl.importance_sampling else 0.0])
-        self._terminal_on, self._terminal_off = np.ones(1), np.zeros(1)  # kept alive: buffers hold raw pointers
+        self._terminal_on, self._terminal_off = np.ones(1), np.zeros(1)  # kept alive: kernels hold raw pointers
         if self._pool is not None:
             self._pool.shutdown()
         self._pool = ThreadPoolExecutor(max_workers=self.threads) if self.threads > 1 else None
         for key in self.stats:
             self.stats[key] = []
+
+    @property
+    def noise(self) -> np.ndarray | None:
+        """The last step's noise as (M, H, n_u) (needs keep_noise or importance sampling)."""
+        if self.noise_all is None:
+            return None
+        n = self.noise_all
+        return n.transpose(0, 3, 1, 2).reshape(-1, n.shape[1], self.nu)[: self.ctrl.samples]
 
     def command(self, step: int, t: float, x, mem, v=None) -> np.ndarray:
         ctrl = self.ctrl
@@ -275,12 +321,13 @@ class PathIntegralPolicy(Policy):
         B = ctrl.block
         n_blocks = -(-H // B)
         x = np.asarray(x, dtype=float)
-        mem = np.asarray(mem, dtype=float)
+        mem = np.ascontiguousarray(mem, dtype=float)
         v_now = np.zeros(self.h.n_v) if v is None else np.array(v, dtype=float)
         z0 = np.concatenate([x, mem, [0.0]])
         masks = (np.arange(n_blocks * B) < H).astype(float).reshape(n_blocks, B)
         nominal = self.nominal[: n_blocks * B]
-        nominal_blocks = [nominal[b * B : (b + 1) * B].copy() for b in range(n_blocks)]  # (B, n_u) C order = CasADi's (n_u × B)
+        # (B, n_u) C order is CasADi's column-major (n_u × B)
+        nominal_blocks = [nominal[b * B : (b + 1) * B].copy() for b in range(n_blocks)]
         mask_blocks = [np.ascontiguousarray(masks[b]) for b in range(n_blocks)]
         t0 = time.perf_counter()
         args = (z0, n_blocks, nominal_blocks, mask_blocks, mem, v_now)
@@ -289,12 +336,13 @@ class PathIntegralPolicy(Policy):
         else:
             list(self._pool.map(lambda w: self._work(w, *args), range(self.threads)))
         rollout_ms = (time.perf_counter() - t0) * 1e3
-        S = self.S[: ctrl.samples]
+        M = ctrl.samples
+        S = self.S[:M]
         finite = np.isfinite(S)
-        dropped = int(ctrl.samples - finite.sum())
-        if dropped == ctrl.samples:
+        dropped = int(M - finite.sum())
+        if dropped == M:
             raise FloatingPointError(
-                f"all {ctrl.samples} rollout costs are non-finite at t = {t:g} s; the dynamics or the cost diverge "
+                f"all {M} rollout costs are non-finite at t = {t:g} s; the dynamics or the cost diverge "
                 f"within the horizon (reduce the noise, the horizon or dt)"
             )
         w = normalised_weights(S, ctrl.lam)
@@ -302,15 +350,18 @@ class PathIntegralPolicy(Policy):
         nz = w[w > 0]
         entropy = float(-np.sum(nz * np.log(nz)))
         scale = ctrl.noise / math.sqrt(self.dt)
+        w_lane = np.zeros(self.M_pad)
+        w_lane[:M] = w
+        w_lane = w_lane.reshape(-1, self.L)  # (groups, lanes)
         if ctrl.importance_sampling:
-            noise = self.noise_all[: ctrl.samples, : n_blocks * B]
-            delta = scale * np.tensordot(w, noise, axes=(0, 0))  # (steps, nu)
+            noise = self.noise_all[:, : n_blocks * B]
+            delta = scale * np.einsum("gtil,gl->ti", noise, w_lane)
             self.nominal[: n_blocks * B] += delta * masks.reshape(-1, 1)
             u_tilde = self.nominal[0].copy()
             self.nominal[:-1] = self.nominal[1:].copy()
             self.nominal[-1] = 0.0
         else:
-            u_tilde = scale * (w @ self.eps0[: ctrl.samples])
+            u_tilde = scale * np.einsum("gil,gl->i", self.eps0, w_lane)
         G2 = self._projector(x, mem, v_now, self.p).full()
         u_tilde = np.linalg.pinv(G2, rcond=1e-10) @ (G2 @ u_tilde)
         self.stats["ess"].append(ess)
@@ -322,41 +373,41 @@ class PathIntegralPolicy(Policy):
         return u_tilde
 
     def _work(self, worker: int, z0, n_blocks, nominal_blocks, mask_blocks, mem, v_now) -> None:
+        """Roll out chunks worker, worker + threads, ... over the whole horizon."""
         ctrl = self.ctrl
-        c, B = ctrl.chunk, ctrl.block
-        noise, z_a, z_b, (buf, trigger) = self._scratch[worker]
+        c, B, L = self.chunk, ctrl.block, self.L
+        G = c // L
+        bufs = self._scratch[worker]
+        noise, z_a, z_b = bufs["noise"], bufs["z_a"], bufs["z_b"]
+        flat_noise = noise.reshape(-1)
         M = ctrl.samples
         for k in range(worker, self.n_chunks, self.threads):
             rng = self.rngs[k]
-            rows = slice(k * c, (k + 1) * c)
+            groups = slice(k * G, (k + 1) * G)
             valid = min(c, M - k * c)
-            z_a[:] = z0
-            buf.set_arg(4, memoryview(mem))
-            buf.set_arg(5, memoryview(v_now))
-            buf.set_arg(6, memoryview(self.p))
-            buf.set_arg(7, memoryview(self.consts))
+            z_a[:] = z0[None, :, None]
             for b in range(n_blocks):
+                rng.standard_normal(out=flat_noise, dtype=self.noise_dtype)
+                if valid < c:  # padding samples (last chunk) carry no noise
+                    g_idx, l_idx = np.divmod(np.arange(valid, c), L)
+                    noise.transpose(0, 3, 1, 2)[g_idx, l_idx] = 0.0
                 if self.noise_all is not None:
-                    block_noise = self.noise_all[rows, b * B : (b + 1) * B]
-                    rng.standard_normal(out=noise[:valid])
-                    noise[valid:] = 0.0
-                    block_noise[...] = noise
-                else:
-                    rng.standard_normal(out=noise[:valid])
-                    noise[valid:] = 0.0
+                    self.noise_all[groups, b * B : (b + 1) * B] = noise
                 if b == 0:
-                    self.eps0[rows] = noise[:, 0, :]
-                buf.set_arg(0, memoryview(z_a.reshape(-1)))
-                buf.set_arg(1, memoryview(noise.reshape(-1)))
-                buf.set_arg(2, memoryview(nominal_blocks[b].reshape(-1)))
-                buf.set_arg(3, memoryview(mask_blocks[b]))
-                buf.set_arg(8, memoryview(self._terminal_on if b == n_blocks - 1 else self._terminal_off))
-                buf.set_res(0, memoryview(z_b.reshape(-1)))
-                trigger()
+                    self.eps0[groups] = noise[:, 0]
+                term = self._terminal_on if b == n_blocks - 1 else self._terminal_off
+                inputs = (z_a, noise, nominal_blocks[b], mask_blocks[b], mem, v_now, self.p, self.consts, term)
+                if self._lanes is not None:
+                    self._lanes(self._lanes.pointers(inputs), self._lanes.pointers((z_b,)), G, B)
+                else:
+                    buf, trigger = bufs["casadi"]
+                    for i, arr in enumerate(inputs):
+                        buf.set_arg(i, memoryview(arr.reshape(-1)))
+                    buf.set_res(0, memoryview(z_b.reshape(-1)))
+                    trigger()
                 z_a, z_b = z_b, z_a
-            self.S[rows] = z_a[:, -1]
-        # keep the swapped buffers consistent for the next call
-        self._scratch[worker] = (noise, z_a, z_b, (buf, trigger))
+            self.S[k * c : (k + 1) * c] = z_a[:, -1, :].reshape(-1)
+        bufs["z_a"], bufs["z_b"] = z_a, z_b
 
 
 def normalised_weights(S: np.ndarray, lam: float) -> np.ndarray:

@@ -5,9 +5,13 @@ Relative degree 1:  u_k = Λ_k⁺ (σ̇_d + K_p σ̃ − δ_k).
 
 Targets are constant, so σ̈_d = σ̇_d = 0. dσ̃/dt is either analytic, −L_f h (exact, since
 L_G h ≡ 0 for a second-order task), or the backward difference (σ̃_t − σ̃_{t−Δt})/Δt that the
-authors' reference code uses (``derivative="finite_difference"``), which needs the previous
-σ as controller memory. Gains are scalars, vectors (diagonal) or m × m matrices, in
-1/s² (K_p) and 1/s (K_d) for second-order tasks, 1/s (K_p) for first-order ones.
+authors' reference code uses (``derivative="finite_difference"``), which keeps the previous
+error σ̃ as controller memory (Δt is the parameter ``{task}.fd_dt``, set to the step by
+:func:`nspi_sym.simulate`). Gains are scalars, vectors (diagonal) or m × m matrices, in
+1/s² (K_p) and 1/s (K_d) for second-order tasks, 1/s (K_p) for first-order ones. They become
+named parameters ``{task}.kp`` / ``{task}.kd`` (a matrix stored row-major, so overriding it by
+name with a nested list gives that matrix). A first-order task has no ``{task}.kd``: a nonzero
+``kd`` on it is an error rather than silently ignored.
 """
 
 from __future__ import annotations
@@ -44,8 +48,10 @@ def _gain_value(value, what: str) -> np.ndarray:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
         raise ConfigError(f"{what}={value!r} must be a number, a vector or a square matrix") from None
-    if arr.ndim > 2 or not np.all(np.isfinite(arr)):
-        raise ConfigError(f"{what}={value!r} must be a finite number, vector or square matrix")
+    if arr.ndim > 2:
+        raise ConfigError(f"{what} has shape {arr.shape}; give a number, a vector or a square matrix")
+    if not np.all(np.isfinite(arr)):
+        raise ConfigError(f"{what}={arr.tolist()} must be finite")
     return arr
 
 

@@ -182,6 +182,7 @@ def level_controller(kind: str, pd: PD, values: dict, running_cost: ca.SX, termi
             terminal_cost=terminal_cost,
             max_iterations=values["ilqr_max_iterations"],
             params=cost_params,
+            initial_noise=values.get("ilqr_initial_noise", 0.0),
         )
     raise ConfigError(f"controller {kind!r} is not one of {list(CONTROLLERS)}")
 
@@ -198,4 +199,5 @@ def sampling_parameters(samples: int = 10_000, noise_variance: float = 0.1, alph
         "threads": ScenarioParam(0, "path integral: sampler threads (0 = all cores)"),
         "ilqr_horizon": ScenarioParam(100, "iLQR: receding horizon H", "steps"),
         "ilqr_max_iterations": ScenarioParam(20, "iLQR: iterations per control step"),
+        "ilqr_initial_noise": ScenarioParam(0.0, "iLQR: std of the noise in the first initial guess (0 = zeros)"),
     }

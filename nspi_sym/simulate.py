@@ -5,9 +5,14 @@ level's input v_k from the current state, the hierarchy computes u = Σ N_k u_k,
 advances one step. With RK4 the external inputs are held over the step while the PD levels
 are re-evaluated at every stage. PD finite-difference memory advances once per step.
 
-Input limits: u is clipped elementwise to [u_min, u_max] *after* the projection. Clipping
-can re-introduce components in a higher task's directions, so with active limits strict
-priority holds only approximately; leave them off (the default) for the exact hierarchy.
+Input limits: u is clipped elementwise to [u_min, u_max] *after* the projection, and the
+clipped u is what drives the state and what ``SimulationResult.u`` records. Clipping is not a
+projection onto the lower levels' null spaces: it can change the component of u that level 1
+uses (Λ_1 clip(u) ≠ Λ_1 u), so with an active limit even level 1's acceleration deviates from
+its PD law and strict priority no longer holds; leave the limits off (the default) for the exact
+hierarchy. See docs/hierarchy.md.
+
+T must be a whole number of steps Δt (T = N·Δt); the result has N + 1 states.
 """
 
 from __future__ import annotations

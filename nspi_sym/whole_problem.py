@@ -126,7 +126,7 @@ def simulate_whole_problem(
     goal_weight: float | None = None,
     obstacle_weight: float = DEFAULT_OBSTACLE_WEIGHT,
     task_weight: float = DEFAULT_TASK_WEIGHT,
-    initial_noise: float = 0.0,
+    initial_noise: float | None = None,
     input_limits=None,
     warm_start: bool = True,
     regularisation: Regularisation | None = None,
@@ -139,12 +139,15 @@ def simulate_whole_problem(
 ) -> SimulationResult:
     """Closed-loop receding-horizon whole-problem iLQR on ``setup`` (see the module docstring).
 
-    ``horizon`` and ``max_iterations`` default to the goal level's ILQR controller's (a setup
-    built for ``"ilqr"``), else 100 and 20. ``seed`` seeds the Gaussian noise of standard
-    deviation ``initial_noise`` added to the first initial guess (0 = deterministic).
+    ``horizon``, ``max_iterations`` and ``initial_noise`` default to the goal level's ILQR
+    controller's (a setup built for ``"ilqr"``), else 100, 20 and 0. ``seed`` seeds the
+    Gaussian noise of standard deviation ``initial_noise`` added to the first initial guess
+    (0 = deterministic zeros).
     ``input_limits`` = (u_min, u_max) are box constraints of the iLQR problem and clip the
     applied input. ``T`` overrides the setup's duration (s). Errors, activation and
-    clearance are the hierarchy's diagnostics evaluated on the states.
+    clearance are the hierarchy's diagnostics evaluated on the states; ``stats`` holds
+    ``whole.iterations``, ``whole.cost``, ``whole.solve_ms``, ... (see
+    :data:`nspi_sym.ilqr.STAT_KEYS`), one number per control step.
     """
     h = setup.hierarchy
     sys = h.system
@@ -159,6 +162,8 @@ def simulate_whole_problem(
         raise ConfigError(f"T={T!r} must be a finite number > 0 (s)")
     if dt > T:
         raise ConfigError(f"dt={dt} is larger than T={T}; choose dt <= T")
+    if initial_noise is None:
+        initial_noise = ctrl.initial_noise if isinstance(ctrl, ILQR) else 0.0
     initial_noise = _positive(initial_noise, "initial_noise")
     bounds = check_bounds(input_limits, sys.nu, "input_limits")
     problem, cost_params = whole_problem(setup, alpha=alpha, goal_weight=goal_weight,

@@ -345,7 +345,9 @@ def test_terms_match_finite_differences(case: Case, derived):
 def test_second_order_terms_are_the_papers_form(case: Case, derived):
     """For r = 2, σ̈ = J q̈ + J̇ q̇ (paper, Sec. II) with q̇ = P f the drift of q (P selects q from x):
 
-    δ = J̇ P f + J P (∂f/∂x) f and Λ = J P (∂f/∂x) G, evaluated from the derived J, Jdot.
+    δ = J̇ P f + J P (∂f/∂x) f (always) and, since (∂J/∂x) G = 0 on the shipped models (J does
+    not vary along the inputs: P G = 0, or G constant and h free of the actuated states),
+    Λ = J P (∂f/∂x) G; both evaluated from the derived J, Jdot.
     """
     system, task, terms = derived[case.id]
     P_sel = np.eye(system.nx)[system.q_index]
@@ -406,10 +408,13 @@ def test_cases_cover_every_applicable_model(name):
         if model in have:
             continue
         system = make()
-        with pytest.raises(NspiError) as info:
+        try:
             task = _default_build(constructor, system)
             derive(system, task.h, task.params, name=task.name)
-        assert str(info.value), f"{name} on {model}: empty error message"
+        except NspiError as exc:
+            assert str(exc), f"{name} on {model}: empty error message"
+        else:
+            pytest.fail(f"{name} applies to model {model!r} but CASES has no case for it; add one")
 
 
 # ----------------------------------------------------------------------------- relative degree
@@ -432,7 +437,7 @@ def test_relative_degree_obstacle_kinematic_vs_dynamic_unicycle():
     e = np.array([np.cos(x[2]), np.sin(x[2])])
     np.testing.assert_allclose(np.asarray(terms_k.delta(x, p)).ravel(), [0.0], atol=0)
     np.testing.assert_allclose(np.asarray(terms_k.Lambda(x, p)).ravel(), [r @ e / np.linalg.norm(r), 0.0], rtol=1e-14)
-    # the same map on the double integrator and the 3-link arm's end effector: r = 2
+    # the same map on the double integrator: p̈ = a, r = 2
     di = models.double_integrator()
     to = tasks.obstacle_distance(di)
     assert derive(di, to.h, to.params).relative_degree == 2

@@ -480,13 +480,20 @@ def test_rank_deficient_single_agent_and_arm_no_nan(damping):
 
 
 # ----------------------------------------------------------------------------- activation
-def _sweep(h, states, key="u"):
-    probe = Probe(h)
-    rows = []
-    for x in states:
-        out = probe(x)
-        rows.append(np.concatenate([out["u"], out["N"][1].ravel(), out["acc"][0], out["a"][0]]))
-    return np.array(rows)
+_SWEEPS: dict[int, tuple] = {}
+
+
+def _sweep(h, states):
+    """Rows [u, N_2, δ_1 + Λ_1 u, a_1] along ``states``, in one mapped call."""
+    cached = _SWEEPS.get(id(h))
+    if cached is None or cached[0] is not h:
+        col = ca.vertcat(h.u, ca.vec(h.levels[1].N), h.task_acceleration(0), h.levels[0].activation)
+        cached = _SWEEPS[id(h)] = (h, h.function("sweep", [col], ["row"]))
+    fn = cached[1]
+    n = len(states)
+    X = np.array(states, dtype=float).T
+    p = np.tile(h.parameter_vector()[:, None], n)
+    return np.asarray(fn.map(n)(X, np.zeros((h.n_mem, n)), np.zeros((h.n_v, n)), p)).T
 
 
 def _distance_sweep(d_values, heading_offset=0.3, speed=2.0):
@@ -522,13 +529,34 @@ def test_smooth_activation_continuous_across_heading_condition():
 
     def max_jump(hier, step):  # heading swept through "perpendicular to c − p" (toward-margin 0)
         offsets = np.pi / 2 + np.arange(-0.02, 0.02, step)  # facing the obstacle → facing away
-        rows = np.array([_sweep(hier, _distance_sweep([9.0], heading_offset=o))[0] for o in offsets])
+        rows = _sweep(hier, [_distance_sweep([9.0], heading_offset=o)[0] for o in offsets])
         return np.abs(np.diff(rows, axis=0)).max()
 
     j1, j2 = max_jump(h, 2e-4), max_jump(h, 1e-4)
     assert j1 < 5e-2 and j2 < 0.6 * j1  # jumps shrink with the step: continuous
     hard1, hard2 = max_jump(hard_h, 2e-4), max_jump(hard_h, 1e-4)
     assert hard1 > 0.5 and hard2 > 0.5  # the hard switch jumps by the same amount at any step
+
+
+def test_smooth_level_blends_its_projector():
+    """In the transition band the smooth level's factor is I − Λ⁺ diag(a) Λ: trace 2 − a for the
+    single obstacle row, tending to I (no projection) as a → 0 far from the obstacle."""
+    h = rebuild(scenarios.get("single-agent").build("pd", {"activation": "smooth"}).hierarchy)
+    probe, hard = Probe(h), Probe(single_agent())
+    seen = []
+    for d in (9.0, 9.8, 10.0, 10.2, 11.0, 14.0, 18.0):
+        x = _distance_sweep([d])[0]
+        out = probe(x)
+        a = out["a"][0][0]
+        seen.append(a)
+        F = out["F"][0]
+        assert np.trace(F) == pytest.approx(2.0 - a, abs=1e-12)
+        np.testing.assert_array_equal(out["N"][1], F)
+        if d < 10.0:  # where the hard task is active: u_1 = a · (hard u_1)
+            np.testing.assert_allclose(out["u_k"][0], a * hard(x)["u_k"][0], rtol=1e-12)
+        if d >= 14.0:
+            np.testing.assert_allclose(F, np.eye(2), atol=1e-6)
+    assert seen[0] > 0.9 and 0.3 < seen[2] < 0.7 and seen[-1] < 1e-9
 
 
 def test_smooth_fully_active_equals_hard():

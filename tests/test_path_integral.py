@@ -65,12 +65,14 @@ def brute_force_control(h, x0, noise, dt, s_hat, lam, running, terminal, p):
     return np.linalg.pinv(G2, rcond=1e-10) @ (G2 @ u_tilde), S
 
 
-def test_estimator_matches_brute_force_numpy():
-    h, pi, cost = _single_agent(keep_noise=True)
+@pytest.mark.parametrize("backend", ["lanes", "casadi"])
+def test_estimator_matches_brute_force_numpy(backend):
+    h, pi, cost = _single_agent(keep_noise=True, backend=backend)
     T, dt = 0.07, 0.01  # 7 steps: not a multiple of the block (3); 50 samples: not of the chunk (16)
     policy, p, mem = _bound(h, ACTIVE, T=T, dt=dt)
+    assert policy.backend == backend
     u = policy.command(0, 0.0, ACTIVE, mem)
-    noise = policy.noise_all[: pi.samples, :7]
+    noise = policy.noise[:, :7]
     ref, S_ref = brute_force_control(h, ACTIVE, noise, dt, pi.noise, pi.lam, cost, cost, p)
     np.testing.assert_allclose(policy.S[: pi.samples], S_ref, rtol=1e-10, atol=1e-10)
     np.testing.assert_allclose(u, ref, rtol=1e-9, atol=1e-12)
@@ -143,9 +145,9 @@ def test_memory_is_bounded_without_importance_sampling():
     h, pi, _ = _single_agent(samples=50)
     policy, p, mem = _bound(h, ACTIVE, T=1.0, dt=0.01)
     assert policy.noise_all is None
-    noise, z_a, z_b, _ = policy._scratch[0]
-    assert noise.shape == (pi.chunk, pi.block, 2)  # one block of one chunk at a time
-    assert policy.eps0.shape == (policy.M_pad, 2)
+    noise = policy._scratch[0]["noise"]
+    assert noise.size == policy.chunk * pi.block * 2  # one block of one chunk at a time
+    assert policy.eps0.size == policy.M_pad * 2
 
 
 def test_importance_sampling_weights_are_unbiased():

@@ -1,0 +1,132 @@
+"""One path-integral control step of the single-agent hierarchy (M = 10⁴, H = 100).
+
+Compares, on one machine in one run:
+  * the compiled sampler (nspi_sym.path_integral): noise, rollouts, weights, input;
+  * the hand-vectorised NumPy rollout of the identical hierarchy (benchmarks/numpy_reference.py)
+    plus the same noise generation and weights, after checking both give the same costs;
+  * a direct CasADi ``map`` of the closed-loop step fed NumPy arrays (the conversion path).
+Writes benchmarks/results/pi_step.json. Usage: python benchmarks/bench_pi_step.py [--repeat R]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from numpy_reference import rollout_costs  # noqa: E402
+
+import nspi_sym as ns  # noqa: E402
+from nspi_sym import scenarios  # noqa: E402
+from nspi_sym.path_integral import normalised_weights  # noqa: E402
+
+X_START = np.array([0.0, 0.0, 1.0, 0.0])
+X_ACTIVE = np.array([11.0, 1.0, 1.5, 0.1])  # obstacle task active: the projector is rank deficient
+
+
+def _median_ms(fn, repeat):
+    fn()
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append((time.perf_counter() - t0) * 1e3)
+    return float(np.median(times)), float(np.percentile(times, 95))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--samples", type=int, default=10_000)
+    ap.add_argument("--horizon", type=int, default=100)
+    ap.add_argument("--repeat", type=int, default=15)
+    args = ap.parse_args()
+    M, H = args.samples, args.horizon
+    setup = scenarios.get("single-agent").build("pi", {"samples": M, "horizon": H})
+    h = setup.hierarchy
+    level = h.external_levels[0]
+    pi = level.controller
+    p = h.parameter_vector()
+    results = {"samples": M, "horizon": H, "machine": {"platform": platform.platform(), "cpus": os.cpu_count(),
+               "python": platform.python_version(), "numpy": np.__version__, "casadi": ca.__version__}}
+
+    # 1. the compiled sampler, all cores and one thread, from the start and from an active state
+    for label, threads, x0 in (("compiled", None, X_START), ("compiled_1thread", 1, X_START),
+                               ("compiled_active", None, X_ACTIVE)):
+        pi.threads = threads
+        policy = pi.bind(h, level.index)
+        mem = h.initial_memory(x0, p)
+        policy.reset(x0=x0, mem=mem, t0=0.0, T=setup.T, dt=setup.dt, p=p, rng=np.random.default_rng(0))
+        med, p95 = _median_ms(lambda: policy.command(0, 0.0, x0, mem), args.repeat)
+        results[label] = {"median_ms": med, "p95_ms": p95, "sample_steps_per_s": M * H / (med / 1e3),
+                          "threads": policy.threads}
+        print(f"{label:18s} median {med:8.2f} ms  p95 {p95:8.2f} ms  ({policy.threads} threads)")
+
+    # 2. same costs: compiled vs NumPy on the same noise
+    pi.threads, pi.keep_noise = None, True
+    policy = pi.bind(h, level.index)
+    mem = h.initial_memory(X_ACTIVE, p)
+    policy.reset(x0=X_ACTIVE, mem=mem, t0=0.0, T=setup.T, dt=setup.dt, p=p, rng=np.random.default_rng(1))
+    policy.command(0, 0.0, X_ACTIVE, mem)
+    noise = policy.noise[:, :H].copy()
+    pi.keep_noise = False
+    kw = dict(dt=setup.dt, s_hat=pi.noise, centre=(20.0, 0.0), safe_distance=12.0, threshold=10.0, kp=3.0, kd=0.0,
+              goal=(40.0, 0.0), weight=0.07)
+    S_np = rollout_costs(X_ACTIVE, noise, **kw)
+    rel = float(np.max(np.abs(S_np - policy.S[:M]) / np.maximum(1.0, np.abs(S_np))))
+    results["costs_max_rel_diff"] = rel
+    print(f"compiled vs NumPy costs: max relative difference {rel:.2e}")
+
+    # 3. the NumPy reference, a full step: noise, rollouts, weights, input
+    rng = np.random.default_rng(0)
+    scale = pi.noise / math.sqrt(setup.dt)
+
+    def numpy_step():
+        eps = rng.standard_normal((M, H, 2))
+        S = rollout_costs(X_START, eps, **kw)
+        w = normalised_weights(S, pi.lam)
+        return scale * (w @ eps[:, 0])
+
+    med, p95 = _median_ms(numpy_step, max(3, args.repeat // 3))
+    results["numpy_reference"] = {"median_ms": med, "p95_ms": p95}
+    print(f"{'numpy_reference':18s} median {med:8.2f} ms  p95 {p95:8.2f} ms")
+
+    # 4. a direct CasADi map of the closed-loop Euler step, fed NumPy arrays every step
+    x, mem_s, v, ps = h.inputs
+    xn = x + setup.dt * h.xdot
+    step = ca.Function("step", [x, v, ps], [xn]).map(M)
+    X = np.tile(X_START[:, None], (1, M))
+
+    def casadi_map_step():
+        Xc = X
+        eps = rng.standard_normal((H, 2, M))
+        for t in range(min(H, 10)):
+            Xc = np.asarray(step(Xc, scale * eps[t], np.tile(p[:, None], (1, M))))
+        return Xc
+
+    med10, _ = _median_ms(casadi_map_step, 3)
+    results["casadi_map_numpy"] = {"median_ms": med10 * H / min(H, 10), "note": "10 steps timed, scaled to H"}
+    print(f"{'casadi_map_numpy':18s} median {med10 * H / min(H, 10):8.2f} ms (10 steps timed, scaled)")
+
+    c = results["compiled"]["median_ms"]
+    results["ratio_numpy_over_compiled"] = results["numpy_reference"]["median_ms"] / c
+    results["ratio_casadi_map_over_compiled"] = results["casadi_map_numpy"]["median_ms"] / c
+    results["targets"] = {"median_ms<=25": c <= 25.0, "numpy_ratio>=4": results["ratio_numpy_over_compiled"] >= 4}
+    print(f"ratios: NumPy/compiled {results['ratio_numpy_over_compiled']:.1f}x, "
+          f"CasADi-map/compiled {results['ratio_casadi_map_over_compiled']:.1f}x")
+    out = Path(__file__).parent / "results" / "pi_step.json"
+    out.parent.mkdir(exist_ok=True)
+    out.write_text(json.dumps(results, indent=2))
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()

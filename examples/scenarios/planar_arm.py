@@ -1,0 +1,113 @@
+"""A 3-link planar arm reaching a target behind an obstacle (joint-acceleration inputs).
+
+The paper's conclusion names manipulators as the next application; this scenario has the
+same structure as its unicycle examples, on :func:`nspi_sym.models.planar_arm`
+(x = [q; q̇], u = q̈, links of 1 m, base at the origin):
+
+* Level 1, obstacle avoidance (PD, K_p = 10, K_d = 5): the distance of the wrist (end of
+  link 2) and of the end effector (end of link 3) to each of two discs (radius 0.15 m, centres
+  0.4 m apart, overlapping: one wall across the way), desired 0.35 m, each row active within
+  0.3 m of its disc's centre while that point moves toward it (4 rows).
+* Level 2, end effector to the target behind the wall: PD (K_p = 1, K_d = 2, critically
+  damped), path integral or iLQR with L = w‖p_ee − p_target‖².
+* Level 3, joint centering (PD, K_p = 1, K_d = 2): q → 0, in what freedom is left.
+
+The wall lies across the straight line from the start end-effector position (2.71, 0.55) to
+the target (0.5, 2.2), centred on it. With PD the end effector moves straight at the wall and
+stops in the dent between the two discs, where both push back: a stable local minimum
+(measured: 1.51 m from the target at T = 10 s, clearance 0.06 m; with the wall removed the
+same PD is within 0.05 m of the target after 6 s). Going around the wall (either end, both
+within reach) is what an optimising level has to find.
+
+Clearance is measured at the protected points (wrist and end effector), not along the links.
+The pseudo-inverses are lightly damped (μ = 0.01): two nearly parallel active rows (one point
+against both discs) made the exact inverse blow up when K_d = 0.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+import nspi_sym as ns
+from nspi_sym import tasks
+from nspi_sym.errors import ConfigError
+from nspi_sym.scenario import Scenario, ScenarioParam, Setup, level_controller, sampling_parameters
+from nspi_sym.tasks.arm import link_point
+
+PARAMETERS = {
+    "lengths": ScenarioParam([1.0, 1.0, 1.0], "link lengths", "m"),
+    "start": ScenarioParam([-0.3, 0.5, 0.5, 0.0, 0.0, 0.0], "initial state [q1, q2, q3, q̇1, q̇2, q̇3]", "rad, rad/s"),
+    "target": ScenarioParam([0.5, 2.2], "end-effector target", "m"),
+    "obstacle_a": ScenarioParam([1.72, 1.535], "centre of the first disc of the wall", "m"),
+    "obstacle_b": ScenarioParam([1.48, 1.215], "centre of the second disc of the wall", "m"),
+    "obstacle_radius": ScenarioParam(0.15, "radius of each disc", "m"),
+    "safe_distance": ScenarioParam(0.35, "desired distance of a protected point from a disc's centre", "m"),
+    "threshold": ScenarioParam(0.3, "a row is active within this distance (and moving toward the disc)", "m"),
+    "activation": ScenarioParam("hard", "obstacle task activation", choices=("hard", "smooth")),
+    "sharpness": ScenarioParam(50.0, "smooth activation: sigmoid sharpness", "1/m"),
+    "obstacle_kp": ScenarioParam(10.0, "obstacle task K_p", "1/s²"),
+    "obstacle_kd": ScenarioParam(5.0, "obstacle task K_d", "1/s"),
+    "goal_kp": ScenarioParam(1.0, "end-effector task K_p (PD)", "1/s²"),
+    "goal_kd": ScenarioParam(2.0, "end-effector task K_d (PD)", "1/s"),
+    "centering": ScenarioParam([0.0, 0.0, 0.0], "joint centering target", "rad"),
+    "centering_kp": ScenarioParam(1.0, "joint centering K_p", "1/s²"),
+    "centering_kd": ScenarioParam(2.0, "joint centering K_d", "1/s"),
+    "derivative": ScenarioParam("analytic", "PD error rate", choices=("analytic", "finite_difference")),
+    "damping": ScenarioParam(0.01, "pseudo-inverse damping μ (0 = exact rank-revealing)"),
+    "projector": ScenarioParam("successive", "null-space projector", choices=("successive", "augmented")),
+    "cost_weight": ScenarioParam(10.0, "running cost L = w‖p_ee − p_target‖²", "1/(m² s)"),
+    "T": ScenarioParam(10.0, "duration", "s"),
+    "dt": ScenarioParam(0.01, "time step Δt (explicit Euler)", "s"),
+    "tolerance": ScenarioParam(0.1, "success: end-effector distance to the target at T within this", "m"),
+    **sampling_parameters(samples=1000, horizon=150),
+}
+
+PROTECTED = {"wrist": 2, "hand": 3}  # point name -> link whose end it is
+
+
+def build(values: dict, controller: str) -> Setup:
+    lengths = values["lengths"]
+    if any(v <= 0 for v in lengths):
+        raise ConfigError(f"planar-arm: lengths={lengths} must be positive (m)")
+    system = ns.models.planar_arm(3, lengths=lengths)
+    rows = []
+    for point, link in PROTECTED.items():
+        for disc in ("a", "b"):
+            rows.append(tasks.link_point_obstacle(
+                system, link=link, centre=values[f"obstacle_{disc}"], radius=values["obstacle_radius"],
+                safe_distance=values["safe_distance"], threshold=values["threshold"], activation=values["activation"],
+                sharpness=values["sharpness"], name=f"{point}_obstacle_{disc}",
+            ))
+    obstacle = ns.stack(rows, name="obstacle")
+    ee = tasks.end_effector_position(system, target=values["target"])
+    centering = tasks.joint_centering(system, centre=values["centering"])
+    weight = ns.parameter("cost.weight", values["cost_weight"])
+    cost = weight.symbol * ca.sumsqr(ee.h - ee.params["end_effector.target"].symbol)
+    ee_ctrl = level_controller(
+        controller, ns.PD(values["goal_kp"], values["goal_kd"], values["derivative"]), values,
+        running_cost=cost, terminal_cost=cost, cost_params=[weight],
+    )
+    hierarchy = ns.Hierarchy(system, [
+        (obstacle, ns.PD(values["obstacle_kp"], values["obstacle_kd"], values["derivative"])),
+        (ee, ee_ctrl),
+        (centering, ns.PD(values["centering_kp"], values["centering_kd"], values["derivative"])),
+    ], projector=values["projector"], damping=values["damping"], name="planar_arm")
+    points = ca.horzcat(ca.SX.zeros(2, 1), *(link_point(system, k) for k in (1, 2, 3)))
+    chain = ca.Function("planar_arm_chain", [system.x], [points], ["x"], ["points"])
+    return Setup(
+        hierarchy=hierarchy, x0=np.array(values["start"]), T=values["T"], dt=values["dt"],
+        tolerance=values["tolerance"], goal_level="end_effector",
+        obstacles=[(tuple(values["obstacle_a"]), values["obstacle_radius"]),
+                   (tuple(values["obstacle_b"]), values["obstacle_radius"])],
+        goal=tuple(values["target"]), chain=chain,
+    )
+
+
+SCENARIO = Scenario(
+    name="planar-arm",
+    description="3-link planar arm: wrist and end-effector obstacle avoidance (PD) above end effector to a target "
+                "behind a wall (PD, PI or iLQR) above joint centering (PD)",
+    parameters=PARAMETERS,
+    build_fn=build,
+)

@@ -1,0 +1,144 @@
+"""A platoon of N unicycles (N a parameter, default 8) steered around an obstacle.
+
+The paper's introduction and conclusion name large multi-robot platoons as the target of the
+method; this scenario is the two-agent example grown to N agents:
+
+* Level 1, obstacle avoidance per agent (PD, K_p = 3, K_d = 1): σ₁⁽ⁱ⁾ = ‖p⁽ⁱ⁾ − c‖ → 12 m,
+  active within 11 m of the centre while the agent moves toward the obstacle.
+* Level 2, the platoon's centroid to the goal: PD (K_p = 0.04, K_d = 0.3), path integral or
+  iLQR with L = w‖σ₂ − p_g‖².
+* Level 3, formation (PD, K_p = 0.5, K_d = 1): every agent keeps its start offset from agent 1,
+  σ₃ = [p⁽ⁱ⁾ − p⁽¹⁾]_{i≥2} (2(N−1) rows), which keeps the spacing l between neighbours.
+
+Start: a zig-zag strip of N agents heading east (+x) at 1 m/s, neighbours l = 3 m apart
+(an equilateral strip: agent i at x = −i·l/2, y = ±(√3/4)·l), centred on the line through the
+obstacle's centre and the goal. That symmetry is what traps PD: the centroid's PD pushes
+straight into the obstacle, the obstacle task pushes back, and the platoon stalls in front of
+it (measured: centroid 30.8 m from the goal at T = 30 s with the defaults, minimum clearance
+1.6 m; with the obstacle moved away the same PD ends 0.9 m from the goal).
+
+Two choices differ from the paper's two-agent numbers, both measured necessary for N = 8:
+
+* "moving toward the obstacle" is tested with the agent's velocity ṗ = s (cos θ, sin θ)
+  (``toward="velocity"``, the default) rather than its heading. They agree while s > 0, but in
+  a platoon agents back up (s < 0) and the heading test then leaves a reversing agent
+  unprotected: with ``toward="heading"`` agents drive backwards into the obstacle (clearance
+  −7.8 m in the PD run).
+* the pseudo-inverses are damped (``damping = 0.1``): with 16 inputs and 14 formation rows
+  the exact inverse of a nearly singular Λ gave inputs of 10³ and, through the Euler step,
+  collisions (clearance −1.5 m at K_d = 0); damped, the largest input is about 31.
+
+Compiling this hierarchy takes a few seconds per new N (cached afterwards).
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+
+import nspi_sym as ns
+from nspi_sym import tasks
+from nspi_sym.errors import ConfigError
+from nspi_sym.scenario import Scenario, ScenarioParam, Setup, level_controller, sampling_parameters
+
+PARAMETERS = {
+    "agents": ScenarioParam(8, "number of unicycles N (>= 2)"),
+    "spacing": ScenarioParam(3.0, "distance l between neighbours in the start formation (kept by level 3)", "m"),
+    "start_front": ScenarioParam([0.0, 0.0], "position of agent 1 (the front of the strip); the others trail it", "m"),
+    "start_speed": ScenarioParam(1.0, "initial speed s of every agent (heading east, θ = 0)", "m/s"),
+    "goal": ScenarioParam([40.0, 0.0], "goal of the centroid p_g", "m"),
+    "obstacle_centre": ScenarioParam([20.0, 0.0], "obstacle centre c", "m"),
+    "obstacle_radius": ScenarioParam(8.0, "obstacle radius r", "m"),
+    "safe_distance": ScenarioParam(12.0, "desired distance σ₁,d from the centre", "m"),
+    "threshold": ScenarioParam(11.0, "obstacle task active within this distance (and moving toward it)", "m"),
+    "activation": ScenarioParam("hard", "obstacle task activation", choices=("hard", "smooth")),
+    "sharpness": ScenarioParam(5.0, "smooth activation: sigmoid sharpness", "1/m"),
+    "toward": ScenarioParam("velocity", "'moving toward the obstacle' judged by the velocity (safe when reversing) "
+                            "or by the heading (the paper's test)", choices=("velocity", "heading")),
+    "obstacle_kp": ScenarioParam(3.0, "obstacle task K_p", "1/s²"),
+    "obstacle_kd": ScenarioParam(1.0, "obstacle task K_d", "1/s"),
+    "goal_kp": ScenarioParam(0.04, "centroid task K_p (PD)", "1/s²"),
+    "goal_kd": ScenarioParam(0.3, "centroid task K_d (PD)", "1/s"),
+    "formation_kp": ScenarioParam(0.5, "formation task K_p", "1/s²"),
+    "formation_kd": ScenarioParam(1.0, "formation task K_d", "1/s"),
+    "derivative": ScenarioParam("analytic", "PD error rate", choices=("analytic", "finite_difference")),
+    "damping": ScenarioParam(0.1, "pseudo-inverse damping μ (0 = exact rank-revealing)"),
+    "projector": ScenarioParam("successive", "null-space projector", choices=("successive", "augmented")),
+    "cost_weight": ScenarioParam(0.04, "running cost L = w‖σ₂ − p_g‖²", "1/(m² s)"),
+    "T": ScenarioParam(30.0, "duration", "s"),
+    "dt": ScenarioParam(0.1, "time step Δt (explicit Euler)", "s"),
+    "tolerance": ScenarioParam(5.0, "success: centroid distance to goal at T within this", "m"),
+    **sampling_parameters(samples=2000, horizon=50),
+}
+
+
+def start_offsets(n: int, spacing: float) -> list[tuple[float, float]]:
+    """Positions of the N agents relative to agent 1: an equilateral zig-zag strip trailing it."""
+    half_gap = spacing * math.sqrt(3) / 4
+    return [(-spacing / 2 * i, -half_gap if i % 2 == 0 else half_gap) for i in range(n)]
+
+
+def _velocity_activation(system, obstacle, names, kind: str, sharpness: float) -> ca.SX:
+    """Per-agent activation: within the threshold and ṗ·(c − p) > 0 (moving toward c)."""
+    c = obstacle.params["obstacle.centre"].symbol
+    threshold = obstacle.params["obstacle.threshold"].symbol
+    rows = []
+    for name in names:
+        p = system.select("position", name)
+        velocity = ca.mtimes(ca.jacobian(p, system.x), system.f)
+        margins = (threshold - ca.norm_2(p - c), ca.dot(c - p, velocity))
+        rows.append(tasks.hard_activation(*margins) if kind == "hard" else tasks.smooth_activation(*margins, sharpness=sharpness))
+    return ca.vertcat(*rows)
+
+
+def build(values: dict, controller: str) -> Setup:
+    n = values["agents"]
+    if n < 2:
+        raise ConfigError(f"platoon: agents={n} must be >= 2 (use single-agent for one robot)")
+    if values["spacing"] <= 0:
+        raise ConfigError(f"platoon: spacing={values['spacing']} must be > 0 (m)")
+    names = [f"agent{i + 1}" for i in range(n)]
+    system = ns.compose([ns.models.unicycle() for _ in range(n)], names=names, name=f"platoon{n}")
+    obstacle = tasks.obstacle_distance(
+        system, centre=values["obstacle_centre"], radius=values["obstacle_radius"],
+        safe_distance=values["safe_distance"], threshold=values["threshold"], activation=values["activation"],
+        sharpness=values["sharpness"],
+    )
+    if values["toward"] == "velocity":
+        obstacle = ns.Task(obstacle.name, h=obstacle.h, target=obstacle.target, params=obstacle.params,
+                           activation=_velocity_activation(system, obstacle, names, values["activation"], values["sharpness"]),
+                           clearance=obstacle.clearance, smooth=obstacle.smooth)
+    centroid = tasks.centroid(system, goal=values["goal"])
+    offsets = start_offsets(n, values["spacing"])
+    formation = tasks.formation_offsets(system, offsets[1:], reference=names[0])
+    goal_symbol = centroid.params["centroid.goal"].symbol
+    weight = ns.parameter("cost.weight", values["cost_weight"])
+    cost = weight.symbol * ca.sumsqr(centroid.h - goal_symbol)
+    centroid_ctrl = level_controller(
+        controller, ns.PD(values["goal_kp"], values["goal_kd"], values["derivative"]), values,
+        running_cost=cost, terminal_cost=cost, cost_params=[weight],
+    )
+    hierarchy = ns.Hierarchy(system, [
+        (obstacle, ns.PD(values["obstacle_kp"], values["obstacle_kd"], values["derivative"])),
+        (centroid, centroid_ctrl),
+        (formation, ns.PD(values["formation_kp"], values["formation_kd"], values["derivative"])),
+    ], projector=values["projector"], damping=values["damping"], name=f"platoon{n}")
+    fx, fy = values["start_front"]
+    x0 = np.concatenate([[fx + ox, fy + oy, values["start_speed"], 0.0] for ox, oy in offsets])
+    return Setup(
+        hierarchy=hierarchy, x0=x0, T=values["T"], dt=values["dt"], tolerance=values["tolerance"],
+        goal_level="centroid", obstacles=[(tuple(values["obstacle_centre"]), values["obstacle_radius"])],
+        goal=tuple(values["goal"]), agent_positions=[system.group_index("position", a) for a in names],
+        spacing_pairs=[(i, i + 1) for i in range(n - 1)],
+    )
+
+
+SCENARIO = Scenario(
+    name="platoon",
+    description="N unicycles (default 8): per-agent obstacle avoidance (PD) above centroid-to-goal (PD, PI or iLQR) "
+                "above formation keeping (PD)",
+    parameters=PARAMETERS,
+    build_fn=build,
+)

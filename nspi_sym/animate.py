@@ -1,0 +1,148 @@
+"""Animated GIF of one stored trial: robots (with their heading), obstacle(s), goal and paths.
+
+Rendered with Matplotlib (Agg canvas, no display; the static scene is drawn once and only
+the moving artists per frame) and written as a GIF with Pillow. Long runs are subsampled to at most
+``max_frames`` frames; the GIF plays in real time at ``fps`` frames per second unless that would
+need more frames than allowed, in which case it plays faster (the title shows the time).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+
+from . import plots, runner
+from .campaign import TrialStore, load_campaign
+from .errors import ConfigError
+
+
+def _heading_indices(setup) -> list[int | None]:
+    system = setup.hierarchy.system
+    out = []
+    for a in range(len(setup.agent_positions)):
+        try:
+            out.append(system.group_index("heading", system.agents[a].name)[0] if len(system.agents) > 1
+                       else system.group_index("heading")[0])
+        except Exception:  # a model without a heading state (e.g. a point mass)
+            out.append(None)
+    return out
+
+
+def _limits(setup, X: np.ndarray, chain) -> tuple[tuple[float, float], tuple[float, float]]:
+    pts = [chain.reshape(-1, 2)] if chain is not None else [p for p in plots.agent_xy(setup, X)]
+    for centre, radius in setup.obstacles:
+        pts.append(np.array([[centre[0] - radius, centre[1] - radius], [centre[0] + radius, centre[1] + radius]]))
+    if setup.goal is not None:
+        pts.append(np.array([setup.goal]))
+    allp = np.concatenate(pts)
+    lo, hi = allp.min(axis=0), allp.max(axis=0)
+    pad = 0.08 * max(hi - lo) + 1e-9
+    return (lo[0] - pad, hi[0] + pad), (lo[1] - pad, hi[1] + pad)
+
+
+def animate_trial(setup, arrays: dict, path, title: str = "", fps: int = 20, max_frames: int = 150) -> Path:
+    """Write the GIF of one trial's ``arrays`` (as stored by a campaign) to ``path``."""
+    if fps < 1 or max_frames < 2:
+        raise ConfigError(f"fps={fps} must be >= 1 and max_frames={max_frames} >= 2")
+    X, t = np.asarray(arrays["x"]), np.asarray(arrays["t"])
+    n = len(t)
+    dt = float(t[1] - t[0]) if n > 1 else 1.0
+    stride = max(1, int(round(1.0 / (fps * dt))))
+    frames = list(range(0, n, stride))
+    if len(frames) > max_frames:
+        frames = [int(round(v)) for v in np.linspace(0, n - 1, max_frames)]
+    if frames[-1] != n - 1:
+        frames.append(n - 1)
+    chain = plots.chain_points(setup, X)
+    xy = plots.agent_xy(setup, X)
+    headings = _heading_indices(setup)
+    fig = plots._figure(6.4, 5.0)
+    ax = fig.subplots()
+    plots._draw_scene(ax, setup)
+    (xl, yl) = _limits(setup, X, chain)
+    ax.set_xlim(*xl)
+    ax.set_ylim(*yl)
+    ax.set_aspect("equal", adjustable="box")
+    ax.grid(True, alpha=0.3)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    arrow_len = 0.05 * max(xl[1] - xl[0], yl[1] - yl[0])
+    artists = []
+    if chain is not None:
+        (trail,) = ax.plot([], [], color="tab:blue", lw=1.2, alpha=0.7, label="end-effector path")
+        (arm,) = ax.plot([], [], "-o", color="tab:blue", lw=3, ms=5, label="arm")
+        artists = [trail, arm]
+    else:
+        trails, bodies, noses = [], [], []
+        for a in range(len(xy)):
+            c = plots.AGENT_COLORS[a % len(plots.AGENT_COLORS)]
+            trails.append(ax.plot([], [], color=c, lw=1.0, alpha=0.7)[0])
+            bodies.append(ax.plot([], [], "o", color=c, ms=7, markeredgecolor="k")[0])
+            noses.append(ax.plot([], [], color="k", lw=1.5)[0])
+        centroid_line = ax.plot([], [], color="k", ls="--", lw=1, alpha=0.6, label="centroid")[0] if len(xy) > 1 else None
+        artists = trails + bodies + noses + ([centroid_line] if centroid_line else [])
+    stamp = ax.set_title("")
+    ax.legend(loc="upper right", fontsize=7)
+
+    def draw(k):
+        if chain is not None:
+            trail.set_data(chain[: k + 1, -1, 0], chain[: k + 1, -1, 1])
+            arm.set_data(chain[k, :, 0], chain[k, :, 1])
+        else:
+            for a, p in enumerate(xy):
+                trails[a].set_data(p[: k + 1, 0], p[: k + 1, 1])
+                bodies[a].set_data([p[k, 0]], [p[k, 1]])
+                hi = headings[a]
+                if hi is not None:
+                    th = X[k, hi]
+                    noses[a].set_data([p[k, 0], p[k, 0] + arrow_len * np.cos(th)], [p[k, 1], p[k, 1] + arrow_len * np.sin(th)])
+            if centroid_line is not None:
+                c = np.mean(np.stack(xy), axis=0)
+                centroid_line.set_data(c[: k + 1, 0], c[: k + 1, 1])
+        stamp.set_text(f"{title}  t = {t[k]:.2f} s")
+        return [*artists, stamp]
+
+    # Draw the static scene once, then per frame restore it and draw only the moving artists
+    # (Agg blitting): a full redraw per frame is ~20 times slower.
+    moving = [*artists, stamp]
+    for a in moving:
+        a.set_animated(True)
+    fig.canvas.draw()
+    fig.set_layout_engine("none")
+    background = fig.canvas.copy_from_bbox(fig.bbox)
+    def render(k) -> Image.Image:
+        fig.canvas.restore_region(background)
+        for a in draw(k):
+            fig.draw_artist(a)
+        return Image.fromarray(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
+
+    # One palette for all frames, from the last one (it shows every path): quantising each
+    # frame on its own costs most of the time and makes colours flicker.
+    palette = render(frames[-1]).quantize(colors=128, method=Image.Quantize.MEDIANCUT)
+    images = [render(k).quantize(palette=palette, dither=Image.Dither.NONE) for k in frames]
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:], duration=max(20, int(1000 / fps)), loop=0)
+    tmp.replace(path)
+    return path
+
+
+def animate_campaign(root, trial: int, controller: str | None = None, out=None, fps: int = 20,
+                     max_frames: int = 150) -> Path:
+    """GIF of trial ``trial`` of ``controller`` (default: the campaign's first) in campaign ``root``."""
+    root = Path(root)
+    spec, _ = load_campaign(root)
+    if controller is None:
+        controller = spec.controllers[0]
+    elif controller not in spec.controllers:
+        raise ConfigError(f"{root} has no trials of controller {controller!r}; it holds {spec.controllers}")
+    if isinstance(trial, bool) or not isinstance(trial, int) or not 0 <= trial < spec.trials:
+        raise ConfigError(f"--trial {trial!r} must be an integer from 0 to {spec.trials - 1} (the campaign has {spec.trials})")
+    arrays = TrialStore(root).load(spec, controller, trial)
+    setup = runner.build_setup(spec.scenario, "pd", spec.overrides)
+    path = Path(out) if out else root / "animations" / f"{controller}-trial-{trial:05d}.gif"
+    return animate_trial(setup, arrays, path, title=f"{spec.scenario}, {controller}, trial {trial}", fps=fps,
+                         max_frames=max_frames)

@@ -1,0 +1,22 @@
+"""``nspi animate DIR --trial K [--controller C] [--out FILE]``: a GIF of one stored trial."""
+
+from __future__ import annotations
+
+
+def register(sub) -> None:
+    p = sub.add_parser("animate", help="write a GIF of one trial of a run or compare directory")
+    p.add_argument("dir", help="the --out directory of nspi run or nspi compare")
+    p.add_argument("--trial", type=int, default=0, help="trial index K (default 0)")
+    p.add_argument("--controller", default=None, help="which controller's trial (default: the first of the campaign)")
+    p.add_argument("--out", default=None, metavar="FILE", help="GIF path (default DIR/animations/C-trial-K.gif)")
+    p.add_argument("--fps", type=int, default=20, help="frames per second")
+    p.add_argument("--max-frames", type=int, default=150, help="at most this many frames (the run is subsampled)")
+    p.set_defaults(func=main)
+
+
+def main(args) -> int:
+    from nspi_sym.animate import animate_campaign
+
+    path = animate_campaign(args.dir, args.trial, args.controller, args.out, fps=args.fps, max_frames=args.max_frames)
+    print(path)
+    return 0

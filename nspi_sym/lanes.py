@@ -1,0 +1,242 @@
+"""Lane-parallel C code for an SX function: evaluate it on L samples at once with SIMD.
+
+CasADi's generated code evaluates a mapped function one sample after another with scalar
+instructions, so every sample pays for its own sin, cos, sqrt and division. Here C code is
+emitted from the SX function's own algorithm (``Function.instruction_id`` /
+``instruction_input`` / ``instruction_output``): every work variable holds L lanes and every
+instruction becomes a loop over the lanes, which the compiler turns into vector instructions;
+sin, cos, exp, log... use glibc's vector math library (libmvec) through SIMD declarations.
+The arithmetic is the function's own, in the same order, so results agree with CasADi's to
+rounding (libmvec's transcendental functions are within 4 ulp).
+
+Data layout ("lane-major"): a mapped input with n numbers per sample is stored for G groups
+of L samples as an array of shape (G, n, L) (C order); a shared input is one vector for all.
+
+:func:`lane_kernel` returns a :class:`LaneKernel`, or None (with one warning) when no C
+compiler or vector math library is available; callers then fall back to CasADi's code.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import subprocess
+import tempfile
+import threading
+import warnings
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .compile import cache_dir, find_compiler
+from .errors import ConfigError
+
+LANE_FLAGS = ("-O3", "-march=native", "-fno-math-errno", "-fno-trapping-math", "-fopenmp-simd",
+              "-fno-builtin-sin", "-fno-builtin-cos", "-fno-builtin-sincos")
+_SIMD_MATH = ("sin", "cos", "tan", "exp", "log", "pow", "atan", "atan2", "tanh", "sinh", "cosh", "asin", "acos", "erf")
+
+_BINARY = {
+    ca.OP_ADD: "{0} + {1}", ca.OP_SUB: "{0} - {1}", ca.OP_MUL: "{0} * {1}", ca.OP_DIV: "{0} / {1}",
+    ca.OP_LT: "({0} < {1} ? 1.0 : 0.0)", ca.OP_LE: "({0} <= {1} ? 1.0 : 0.0)",
+    ca.OP_EQ: "({0} == {1} ? 1.0 : 0.0)", ca.OP_NE: "({0} != {1} ? 1.0 : 0.0)",
+    ca.OP_AND: "(({0} != 0 && {1} != 0) ? 1.0 : 0.0)", ca.OP_OR: "(({0} != 0 || {1} != 0) ? 1.0 : 0.0)",
+    ca.OP_IF_ELSE_ZERO: "({0} != 0 ? {1} : 0.0)", ca.OP_FMIN: "fmin({0}, {1})", ca.OP_FMAX: "fmax({0}, {1})",
+    ca.OP_POW: "pow({0}, {1})", ca.OP_CONSTPOW: "pow({0}, {1})", ca.OP_ATAN2: "atan2({0}, {1})",
+    ca.OP_COPYSIGN: "copysign({0}, {1})", ca.OP_FMOD: "fmod({0}, {1})",
+}
+_UNARY = {
+    ca.OP_ASSIGN: "{0}", ca.OP_NEG: "-{0}", ca.OP_SQ: "{0} * {0}", ca.OP_TWICE: "2.0 * {0}",
+    ca.OP_SQRT: "sqrt({0})", ca.OP_INV: "1.0 / {0}", ca.OP_FABS: "fabs({0})",
+    ca.OP_SIN: "sin({0})", ca.OP_COS: "cos({0})", ca.OP_TAN: "tan({0})", ca.OP_EXP: "exp({0})",
+    ca.OP_LOG: "log({0})", ca.OP_ATAN: "atan({0})", ca.OP_ASIN: "asin({0})", ca.OP_ACOS: "acos({0})",
+    ca.OP_TANH: "tanh({0})", ca.OP_SINH: "sinh({0})", ca.OP_COSH: "cosh({0})", ca.OP_ERF: "erf({0})",
+    ca.OP_NOT: "({0} == 0 ? 1.0 : 0.0)", ca.OP_FLOOR: "floor({0})", ca.OP_CEIL: "ceil({0})",
+    ca.OP_SIGN: "({0} > 0 ? 1.0 : ({0} < 0 ? -1.0 : 0.0))",
+}
+_warned = False
+_lock = threading.Lock()
+_loaded: dict[str, ctypes.CDLL] = {}
+
+
+def _body(fn: ca.Function, source, target, L: int) -> list[str]:
+    """C statements evaluating ``fn`` lane-wise: ``source(i, nz)`` / ``target(o, nz)`` give the
+    C lvalues/rvalues (indexed by lane ``j``) of input i and output o at nonzero nz."""
+    if not fn.is_a("SXFunction"):
+        raise ConfigError(f"{fn.name()}: lane code needs an SX function (expand() an MX one first)")
+    lines = []
+    for k in range(fn.n_instructions()):
+        op = fn.instruction_id(k)
+        ins, outs = fn.instruction_input(k), fn.instruction_output(k)
+        if op == ca.OP_INPUT:
+            rhs = source(*ins)
+            lines.append(f"_Pragma(\"omp simd\") for (j = 0; j < {L}; ++j) w[{outs[0]}][j] = {rhs};")
+        elif op == ca.OP_OUTPUT:
+            lines.append(f"_Pragma(\"omp simd\") for (j = 0; j < {L}; ++j) {target(*outs)} = w[{ins[0]}][j];")
+        elif op == ca.OP_CONST:
+            c = float(fn.instruction_constant(k))
+            lit = repr(c) if np.isfinite(c) else ("(1.0/0.0)" if c > 0 else ("(-1.0/0.0)" if c < 0 else "(0.0/0.0)"))
+            lines.append(f"_Pragma(\"omp simd\") for (j = 0; j < {L}; ++j) w[{outs[0]}][j] = {lit};")
+        elif op in _BINARY:
+            expr = _BINARY[op].format(f"w[{ins[0]}][j]", f"w[{ins[1]}][j]")
+            lines.append(f"_Pragma(\"omp simd\") for (j = 0; j < {L}; ++j) w[{outs[0]}][j] = {expr};")
+        elif op in _UNARY:
+            expr = _UNARY[op].format(f"w[{ins[0]}][j]")
+            lines.append(f"_Pragma(\"omp simd\") for (j = 0; j < {L}; ++j) w[{outs[0]}][j] = {expr};")
+        else:
+            raise ConfigError(f"{fn.name()}: operation {op} is not supported in lane code")
+    return lines
+
+
+def _header() -> str:
+    simd = "\n".join(f'__attribute__((simd("notinbranch"))) double {f}(double);' for f in _SIMD_MATH
+                     if f not in ("pow", "atan2"))
+    simd += '\n__attribute__((simd("notinbranch"))) double pow(double, double);'
+    simd += '\n__attribute__((simd("notinbranch"))) double atan2(double, double);'
+    return simd + """
+double sqrt(double); double fabs(double); double fmin(double, double); double fmax(double, double);
+double copysign(double, double); double fmod(double, double); double floor(double); double ceil(double);
+"""
+
+
+def emit_fold_c(step: ca.Function, final: ca.Function, lanes: int, symbol: str, e_single: bool = False) -> str:
+    """C source of ``symbol(const double** arg, double** res, long groups, long steps)``.
+
+    Folds ``step(z, e, <shared per-step inputs>, <shared constants>) -> z⁺`` over ``steps``
+    steps for G groups of L lanes, then applies ``final(z, <constants>) -> z_out``. Argument
+    layout: arg[0] = z₀ (G, n_z, L); arg[1] = per-sample per-step input e (G, steps, n_e, L);
+    arg[2..1+s] = shared per-step inputs (steps, n) each; the rest are shared constants, passed
+    to ``step`` after the per-step inputs and to ``final`` after z (in order, all of them).
+    res[0] = z_out (G, n_z, L). With ``e_single`` the per-sample input e is float32 (noise draws
+    need no more precision, and NumPy draws float32 normals faster).
+    """
+    L = lanes
+    nz = step.nnz_in(0)
+    ne = step.nnz_in(1)
+    # step inputs: z, e, then shared per-step inputs, then constants; final inputs: z, constants
+    n_const = final.n_in() - 1
+    n_steps_in = step.n_in() - 2 - n_const
+    if n_steps_in < 0 or step.nnz_out(0) != nz or final.nnz_in(0) != nz or final.nnz_out(0) != nz:
+        raise ConfigError("fold: step(z, e, per-step..., constants...) -> z and final(z, constants...) -> z expected")
+    per_step = [step.nnz_in(2 + i) for i in range(n_steps_in)]
+    for i in range(n_const):
+        if step.nnz_in(2 + n_steps_in + i) != final.nnz_in(1 + i):
+            raise ConfigError("fold: step and final must take the same constants")
+    n_arg = 2 + n_steps_in + n_const
+
+    def step_src(i, k):
+        if i == 0:
+            return f"zi[{k}][j]"
+        if i == 1:
+            return f"e[{k * L} + j]"
+        if i < 2 + n_steps_in:
+            return f"arg[{i}][t * {per_step[i - 2]} + {k}]"
+        return f"arg[{i}][{k}]"
+
+    def final_src(i, k):
+        return f"zi[{k}][j]" if i == 0 else f"arg[{1 + n_steps_in + i}][{k}]"
+
+    step_body = "\n      ".join(_body(step, step_src, lambda o, k: f"zo[{k}][j]", L))
+    final_body = "\n    ".join(_body(final, final_src, lambda o, k: f"r[{k * L} + j]", L))
+    nw = max(1, step.sz_w(), final.sz_w())
+    return f"""/* generated by nspi_sym.lanes: fold of {step.name()} then {final.name()} */
+{_header()}
+#pragma GCC diagnostic ignored "-Wunused-variable"
+void {symbol}(const double** arg, double** res, long groups, long steps) {{
+  long g, t; int j, k;
+  double w[{nw}][{L}] __attribute__((aligned(64)));
+  double za[{nz}][{L}] __attribute__((aligned(64))), zb[{nz}][{L}] __attribute__((aligned(64)));
+  for (g = 0; g < groups; ++g) {{
+    double (*zi)[{L}] = za, (*zo)[{L}] = zb, (*zt)[{L}];
+    const double* z0 = arg[0] + g * {nz * L};
+    double* r = res[0] + g * {nz * L};
+    for (k = 0; k < {nz}; ++k) for (j = 0; j < {L}; ++j) za[k][j] = z0[k * {L} + j];
+    for (t = 0; t < steps; ++t) {{
+      const {'float' if e_single else 'double'}* e = ((const {'float' if e_single else 'double'}*)arg[1]) + (g * steps + t) * {ne * L};
+      {step_body}
+      zt = zi; zi = zo; zo = zt;
+    }}
+    {final_body}
+  }}
+}}
+"""
+
+
+class LaneKernel:
+    """A compiled lane-parallel fold: ``kernel(args, outs, groups, steps)`` on lane-major arrays.
+
+    ``args`` and ``outs`` are float64 C-contiguous arrays (mapped ones of shape (G, n, L) or any
+    shape with G·n·L numbers; shared ones of n numbers). The call releases the GIL.
+    """
+
+    def __init__(self, lib: ctypes.CDLL, symbol: str, lanes: int):
+        self.lanes = lanes
+        self._call = getattr(lib, symbol)
+        self._call.restype = None
+        self._call.argtypes = [ctypes.POINTER(ctypes.c_void_p), ctypes.POINTER(ctypes.c_void_p), ctypes.c_long,
+                               ctypes.c_long]
+
+    def pointers(self, arrays) -> ctypes.Array:
+        """A reusable pointer table for ``arrays`` (keep the arrays alive while it is used)."""
+        table = (ctypes.c_void_p * len(arrays))()
+        for i, a in enumerate(arrays):
+            if a.dtype not in (np.float64, np.float32) or not a.flags.c_contiguous:
+                raise ConfigError("lane kernel arrays must be C-contiguous float64 (float32 for single-precision e)")
+            table[i] = a.ctypes.data
+        return table
+
+    def __call__(self, arg_table, res_table, groups: int, steps: int) -> None:
+        self._call(arg_table, res_table, groups, steps)
+
+
+def lane_fold_kernel(step: ca.Function, final: ca.Function, lanes: int = 8, e_single: bool = False) -> LaneKernel | None:
+    """Compile (or load from the cache) the lane-parallel fold of ``step`` then ``final``.
+
+    Returns None (after one warning) when lane code cannot be built here; see :func:`emit_fold_c`.
+    """
+    if os.environ.get("NSPI_SYM_NO_COMPILE") == "1" or os.environ.get("NSPI_SYM_NO_LANES") == "1":
+        return None
+    compiler = find_compiler()
+    if compiler is None:
+        return None
+    h = hashlib.sha256()
+    h.update(step.serialize().encode())
+    h.update(final.serialize().encode())
+    h.update(repr((lanes, e_single, LANE_FLAGS, ca.__version__, compiler)).encode())
+    key = h.hexdigest()[:24]
+    symbol = f"nspi_fold_{key}"
+    with _lock:
+        if key in _loaded:
+            return LaneKernel(_loaded[key], symbol, lanes)
+    lib_path = cache_dir() / f"{symbol}.so"
+    if not lib_path.exists():
+        try:
+            source = emit_fold_c(step, final, lanes, symbol, e_single)
+        except ConfigError as exc:
+            _warn_once(f"{exc}; using CasADi's generated code instead")
+            return None
+        with tempfile.TemporaryDirectory(dir=lib_path.parent, prefix=".lanes-") as tmp:
+            src = Path(tmp) / f"{symbol}.c"
+            src.write_text(source)
+            out = Path(tmp) / f"{symbol}.so"
+            cmd = [compiler, *LANE_FLAGS, "-fPIC", "-shared", str(src), "-o", str(out), "-lmvec", "-lm"]
+            proc = subprocess.run(cmd, capture_output=True, text=True)
+            if proc.returncode != 0:
+                cmd = [c for c in cmd if c not in ("-march=native", "-lmvec")]
+                proc = subprocess.run(cmd, capture_output=True, text=True)
+            if proc.returncode != 0:
+                _warn_once(f"compiling lane code failed ({proc.stderr.strip()[-300:]}); using CasADi's generated code")
+                return None
+            os.replace(out, lib_path)
+    lib = ctypes.CDLL(str(lib_path))
+    with _lock:
+        _loaded[key] = lib
+    return LaneKernel(lib, symbol, lanes)
+
+
+def _warn_once(message: str) -> None:
+    global _warned
+    if not _warned:
+        warnings.warn(f"nspi_sym: {message}", RuntimeWarning, stacklevel=3)
+        _warned = True

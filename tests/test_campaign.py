@@ -1,0 +1,216 @@
+"""Campaigns: parallel and Dask execution give the same numbers; nothing is lost or silently reused."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nspi_sym import campaign, runner
+from nspi_sym.campaign import CampaignError, TrialStore, make_spec, run_campaign
+from nspi_sym.errors import ConfigError
+
+TINY = {"T": 1.5}  # single-agent: 150 Euler steps, well under a second per trial
+N = 6
+
+
+def spec(seed=0, trials=N, overrides=TINY, controllers=("pd",), kind="run"):
+    return make_spec(kind, "single-agent", list(controllers), trials, seed, dict(overrides))
+
+
+def summary(path) -> dict:
+    return json.loads((Path(path) / "summary.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """An uninterrupted campaign computed in this process (no worker pool)."""
+    out = tmp_path_factory.mktemp("ref") / "ref"
+    outcome = run_campaign(spec(), out, workers=1, quiet=True, outputs=False)
+    assert outcome.computed == N and outcome.reused == 0
+    return out
+
+
+def test_worker_pool_gives_the_same_numbers_as_one_process(reference, tmp_path):
+    outcome = run_campaign(spec(), tmp_path / "pool", workers=2, quiet=True, outputs=False)
+    assert outcome.computed == N
+    pids = {json.loads(p.read_text())["worker"]["pid"] for p in (tmp_path / "pool/trials/pd").glob("*.json")}
+    assert os.getpid() not in pids and len(pids) >= 1  # trials ran in worker processes
+    assert runner.deterministic_view(summary(tmp_path / "pool")) == runner.deterministic_view(summary(reference))
+
+
+def test_interrupted_then_resumed_equals_uninterrupted(reference, tmp_path):
+    out = tmp_path / "c"
+    seen = []
+
+    def stop_after_two(result):
+        seen.append(result["index"])
+        if len(seen) == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_campaign(spec(), out, workers=1, quiet=True, outputs=False, on_trial=stop_after_two)
+    assert not (out / "summary.json").exists()
+    assert len(list((out / "trials/pd").glob("*.npz"))) == 2
+    assert json.loads((out / "campaign.json").read_text())["status"] == "interrupted"
+    with pytest.raises(ConfigError, match="--resume"):
+        run_campaign(spec(), out, workers=1, quiet=True, outputs=False)  # neither resume nor force
+    outcome = run_campaign(spec(), out, workers=2, quiet=True, outputs=False, resume=True)
+    assert (outcome.computed, outcome.reused) == (N - 2, 2)
+    assert runner.deterministic_view(summary(out)) == runner.deterministic_view(summary(reference))
+    again = run_campaign(spec(), out, workers=2, quiet=True, outputs=False, resume=True)
+    assert (again.computed, again.reused) == (0, N)
+
+
+def test_corrupted_truncated_and_half_written_trials_are_recomputed(reference, tmp_path):
+    out = tmp_path / "c"
+    run_campaign(spec(), out, workers=1, quiet=True, outputs=False)
+    store, sp = TrialStore(out), spec()
+    flipped = store.npz_path("pd", 1)
+    data = bytearray(flipped.read_bytes())
+    data[len(data) // 2] ^= 0xFF
+    flipped.write_bytes(bytes(data))
+    truncated = store.npz_path("pd", 3)
+    truncated.write_bytes(truncated.read_bytes()[:100])
+    store.manifest_path("pd", 4).unlink()  # killed between writing the data and its manifest
+    (store.trial_dir("pd") / ".trial-00005.npz.tmp-1-abcd").write_bytes(b"partial")
+    assert "SHA-256" in store.check(sp, "pd", 1)
+    assert "truncated" in store.check(sp, "pd", 3)
+    assert "half-written" in store.check(sp, "pd", 4)
+    with pytest.raises(CampaignError, match="corrupted"):
+        store.load(sp, "pd", 1)
+    outcome = run_campaign(sp, out, workers=1, quiet=True, outputs=False, resume=True)
+    assert outcome.computed == 3 and sorted(outcome.recomputed) == ["pd/1", "pd/3", "pd/4"]
+    assert not list(store.trial_dir("pd").glob(".*tmp*"))
+    assert all(store.check(sp, "pd", i) is None for i in range(N))
+    assert runner.deterministic_view(summary(out)) == runner.deterministic_view(summary(reference))
+
+
+def test_a_trial_of_another_campaign_is_not_used(tmp_path):
+    out = tmp_path / "c"
+    run_campaign(spec(trials=2), out, workers=1, quiet=True, outputs=False)
+    other = spec(seed=5, trials=2)
+    assert TrialStore(out).check(other, "pd", 0) == "belongs to a different campaign"
+
+
+def test_a_different_campaign_is_refused_and_left_untouched(tmp_path):
+    out = tmp_path / "c"
+    run_campaign(spec(trials=2), out, workers=1, quiet=True, outputs=False)
+    before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    for other, flags, pattern in [
+        (spec(seed=1, trials=2), {}, r"different campaign \(seed 0 \(stored\) vs 1"),
+        (spec(trials=2, overrides={"T": 1.0}), {}, r"parameters T: 1.5 vs 1.0"),
+        (spec(seed=1, trials=2), {"resume": True}, "cannot resume"),
+        (make_spec("run", "two-agents", ["pd"], 2, 0, {"T": 1.0}), {}, "scenario 'single-agent'"),
+    ]:
+        with pytest.raises(ConfigError, match=pattern):
+            run_campaign(other, out, workers=1, quiet=True, outputs=False, **flags)
+    assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == before
+    with pytest.raises(ConfigError, match="exclude each other"):
+        run_campaign(spec(trials=2), out, resume=True, force=True, quiet=True, outputs=False)
+    # --force replaces it; more trials with --resume extend it
+    replaced = run_campaign(spec(seed=1, trials=2), out, workers=1, quiet=True, outputs=False, force=True)
+    assert replaced.computed == 2 and summary(out)["seed"] == 1
+    extended = run_campaign(spec(seed=1, trials=3), out, workers=1, quiet=True, outputs=False, resume=True)
+    assert (extended.computed, extended.reused) == (1, 2) and summary(out)["trials"] == 3
+
+
+def test_a_directory_with_other_files_is_refused(tmp_path):
+    (tmp_path / "notes.txt").write_text("mine")
+    with pytest.raises(ConfigError, match="not empty.*notes.txt"):
+        run_campaign(spec(trials=1), tmp_path, workers=1, quiet=True, outputs=False)
+    out = run_campaign(spec(trials=1), tmp_path, workers=1, quiet=True, outputs=False, force=True)
+    assert out.computed == 1 and (tmp_path / "notes.txt").read_text() == "mine"  # --force deletes only nspi files
+
+
+def test_bad_arguments_are_clear_errors(tmp_path):
+    with pytest.raises(ConfigError, match="trials=0 must be an integer >= 1"):
+        spec(trials=0)
+    with pytest.raises(ConfigError, match=r"unknown controller\(s\) \['lqr'\]"):
+        spec(controllers=("lqr",))
+    with pytest.raises(ConfigError, match="no parameter.*'Tf'.*valid names"):
+        spec(overrides={"Tf": 3.0})
+    with pytest.raises(ConfigError, match="workers=0"):
+        run_campaign(spec(trials=1), tmp_path / "w", workers=0, quiet=True)
+    assert not (tmp_path / "w").exists()
+
+
+def test_unreachable_scheduler_is_a_clear_error_and_writes_nothing(tmp_path):
+    t0 = time.time()
+    with pytest.raises(ConfigError, match=r"cannot reach a Dask scheduler at 'tcp://127.0.0.1:9'.*dask scheduler"):
+        run_campaign(spec(trials=1), tmp_path / "d", scheduler="tcp://127.0.0.1:9", connect_timeout=1.0, quiet=True)
+    assert time.time() - t0 < 30
+    assert not (tmp_path / "d").exists() or not any((tmp_path / "d").iterdir())
+
+
+def test_local_dask_cluster_gives_the_same_numbers(reference, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(processes=True, n_workers=2, threads_per_worker=1, host="127.0.0.1",
+                                  dashboard_address=None) as cluster:
+        outcome = run_campaign(spec(), tmp_path / "dask", scheduler=cluster.scheduler_address, quiet=True, outputs=False)
+    assert outcome.computed == N
+    workers = {json.loads(p.read_text())["worker"]["pid"] for p in (tmp_path / "dask/trials/pd").glob("*.json")}
+    assert os.getpid() not in workers
+    assert json.loads((tmp_path / "dask/campaign.json").read_text())["executor"]["mode"] == "dask"
+    assert runner.deterministic_view(summary(tmp_path / "dask")) == runner.deterministic_view(summary(reference))
+
+
+def test_a_killed_worker_loses_nothing(reference, tmp_path):
+    out = tmp_path / "k"
+    killed = []
+
+    def kill_a_worker(result):
+        if not killed:
+            killed.append(result["worker"]["pid"])
+            os.kill(result["worker"]["pid"], signal.SIGKILL)
+
+    with pytest.raises(CampaignError, match="worker process died.*--resume"):
+        run_campaign(spec(trials=12, overrides={"T": 3.0}), out, workers=2, quiet=True, outputs=False,
+                     on_trial=kill_a_worker)
+    saved = [i for i in range(12) if TrialStore(out).check(spec(trials=12, overrides={"T": 3.0}), "pd", i) is None]
+    assert 1 <= len(saved) < 12
+    outcome = run_campaign(spec(trials=12, overrides={"T": 3.0}), out, workers=2, quiet=True, outputs=False, resume=True)
+    assert outcome.computed == 12 - len(saved)
+    ref = run_campaign(spec(trials=12, overrides={"T": 3.0}), tmp_path / "ref12", workers=1, quiet=True, outputs=False)
+    assert runner.deterministic_view(summary(out)) == runner.deterministic_view(ref.summary)
+
+
+def test_ctrl_c_on_the_command_line_then_resume(reference, tmp_path):
+    """A real SIGINT to `nspi run` with worker processes: exit 130, trials kept, resume completes."""
+    out = tmp_path / "cli"
+    args = [sys.executable, "-m", "nspi_sym", "run", "single-agent", "--trials", "16", "--seed", "0", "--set", "T=10.0",
+            "--workers", "2", "--out", str(out), "--no-report"]
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while time.time() < deadline and len(list(out.glob("trials/pd/*.json"))) < 2:
+        time.sleep(0.02)
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, (stdout, stderr)
+    assert "--resume" in stdout and "Traceback" not in stderr
+    done = len(list(out.glob("trials/pd/*.json")))
+    assert 2 <= done < 16
+    resumed = subprocess.run(args + ["--resume", "--quiet"], capture_output=True, text=True, timeout=120)
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"{16 - done} trial(s) computed, {done} reused" in resumed.stdout
+    ref = run_campaign(spec(trials=16, overrides={"T": 10.0}), tmp_path / "ref16", workers=2, quiet=True, outputs=False)
+    assert runner.deterministic_view(summary(out)) == runner.deterministic_view(ref.summary)
+
+
+def test_workers_load_compiled_libraries_instead_of_recompiling(tmp_path, monkeypatch):
+    cache = tmp_path / "cache"
+    monkeypatch.setenv("NSPI_SYM_CACHE", str(cache))
+    overrides = {"T": 1.0, "dt": 0.02}  # a step size no other test uses: its libraries are new here
+    run_campaign(spec(trials=2, overrides=overrides), tmp_path / "a", workers=2, quiet=True, outputs=False)
+    libs = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in cache.glob("*.so")}
+    assert libs  # the first campaign's workers compiled into the fresh cache
+    run_campaign(spec(seed=1, trials=4, overrides=overrides), tmp_path / "b", workers=2, quiet=True, outputs=False)
+    after = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in cache.glob("*.so")}
+    assert after == libs  # new worker processes loaded every library; none was rebuilt

@@ -1,0 +1,209 @@
+"""The paper's two scenarios with PD on every task (its negative result), and scenario parameters.
+
+Numbers pinned below come from the closed loop with the numbers of shared/reference/scenarios.md
+(explicit Euler, analytic PD rates); ranges are loose but would catch a change of behaviour:
+single agent: min clearance 0.43 m, final goal error 34.6 m, x never beyond 11.6 m;
+two agents: final centroid error 15.4 m, never below 13.7 m, min clearance 0.34 m.
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+import pytest
+
+import nspi_sym as ns
+from nspi_sym import scenarios
+from nspi_sym.errors import ConfigError
+from nspi_sym.scenario import parse_assignment
+
+
+def run(name, overrides=None):
+    s = scenarios.get(name).build("pd", overrides)
+    return s, ns.simulate(s.hierarchy, s.x0, s.T, s.dt, method=s.method, params=s.params)
+
+
+# ----------------------------------------------------------------------------- single agent
+@pytest.mark.parametrize("derivative", ["analytic", "finite_difference"])
+def test_single_agent_pd_stuck_in_front_of_obstacle(derivative):
+    s, r = run("single-agent", {"derivative": derivative})
+    k = r.level_names.index(s.goal_level)
+    assert s.tolerance == 5.0
+    # never enters the obstacle ...
+    assert 0.1 < r.min_clearance < 2.0
+    # ... and ends far from the goal: stuck (the course is 40 m long)
+    assert 25.0 < r.final_errors[k] < 40.0
+    assert r.errors[:, k].min() > 20.0  # not at any time near the goal either
+    assert r.x[:, 0].max() < 20.0 - 8.0  # never gets past the obstacle's near side
+    assert np.abs(r.x[:, 1]).max() < 1e-9  # head-on: the hierarchy has no way around (the local minimum)
+    # the obstacle task switched on, braked the robot into reverse, and released it
+    act = r.activation[:, 0]
+    assert act.any() and np.sum(np.diff(act) > 0) >= 1
+    assert np.sum(np.diff(np.sign(r.x[:, 2])) != 0) >= 2  # speed + → − → +
+
+
+def test_single_agent_pd_keeps_oscillating():
+    """Over a longer horizon the robot keeps bouncing between ~5 m and ~11 m: the paper's oscillation."""
+    s, r = run("single-agent", {"T": 60.0})
+    act = r.activation[:, 0]
+    assert np.sum(np.diff(act) > 0) >= 5  # repeated activation episodes
+    assert r.x[:, 0].max() < 12.0 and r.min_clearance > 0.1
+    last = r.x[-2000:, 0]  # the last 20 s
+    assert last.max() - last.min() > 3.0
+    assert r.final_errors[1] > 25.0
+
+
+# ----------------------------------------------------------------------------- two agents
+@pytest.mark.parametrize("derivative", ["analytic", "finite_difference"])
+def test_two_agents_pd_centroid_does_not_reach_goal(derivative):
+    s, r = run("two-agents", {"derivative": derivative})
+    k = r.level_names.index(s.goal_level)
+    assert r.level_names == ["obstacle", "centroid", "spacing"] and s.tolerance == 5.0
+    assert 0.1 < r.min_clearance < 2.0  # neither agent enters the obstacle
+    assert 10.0 < r.final_errors[k] < 22.0  # the centroid ends well outside the 5 m tolerance
+    assert r.errors[:, k].min() > 10.0  # and is never within it
+    # how it fails with these numbers: deflected below the obstacle, the lightly damped centroid
+    # PD (K_p = 0.04, K_d = 0.05) carries it past the goal's x, 14–15 m south of the goal
+    centroid = (r.x[:, 0:2] + r.x[:, 4:6]) / 2
+    assert centroid[-1, 1] < -15.0 and centroid[-1, 0] > 40.0
+    assert r.activation[:, 0].any()
+
+
+def test_two_agents_pd_same_with_augmented_projector():
+    """The negative result is the PD's, not the projector's: the augmented projector fails alike."""
+    s = scenarios.get("two-agents").build("pd")
+    h = ns.Hierarchy(s.hierarchy.system, [ns.Level(e.task, e.controller) for e in s.hierarchy.levels],
+                     projector="augmented", name="two_agents_augmented")
+    r = ns.simulate(h, s.x0, s.T, s.dt)
+    assert r.min_clearance > 0.1 and 10.0 < r.final_errors[1] < 22.0
+
+
+# ----------------------------------------------------------------------------- scenario parameters
+@pytest.mark.parametrize("name", ["single-agent", "two-agents"])
+def test_defaults_are_the_reference_numbers(name):
+    sc = scenarios.get(name)
+    v = sc.values()
+    assert v["obstacle_centre"] == [20.0, 0.0] and v["obstacle_radius"] == 8.0
+    assert v["safe_distance"] == 12.0 and v["threshold"] == 10.0
+    assert v["obstacle_kp"] == 3.0 and v["obstacle_kd"] == 0.0 and v["T"] == 10.0 and v["tolerance"] == 5.0
+    assert v["noise_variance"] == 0.1 and v["alpha"] == 10.0 and v["samples"] == 10_000
+    if name == "single-agent":
+        assert v["goal"] == [40.0, 0.0] and v["start"] == [0.0, 0.0, 1.0, 0.0] and v["dt"] == 0.01
+        assert v["goal_kp"] == 0.04 and v["goal_kd"] == 0.05 and v["cost_weight"] == 0.07
+    else:
+        assert v["goal"] == [40.0, -5.0] and v["start"] == [0.0, -7.0, 1.0, 0.0, 0.0, -3.0, 1.0, 0.0]
+        assert v["dt"] == 0.1 and v["spacing"] == 4.0 and v["spacing_kp"] == 1.0 and v["spacing_kd"] == 1.0
+        assert v["cost_weight"] == 0.04
+
+
+def test_overrides_reach_the_hierarchy():
+    sc = scenarios.get("single-agent")
+    v = sc.values({"goal": [30, 5], "goal_kp": 1, "samples": 200.0})
+    assert v["goal"] == [30.0, 5.0] and v["goal_kp"] == 1.0 and isinstance(v["goal_kp"], float)
+    assert v["samples"] == 200 and isinstance(v["samples"], int)
+    s = sc.build("pd", {"goal": [30.0, 5.0], "goal_kp": 0.1, "obstacle_radius": 6.0, "start": [1.0, 2.0, 0.0, 0.5],
+                        "T": 4.0, "dt": 0.02})
+    p = s.hierarchy.params
+    assert p["goal.goal"].default.tolist() == [30.0, 5.0] and p["goal.kp"].default.tolist() == [0.1]
+    assert p["obstacle.radius"].default.tolist() == [6.0]
+    assert s.goal == (30.0, 5.0) and s.obstacles == [((20.0, 0.0), 6.0)]
+    assert s.x0.tolist() == [1.0, 2.0, 0.0, 0.5] and s.T == 4.0 and s.dt == 0.02
+    r = ns.simulate(s.hierarchy, s.x0, s.T, s.dt)
+    assert r.t.size == 201 and r.errors[0, 1] == pytest.approx(np.hypot(29.0, 3.0))
+    # the defaults are untouched by a build with overrides
+    assert sc.values()["goal"] == [40.0, 0.0]
+
+
+def test_smooth_activation_override_builds_a_smooth_level():
+    s = scenarios.get("two-agents").build("pd", {"activation": "smooth"})
+    assert s.hierarchy.levels[0].task.smooth
+
+
+@pytest.mark.parametrize(
+    "overrides, pattern",
+    [
+        ({"goal_position": [1, 2]}, r"no parameter\(s\) \['goal_position'\]; valid names: \[.*'goal'.*'goal_kp'"),
+        ({"Kp": 1.0, "goal": [1, 2]}, r"no parameter\(s\) \['Kp'\]; valid names"),
+        ({"goal": "far"}, r"parameter 'goal' must be a list of 2 numbers like \[40\.0, 0\.0\], got 'far'"),
+        ({"goal": [1.0, 2.0, 3.0]}, r"parameter 'goal' must be a list of 2 numbers"),
+        ({"goal": [1.0, "x"]}, r"parameter 'goal' must be a list of numbers"),
+        ({"goal": [1.0, float("inf")]}, r"parameter 'goal' must be finite"),
+        ({"goal_kp": "fast"}, r"parameter 'goal_kp' must be a finite number, got 'fast'"),
+        ({"goal_kp": True}, r"parameter 'goal_kp' must be a finite number, got True"),
+        ({"T": float("nan")}, r"parameter 'T' must be a finite number"),
+        ({"samples": 2.5}, r"parameter 'samples' must be an integer, got 2\.5"),
+        ({"importance_sampling": 2}, r"parameter 'importance_sampling' must be True or False"),
+        ({"activation": "medium"}, r"parameter 'activation' = 'medium' must be one of \['hard', 'smooth'\]"),
+        ({"derivative": 1}, r"parameter 'derivative' = 1 must be one of \['analytic', 'finite_difference'\]"),
+    ],
+)
+def test_bad_overrides_are_clear_errors(overrides, pattern):
+    sc = scenarios.get("single-agent")
+    with pytest.raises(ConfigError, match=pattern):
+        sc.values(overrides)
+    with pytest.raises(ConfigError, match=pattern):
+        sc.build("pd", overrides)
+
+
+def test_unknown_scenario_and_controller():
+    with pytest.raises(ConfigError, match=r"unknown scenario 'three-agents'; available: \[.*'single-agent'"):
+        scenarios.get("three-agents")
+    with pytest.raises(ConfigError, match=r"controller 'mpc' is not one of \['pd', 'pi', 'ilqr'\]"):
+        scenarios.get("single-agent").build("mpc")
+
+
+# ----------------------------------------------------------------------------- --set parsing
+@pytest.mark.parametrize(
+    "text, expected",
+    [
+        ("goal=[30, 5]", ("goal", [30, 5])),
+        ("goal = (30.5, -2)", ("goal", (30.5, -2))),
+        ("T=5", ("T", 5)),
+        ("obstacle_kp=3e0", ("obstacle_kp", 3.0)),
+        ("importance_sampling=True", ("importance_sampling", True)),
+        ("activation=smooth", ("activation", "smooth")),
+        ("derivative=finite_difference", ("derivative", "finite_difference")),
+        ("activation='hard'", ("activation", "hard")),
+        ("name=-3", ("name", -3)),
+        ("tolerance=2.5", ("tolerance", 2.5)),
+    ],
+)
+def test_parse_assignment_literals(text, expected):
+    assert parse_assignment(text) == expected
+
+
+@pytest.mark.parametrize(
+    "text",
+    [
+        "x=__import__('os')",
+        "x=__import__('os').system('touch /tmp/nspi_parse_pwned')",
+        "x=open('/etc/passwd').read()",
+        "x=(lambda: 1)()",
+        "x=[i for i in range(3)]",
+        "x=1+1",
+        "x=2**100000",
+        "x=goal[0]",
+        "x=[1, 2",
+        "x=a b",
+    ],
+)
+def test_parse_assignment_never_evaluates_code(text):
+    with pytest.raises(ConfigError, match=r"--set x: .* is not a literal"):
+        parse_assignment(text)
+    assert not os.path.exists("/tmp/nspi_parse_pwned")
+
+
+@pytest.mark.parametrize("text, pattern", [("goal", r"expected NAME=VALUE"), ("=5", r"the name before '=' is empty")])
+def test_parse_assignment_malformed(text, pattern):
+    with pytest.raises(ConfigError, match=pattern):
+        parse_assignment(text)
+
+
+def test_parsed_assignment_is_type_checked_by_the_scenario():
+    sc = scenarios.get("two-agents")
+    name, value = parse_assignment("spacing=2")
+    assert sc.values({name: value})["spacing"] == 2.0
+    name, value = parse_assignment("spacing=[2, 3]")
+    with pytest.raises(ConfigError, match=r"parameter 'spacing' must be a finite number, got \[2, 3\]"):
+        sc.values({name: value})
