@@ -30,18 +30,6 @@ def _heading_indices(setup) -> list[int | None]:
     return out
 
 
-def _limits(setup, X: np.ndarray, chain) -> tuple[tuple[float, float], tuple[float, float]]:
-    pts = [chain.reshape(-1, 2)] if chain is not None else [p for p in plots.agent_xy(setup, X)]
-    for centre, radius in setup.obstacles:
-        pts.append(np.array([[centre[0] - radius, centre[1] - radius], [centre[0] + radius, centre[1] + radius]]))
-    if setup.goal is not None:
-        pts.append(np.array([setup.goal]))
-    allp = np.concatenate(pts)
-    lo, hi = allp.min(axis=0), allp.max(axis=0)
-    pad = 0.08 * max(hi - lo) + 1e-9
-    return (lo[0] - pad, hi[0] + pad), (lo[1] - pad, hi[1] + pad)
-
-
 def animate_trial(setup, arrays: dict, path, title: str = "", fps: int = 20, max_frames: int = 150) -> Path:
     """Write the GIF of one trial's ``arrays`` (as stored by a campaign) to ``path``."""
     if fps < 1 or max_frames < 2:
@@ -61,7 +49,7 @@ def animate_trial(setup, arrays: dict, path, title: str = "", fps: int = 20, max
     fig = plots._figure(6.4, 5.0)
     ax = fig.subplots()
     plots._draw_scene(ax, setup)
-    (xl, yl) = _limits(setup, X, chain)
+    xl, yl = plots.scene_bounds(setup, [X], pad=0.08)
     ax.set_xlim(*xl)
     ax.set_ylim(*yl)
     ax.set_aspect("equal", adjustable="box")

@@ -189,13 +189,16 @@ class PathIntegralPolicy(Policy):
         step, final = self._step_functions()
         self._lanes = None
         if ctrl.backend in ("auto", "lanes"):
-            self._lanes = lane_fold_kernel(step, final, ctrl.lanes, e_single=True)
+            self._lanes = lane_fold_kernel(step, final, ctrl.lanes, box_muller=True)
             if self._lanes is None and ctrl.backend == "lanes":
                 raise ConfigError("backend='lanes' needs a C compiler and glibc's vector math library (libmvec)")
         self.backend = "lanes" if self._lanes is not None else "casadi"
         self.L = ctrl.lanes if self._lanes is not None else 1
-        # the lane kernel reads float32 noise (NumPy draws it faster; the rollouts stay float64)
+        # Lane kernel: NumPy draws float32 uniforms, the kernel turns them into normals (Box–Muller,
+        # vectorised) and writes them back; ~4x cheaper than NumPy's normals. CasADi backend:
+        # NumPy's float64 standard normals.
         self.noise_dtype = np.float32 if self._lanes is not None else np.float64
+        self.n_draw = 2 * (-(-self.nu // 2)) if self._lanes is not None else self.nu
         self.chunk = -(-ctrl.chunk // self.L) * self.L
         if self._lanes is None:
             self._kernel = self._casadi_block(step, final)
@@ -292,7 +295,7 @@ class PathIntegralPolicy(Policy):
         self.noise_all = np.zeros((self.M_pad // L, self.n_blocks_max * B, self.nu, L), dtype=self.noise_dtype) if keep else None
         self._scratch = []
         for _ in range(self.threads):
-            bufs = {"noise": np.zeros((G, B, self.nu, L), dtype=self.noise_dtype), "z_a": np.zeros((G, self.nz, L)),
+            bufs = {"noise": np.zeros((G, B, self.n_draw, L), dtype=self.noise_dtype), "z_a": np.zeros((G, self.nz, L)),
                     "z_b": np.zeros((G, self.nz, L))}
             if self._lanes is None:
                 bufs["casadi"] = self._kernel.buffer()
@@ -384,27 +387,25 @@ class PathIntegralPolicy(Policy):
         for k in range(worker, self.n_chunks, self.threads):
             rng = self.rngs[k]
             groups = slice(k * G, (k + 1) * G)
-            valid = min(c, M - k * c)
             z_a[:] = z0[None, :, None]
             for b in range(n_blocks):
-                rng.standard_normal(out=flat_noise, dtype=self.noise_dtype)
-                if valid < c:  # padding samples (last chunk) carry no noise
-                    g_idx, l_idx = np.divmod(np.arange(valid, c), L)
-                    noise.transpose(0, 3, 1, 2)[g_idx, l_idx] = 0.0
-                if self.noise_all is not None:
-                    self.noise_all[groups, b * B : (b + 1) * B] = noise
-                if b == 0:
-                    self.eps0[groups] = noise[:, 0]
                 term = self._terminal_on if b == n_blocks - 1 else self._terminal_off
                 inputs = (z_a, noise, nominal_blocks[b], mask_blocks[b], mem, v_now, self.p, self.consts, term)
                 if self._lanes is not None:
+                    rng.random(out=flat_noise, dtype=np.float32)  # uniforms; normals after the call
                     self._lanes(self._lanes.pointers(inputs), self._lanes.pointers((z_b,)), G, B)
                 else:
+                    rng.standard_normal(out=flat_noise)
                     buf, trigger = bufs["casadi"]
                     for i, arr in enumerate(inputs):
                         buf.set_arg(i, memoryview(arr.reshape(-1)))
                     buf.set_res(0, memoryview(z_b.reshape(-1)))
                     trigger()
+                # padding samples (j >= M) have zero weight, so their noise is never used
+                if self.noise_all is not None:
+                    self.noise_all[groups, b * B : (b + 1) * B] = noise[:, :, : self.nu]
+                if b == 0:
+                    self.eps0[groups] = noise[:, 0, : self.nu]
                 z_a, z_b = z_b, z_a
             self.S[k * c : (k + 1) * c] = z_a[:, -1, :].reshape(-1)
         bufs["z_a"], bufs["z_b"] = z_a, z_b

@@ -72,6 +72,23 @@ def _mean_std(series: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     return arr.mean(axis=0), arr.std(axis=0)
 
 
+def scene_bounds(setup, states: list[np.ndarray], pad: float = 0.06):
+    """((x_min, x_max), (y_min, y_max)) covering the obstacles, the goal and every path."""
+    pts = []
+    for X in states:
+        chain = chain_points(setup, X)
+        pts.append(chain.reshape(-1, 2) if chain is not None else np.concatenate(agent_xy(setup, X)))
+    for centre, radius in setup.obstacles:
+        pts.append(np.array([[centre[0] - radius, centre[1] - radius], [centre[0] + radius, centre[1] + radius]]))
+    if setup.goal is not None:
+        pts.append(np.array([setup.goal], dtype=float))
+    allp = np.concatenate(pts)
+    allp = allp[np.all(np.isfinite(allp), axis=1)]
+    lo, hi = allp.min(axis=0), allp.max(axis=0)
+    margin = pad * float(max(hi - lo)) + 1e-6
+    return (lo[0] - margin, hi[0] + margin), (lo[1] - margin, hi[1] + margin)
+
+
 def _draw_scene(ax, setup) -> None:
     for k, (centre, radius) in enumerate(setup.obstacles):
         ax.add_patch(Circle(centre, radius, facecolor="0.55", edgecolor="0.25", alpha=0.7, zorder=1,
@@ -84,9 +101,11 @@ def _draw_scene(ax, setup) -> None:
 def paths(setup, trials: dict[str, list[dict]], path, title: str = "") -> Path:
     """Paths of every trial, one panel per controller (see the module docstring)."""
     names = list(trials)
-    fig = _figure(5.2 * len(names), 4.8)
-    axes = fig.subplots(1, len(names), squeeze=False, sharex=True, sharey=True)[0]
     multi = len(setup.agent_positions) > 1
+    (x0, x1), (y0, y1) = scene_bounds(setup, [a["x"] for arrays in trials.values() for a in arrays])
+    panel_h = float(np.clip(4.6 * (y1 - y0) / max(x1 - x0, 1e-9), 2.2, 6.5))
+    fig = _figure(4.6 * len(names) + 1.6, panel_h + 0.9)
+    axes = fig.subplots(1, len(names), squeeze=False, sharex=True, sharey=True)[0]
     for ax, name in zip(axes, names):
         _draw_scene(ax, setup)
         for t_i, arrays in enumerate(trials[name]):
@@ -113,10 +132,16 @@ def paths(setup, trials: dict[str, list[dict]], path, title: str = "") -> Path:
         n = len(trials[name])
         ax.set_title(f"{name}: {n} trial{'s' if n != 1 else ''}")
         ax.set_xlabel("x (m)")
+        ax.set_xlim(x0, x1)
+        ax.set_ylim(y0, y1)
         ax.set_aspect("equal", adjustable="box")
         ax.grid(True, alpha=0.3)
     axes[0].set_ylabel("y (m)")
-    axes[0].legend(loc="best", fontsize=7)
+    axes[0].legend(loc="upper left", bbox_to_anchor=(1.0, 1.0) if len(names) == 1 else None, fontsize=7)
+    if len(names) > 1:
+        axes[0].get_legend().remove()
+        handles, labels = axes[0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="outside right upper", fontsize=7)
     if title:
         fig.suptitle(title)
     return _save(fig, path)

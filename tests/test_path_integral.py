@@ -75,7 +75,9 @@ def test_estimator_matches_brute_force_numpy(backend):
     noise = policy.noise[:, :7]
     ref, S_ref = brute_force_control(h, ACTIVE, noise, dt, pi.noise, pi.lam, cost, cost, p)
     np.testing.assert_allclose(policy.S[: pi.samples], S_ref, rtol=1e-10, atol=1e-10)
-    np.testing.assert_allclose(u, ref, rtol=1e-9, atol=1e-12)
+    # the lane kernel's vector sin/cos (libmvec, ≤ 4 ulp) differ from scalar libm in the last bits;
+    # exp(−S/λ) turns cost differences of ~1e-13 into weight differences of ~1e-9
+    np.testing.assert_allclose(u, ref, rtol=1e-7, atol=1e-12)
     # the obstacle task is active here, so the projector is rank deficient: u is in its range
     assert h.diagnostics_function()(ACTIVE, mem, np.zeros(h.n_v), p)[1][0] == 1
 

@@ -1,0 +1,107 @@
+"""The run / compare / animate / demo subcommands, end to end through nspi_sym.cli.main."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from PIL import Image
+
+from nspi_sym import cli, runner
+from nspi_sym.commands import demo
+
+TINY = ["--set", "T=1.0"]
+
+
+def nspi(capsys, *argv):
+    code = cli.main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def test_run_writes_summary_trajectories_and_prints_a_table(tmp_path, capsys):
+    out = tmp_path / "run"
+    code, stdout, stderr = nspi(capsys, "run", "single-agent", "--controller", "pd", "--trials", "3", "--seed", "4",
+                                "--out", str(out), "--workers", "1", *TINY)
+    assert code == 0, stderr
+    assert "controller" in stdout and "success" in stdout and "\npd " in stdout
+    assert "3 trial(s) computed, 0 reused" in stdout
+    s = json.loads((out / "summary.json").read_text())
+    assert (s["scenario"], s["controller"], s["trials"], s["seed"]) == ("single-agent", "pd", 3, 4)
+    assert s["parameters"]["T"] == 1.0 and s["overrides"] == {"T": 1.0}
+    assert len(s["final_errors"]) == 3 and s["final_error"]["min"] <= s["final_error"]["max"]
+    assert sorted(p.name for p in (out / "trials/pd").glob("*.npz")) == [f"trial-0000{i}.npz" for i in range(3)]
+    assert "\r" not in stderr and "it/s" not in stderr  # no progress bar when not on a terminal
+
+
+def test_samples_and_horizon_are_scenario_parameters(tmp_path, capsys):
+    out = tmp_path / "r"
+    code, _, err = nspi(capsys, "run", "two-agents", "--trials", "1", "--out", str(out), "--samples", "77",
+                        "--horizon", "9", "--workers", "1", "--quiet", *TINY)
+    assert code == 0, err
+    p = json.loads((out / "summary.json").read_text())["parameters"]
+    assert (p["samples"], p["horizon"]) == (77, 9)
+    code, _, err = nspi(capsys, "run", "two-agents", "--trials", "1", "--out", str(tmp_path / "x"), "--samples", "5",
+                        "--set", "samples=6")
+    assert code == 2 and "--samples 5 contradicts --set samples=6" in err
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["run", "single-agent", "--controller", "pid", "--trials", "1"], "unknown controller(s) ['pid']"),
+    (["compare", "single-agent", "--controllers", "pd,foo", "--trials", "1"], "unknown controller(s) ['foo']"),
+    (["run", "single-agent", "--trials", "0"], "trials=0 must be an integer >= 1"),
+    (["run", "single-agent", "--trials", "1", "--set", "radius=3"], "no parameter(s) ['radius']"),
+    (["run", "single-agent", "--trials", "1", "--set", "T=fast"], "must be a finite number"),
+    (["run", "nowhere", "--trials", "1"], "unknown scenario 'nowhere'"),
+    (["run", "single-agent", "--trials", "1", "--scheduler", "tcp://127.0.0.1:9", "--timeout", "1"],
+     "cannot reach a Dask scheduler"),
+])
+def test_bad_input_is_a_clear_error_and_writes_nothing(tmp_path, capsys, argv, message):
+    out = tmp_path / "o"
+    code, _, err = nspi(capsys, *argv, "--out", str(out))
+    assert code == 2
+    assert message in err
+    assert not out.exists()
+
+
+def test_compare_then_animate(tmp_path, capsys):
+    out = tmp_path / "cmp"
+    code, stdout, err = nspi(capsys, "compare", "two-agents", "--controllers", "pd", "--trials", "2", "--out", str(out),
+                             "--workers", "2", "--quiet", "--set", "T=2.0")
+    assert code == 0, err
+    s = json.loads((out / "summary.json").read_text())
+    assert list(s["controllers"]) == ["pd"] and (out / "report.html").exists() and (out / "report.md").exists()
+    code, again, err = nspi(capsys, "compare", "two-agents", "--controllers", "pd", "--trials", "2", "--out", str(out),
+                            "--set", "T=2.0")
+    assert code == 2 and "already holds this campaign" in err and "--resume" in err
+    code, stdout, err = nspi(capsys, "animate", str(out), "--trial", "1", "--max-frames", "10")
+    assert code == 0, err
+    gif = out / "animations" / "pd-trial-00001.gif"
+    assert stdout.strip() == str(gif)
+    with Image.open(gif) as im:
+        assert im.format == "GIF" and im.n_frames == 10
+    code, _, err = nspi(capsys, "animate", str(out), "--trial", "5")
+    assert code == 2 and "from 0 to 1" in err
+    code, _, err = nspi(capsys, "animate", str(out), "--controller", "pi")
+    assert code == 2 and "no trials of controller 'pi'" in err
+    code, _, err = nspi(capsys, "animate", str(tmp_path))
+    assert code == 2 and "holds no campaign" in err
+
+
+def test_demo_runs_every_available_controller_and_says_which(tmp_path, capsys, monkeypatch):
+    tiny = {"T": 1.0, "samples": 32, "horizon": 5, "threads": 1}
+    monkeypatch.setattr(demo, "DEMO", {"two-agents": (2, tiny), "single-agent": (1, dict(tiny, T=0.3))})
+    monkeypatch.setattr(demo, "CONTROLLERS", ("pd", "pi"))
+    code, stdout, err = nspi(capsys, "demo", "--out", str(tmp_path / "d"), "--workers", "1", "--quiet")
+    assert code == 0, err
+    available = [c for c in ("pd", "pi") if runner.controller_available(c)[0]]
+    assert f"nspi demo: controllers {', '.join(available)}" in stdout
+    if "pi" not in available:
+        assert "skipped pi" in stdout
+    for scenario in ("two-agents", "single-agent"):
+        assert str(tmp_path / "d" / scenario / "report.html") in stdout
+        assert list(json.loads((tmp_path / "d" / scenario / "summary.json").read_text())["controllers"]) == available
+    code, stdout, err = nspi(capsys, "demo", "--out", str(tmp_path / "d"), "--workers", "1", "--quiet")
+    assert code == 0, err  # a second demo reuses the finished trials:
+    summary = json.loads((tmp_path / "d" / "two-agents" / "campaign.json").read_text())
+    assert summary["computed"] == 0 and summary["reused"] == 2 * len(available)

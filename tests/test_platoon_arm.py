@@ -1,0 +1,79 @@
+"""The platoon and planar-arm scenarios: registered, parameterised, and PD stuck in front of the
+obstacle where the same PD reaches the goal once the obstacle is out of the way."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import nspi_sym as ns
+from nspi_sym import runner, scenarios
+from nspi_sym.errors import ConfigError
+
+
+def simulate(name, **overrides):
+    setup = scenarios.get(name).build("pd", overrides)
+    res = ns.simulate(setup.hierarchy, setup.x0, setup.T, setup.dt, params=setup.params, method=setup.method)
+    return setup, res, runner.trial_metrics(runner.trial_arrays(setup, res))
+
+
+def test_both_are_registered_and_describe_their_parameters():
+    assert {"platoon", "planar-arm"} <= set(scenarios.names())
+    platoon = scenarios.get("platoon").describe()["parameters"]
+    assert platoon["agents"]["value"] == 8 and "samples" in platoon and "horizon" in platoon
+    arm = scenarios.get("planar-arm").describe()["parameters"]
+    assert arm["lengths"]["value"] == [1.0, 1.0, 1.0] and arm["target"]["unit"] == "m"
+
+
+def test_platoon_structure_follows_the_number_of_agents():
+    setup = scenarios.get("platoon").build("pd", {"agents": 3, "T": 1.0})
+    h = setup.hierarchy
+    assert h.system.nx == 12 and h.system.nu == 6
+    assert [e.task.name for e in h.levels] == ["obstacle", "centroid", "formation"]
+    assert [e.task.dim for e in h.levels] == [3, 2, 4]
+    assert setup.spacing_pairs == [(0, 1), (1, 2)]
+    xy = np.array([setup.x0[i] for idx in setup.agent_positions for i in idx]).reshape(3, 2)
+    np.testing.assert_allclose(np.linalg.norm(np.diff(xy, axis=0), axis=1), 3.0)  # neighbours l = 3 m apart
+    np.testing.assert_allclose(xy.mean(axis=0)[1], 0.0, atol=0.5)
+    with pytest.raises(ConfigError, match="agents=1 must be >= 2"):
+        scenarios.get("platoon").build("pd", {"agents": 1})
+
+
+def test_platoon_pd_is_stuck_in_front_of_the_obstacle():
+    setup, res, m = simulate("platoon")
+    assert m["final_error"] > 25.0 and not m["success"]
+    assert m["min_clearance"] > 0  # stuck, not crashed
+    centroid_x = np.mean([res.x[:, idx[0]] for idx in setup.agent_positions], axis=0)
+    assert centroid_x.max() < setup.obstacles[0][0][0] - setup.obstacles[0][1]  # never got past the obstacle's front
+    _, _, free = simulate("platoon", obstacle_centre=[200.0, 200.0])
+    assert free["success"] and free["final_error"] < 2.0  # the same PD reaches the goal without the obstacle
+
+
+def test_platoon_velocity_activation_protects_reversing_agents():
+    _, _, heading = simulate("platoon", toward="heading")
+    assert heading["min_clearance"] < 0  # the paper's heading test lets reversing agents in
+    _, _, velocity = simulate("platoon")
+    assert velocity["min_clearance"] > 0
+
+
+def test_arm_pd_is_stuck_behind_the_wall():
+    setup, res, m = simulate("planar-arm")
+    assert m["final_error"] > 1.0 and not m["success"] and m["min_clearance"] > 0
+    ee_err = res.errors[:, res.level_names.index("end_effector")]
+    assert np.ptp(ee_err[len(ee_err) // 2:]) < 0.1  # settled: a local minimum, not slow progress
+    _, _, free = simulate("planar-arm", obstacle_a=[50.0, 50.0], obstacle_b=[50.0, 50.5])
+    assert free["success"] and free["time_to_tolerance"] < 6.0
+
+
+def test_arm_chain_is_its_forward_kinematics():
+    setup = scenarios.get("planar-arm").build("pd", {})
+    x = np.array([0.3, -0.4, 0.9, 0.0, 0.0, 0.0])
+    pts = np.asarray(setup.chain(x))
+    a = np.cumsum(x[:3])
+    expected = np.vstack([[0.0, 0.0], np.cumsum(np.c_[np.cos(a), np.sin(a)], axis=0)]).T
+    np.testing.assert_allclose(pts, expected, atol=1e-12)
+    ee = setup.hierarchy.level("end_effector").sigma
+    import casadi as ca
+
+    np.testing.assert_allclose(np.asarray(ca.Function("ee", [setup.hierarchy.system.x], [ee])(x)).ravel(), pts[:, -1])
+    assert len(setup.obstacles) == 2 and setup.hierarchy.level("obstacle").task.dim == 4
