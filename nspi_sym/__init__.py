@@ -6,7 +6,9 @@ from .compile import BatchEvaluator, BufferedCall, compile_function
 from .derive import TaskTerms, derive
 from .errors import CompileError, ConfigError, DerivationError, ModelError, NspiError
 from .hierarchy import Hierarchy, Level
+from .ilqr import ILQR
 from .params import Parameter, ParameterSet, parameter
+from .path_integral import PathIntegral
 from .pd import PD
 from .simulate import SimulationResult, simulate
 from .system import Agent, ControlAffineSystem, compose
@@ -23,11 +25,13 @@ __all__ = [
     "ControlAffineSystem",
     "DerivationError",
     "Hierarchy",
+    "ILQR",
     "Level",
     "ModelError",
     "NspiError",
     "PD",
     "Parameter",
+    "PathIntegral",
     "ParameterSet",
     "SimulationResult",
     "Task",

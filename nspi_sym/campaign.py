@@ -523,7 +523,8 @@ def _run(spec, root, mode, client, scheduler, workers, quiet, outputs, on_trial)
         try:
             if todo:
                 if scheduler:
-                    tasks = _tasks(spec, todo, None)
+                    # One sampler thread per trial: a Dask worker runs as many trials at once as it has threads.
+                    tasks = _tasks(spec, todo, 1)
                     executor_info.update(_execute_dask(tasks, client, on_result))
                 elif n_workers <= 1:
                     _execute_inline(_tasks(spec, todo, None), on_result)

@@ -1,7 +1,8 @@
 """Progress display for long work: a tqdm bar on a terminal, silence elsewhere.
 
-The bar (trials done, rate, time left) goes to standard error and is shown only when that
-stream is a terminal and ``quiet`` is False, so logs, pipes and CI output stay clean.
+The bar (trials done, rate, time left) goes to standard error and is shown only when both
+standard output and standard error are terminals and ``quiet`` is False, so logs, pipes and
+CI output stay clean.
 Messages printed through :meth:`Progress.write` do not tear the bar.
 """
 
@@ -32,7 +33,7 @@ class Progress:
         self.total = total
         self.done = initial
         self._bar = None
-        if not quiet and is_terminal() and total > 0:
+        if not quiet and is_terminal(sys.stdout) and is_terminal(sys.stderr) and total > 0:
             self._bar = tqdm(total=total, initial=initial, desc=desc, unit=unit, dynamic_ncols=True, leave=True)
 
     @property

@@ -65,6 +65,10 @@ def blocks(spec, summaries: dict, figures: list, record: dict) -> list[tuple]:
     if stats_rows:
         out.append(("h2", "Controller statistics (per control step)"))
         out.append(("table", ["controller", "statistic", "mean", "median", "p95", "max"], stats_rows))
+    for name, s in summaries.items():
+        for d in s.get("diverged_trials", []):
+            out.append(("p", f"{name}, trial {d['trial']}: diverged ({d['error']}); counted as a failure, "
+                             f"not drawn."))
     out.append(("h2", "Figures"))
     for name, path, caption in figures:
         out.append(("img", path, caption))
@@ -166,7 +170,12 @@ def write_report(root, spec, summaries: dict, trials: dict, record: dict) -> lis
     root = Path(root)
     setup = runner.build_setup(spec.scenario, "pd", spec.overrides)
     desired = spec.values.get("spacing") if isinstance(spec.values.get("spacing"), (int, float)) else None
-    figures = plots.figure_set(setup, trials, root / "figures", summaries, desired_spacing=desired, scenario=spec.scenario)
+    drawable = {c: [a for a in arrays if not runner.is_failed(a)] for c, arrays in trials.items()}
+    drawable = {c: arrays for c, arrays in drawable.items() if arrays}  # diverged trials have no trajectory
+    figures = []
+    if drawable:
+        figures = plots.figure_set(setup, drawable, root / "figures", summaries, desired_spacing=desired,
+                                   scenario=spec.scenario)
     content = blocks(spec, summaries, figures, record)
     title = f"nspi {spec.kind} {spec.scenario}"
     _atomic_write(root / "report.md", render_markdown(content, root).encode("utf-8"))

@@ -23,6 +23,10 @@ Metrics (per trial, then aggregated by :func:`summarize`):
   all trials (median, 95th percentile): a measurement, so it differs from run to run.
 * ``controller_stats``: the per-step statistics the controller reports
   (:attr:`SimulationResult.stats`, e.g. the path integral's effective sample size), pooled.
+* ``diverged``: trials whose state became non-finite (``FloatingPointError`` from the
+  simulation). Such a trial is stored with its error message and counts as a failure; its
+  metrics are ``None`` and it is left out of the means and the figures. Any other exception
+  stops the campaign (it is a bug or a bad parameter, not an outcome).
 """
 
 from __future__ import annotations
@@ -169,6 +173,25 @@ def trial_arrays(setup, result) -> dict[str, np.ndarray]:
     return out
 
 
+def failed_arrays(setup, error: BaseException) -> dict[str, np.ndarray]:
+    """What is stored for a trial whose simulation diverged (the state became non-finite)."""
+    names = [e.task.name for e in setup.hierarchy.levels]
+    return {
+        "failed": np.asarray(1),
+        "error": np.asarray(f"{type(error).__name__}: {error}"),
+        "level_names": np.asarray(names, dtype=str),
+        "goal_index": np.asarray(names.index(setup.goal_level)),
+        "tolerance": np.asarray(float(setup.tolerance)),
+        "dt": np.asarray(float(setup.dt)),
+        "T": np.asarray(float(setup.T)),
+    }
+
+
+def is_failed(arrays: dict) -> bool:
+    """Whether a stored trial diverged (no trajectory, counted as a failure)."""
+    return "failed" in arrays and bool(int(arrays["failed"]))
+
+
 def run_trial(task: dict) -> dict:
     """Worker entry point: simulate one trial described by ``task`` and return its arrays.
 
@@ -178,8 +201,14 @@ def run_trial(task: dict) -> dict:
     """
     t0 = time.perf_counter()
     setup = build_setup(task["scenario"], task["controller"], task.get("overrides"))
-    result = simulate_setup(setup, task["controller"], task["trial_seed"])
-    arrays = trial_arrays(setup, result)
+    try:
+        result = simulate_setup(setup, task["controller"], task["trial_seed"])
+    except FloatingPointError as exc:
+        # The closed loop diverged: an outcome of this controller and seed (deterministic, so
+        # recomputing cannot help), stored and counted as a failed trial.
+        arrays = failed_arrays(setup, exc)
+    else:
+        arrays = trial_arrays(setup, result)
     return {
         "controller": task["controller"],
         "index": int(task["index"]),
@@ -192,6 +221,9 @@ def run_trial(task: dict) -> dict:
 # --------------------------------------------------------------------------- metrics
 def trial_metrics(arrays: dict) -> dict:
     """Metrics of one trial from its stored arrays (see the module docstring)."""
+    if is_failed(arrays):
+        return {"final_error": None, "min_clearance": None, "collided": False, "success": False,
+                "time_to_tolerance": None, "control_effort": None, "diverged": True}
     errors = np.asarray(arrays["errors"], dtype=float)
     t = np.asarray(arrays["t"], dtype=float)
     u = np.asarray(arrays["u"], dtype=float)
@@ -213,6 +245,7 @@ def trial_metrics(arrays: dict) -> dict:
         "success": bool(final <= tol and not collided),
         "time_to_tolerance": ttt,
         "control_effort": effort,
+        "diverged": False,
     }
 
 
@@ -246,11 +279,12 @@ def summarize(info: dict, controller: str, trials: list[dict]) -> dict:
     """
     metrics = [trial_metrics(a) for a in trials]
     n = len(trials)
-    ms = np.concatenate([np.asarray(a["controller_ms"], dtype=float).ravel() for a in trials]) if trials else np.zeros(0)
-    stats_keys = sorted({k for a in trials for k in a if k.startswith("stats_")})
+    ran = [a for a in trials if not is_failed(a)]
+    ms = np.concatenate([np.asarray(a["controller_ms"], dtype=float).ravel() for a in ran]) if ran else np.zeros(0)
+    stats_keys = sorted({k for a in ran for k in a if k.startswith("stats_")})
     controller_stats = {}
     for key in stats_keys:
-        pooled = [np.asarray(a[key], dtype=float).ravel() for a in trials if key in a]
+        pooled = [np.asarray(a[key], dtype=float).ravel() for a in ran if key in a]
         controller_stats[key[len("stats_"):]] = _pooled(np.concatenate(pooled) if pooled else [])
     first = trials[0] if trials else {}
     level_names = [str(s) for s in first.get("level_names", [])]
@@ -260,7 +294,10 @@ def summarize(info: dict, controller: str, trials: list[dict]) -> dict:
     clear_known = [c for c in clear if c is not None]
     successes = sum(m["success"] for m in metrics)
     dt = float(first["dt"]) if trials else None
-    steps = int(len(first["t"]) - 1) if trials else None
+    if ran:
+        steps = int(len(ran[0]["t"]) - 1)
+    else:
+        steps = int(round(float(first["T"]) / dt)) if trials else None
     summary = {
         "format": SUMMARY_FORMAT,
         "scenario": info["scenario"],
@@ -272,6 +309,8 @@ def summarize(info: dict, controller: str, trials: list[dict]) -> dict:
         "success_rate": successes / n if n else None,
         "successes": int(successes),
         "collisions": int(sum(m["collided"] for m in metrics)),
+        "diverged": int(sum(m["diverged"] for m in metrics)),
+        "diverged_trials": [{"trial": i, "error": str(a["error"])} for i, a in enumerate(trials) if is_failed(a)],
         "goal_level": level_names[int(first["goal_index"])] if trials else None,
         "tolerance": float(first["tolerance"]) if trials else None,
         "final_error": _stats(m["final_error"] for m in metrics),
@@ -382,7 +421,8 @@ def summary_rows(summaries: dict[str, dict]) -> tuple[list[str], list[list[str]]
         tt = s["time_to_tolerance"]
         ms = s["ms_per_step"]
         rows.append([
-            name, str(s["trials"]), f"{s['successes']}/{s['trials']} ({100 * s['success_rate']:.0f}%)",
+            name, str(s["trials"]), f"{s['successes']}/{s['trials']} ({100 * s['success_rate']:.0f}%)"
+            + (f", {s['diverged']} diverged" if s.get("diverged") else ""),
             f"{_fmt(fe['mean'])} ± {_fmt(fe['std'])}",
             f"{_fmt(tt['median'])} ({tt['reached']}/{s['trials']} reached)",
             _fmt(s["min_clearance"]) + (f" ({s['collisions']} collided)" if s["collisions"] else ""),

@@ -187,6 +187,26 @@ def level_controller(kind: str, pd: PD, values: dict, running_cost: ca.SX, termi
     raise ConfigError(f"controller {kind!r} is not one of {list(CONTROLLERS)}")
 
 
+def goal_costs(error: ca.SX, obstacle, values: dict):
+    """Running and terminal costs of a goal level and their parameters.
+
+    L = w ‖e‖² + w_c Σ_i max(0, d_on − d_i)², φ = w_T ‖e‖², with w = ``cost_weight``,
+    w_T = ``terminal_weight`` (the paper's φ = L(x_T) when w_T = w and w_c = 0) and
+    w_c = ``clearance_weight`` penalising rollouts that enter the obstacle task's activation
+    zone (d_i < d_on, the obstacle task's threshold). Returns (L, φ, [parameters]).
+    """
+    from .params import parameter
+
+    w = parameter("cost.weight", values["cost_weight"])
+    w_T = parameter("cost.terminal_weight", values["terminal_weight"])
+    w_c = parameter("cost.clearance_weight", values["clearance_weight"])
+    d_on = obstacle.params[f"{obstacle.name}.threshold"].symbol
+    intrusion = ca.fmax(0, d_on - obstacle.h)
+    running = w.symbol * ca.sumsqr(error) + w_c.symbol * ca.sumsqr(intrusion)
+    terminal = w_T.symbol * ca.sumsqr(error)
+    return running, terminal, [w, w_T, w_c]
+
+
 def sampling_parameters(samples: int = 10_000, noise_variance: float = 0.1, alpha: float = 10.0,
                         horizon: int = 0) -> dict[str, ScenarioParam]:
     """The parameters every scenario with a path-integral / iLQR level shares."""

@@ -25,10 +25,19 @@ def agent_position(system: ControlAffineSystem, agent) -> ca.SX:
         raise ModelError(f"{exc}; this task needs a model with a 'position' state group") from None
 
 
-def motion_direction(system: ControlAffineSystem, agent, point: ca.SX) -> ca.SX:
-    """Direction the agent moves in: (cos θ, sin θ) if it has a heading, else the drift velocity of ``point``."""
+def motion_direction(system: ControlAffineSystem, agent, point: ca.SX, approach: str = "heading") -> ca.SX:
+    """Direction the agent moves in.
+
+    ``approach="velocity"``: the drift velocity ṗ = (∂p/∂x) f of ``point`` (for the unicycle
+    s (cos θ, sin θ), which points backwards when s < 0). ``approach="heading"``: (cos θ, sin θ)
+    when the agent has a heading (the authors' reference code), else the velocity.
+    """
+    if approach not in ("velocity", "heading"):
+        from nspi_sym.errors import ModelError
+
+        raise ModelError(f"approach={approach!r} must be 'velocity' or 'heading'")
     key = "heading" if len(system.agents) == 1 else f"{system.agent(agent).name}.heading"
-    if key in system.groups and point.size1() == 2:
+    if approach == "heading" and key in system.groups and point.size1() == 2:
         th = system.select("heading", agent)
         return ca.vertcat(ca.cos(th), ca.sin(th))
     return ca.mtimes(ca.jacobian(point, system.x), system.f)

@@ -22,12 +22,17 @@ def obstacle_distance(
     activation: str = "hard",
     sharpness: float = 5.0,
     name: str = "obstacle",
+    approach: str = "heading",
 ) -> Task:
     """σ_i = ‖p⁽ⁱ⁾ − c‖ (m) for each agent i, desired value ``safe_distance`` (m).
 
     Active for agent i (set-based task, as in the paper) while ‖p⁽ⁱ⁾ − c‖ < ``threshold`` (m)
     and the agent moves toward the obstacle: (c − p)·(cos θ, sin θ) > 0, which is
-    cos(∠(c − p) − θ) > 0 with the two-argument angle. ``activation``: "hard", "smooth"
+    cos(∠(c − p) − θ) > 0 with the two-argument angle. By default (``approach="heading"``)
+    "toward" tests the heading (cos θ, sin θ), as the authors' reference code does;
+    ``approach="velocity"`` tests the velocity ṗ = s (cos θ, sin θ) instead. They agree for
+    s > 0, but with "heading" a unicycle reversing (s < 0) into the obstacle keeps the task
+    switched off, and with "velocity" a standing robot (s = 0) never activates it. ``activation``: "hard", "smooth"
     (sigmoid with ``sharpness`` in 1/m) or "always". Parameters: ``{name}.centre``,
     ``{name}.radius``, ``{name}.safe_distance``, ``{name}.threshold``. The clearance
     ‖p − c‖ − r (m) is negative inside the obstacle.
@@ -47,7 +52,7 @@ def obstacle_distance(
         p = agent_position(system, ag)
         diff = p - c.symbol
         dist = ca.norm_2(diff)
-        toward = ca.dot(-diff, motion_direction(system, ag, p))
+        toward = ca.dot(-diff, motion_direction(system, ag, p, approach))
         rows.append(dist)
         clear.append(dist - r.symbol)
         acts.append(make_activation(activation, d_on.symbol - dist, toward, sharpness=sharpness))

@@ -150,12 +150,20 @@ def test_unreachable_scheduler_is_a_clear_error_and_writes_nothing(tmp_path):
     assert not (tmp_path / "d").exists() or not any((tmp_path / "d").iterdir())
 
 
-def test_local_dask_cluster_gives_the_same_numbers(reference, tmp_path):
+def test_local_dask_cluster_gives_the_same_numbers_even_when_a_worker_is_lost(reference, tmp_path):
     distributed = pytest.importorskip("distributed")
+    killed = []
+
+    def kill_a_worker(result):  # a lost Dask worker: its nanny restarts it, the scheduler reruns its tasks
+        if not killed:
+            killed.append(result["worker"]["pid"])
+            os.kill(result["worker"]["pid"], signal.SIGKILL)
+
     with distributed.LocalCluster(processes=True, n_workers=2, threads_per_worker=1, host="127.0.0.1",
                                   dashboard_address=None) as cluster:
-        outcome = run_campaign(spec(), tmp_path / "dask", scheduler=cluster.scheduler_address, quiet=True, outputs=False)
-    assert outcome.computed == N
+        outcome = run_campaign(spec(), tmp_path / "dask", scheduler=cluster.scheduler_address, quiet=True,
+                               outputs=False, on_trial=kill_a_worker)
+    assert killed and outcome.computed == N
     workers = {json.loads(p.read_text())["worker"]["pid"] for p in (tmp_path / "dask/trials/pd").glob("*.json")}
     assert os.getpid() not in workers
     assert json.loads((tmp_path / "dask/campaign.json").read_text())["executor"]["mode"] == "dask"
@@ -201,7 +209,8 @@ def test_ctrl_c_on_the_command_line_then_resume(reference, tmp_path):
     assert resumed.returncode == 0, resumed.stderr
     assert f"{16 - done} trial(s) computed, {done} reused" in resumed.stdout
     ref = run_campaign(spec(trials=16, overrides={"T": 10.0}), tmp_path / "ref16", workers=2, quiet=True, outputs=False)
-    assert runner.deterministic_view(summary(out)) == runner.deterministic_view(ref.summary)
+    got, want = runner.deterministic_view(summary(out)), runner.deterministic_view(ref.summary)
+    assert got == want, {k: (got.get(k), want.get(k)) for k in set(got) | set(want) if got.get(k) != want.get(k)}
 
 
 def test_workers_load_compiled_libraries_instead_of_recompiling(tmp_path, monkeypatch):
@@ -214,3 +223,15 @@ def test_workers_load_compiled_libraries_instead_of_recompiling(tmp_path, monkey
     run_campaign(spec(seed=1, trials=4, overrides=overrides), tmp_path / "b", workers=2, quiet=True, outputs=False)
     after = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in cache.glob("*.so")}
     assert after == libs  # new worker processes loaded every library; none was rebuilt
+
+
+def test_a_diverging_trial_is_a_stored_failure_not_an_endless_crash(tmp_path):
+    """A closed loop whose state becomes non-finite is an outcome: stored, counted, reported."""
+    diverging = make_spec("compare", "planar-arm", ["pd"], 2, 0, {"goal_kp": 1e6, "dt": 0.1, "T": 1.0})
+    out = run_campaign(diverging, tmp_path / "div", workers=1, quiet=True)
+    s = out.summaries["pd"]
+    assert (s["success_rate"], s["diverged"], s["final_errors"]) == (0.0, 2, [None, None])
+    assert "non-finite" in s["diverged_trials"][0]["error"]
+    assert "diverged (FloatingPointError" in (tmp_path / "div/report.md").read_text()
+    again = run_campaign(diverging, tmp_path / "div", workers=1, quiet=True, resume=True)
+    assert again.computed == 0  # stored as done: resuming does not rerun a deterministic divergence

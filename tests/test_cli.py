@@ -88,20 +88,28 @@ def test_compare_then_animate(tmp_path, capsys):
     assert code == 2 and "holds no campaign" in err
 
 
-def test_demo_runs_every_available_controller_and_says_which(tmp_path, capsys, monkeypatch):
-    tiny = {"T": 1.0, "samples": 32, "horizon": 5, "threads": 1}
+def test_demo_runs_the_available_controllers_and_names_the_skipped_ones(tmp_path, capsys, monkeypatch):
+    tiny = {"T": 1.0, "samples": 32, "horizon": 5}
     monkeypatch.setattr(demo, "DEMO", {"two-agents": (2, tiny), "single-agent": (1, dict(tiny, T=0.3))})
-    monkeypatch.setattr(demo, "CONTROLLERS", ("pd", "pi"))
+    monkeypatch.setattr(demo, "CONTROLLERS", ("pd", "ilqr-whole"))
+    real = runner.controller_available
+    monkeypatch.setattr(runner, "controller_available",
+                        lambda c: (False, "not built here") if c == "ilqr-whole" else real(c))
     code, stdout, err = nspi(capsys, "demo", "--out", str(tmp_path / "d"), "--workers", "1", "--quiet")
     assert code == 0, err
-    available = [c for c in ("pd", "pi") if runner.controller_available(c)[0]]
-    assert f"nspi demo: controllers {', '.join(available)}" in stdout
-    if "pi" not in available:
-        assert "skipped pi" in stdout
+    assert "nspi demo: controllers pd; skipped ilqr-whole (not built here)" in stdout
     for scenario in ("two-agents", "single-agent"):
         assert str(tmp_path / "d" / scenario / "report.html") in stdout
-        assert list(json.loads((tmp_path / "d" / scenario / "summary.json").read_text())["controllers"]) == available
+        assert (tmp_path / "d" / scenario / "report.md").exists()
+        assert list(json.loads((tmp_path / "d" / scenario / "summary.json").read_text())["controllers"]) == ["pd"]
+    # a second demo reuses the finished trials
     code, stdout, err = nspi(capsys, "demo", "--out", str(tmp_path / "d"), "--workers", "1", "--quiet")
-    assert code == 0, err  # a second demo reuses the finished trials:
-    summary = json.loads((tmp_path / "d" / "two-agents" / "campaign.json").read_text())
-    assert summary["computed"] == 0 and summary["reused"] == 2 * len(available)
+    assert code == 0, err
+    record = json.loads((tmp_path / "d" / "two-agents" / "campaign.json").read_text())
+    assert record["computed"] == 0 and record["reused"] == 2
+    # other demo settings replace the old demo instead of failing
+    monkeypatch.setattr(demo, "DEMO", {"two-agents": (1, tiny), "single-agent": (1, dict(tiny, T=0.2))})
+    code, stdout, err = nspi(capsys, "demo", "--out", str(tmp_path / "d"), "--workers", "1", "--quiet")
+    assert code == 0, err
+    assert "holds an earlier demo with other settings; replacing it" in stdout
+    assert json.loads((tmp_path / "d" / "single-agent" / "summary.json").read_text())["controllers"]["pd"]["T"] == 0.2

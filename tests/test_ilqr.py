@@ -10,7 +10,7 @@ import pytest
 from scipy.optimize import minimize
 
 import nspi_sym as ns
-from nspi_sym import scenarios
+from nspi_sym import scenarios, tasks
 from nspi_sym.compile import BufferedCall, compile_function
 from nspi_sym.errors import ConfigError
 from nspi_sym.ilqr import (
@@ -228,6 +228,18 @@ def test_model_is_one_simulation_step_and_warm_start_shifts():
         np.testing.assert_array_equal(policy.U[-1], plan.U[-1])
 
 
+def test_controller_bounds_limit_the_level_input_in_closed_loop():
+    system = ns.models.unicycle()
+    goal = tasks.position(system, goal=[5.0, 5.0])
+    cost = ca.sumsqr(system.select("position") - goal.params["goal.goal"].symbol)
+    ctrl = ILQR(horizon=20, alpha=0.1, running_cost=cost, terminal_cost=cost, bounds=([-0.5, -0.2], [0.5, 0.2]))
+    h = ns.Hierarchy(system, [(goal, ctrl)])
+    res = ns.simulate(h, [0.0, 0.0, 0.0, 0.0], 0.5, 0.05)
+    # one level, N = I: the applied input is the level's input
+    assert np.all(res.u >= np.array([-0.5, -0.2]) - 1e-12) and np.all(res.u <= np.array([0.5, 0.2]) + 1e-12)
+    assert np.isclose(np.abs(res.u), [0.5, 0.2]).any(), "the far goal should saturate an input"
+
+
 def test_bench_ilqr_iter_reports():
     out = bench_ilqr_iter("single-agent", horizon=30, repeat=3)
     assert set(out) >= {"median_ms", "iterations", "final_cost"}
@@ -321,7 +333,7 @@ def test_bad_line_search_and_controller_arguments():
     # a cost in a symbol that is neither a state nor a parameter is named at bind time
     system = ns.models.unicycle()
     stray = ca.SX.sym("stray")
-    goal = ns.tasks.position(system, goal=[1.0, 0.0])
+    goal = tasks.position(system, goal=[1.0, 0.0])
     h = ns.Hierarchy(system, [(goal, ILQR(running_cost=stray * ca.sumsqr(system.select("position"))))])
     with pytest.raises(ConfigError, match="stray"):
         h.levels[0].controller.bind(h, 0)

@@ -50,7 +50,7 @@ def test_platoon_pd_is_stuck_in_front_of_the_obstacle():
 
 
 def test_platoon_velocity_activation_protects_reversing_agents():
-    _, _, heading = simulate("platoon", toward="heading")
+    _, _, heading = simulate("platoon", approach="heading")
     assert heading["min_clearance"] < 0  # the paper's heading test lets reversing agents in
     _, _, velocity = simulate("platoon")
     assert velocity["min_clearance"] > 0

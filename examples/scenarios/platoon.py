@@ -14,19 +14,19 @@ Start: a zig-zag strip of N agents heading east (+x) at 1 m/s, neighbours l = 3 
 (an equilateral strip: agent i at x = −i·l/2, y = ±(√3/4)·l), centred on the line through the
 obstacle's centre and the goal. That symmetry is what traps PD: the centroid's PD pushes
 straight into the obstacle, the obstacle task pushes back, and the platoon stalls in front of
-it (measured: centroid 30.8 m from the goal at T = 30 s with the defaults, minimum clearance
-1.6 m; with the obstacle moved away the same PD ends 0.9 m from the goal).
+it (measured: centroid 30.4 m from the goal at T = 30 s with the defaults, minimum clearance
+1.2 m; with the obstacle moved away the same PD ends 0.9 m from the goal).
 
 Two choices differ from the paper's two-agent numbers, both measured necessary for N = 8:
 
 * "moving toward the obstacle" is tested with the agent's velocity ṗ = s (cos θ, sin θ)
-  (``toward="velocity"``, the default) rather than its heading. They agree while s > 0, but in
-  a platoon agents back up (s < 0) and the heading test then leaves a reversing agent
-  unprotected: with ``toward="heading"`` agents drive backwards into the obstacle (clearance
-  −7.8 m in the PD run).
+  (``approach="velocity"``, :func:`nspi_sym.tasks.obstacle_distance`'s default) rather than its
+  heading. They agree while s > 0, but in a platoon agents back up (s < 0) and the heading test
+  then leaves a reversing agent unprotected: with ``approach="heading"`` agents drive backwards
+  into the obstacle (clearance −7.8 m in the PD run).
 * the pseudo-inverses are damped (``damping = 0.1``): with 16 inputs and 14 formation rows
   the exact inverse of a nearly singular Λ gave inputs of 10³ and, through the Euler step,
-  collisions (clearance −1.5 m at K_d = 0); damped, the largest input is about 31.
+  collisions (clearance −1.5 m at K_d = 0); damped, the largest input is about 35.
 
 Compiling this hierarchy takes a few seconds per new N (cached afterwards).
 """
@@ -55,8 +55,8 @@ PARAMETERS = {
     "threshold": ScenarioParam(11.0, "obstacle task active within this distance (and moving toward it)", "m"),
     "activation": ScenarioParam("hard", "obstacle task activation", choices=("hard", "smooth")),
     "sharpness": ScenarioParam(5.0, "smooth activation: sigmoid sharpness", "1/m"),
-    "toward": ScenarioParam("velocity", "'moving toward the obstacle' judged by the velocity (safe when reversing) "
-                            "or by the heading (the paper's test)", choices=("velocity", "heading")),
+    "approach": ScenarioParam("velocity", "'moving toward the obstacle' judged by the velocity (safe when reversing) "
+                              "or by the heading (the authors' reference code)", choices=("velocity", "heading")),
     "obstacle_kp": ScenarioParam(3.0, "obstacle task K_p", "1/s²"),
     "obstacle_kd": ScenarioParam(1.0, "obstacle task K_d", "1/s"),
     "goal_kp": ScenarioParam(0.04, "centroid task K_p (PD)", "1/s²"),
@@ -80,19 +80,6 @@ def start_offsets(n: int, spacing: float) -> list[tuple[float, float]]:
     return [(-spacing / 2 * i, -half_gap if i % 2 == 0 else half_gap) for i in range(n)]
 
 
-def _velocity_activation(system, obstacle, names, kind: str, sharpness: float) -> ca.SX:
-    """Per-agent activation: within the threshold and ṗ·(c − p) > 0 (moving toward c)."""
-    c = obstacle.params["obstacle.centre"].symbol
-    threshold = obstacle.params["obstacle.threshold"].symbol
-    rows = []
-    for name in names:
-        p = system.select("position", name)
-        velocity = ca.mtimes(ca.jacobian(p, system.x), system.f)
-        margins = (threshold - ca.norm_2(p - c), ca.dot(c - p, velocity))
-        rows.append(tasks.hard_activation(*margins) if kind == "hard" else tasks.smooth_activation(*margins, sharpness=sharpness))
-    return ca.vertcat(*rows)
-
-
 def build(values: dict, controller: str) -> Setup:
     n = values["agents"]
     if n < 2:
@@ -104,12 +91,8 @@ def build(values: dict, controller: str) -> Setup:
     obstacle = tasks.obstacle_distance(
         system, centre=values["obstacle_centre"], radius=values["obstacle_radius"],
         safe_distance=values["safe_distance"], threshold=values["threshold"], activation=values["activation"],
-        sharpness=values["sharpness"],
+        sharpness=values["sharpness"], approach=values["approach"],
     )
-    if values["toward"] == "velocity":
-        obstacle = ns.Task(obstacle.name, h=obstacle.h, target=obstacle.target, params=obstacle.params,
-                           activation=_velocity_activation(system, obstacle, names, values["activation"], values["sharpness"]),
-                           clearance=obstacle.clearance, smooth=obstacle.smooth)
     centroid = tasks.centroid(system, goal=values["goal"])
     offsets = start_offsets(n, values["spacing"])
     formation = tasks.formation_offsets(system, offsets[1:], reference=names[0])

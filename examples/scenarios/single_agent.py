@@ -8,12 +8,11 @@ T = 10 s, Δt = 0.01 s, explicit Euler. Numbers from ``shared/reference/scenario
 
 from __future__ import annotations
 
-import casadi as ca
 import numpy as np
 
 import nspi_sym as ns
 from nspi_sym import tasks
-from nspi_sym.scenario import Scenario, ScenarioParam, Setup, level_controller, sampling_parameters
+from nspi_sym.scenario import Scenario, ScenarioParam, Setup, goal_costs, level_controller, sampling_parameters
 
 PARAMETERS = {
     "start": ScenarioParam([0.0, 0.0, 1.0, 0.0], "initial state [p_x, p_y, s, θ]", "m, m, m/s, rad"),
@@ -23,6 +22,7 @@ PARAMETERS = {
     "safe_distance": ScenarioParam(12.0, "desired distance σ₁,d from the centre", "m"),
     "threshold": ScenarioParam(10.0, "obstacle task active within this distance (and heading toward it)", "m"),
     "activation": ScenarioParam("hard", "obstacle task activation", choices=("hard", "smooth")),
+    "approach": ScenarioParam("heading", "'moving toward the obstacle' tested on the heading (reference code) or the velocity (safe when reversing)", choices=("heading", "velocity")),
     "obstacle_kp": ScenarioParam(3.0, "obstacle task K_p", "1/s²"),
     "obstacle_kd": ScenarioParam(0.0, "obstacle task K_d", "1/s"),
     "goal_kp": ScenarioParam(0.04, "goal task K_p (PD)", "1/s²"),
@@ -31,6 +31,8 @@ PARAMETERS = {
     "damping": ScenarioParam(0.0, "pseudo-inverse damping μ (0 = exact rank-revealing, the paper's)"),
     "projector": ScenarioParam("successive", "null-space projector", choices=("successive", "augmented")),
     "cost_weight": ScenarioParam(0.07, "running cost L = w‖p − p_g‖²", "1/(m² s)"),
+    "terminal_weight": ScenarioParam(0.07, "terminal cost φ = w_T‖e‖² (w_T = cost_weight: the paper's φ = L(x_T))", "1/m²"),
+    "clearance_weight": ScenarioParam(0.0, "running cost + w_c Σ max(0, threshold − d_i)²: rollouts entering the obstacle zone", "1/(m² s)"),
     "T": ScenarioParam(10.0, "duration", "s"),
     "dt": ScenarioParam(0.01, "time step Δt (explicit Euler)", "s"),
     "tolerance": ScenarioParam(5.0, "success: distance to goal at T within this", "m"),
@@ -43,15 +45,15 @@ def build(values: dict, controller: str) -> Setup:
     obstacle = tasks.obstacle_distance(
         system, centre=values["obstacle_centre"], radius=values["obstacle_radius"],
         safe_distance=values["safe_distance"], threshold=values["threshold"], activation=values["activation"],
+        approach=values["approach"],
     )
     goal = tasks.position(system, goal=values["goal"])
     p = system.select("position")
     goal_symbol = goal.params["goal.goal"].symbol
-    weight = ns.parameter("cost.weight", values["cost_weight"])
-    cost = weight.symbol * ca.sumsqr(p - goal_symbol)
+    running, terminal, cost_params = goal_costs(p - goal_symbol, obstacle, values)
     goal_ctrl = level_controller(
         controller, ns.PD(values["goal_kp"], values["goal_kd"], values["derivative"]), values,
-        running_cost=cost, terminal_cost=cost, cost_params=[weight],
+        running_cost=running, terminal_cost=terminal, cost_params=cost_params,
     )
     hierarchy = ns.Hierarchy(system, [
         (obstacle, ns.PD(values["obstacle_kp"], values["obstacle_kd"], values["derivative"])),

@@ -10,12 +10,11 @@ reference gives none for this case.
 
 from __future__ import annotations
 
-import casadi as ca
 import numpy as np
 
 import nspi_sym as ns
 from nspi_sym import tasks
-from nspi_sym.scenario import Scenario, ScenarioParam, Setup, level_controller, sampling_parameters
+from nspi_sym.scenario import Scenario, ScenarioParam, Setup, goal_costs, level_controller, sampling_parameters
 
 PARAMETERS = {
     "start": ScenarioParam([0.0, -7.0, 1.0, 0.0, 0.0, -3.0, 1.0, 0.0],
@@ -26,6 +25,7 @@ PARAMETERS = {
     "safe_distance": ScenarioParam(12.0, "desired distance σ₁,d from the centre", "m"),
     "threshold": ScenarioParam(10.0, "obstacle task active within this distance (and heading toward it)", "m"),
     "activation": ScenarioParam("hard", "obstacle task activation", choices=("hard", "smooth")),
+    "approach": ScenarioParam("heading", "'moving toward the obstacle' tested on the heading (reference code) or the velocity (safe when reversing)", choices=("heading", "velocity")),
     "obstacle_kp": ScenarioParam(3.0, "obstacle task K_p", "1/s²"),
     "obstacle_kd": ScenarioParam(0.0, "obstacle task K_d", "1/s"),
     "goal_kp": ScenarioParam(0.04, "centroid task K_p (PD)", "1/s²"),
@@ -37,6 +37,8 @@ PARAMETERS = {
     "damping": ScenarioParam(0.0, "pseudo-inverse damping μ (0 = exact rank-revealing, the paper's)"),
     "projector": ScenarioParam("successive", "null-space projector", choices=("successive", "augmented")),
     "cost_weight": ScenarioParam(0.04, "running cost L = w‖σ₂ − p_g‖²", "1/(m² s)"),
+    "terminal_weight": ScenarioParam(0.04, "terminal cost φ = w_T‖e‖² (w_T = cost_weight: the paper's φ = L(x_T))", "1/m²"),
+    "clearance_weight": ScenarioParam(0.0, "running cost + w_c Σ max(0, threshold − d_i)²: rollouts entering the obstacle zone", "1/(m² s)"),
     "T": ScenarioParam(10.0, "duration", "s"),
     "dt": ScenarioParam(0.1, "time step Δt (explicit Euler)", "s"),
     "tolerance": ScenarioParam(5.0, "success: centroid distance to goal at T within this", "m"),
@@ -49,15 +51,15 @@ def build(values: dict, controller: str) -> Setup:
     obstacle = tasks.obstacle_distance(
         system, centre=values["obstacle_centre"], radius=values["obstacle_radius"],
         safe_distance=values["safe_distance"], threshold=values["threshold"], activation=values["activation"],
+        approach=values["approach"],
     )
     centroid = tasks.centroid(system, goal=values["goal"])
     spacing = tasks.half_squared_distance(system, distance=values["spacing"])
     goal_symbol = centroid.params["centroid.goal"].symbol
-    weight = ns.parameter("cost.weight", values["cost_weight"])
-    cost = weight.symbol * ca.sumsqr(centroid.h - goal_symbol)
+    running, terminal, cost_params = goal_costs(centroid.h - goal_symbol, obstacle, values)
     centroid_ctrl = level_controller(
         controller, ns.PD(values["goal_kp"], values["goal_kd"], values["derivative"]), values,
-        running_cost=cost, terminal_cost=cost, cost_params=[weight],
+        running_cost=running, terminal_cost=terminal, cost_params=cost_params,
     )
     hierarchy = ns.Hierarchy(system, [
         (obstacle, ns.PD(values["obstacle_kp"], values["obstacle_kd"], values["derivative"])),

@@ -2,7 +2,7 @@
 
 Runs ``nspi compare`` on ``two-agents`` and ``single-agent`` with every controller of
 :data:`CONTROLLERS` that is installed (and says which are not), at the reduced settings of
-:data:`DEMO` (fewer trials and samples, a receding horizon for the single agent), writing
+:data:`DEMO` (fewer trials; fewer samples for the single agent), writing
 ``DIR/<scenario>/report.html`` etc. Running it again reuses the finished trials; a directory
 holding an older demo's results (other settings) is replaced. The full reproduction is
 ``nspi compare two-agents --trials 100 ...`` with the scenario defaults (see the README).
@@ -15,13 +15,14 @@ from pathlib import Path
 
 from nspi_sym.errors import ConfigError
 
-CONTROLLERS = ("pd", "pi", "ilqr")
+CONTROLLERS = ("pd", "pi", "ilqr", "ilqr-whole")
 
-# scenario -> (trials, overrides). The single agent's paper setting (M = 10⁴, shrinking horizon
-# over 1000 steps) costs hours per trial; the demo samples less over a 1 s receding horizon.
+# scenario -> (trials, overrides). Two agents: the paper's setting (M = 10⁴, shrinking horizon)
+# at 10 instead of 100 trials. Single agent: the paper's shrinking horizon over 1000 steps with
+# M = 2000 instead of 10⁴ (about 30 s per trial instead of 2–3 min), 3 trials.
 DEMO = {
-    "two-agents": (10, {"samples": 2000}),
-    "single-agent": (3, {"samples": 1000, "horizon": 100}),
+    "two-agents": (10, {}),
+    "single-agent": (3, {"samples": 2000}),
 }
 
 
@@ -69,7 +70,8 @@ def main(args) -> int:
             outcome = run_campaign(spec, root, workers=args.workers, quiet=args.quiet, **_mode(root, spec, args.force))
         except ConfigError as exc:
             raise ConfigError(f"demo {scenario}: {exc}") from None
-        print(f"\n== {scenario}: {trials} trials, {', '.join(f'{k}={v}' for k, v in overrides.items())} ==")
+        changed = ", ".join(f"{k}={v}" for k, v in overrides.items()) or "the scenario's parameters"
+        print(f"\n== {scenario}: {trials} trials, {changed} ==")
         print(format_table(outcome.summaries))
         reports.append(root / "report.html")
     print(f"\ndemo finished in {time.time() - t0:.0f} s; reports:")
