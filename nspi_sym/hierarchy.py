@@ -83,6 +83,7 @@ class LevelTerms:
     u: ca.SX = field(default=None)  # n_u × 1, the level's own input (before projection)
     N: ca.SX = field(default=None)  # n_u × n_u, projector applied to u
     factor: ca.SX = field(default=None)  # I − Λ⁺Λ (activated), used for the levels below
+    apply_factor: object = field(default=None, repr=False)  # w -> factor @ w without forming the matrix
     external_slice: slice | None = None  # where its v_k sits in v
 
 
@@ -160,10 +161,12 @@ class Hierarchy:
                 Lam_pinv = self._pinv(Lam)
                 factor = I - ca.mtimes([Lam_pinv, A, Lam])
                 Lam_used = ca.mtimes(A, Lam)
+                apply = (lambda P, Ls: (lambda w: w - ca.mtimes(P, ca.mtimes(Ls, w))))(ca.mtimes(Lam_pinv, A), Lam)
             else:
                 Lam_used = ca.mtimes(A, Lam)
                 Lam_pinv = self._pinv(Lam_used)
                 factor = I - ca.mtimes(Lam_pinv, Lam_used)
+                apply = (lambda P, Ls: (lambda w: w - ca.mtimes(P, ca.mtimes(Ls, w))))(Lam_pinv, Lam_used)
             entry = LevelTerms(k, task, ctrl, terms, a, Lam_used, delta, sigma, err)
             if getattr(ctrl, "external", False):
                 self.params.merge(getattr(ctrl, "params", ParameterSet()))
@@ -201,6 +204,7 @@ class Hierarchy:
                     f"level {k + 1} ({task.name}): controller {ctrl!r} is not a PD, PathIntegral or ILQR controller"
                 )
             entry.factor = factor
+            entry.apply_factor = apply
             self.levels.append(entry)
         for par in gains:
             self.params.add(par)
@@ -230,10 +234,33 @@ class Hierarchy:
         self.mem = ca.vertcat(*mem_parts) if mem_parts else ca.SX(0, 1)
         self.mem_next = ca.vertcat(*mem_next_parts) if mem_next_parts else ca.SX(0, 1)
         self.v = ca.vertcat(*v_parts) if v_parts else ca.SX(0, 1)
-        self.u = sum((ca.mtimes(e.N, e.u) for e in self.levels[1:]), self.levels[0].u)
+        self.u = self._compose_input()
         self.p = self.params.symbol
         self.xdot = system.f + ca.mtimes(system.G, self.u)
         self._functions = {}
+
+    def _compose_input(self) -> ca.SX:
+        """u = Σ_k N_k u_k, evaluated with matrix-vector products only.
+
+        Successive: u = u_1 + F_1(u_2 + F_2(u_3 + ...)) with F_k w = w − Λ_k⁺(Λ_k w), the paper's
+        nested form, which never forms the n_u × n_u projectors (O(m_k n_u) per level instead of
+        O(n_u²), so a platoon's cost grows linearly with its size). Augmented: each u_k minus
+        Λ̄⁺(Λ̄ u_k) with the stacked Λ̄ of the levels above. The projector matrices ``N`` of each
+        level are kept for inspection.
+        """
+        levels = self.levels
+        if self.projector == "successive":
+            acc = levels[-1].u
+            for e in reversed(levels[:-1]):
+                acc = e.u + e.apply_factor(acc)
+            return acc
+        u = levels[0].u
+        stacked = []
+        for k in range(1, len(levels)):
+            stacked.append(levels[k - 1].Lambda)
+            Lbar = ca.vertcat(*stacked)
+            u = u + levels[k].u - ca.mtimes(self._pinv(Lbar), ca.mtimes(Lbar, levels[k].u))
+        return u
 
     # ------------------------------------------------------------------ sizes
     @property

@@ -31,7 +31,19 @@ def test_run_writes_summary_trajectories_and_prints_a_table(tmp_path, capsys):
     assert s["parameters"]["T"] == 1.0 and s["overrides"] == {"T": 1.0}
     assert len(s["final_errors"]) == 3 and s["final_error"]["min"] <= s["final_error"]["max"]
     assert sorted(p.name for p in (out / "trials/pd").glob("*.npz")) == [f"trial-0000{i}.npz" for i in range(3)]
-    assert "\r" not in stderr and "it/s" not in stderr  # no progress bar when not on a terminal
+    assert "\r" not in stderr and "trial/s" not in stderr  # no progress bar when not on a terminal
+
+
+def test_progress_bar_on_a_terminal_unless_quiet(tmp_path, capsys, monkeypatch):
+    from nspi_sym import progress
+
+    monkeypatch.setattr(progress, "is_terminal", lambda stream=None: True)
+    code, _, stderr = nspi(capsys, "run", "single-agent", "--trials", "2", "--out", str(tmp_path / "a"),
+                           "--workers", "1", *TINY)
+    assert code == 0 and "single-agent trials: 100%" in stderr and "2/2" in stderr
+    code, stdout, stderr = nspi(capsys, "run", "single-agent", "--trials", "2", "--out", str(tmp_path / "b"),
+                                "--workers", "1", "--quiet", *TINY)
+    assert code == 0 and "trials:" not in stderr and "computing" not in stdout
 
 
 def test_samples_and_horizon_are_scenario_parameters(tmp_path, capsys):

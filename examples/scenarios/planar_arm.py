@@ -9,7 +9,7 @@ same structure as its unicycle examples, on :func:`nspi_sym.models.planar_arm`
   0.4 m apart, overlapping: one wall across the way), desired 0.35 m, each row active within
   0.3 m of its disc's centre while that point moves toward it (4 rows).
 * Level 2, end effector to the target behind the wall: PD (K_p = 1, K_d = 2, critically
-  damped), path integral or iLQR with L = w‖p_ee − p_target‖².
+  damped), path integral or iLQR with L = w‖p_ee − p_target‖² and φ = w_T‖p_ee − p_target‖².
 * Level 3, joint centering (PD, K_p = 1, K_d = 2): q → 0, in what freedom is left.
 
 The wall lies across the straight line from the start end-effector position (2.71, 0.55) to
@@ -57,6 +57,8 @@ PARAMETERS = {
     "damping": ScenarioParam(0.01, "pseudo-inverse damping μ (0 = exact rank-revealing)"),
     "projector": ScenarioParam("successive", "null-space projector", choices=("successive", "augmented")),
     "cost_weight": ScenarioParam(10.0, "running cost L = w‖p_ee − p_target‖²", "1/(m² s)"),
+    "terminal_weight": ScenarioParam(10.0, "terminal cost φ = w_T‖p_ee − p_target‖² (w_T = cost_weight: φ = L(x_T))", "1/m²"),
+    "clearance_weight": ScenarioParam(0.0, "running cost + w_c Σ max(0, threshold − d)²: rollouts entering an obstacle zone", "1/(m² s)"),
     "T": ScenarioParam(10.0, "duration", "s"),
     "dt": ScenarioParam(0.01, "time step Δt (explicit Euler)", "s"),
     "tolerance": ScenarioParam(0.1, "success: end-effector distance to the target at T within this", "m"),
@@ -82,11 +84,18 @@ def build(values: dict, controller: str) -> Setup:
     obstacle = ns.stack(rows, name="obstacle")
     ee = tasks.end_effector_position(system, target=values["target"])
     centering = tasks.joint_centering(system, centre=values["centering"])
-    weight = ns.parameter("cost.weight", values["cost_weight"])
-    cost = weight.symbol * ca.sumsqr(ee.h - ee.params["end_effector.target"].symbol)
+    # L = w‖e‖² + w_c Σ_rows max(0, threshold − d)², φ = w_T‖e‖², as scenario.goal_costs but over
+    # the stacked rows, each with its own threshold parameter.
+    error = ee.h - ee.params["end_effector.target"].symbol
+    w = ns.parameter("cost.weight", values["cost_weight"])
+    w_T = ns.parameter("cost.terminal_weight", values["terminal_weight"])
+    w_c = ns.parameter("cost.clearance_weight", values["clearance_weight"])
+    thresholds = ca.vertcat(*(obstacle.params[f"{t.name}.threshold"].symbol for t in rows))
+    intrusion = ca.fmax(0, thresholds - obstacle.h)
+    running = w.symbol * ca.sumsqr(error) + w_c.symbol * ca.sumsqr(intrusion)
     ee_ctrl = level_controller(
         controller, ns.PD(values["goal_kp"], values["goal_kd"], values["derivative"]), values,
-        running_cost=cost, terminal_cost=cost, cost_params=[weight],
+        running_cost=running, terminal_cost=w_T.symbol * ca.sumsqr(error), cost_params=[w, w_T, w_c],
     )
     hierarchy = ns.Hierarchy(system, [
         (obstacle, ns.PD(values["obstacle_kp"], values["obstacle_kd"], values["derivative"])),

@@ -6,7 +6,7 @@ method; this scenario is the two-agent example grown to N agents:
 * Level 1, obstacle avoidance per agent (PD, K_p = 3, K_d = 1): σ₁⁽ⁱ⁾ = ‖p⁽ⁱ⁾ − c‖ → 12 m,
   active within 11 m of the centre while the agent moves toward the obstacle.
 * Level 2, the platoon's centroid to the goal: PD (K_p = 0.04, K_d = 0.3), path integral or
-  iLQR with L = w‖σ₂ − p_g‖².
+  iLQR with L = w‖σ₂ − p_g‖² and φ = w_T‖σ₂ − p_g‖² (:func:`nspi_sym.scenario.goal_costs`).
 * Level 3, formation (PD, K_p = 0.5, K_d = 1): every agent keeps its start offset from agent 1,
   σ₃ = [p⁽ⁱ⁾ − p⁽¹⁾]_{i≥2} (2(N−1) rows), which keeps the spacing l between neighbours.
 
@@ -41,7 +41,7 @@ import numpy as np
 import nspi_sym as ns
 from nspi_sym import tasks
 from nspi_sym.errors import ConfigError
-from nspi_sym.scenario import Scenario, ScenarioParam, Setup, level_controller, sampling_parameters
+from nspi_sym.scenario import Scenario, ScenarioParam, Setup, goal_costs, level_controller, sampling_parameters
 
 PARAMETERS = {
     "agents": ScenarioParam(8, "number of unicycles N (>= 2)"),
@@ -67,6 +67,8 @@ PARAMETERS = {
     "damping": ScenarioParam(0.1, "pseudo-inverse damping μ (0 = exact rank-revealing)"),
     "projector": ScenarioParam("successive", "null-space projector", choices=("successive", "augmented")),
     "cost_weight": ScenarioParam(0.04, "running cost L = w‖σ₂ − p_g‖²", "1/(m² s)"),
+    "terminal_weight": ScenarioParam(0.04, "terminal cost φ = w_T‖σ₂ − p_g‖² (w_T = cost_weight: φ = L(x_T))", "1/m²"),
+    "clearance_weight": ScenarioParam(0.0, "running cost + w_c Σ max(0, threshold − d_i)²: rollouts entering the obstacle zone", "1/(m² s)"),
     "T": ScenarioParam(30.0, "duration", "s"),
     "dt": ScenarioParam(0.1, "time step Δt (explicit Euler)", "s"),
     "tolerance": ScenarioParam(5.0, "success: centroid distance to goal at T within this", "m"),
@@ -97,11 +99,10 @@ def build(values: dict, controller: str) -> Setup:
     offsets = start_offsets(n, values["spacing"])
     formation = tasks.formation_offsets(system, offsets[1:], reference=names[0])
     goal_symbol = centroid.params["centroid.goal"].symbol
-    weight = ns.parameter("cost.weight", values["cost_weight"])
-    cost = weight.symbol * ca.sumsqr(centroid.h - goal_symbol)
+    running, terminal, cost_params = goal_costs(centroid.h - goal_symbol, obstacle, values)
     centroid_ctrl = level_controller(
         controller, ns.PD(values["goal_kp"], values["goal_kd"], values["derivative"]), values,
-        running_cost=cost, terminal_cost=cost, cost_params=[weight],
+        running_cost=running, terminal_cost=terminal, cost_params=cost_params,
     )
     hierarchy = ns.Hierarchy(system, [
         (obstacle, ns.PD(values["obstacle_kp"], values["obstacle_kd"], values["derivative"])),
