@@ -241,14 +241,18 @@ def lane_fold_kernel(step: ca.Function, final: ca.Function, lanes: int = 8, box_
             out = Path(tmp) / f"{symbol}.so"
             cmd = [compiler, *LANE_FLAGS, "-fPIC", "-shared", str(src), "-o", str(out), "-lmvec", "-lm"]
             proc = subprocess.run(cmd, capture_output=True, text=True)
-            if proc.returncode != 0:
-                cmd = [c for c in cmd if c not in ("-march=native", "-lmvec")]
+            if proc.returncode != 0:  # some compilers or emulated CPUs reject -march=native
+                cmd = [c for c in cmd if c != "-march=native"]
                 proc = subprocess.run(cmd, capture_output=True, text=True)
             if proc.returncode != 0:
                 _warn_once(f"compiling lane code failed ({proc.stderr.strip()[-300:]}); using CasADi's generated code")
                 return None
             os.replace(out, lib_path)
-    lib = ctypes.CDLL(str(lib_path))
+    try:
+        lib = ctypes.CDLL(str(lib_path))
+    except OSError as exc:  # e.g. built elsewhere against a vector math library missing here
+        _warn_once(f"loading lane code failed ({exc}); using CasADi's generated code")
+        return None
     with _lock:
         _loaded[key] = lib
     return LaneKernel(lib, symbol, lanes)

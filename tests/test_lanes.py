@@ -1,0 +1,93 @@
+"""Lane-parallel fold kernels agree with CasADi's own evaluation of the same functions."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from nspi_sym.errors import ConfigError
+from nspi_sym.lanes import emit_fold_c, lane_fold_kernel
+
+L = 8
+
+
+def _functions():
+    z = ca.SX.sym("z", 3)
+    e = ca.SX.sym("e", 2)
+    k = ca.SX.sym("k", 1)  # per-step shared input
+    c = ca.SX.sym("c", 2)  # constant
+    # every operation class the emitter translates: arithmetic, comparisons, if_else, math
+    nxt = ca.vertcat(
+        z[0] + c[0] * ca.sin(z[1]) * e[0] - ca.cos(z[2]) / (1 + z[0] ** 2),
+        ca.if_else(z[1] > 0, ca.sqrt(ca.fabs(z[1]) + 1), -ca.exp(-z[1] ** 2)) + k[0] * e[1],
+        z[2] + ca.atan2(z[0], 1 + z[1] ** 2) * c[1] + ca.fmin(z[0], 0.5) - ca.fmax(z[1], -0.5)
+        + ca.tanh(z[2]) + ca.log(1 + z[0] ** 2) + ca.logic_and(z[0] > 0, z[1] < 1),
+    )
+    step = ca.Function("step", [z, e, k, c], [nxt])
+    final = ca.Function("final", [z, c], [ca.vertcat(z[0], z[1], z[2] + c[0] * z[0] ** 2)])
+    return step, final
+
+
+def _reference(step, final, z0, E, K, C):
+    out = np.empty_like(z0)
+    for j in range(z0.shape[0]):
+        z = z0[j]
+        for t in range(E.shape[1]):
+            z = step(z, E[j, t], K[t], C).full().ravel()
+        out[j] = final(z, C).full().ravel()
+    return out
+
+
+def test_fold_kernel_matches_casadi():
+    step, final = _functions()
+    kern = lane_fold_kernel(step, final, lanes=L)
+    assert kern is not None
+    rng = np.random.default_rng(0)
+    G, T = 3, 5
+    z0 = rng.normal(size=(G * L, 3))
+    E = rng.normal(size=(G * L, T, 2))
+    K = rng.normal(size=(T, 1))
+    C = np.array([0.3, -0.7])
+    # lane-major layouts: (G, n, L) and (G, T, n, L)
+    z0_l = np.ascontiguousarray(z0.reshape(G, L, 3).transpose(0, 2, 1))
+    E_l = np.ascontiguousarray(E.reshape(G, L, T, 2).transpose(0, 2, 3, 1))
+    out = np.zeros((G, 3, L))
+    args = (z0_l, E_l, np.ascontiguousarray(K), C)
+    kern(kern.pointers(args), kern.pointers((out,)), G, T)
+    got = out.transpose(0, 2, 1).reshape(G * L, 3)
+    np.testing.assert_allclose(got, _reference(step, final, z0, E, K, C), rtol=1e-12, atol=1e-12)
+
+
+def test_box_muller_writes_back_the_normals_it_used():
+    z = ca.SX.sym("z", 2)
+    e = ca.SX.sym("e", 3)  # odd count: draws are padded to 4 per step
+    c = ca.SX.sym("c", 1)
+    step = ca.Function("acc", [z, e, c], [ca.vertcat(z[0] + e[0] + e[1] + e[2], z[1] + e[2] ** 2)])
+    final = ca.Function("id", [z, c], [z])
+    kern = lane_fold_kernel(step, final, lanes=L, box_muller=True)
+    G, T = 50, 40
+    rng = np.random.default_rng(1)
+    U = rng.random((G, T, 4, L), dtype=np.float32)
+    z0 = np.zeros((G, 2, L))
+    out = np.zeros((G, 2, L))
+    kern(kern.pointers((z0, U, np.zeros(1))), kern.pointers((out,)), G, T)
+    normals = U[:, :, :3, :].astype(np.float64)  # now the standard normals
+    np.testing.assert_allclose(out[:, 0, :], normals.sum(axis=(1, 2)), rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(out[:, 1, :], (normals[:, :, 2, :] ** 2).sum(axis=1), rtol=1e-9)
+    flat = U.ravel().astype(np.float64)
+    assert abs(flat.mean()) < 0.02 and abs(flat.std() - 1) < 0.02  # N(0, 1) draws
+
+
+def test_unsupported_operation_is_a_clear_error():
+    z = ca.SX.sym("z")
+    step = ca.Function("s", [z, ca.SX.sym("e"), ca.SX.sym("c")], [ca.erfinv(z)])
+    final = ca.Function("f", [z, ca.SX.sym("c")], [z])
+    with pytest.raises(ConfigError, match="not supported"):
+        emit_fold_c(step, final, 4, "k")
+
+
+def test_disabled_lanes_fall_back(monkeypatch):
+    monkeypatch.setenv("NSPI_SYM_NO_LANES", "1")
+    step, final = _functions()
+    assert lane_fold_kernel(step, final) is None
