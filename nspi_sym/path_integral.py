@@ -308,6 +308,12 @@ class PathIntegralPolicy(Policy):
         for key in self.stats:
             self.stats[key] = []
 
+    def close(self) -> None:
+        """Stop the sampler's worker threads (a later reset() starts them again)."""
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
+
     @property
     def noise(self) -> np.ndarray | None:
         """The last step's noise as (M, H, n_u) (needs keep_noise or importance sampling)."""

@@ -182,29 +182,34 @@ def simulate(
     ms = np.empty(n_steps)
     X[0] = x
     dt_arr = np.array([dt])
-    for i in range(n_steps + 1):
-        err, act, clear = diag(X[i], mem, v, p)
-        E[i], A[i], C[i] = err, act, clear
-        if i == n_steps:
-            break
-        t0 = time.perf_counter()
-        for e, pol, takes_v in policies:
-            if takes_v:
-                v[e.external_slice] = pol.command(i, i * dt, X[i], mem, v=v)
-            else:
-                v[e.external_slice] = pol.command(i, i * dt, X[i], mem)
-        x_next, u, mem_next = step(X[i], mem, v, p, dt_arr, lo, hi)
-        ms[i] = (time.perf_counter() - t0) * 1e3
-        U[i] = u
-        if not np.all(np.isfinite(x_next)):
-            raise FloatingPointError(
-                f"state became non-finite at step {i + 1} (t = {(i + 1) * dt:g} s): {x_next.tolist()}; "
-                f"reduce dt or check the task gains"
-            )
-        X[i + 1] = x_next
-        mem = mem_next.copy()
-        if progress is not None:
-            progress(i + 1, n_steps)
+    try:
+        for i in range(n_steps + 1):
+            err, act, clear = diag(X[i], mem, v, p)
+            E[i], A[i], C[i] = err, act, clear
+            if i == n_steps:
+                break
+            t0 = time.perf_counter()
+            for e, pol, takes_v in policies:
+                if takes_v:
+                    v[e.external_slice] = pol.command(i, i * dt, X[i], mem, v=v)
+                else:
+                    v[e.external_slice] = pol.command(i, i * dt, X[i], mem)
+            x_next, u, mem_next = step(X[i], mem, v, p, dt_arr, lo, hi)
+            ms[i] = (time.perf_counter() - t0) * 1e3
+            U[i] = u
+            if not np.all(np.isfinite(x_next)):
+                raise FloatingPointError(
+                    f"state became non-finite at step {i + 1} (t = {(i + 1) * dt:g} s): {x_next.tolist()}; "
+                    f"reduce dt or check the task gains"
+                )
+            X[i + 1] = x_next
+            mem = mem_next.copy()
+            if progress is not None:
+                progress(i + 1, n_steps)
+    finally:
+        for _, pol, _ in policies:
+            if hasattr(pol, "close"):
+                pol.close()
     stats = {}
     for e, pol, _ in policies:
         for key, val in getattr(pol, "stats", {}).items():
