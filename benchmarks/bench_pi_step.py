@@ -76,7 +76,7 @@ def main() -> None:
     mem = h.initial_memory(X_ACTIVE, p)
     policy.reset(x0=X_ACTIVE, mem=mem, t0=0.0, T=setup.T, dt=setup.dt, p=p, rng=np.random.default_rng(1))
     policy.command(0, 0.0, X_ACTIVE, mem)
-    noise = policy.noise[:, :H].copy()
+    noise = policy.noise[:, :H].astype(np.float64)  # float32 draws, used in double precision
     pi.keep_noise = False
     kw = dict(dt=setup.dt, s_hat=pi.noise, centre=(20.0, 0.0), safe_distance=12.0, threshold=10.0, kp=3.0, kd=0.0,
               goal=(40.0, 0.0), weight=0.07)

@@ -33,16 +33,23 @@ import numpy as np
 from .compile import cache_dir, find_compiler
 from .errors import ConfigError
 
-LANE_FLAGS = ("-O3", "-march=native", "-fno-math-errno", "-fno-trapping-math", "-fopenmp-simd",
-              "-fno-builtin-sin", "-fno-builtin-cos", "-fno-builtin-sincos")
 _SIMD_MATH = ("sin", "cos", "tan", "exp", "log", "pow", "atan", "atan2", "tanh", "sinh", "cosh", "asin", "acos", "erf")
+# -fno-builtin-*: GCC would otherwise treat these as its own builtins (and fuse sin and cos into a
+# scalar sincos) instead of calling libmvec's vector variants declared in the generated header.
+LANE_FLAGS = ("-O3", "-march=native", "-fno-math-errno", "-fno-trapping-math", "-fopenmp-simd",
+              "-fno-builtin-sincos", *(f"-fno-builtin-{f}" for f in _SIMD_MATH))
 
+# Branch-free forms: a conditional expression inside the lane loop stops GCC from vectorising
+# it, so comparisons convert booleans to 0.0/1.0 and selections blend bit patterns
+# (nspi_blend), keeping C's semantics: the unselected operand never leaks, NaN included.
 _BINARY = {
     ca.OP_ADD: "{0} + {1}", ca.OP_SUB: "{0} - {1}", ca.OP_MUL: "{0} * {1}", ca.OP_DIV: "{0} / {1}",
-    ca.OP_LT: "({0} < {1} ? 1.0 : 0.0)", ca.OP_LE: "({0} <= {1} ? 1.0 : 0.0)",
-    ca.OP_EQ: "({0} == {1} ? 1.0 : 0.0)", ca.OP_NE: "({0} != {1} ? 1.0 : 0.0)",
-    ca.OP_AND: "(({0} != 0 && {1} != 0) ? 1.0 : 0.0)", ca.OP_OR: "(({0} != 0 || {1} != 0) ? 1.0 : 0.0)",
-    ca.OP_IF_ELSE_ZERO: "({0} != 0 ? {1} : 0.0)", ca.OP_FMIN: "fmin({0}, {1})", ca.OP_FMAX: "fmax({0}, {1})",
+    ca.OP_LT: "(double)({0} < {1})", ca.OP_LE: "(double)({0} <= {1})",
+    ca.OP_EQ: "(double)({0} == {1})", ca.OP_NE: "(double)({0} != {1})",
+    ca.OP_AND: "(double)(({0} != 0) & ({1} != 0))", ca.OP_OR: "(double)(({0} != 0) | ({1} != 0))",
+    ca.OP_IF_ELSE_ZERO: "nspi_blend({0} != 0, {1}, 0.0)",
+    ca.OP_FMIN: "nspi_blend(({0} < {1}) | ({1} != {1}), {0}, {1})",
+    ca.OP_FMAX: "nspi_blend(({0} > {1}) | ({1} != {1}), {0}, {1})",
     ca.OP_POW: "pow({0}, {1})", ca.OP_CONSTPOW: "pow({0}, {1})", ca.OP_ATAN2: "atan2({0}, {1})",
     ca.OP_COPYSIGN: "copysign({0}, {1})", ca.OP_FMOD: "fmod({0}, {1})",
 }
@@ -52,52 +59,65 @@ _UNARY = {
     ca.OP_SIN: "sin({0})", ca.OP_COS: "cos({0})", ca.OP_TAN: "tan({0})", ca.OP_EXP: "exp({0})",
     ca.OP_LOG: "log({0})", ca.OP_ATAN: "atan({0})", ca.OP_ASIN: "asin({0})", ca.OP_ACOS: "acos({0})",
     ca.OP_TANH: "tanh({0})", ca.OP_SINH: "sinh({0})", ca.OP_COSH: "cosh({0})", ca.OP_ERF: "erf({0})",
-    ca.OP_NOT: "({0} == 0 ? 1.0 : 0.0)", ca.OP_FLOOR: "floor({0})", ca.OP_CEIL: "ceil({0})",
-    ca.OP_SIGN: "({0} > 0 ? 1.0 : ({0} < 0 ? -1.0 : 0.0))",
+    ca.OP_NOT: "(double)({0} == 0)", ca.OP_FLOOR: "floor({0})", ca.OP_CEIL: "ceil({0})",
+    ca.OP_SIGN: "nspi_blend({0} == {0}, (double)({0} > 0) - (double)({0} < 0), {0})",
 }
-_EMITTER_VERSION = 3  # part of the cache key: bump when the emitted code changes
+_EMITTER_VERSION = 6
+MAX_INSTRUCTIONS = 4000  # larger step functions use CasADi's generated code (see _body)  # part of the cache key: bump when the emitted code changes
 _warned = False
 _lock = threading.Lock()
 _loaded: dict[str, ctypes.CDLL] = {}
 
 
 def _body(fn: ca.Function, source, target, L: int) -> list[str]:
-    """C statements evaluating ``fn`` lane-wise: ``source(i, nz)`` / ``target(o, nz)`` give the
-    C lvalues/rvalues (indexed by lane ``j``) of input i and output o at nonzero nz."""
+    """C statements evaluating ``fn`` on L lanes: one ``omp simd`` loop over the lanes per
+    instruction, work variable k in ``w[k][0..L)``. ``source(i, nz)`` / ``target(o, nz)`` give
+    the C rvalue / lvalue (indexed by the lane j) of input i and output o at nonzero nz.
+
+    One loop per instruction vectorises reliably and ran 2-3x faster than one loop around
+    the whole body, but compile time grows quickly with the instruction count, so
+    :func:`lane_fold_kernel` only takes functions up to ``MAX_INSTRUCTIONS``.
+    """
     if not fn.is_a("SXFunction"):
         raise ConfigError(f"{fn.name()}: lane code needs an SX function (expand() an MX one first)")
     lines = []
+    loop = f'_Pragma("omp simd") for (j = 0; j < {L}; ++j)'
     for k in range(fn.n_instructions()):
         op = fn.instruction_id(k)
         ins, outs = fn.instruction_input(k), fn.instruction_output(k)
         if op == ca.OP_INPUT:
-            rhs = source(*ins)
-            lines.append(f"_Pragma(\"omp simd\") for (j = 0; j < {L}; ++j) w[{outs[0]}][j] = {rhs};")
+            lines.append(f"{loop} w[{outs[0]}][j] = {source(*ins)};")
         elif op == ca.OP_OUTPUT:
-            lines.append(f"_Pragma(\"omp simd\") for (j = 0; j < {L}; ++j) {target(*outs)} = w[{ins[0]}][j];")
+            lines.append(f"{loop} {target(*outs)} = w[{ins[0]}][j];")
         elif op == ca.OP_CONST:
             c = float(fn.instruction_constant(k))
             lit = repr(c) if np.isfinite(c) else ("(1.0/0.0)" if c > 0 else ("(-1.0/0.0)" if c < 0 else "(0.0/0.0)"))
-            lines.append(f"_Pragma(\"omp simd\") for (j = 0; j < {L}; ++j) w[{outs[0]}][j] = {lit};")
+            lines.append(f"{loop} w[{outs[0]}][j] = {lit};")
         elif op in _BINARY:
-            expr = _BINARY[op].format(f"w[{ins[0]}][j]", f"w[{ins[1]}][j]")
-            lines.append(f"_Pragma(\"omp simd\") for (j = 0; j < {L}; ++j) w[{outs[0]}][j] = {expr};")
+            lines.append(f"{loop} w[{outs[0]}][j] = {_BINARY[op].format(f'w[{ins[0]}][j]', f'w[{ins[1]}][j]')};")
         elif op in _UNARY:
-            expr = _UNARY[op].format(f"w[{ins[0]}][j]")
-            lines.append(f"_Pragma(\"omp simd\") for (j = 0; j < {L}; ++j) w[{outs[0]}][j] = {expr};")
+            lines.append(f"{loop} w[{outs[0]}][j] = {_UNARY[op].format(f'w[{ins[0]}][j]')};")
         else:
             raise ConfigError(f"{fn.name()}: operation {op} is not supported in lane code")
     return lines
 
 
 def _header() -> str:
-    simd = "\n".join(f'__attribute__((simd("notinbranch"))) double {f}(double);' for f in _SIMD_MATH
+    """Declarations: libmvec's SIMD variants (declared const so the lane loop stays vectorisable)."""
+    simd = "\n".join(f'__attribute__((simd("notinbranch"), const)) double {f}(double);' for f in _SIMD_MATH
                      if f not in ("pow", "atan2"))
-    simd += '\n__attribute__((simd("notinbranch"))) double pow(double, double);'
-    simd += '\n__attribute__((simd("notinbranch"))) double atan2(double, double);'
+    simd += '\n__attribute__((simd("notinbranch"), const)) double pow(double, double);'
+    simd += '\n__attribute__((simd("notinbranch"), const)) double atan2(double, double);'
     return simd + """
-double sqrt(double); double fabs(double); double fmin(double, double); double fmax(double, double);
-double copysign(double, double); double fmod(double, double); double floor(double); double ceil(double);
+double sqrt(double); double fabs(double); double copysign(double, double); double fmod(double, double);
+double floor(double); double ceil(double);
+static inline double nspi_blend(int c, double a, double b) {
+  long long m = -(long long)c, x, y;
+  __builtin_memcpy(&x, &a, 8); __builtin_memcpy(&y, &b, 8);
+  x = (x & m) | (y & ~m);
+  __builtin_memcpy(&a, &x, 8);
+  return a;
+}
 """
 
 
@@ -152,9 +172,9 @@ def emit_fold_c(step: ca.Function, final: ca.Function, lanes: int, symbol: str, 
         for k in range(ne_store // 2):
             a, b = 2 * k * L, (2 * k + 1) * L
             pairs.append(
-                f"_Pragma(\"omp simd\") for (j = 0; j < {L}; ++j) {{ double r = sqrt(-2.0 * log(1.0 - (double)e[{a} + j]));"
-                f" double th = 6.283185307179586 * (double)e[{b} + j]; e[{a} + j] = (float)(r * cos(th));"
-                f" e[{b} + j] = (float)(r * sin(th)); }}")
+                f'_Pragma("omp simd") for (j = 0; j < {L}; ++j) {{ double rr = sqrt(-2.0 * log(1.0 - (double)e[{a} + j]));'
+                f" double th = 6.283185307179586 * (double)e[{b} + j]; e[{a} + j] = (float)(rr * cos(th));"
+                f" e[{b} + j] = (float)(rr * sin(th)); }}")
         transform = "\n      ".join(pairs)
     final_body = "\n    ".join(_body(final, final_src, lambda o, k: f"r[{k * L} + j]", L))
     nw = max(1, step.sz_w(), final.sz_w())
@@ -216,6 +236,8 @@ def lane_fold_kernel(step: ca.Function, final: ca.Function, lanes: int = 8, box_
     """
     if os.environ.get("NSPI_SYM_NO_COMPILE") == "1" or os.environ.get("NSPI_SYM_NO_LANES") == "1":
         return None
+    if step.n_instructions() + final.n_instructions() > MAX_INSTRUCTIONS:
+        return None  # compile time would be minutes; CasADi's code compiles in seconds
     compiler = find_compiler()
     if compiler is None:
         return None

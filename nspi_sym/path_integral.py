@@ -262,9 +262,12 @@ class PathIntegralPolicy(Policy):
                   ca.MX.sym("consts", 4), ca.MX.sym("terminal")]
         traj = acc(Z0, E, Ub, Mk, *(ca.repmat(c, 1, B) for c in consts))
         z_out = final(traj[:, B - 1], *consts)
-        blk = ca.Function("pi_block", [Z0, E, Ub, Mk, *consts], [z_out]).expand()
-        # expand() unrolls the fold into straight-line SX (faster than the looped mapaccum here)
-        blk = ca.Function("pi_block_sx", blk.sx_in(), [ca.cse(o) for o in blk.call(blk.sx_in())])
+        blk = ca.Function("pi_block", [Z0, E, Ub, Mk, *consts], [z_out])
+        if step.n_instructions() * B <= 40_000:
+            # expand() unrolls the fold into straight-line SX (faster than the looped mapaccum
+            # here); large hierarchies keep the loop so that the C code stays small
+            blk = blk.expand()
+            blk = ca.Function("pi_block_sx", blk.sx_in(), [ca.cse(o) for o in blk.call(blk.sx_in())])
         return compile_function(blk.map(f"pi_block_map{self.chunk}", "serial", self.chunk, [2, 3, 4, 5, 6, 7, 8], []))
 
     # ---------------------------------------------------------------- run time

@@ -15,9 +15,15 @@ same structure as its unicycle examples, on :func:`nspi_sym.models.planar_arm`
 The wall lies across the straight line from the start end-effector position (2.71, 0.55) to
 the target (0.5, 2.2), centred on it. With PD the end effector moves straight at the wall and
 stops in the dent between the two discs, where both push back: a stable local minimum
-(measured: 1.51 m from the target at T = 10 s, clearance 0.06 m; with the wall removed the
+(measured: 1.54 m from the target at T = 10 s, clearance 0.06 m; with the wall removed the
 same PD is within 0.05 m of the target after 6 s). Going around the wall (either end, both
 within reach) is what an optimising level has to find.
+
+Path integral: M = 1000 samples, the paper's ŝ² = 0.1 and α = 10 on the joint accelerations,
+the shrinking horizon (Δt = 0.02 s: 500 steps) and a terminal weight w_T = 100 ≫ w = 10 (be
+at the target at T). Measured on one trial: around the outer end of the wall, 0.02 m from the
+target at T, clearance 0.08 m, 36 ms per control step. With a receding horizon of 100 steps
+it pushed the end effector through the wall (clearance −0.10 m) instead.
 
 Clearance is measured at the protected points (wrist and end effector), not along the links.
 The pseudo-inverses are lightly damped (μ = 0.01): two nearly parallel active rows (one point
@@ -57,12 +63,12 @@ PARAMETERS = {
     "damping": ScenarioParam(0.01, "pseudo-inverse damping μ (0 = exact rank-revealing)"),
     "projector": ScenarioParam("successive", "null-space projector", choices=("successive", "augmented")),
     "cost_weight": ScenarioParam(10.0, "running cost L = w‖p_ee − p_target‖²", "1/(m² s)"),
-    "terminal_weight": ScenarioParam(10.0, "terminal cost φ = w_T‖p_ee − p_target‖² (w_T = cost_weight: φ = L(x_T))", "1/m²"),
+    "terminal_weight": ScenarioParam(100.0, "terminal cost φ = w_T‖p_ee − p_target‖² at T", "1/m²"),
     "clearance_weight": ScenarioParam(0.0, "running cost + w_c Σ max(0, threshold − d)²: rollouts entering an obstacle zone", "1/(m² s)"),
     "T": ScenarioParam(10.0, "duration", "s"),
-    "dt": ScenarioParam(0.01, "time step Δt (explicit Euler)", "s"),
+    "dt": ScenarioParam(0.02, "time step Δt (explicit Euler)", "s"),
     "tolerance": ScenarioParam(0.1, "success: end-effector distance to the target at T within this", "m"),
-    **sampling_parameters(samples=1000, horizon=150),
+    **sampling_parameters(samples=1000, horizon=0),
 }
 
 PROTECTED = {"wrist": 2, "hand": 3}  # point name -> link whose end it is

@@ -14,8 +14,17 @@ Start: a zig-zag strip of N agents heading east (+x) at 1 m/s, neighbours l = 3 
 (an equilateral strip: agent i at x = −i·l/2, y = ±(√3/4)·l), centred on the line through the
 obstacle's centre and the goal. That symmetry is what traps PD: the centroid's PD pushes
 straight into the obstacle, the obstacle task pushes back, and the platoon stalls in front of
-it (measured: centroid 30.4 m from the goal at T = 30 s with the defaults, minimum clearance
-1.2 m; with the obstacle moved away the same PD ends 0.9 m from the goal).
+it (measured: centroid about 30 m from the goal at T = 30 s with the defaults, minimum clearance
+1.2–1.5 m; with the obstacle moved away the same PD ends 0.9 m from the goal).
+
+Path integral: M = 2000 samples, ŝ² = 1 (the paper's 0.1 hardly moves the centroid of 8
+agents: independent noise on each agent averages out in it), α = 10 (λ = 10), the paper's
+shrinking horizon, and a terminal weight w_T = 1 ≫ w = 0.04, so the rollouts aim at being at
+the goal *at T*. Measured (``nspi compare platoon --controllers pd,pi --trials 2``): PI took
+both trials around the obstacle, 1.4 ± 0.4 m from the goal at T, minimum clearance 2.3 m,
+0.5 s per control step on one core (about 2.5 min per trial); PD 0/2, stuck 29.8 m away. With a receding horizon of 50 or 100
+steps the platoon got around but coasted through the goal (unforced unicycles keep their
+speed) and ended 8–34 m away; importance sampling made it worse (45.8 m).
 
 Two choices differ from the paper's two-agent numbers, both measured necessary for N = 8:
 
@@ -67,12 +76,12 @@ PARAMETERS = {
     "damping": ScenarioParam(0.1, "pseudo-inverse damping μ (0 = exact rank-revealing)"),
     "projector": ScenarioParam("successive", "null-space projector", choices=("successive", "augmented")),
     "cost_weight": ScenarioParam(0.04, "running cost L = w‖σ₂ − p_g‖²", "1/(m² s)"),
-    "terminal_weight": ScenarioParam(0.04, "terminal cost φ = w_T‖σ₂ − p_g‖² (w_T = cost_weight: φ = L(x_T))", "1/m²"),
+    "terminal_weight": ScenarioParam(1.0, "terminal cost φ = w_T‖σ₂ − p_g‖² at T", "1/m²"),
     "clearance_weight": ScenarioParam(0.0, "running cost + w_c Σ max(0, threshold − d_i)²: rollouts entering the obstacle zone", "1/(m² s)"),
     "T": ScenarioParam(30.0, "duration", "s"),
     "dt": ScenarioParam(0.1, "time step Δt (explicit Euler)", "s"),
     "tolerance": ScenarioParam(5.0, "success: centroid distance to goal at T within this", "m"),
-    **sampling_parameters(samples=2000, horizon=50),
+    **sampling_parameters(samples=2000, noise_variance=1.0, horizon=0),
 }
 
 
