@@ -10,10 +10,9 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
-from nspi_sym import campaign, runner
+from nspi_sym import runner
 from nspi_sym.campaign import CampaignError, TrialStore, make_spec, run_campaign
 from nspi_sym.errors import ConfigError
 

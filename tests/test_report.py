@@ -4,6 +4,7 @@ and the report states parameters, seeds, versions and machine."""
 from __future__ import annotations
 
 import base64
+import io
 import json
 import platform
 import re
@@ -12,7 +13,6 @@ import casadi
 import numpy as np
 import pytest
 from PIL import Image
-import io
 
 import nspi_sym
 from nspi_sym import runner

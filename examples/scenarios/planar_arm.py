@@ -6,8 +6,8 @@ same structure as its unicycle examples, on :func:`nspi_sym.models.planar_arm`
 
 * Level 1, obstacle avoidance (PD, K_p = 10, K_d = 5): the distance of the wrist (end of
   link 2) and of the end effector (end of link 3) to each of two discs (radius 0.15 m, centres
-  0.4 m apart, overlapping: one wall across the way), desired 0.35 m, each row active within
-  0.3 m of its disc's centre while that point moves toward it (4 rows).
+  0.4 m apart, overlapping: one wall across the way), desired 0.5 m, each row active within
+  0.45 m of its disc's centre while that point moves toward it (4 rows).
 * Level 2, end effector to the target behind the wall: PD (K_p = 1, K_d = 2, critically
   damped), path integral or iLQR with L = w‖p_ee − p_target‖² and φ = w_T‖p_ee − p_target‖².
 * Level 3, joint centering (PD, K_p = 1, K_d = 2): q → 0, in what freedom is left.
@@ -15,15 +15,19 @@ same structure as its unicycle examples, on :func:`nspi_sym.models.planar_arm`
 The wall lies across the straight line from the start end-effector position (2.71, 0.55) to
 the target (0.5, 2.2), centred on it. With PD the end effector moves straight at the wall and
 stops in the dent between the two discs, where both push back: a stable local minimum
-(measured: 1.54 m from the target at T = 10 s, clearance 0.06 m; with the wall removed the
+(measured: 1.68 m from the target at T = 10 s, clearance 0.19 m; with the wall removed the
 same PD is within 0.05 m of the target after 6 s). Going around the wall (either end, both
 within reach) is what an optimising level has to find.
 
 Path integral: M = 1000 samples, the paper's ŝ² = 0.1 and α = 10 on the joint accelerations,
 the shrinking horizon (Δt = 0.02 s: 500 steps) and a terminal weight w_T = 100 ≫ w = 10 (be
-at the target at T). Measured on one trial: around the outer end of the wall, 0.02 m from the
-target at T, clearance 0.08 m, 36 ms per control step. With a receding horizon of 100 steps
-it pushed the end effector through the wall (clearance −0.10 m) instead.
+at the target at T). Measured (``nspi compare planar-arm --controllers pd,pi --trials 8``,
+report in ``docs/reports/planar-arm``): PI 8/8 around one end of the wall or the other,
+0.021 ± 0.010 m from the target at T, minimum clearance 0.006 m (the closest of 8 trials),
+about 60 ms per control step; PD 0/8, 1.68 m away. With a receding horizon of 100 steps, or
+with the activation band only 0.15 m wide (threshold 0.3 m, desired 0.35 m), the sampled
+motion was fast enough to carry the end effector into a disc (clearance −0.10 m) before the
+obstacle task could stop it.
 
 Clearance is measured at the protected points (wrist and end effector), not along the links.
 The pseudo-inverses are lightly damped (μ = 0.01): two nearly parallel active rows (one point
@@ -48,8 +52,8 @@ PARAMETERS = {
     "obstacle_a": ScenarioParam([1.72, 1.535], "centre of the first disc of the wall", "m"),
     "obstacle_b": ScenarioParam([1.48, 1.215], "centre of the second disc of the wall", "m"),
     "obstacle_radius": ScenarioParam(0.15, "radius of each disc", "m"),
-    "safe_distance": ScenarioParam(0.35, "desired distance of a protected point from a disc's centre", "m"),
-    "threshold": ScenarioParam(0.3, "a row is active within this distance (and moving toward the disc)", "m"),
+    "safe_distance": ScenarioParam(0.5, "desired distance of a protected point from a disc's centre", "m"),
+    "threshold": ScenarioParam(0.45, "a row is active within this distance (and moving toward the disc)", "m"),
     "activation": ScenarioParam("hard", "obstacle task activation", choices=("hard", "smooth")),
     "sharpness": ScenarioParam(50.0, "smooth activation: sigmoid sharpness", "1/m"),
     "obstacle_kp": ScenarioParam(10.0, "obstacle task K_p", "1/s²"),

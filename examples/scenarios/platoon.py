@@ -44,7 +44,6 @@ from __future__ import annotations
 
 import math
 
-import casadi as ca
 import numpy as np
 
 import nspi_sym as ns
