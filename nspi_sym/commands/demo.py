@@ -17,11 +17,12 @@ from nspi_sym.errors import ConfigError
 
 CONTROLLERS = ("pd", "pi", "ilqr", "ilqr-whole")
 
-# scenario -> (trials, overrides). Two agents: the paper's setting (M = 10⁴, shrinking horizon)
-# at 10 instead of 100 trials. Single agent: the paper's shrinking horizon over 1000 steps with
-# M = 2000 instead of 10⁴ (about 30 s per trial instead of 2–3 min), 3 trials.
+# scenario -> (trials, overrides). Two agents: M = 10⁴, shrinking horizon, with the options that
+# take the path integral from 19 % to 99 % success over 100 trials (importance sampling, terminal
+# and clearance weights, docs/results.md), at 10 trials. Single agent: the paper's settings with
+# M = 2000 instead of 10⁴ (about 30 s per trial instead of minutes), 3 trials.
 DEMO = {
-    "two-agents": (10, {}),
+    "two-agents": (10, {"importance_sampling": True, "terminal_weight": 1.0, "clearance_weight": 10.0}),
     "single-agent": (3, {"samples": 2000}),
 }
 
