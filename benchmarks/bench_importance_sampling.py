@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-DEFAULT_SET = ["terminal_weight=1.0", "clearance_weight=10.0", "approach=velocity"]
+DEFAULT_SET = ["terminal_weight=1.0", "clearance_weight=10.0"]  # the options of docs/results.md
 
 
 def _trial(args):

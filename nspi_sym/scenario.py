@@ -207,6 +207,42 @@ def goal_costs(error: ca.SX, obstacle, values: dict):
     return running, terminal, [w, w_T, w_c]
 
 
+def obstacle_parameters(centre=(20.0, 0.0), radius: float = 8.0, safe_distance: float = 12.0,
+                        threshold: float = 10.0, approach: str = "heading", kp: float = 3.0,
+                        kd: float = 0.0) -> dict[str, ScenarioParam]:
+    """The obstacle task's parameters (defaults: the paper's scenarios)."""
+    return {
+        "obstacle_centre": ScenarioParam(list(centre), "obstacle centre c", "m"),
+        "obstacle_radius": ScenarioParam(radius, "obstacle radius r", "m"),
+        "safe_distance": ScenarioParam(safe_distance, "desired distance σ₁,d from the centre", "m"),
+        "threshold": ScenarioParam(threshold, "obstacle task active within this distance (and moving toward it)", "m"),
+        "activation": ScenarioParam("hard", "obstacle task activation", choices=("hard", "smooth")),
+        "approach": ScenarioParam(approach, "'moving toward the obstacle' tested on the heading (reference code) "
+                                  "or the velocity (safe when reversing)", choices=("heading", "velocity")),
+        "obstacle_kp": ScenarioParam(kp, "obstacle task K_p", "1/s²"),
+        "obstacle_kd": ScenarioParam(kd, "obstacle task K_d", "1/s"),
+    }
+
+
+def hierarchy_parameters(damping: float = 0.0) -> dict[str, ScenarioParam]:
+    """How the hierarchy is built: PD error rate, pseudo-inverse damping, projector."""
+    return {
+        "derivative": ScenarioParam("analytic", "PD error rate", choices=("analytic", "finite_difference")),
+        "damping": ScenarioParam(damping, "pseudo-inverse damping μ (0 = exact rank-revealing, the paper's)"),
+        "projector": ScenarioParam("successive", "null-space projector", choices=("successive", "augmented")),
+    }
+
+
+def cost_parameters(weight: float, error: str = "e") -> dict[str, ScenarioParam]:
+    """The goal level's cost weights used by :func:`goal_costs` (defaults: the paper's φ = L(x_T))."""
+    return {
+        "cost_weight": ScenarioParam(weight, f"running cost L = w‖{error}‖²", "1/(m² s)"),
+        "terminal_weight": ScenarioParam(weight, "terminal cost φ = w_T‖e‖² (w_T = cost_weight: the paper's φ = L(x_T))", "1/m²"),
+        "clearance_weight": ScenarioParam(0.0, "running cost + w_c Σ max(0, threshold − d_i)²: rollouts entering the "
+                                          "obstacle zone", "1/(m² s)"),
+    }
+
+
 def sampling_parameters(samples: int = 10_000, noise_variance: float = 0.1, alpha: float = 10.0,
                         horizon: int = 0) -> dict[str, ScenarioParam]:
     """The parameters every scenario with a path-integral / iLQR level shares."""

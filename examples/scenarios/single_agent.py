@@ -12,27 +12,17 @@ import numpy as np
 
 import nspi_sym as ns
 from nspi_sym import tasks
-from nspi_sym.scenario import Scenario, ScenarioParam, Setup, goal_costs, level_controller, sampling_parameters
+from nspi_sym.scenario import (Scenario, ScenarioParam, Setup, cost_parameters, goal_costs, hierarchy_parameters,
+                               level_controller, obstacle_parameters, sampling_parameters)
 
 PARAMETERS = {
     "start": ScenarioParam([0.0, 0.0, 1.0, 0.0], "initial state [p_x, p_y, s, θ]", "m, m, m/s, rad"),
     "goal": ScenarioParam([40.0, 0.0], "goal position p_g", "m"),
-    "obstacle_centre": ScenarioParam([20.0, 0.0], "obstacle centre c", "m"),
-    "obstacle_radius": ScenarioParam(8.0, "obstacle radius r", "m"),
-    "safe_distance": ScenarioParam(12.0, "desired distance σ₁,d from the centre", "m"),
-    "threshold": ScenarioParam(10.0, "obstacle task active within this distance (and heading toward it)", "m"),
-    "activation": ScenarioParam("hard", "obstacle task activation", choices=("hard", "smooth")),
-    "approach": ScenarioParam("heading", "'moving toward the obstacle' tested on the heading (reference code) or the velocity (safe when reversing)", choices=("heading", "velocity")),
-    "obstacle_kp": ScenarioParam(3.0, "obstacle task K_p", "1/s²"),
-    "obstacle_kd": ScenarioParam(0.0, "obstacle task K_d", "1/s"),
+    **obstacle_parameters(),
+    **hierarchy_parameters(),
+    **cost_parameters(0.07, "p − p_g"),
     "goal_kp": ScenarioParam(0.04, "goal task K_p (PD)", "1/s²"),
     "goal_kd": ScenarioParam(0.05, "goal task K_d (PD)", "1/s"),
-    "derivative": ScenarioParam("analytic", "PD error rate", choices=("analytic", "finite_difference")),
-    "damping": ScenarioParam(0.0, "pseudo-inverse damping μ (0 = exact rank-revealing, the paper's)"),
-    "projector": ScenarioParam("successive", "null-space projector", choices=("successive", "augmented")),
-    "cost_weight": ScenarioParam(0.07, "running cost L = w‖p − p_g‖²", "1/(m² s)"),
-    "terminal_weight": ScenarioParam(0.07, "terminal cost φ = w_T‖e‖² (w_T = cost_weight: the paper's φ = L(x_T))", "1/m²"),
-    "clearance_weight": ScenarioParam(0.0, "running cost + w_c Σ max(0, threshold − d_i)²: rollouts entering the obstacle zone", "1/(m² s)"),
     "T": ScenarioParam(10.0, "duration", "s"),
     "dt": ScenarioParam(0.01, "time step Δt (explicit Euler)", "s"),
     "tolerance": ScenarioParam(5.0, "success: distance to goal at T within this", "m"),
