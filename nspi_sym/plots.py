@@ -72,17 +72,28 @@ def _mean_std(series: list[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     return arr.mean(axis=0), arr.std(axis=0)
 
 
-def scene_bounds(setup, states: list[np.ndarray], pad: float = 0.06):
-    """((x_min, x_max), (y_min, y_max)) covering the obstacles, the goal and every path."""
-    pts = []
+def scene_bounds(setup, states: list[np.ndarray], pad: float = 0.06, coverage: float = 98.0):
+    """((x_min, x_max), (y_min, y_max)) covering the obstacles, the goal and the paths.
+
+    The paths are covered between their (100 − coverage)/2 and (100 + coverage)/2
+    percentiles, so a few runaway trials do not shrink everything else to a dot (they run
+    off the axes instead).
+    """
+    paths = []
     for X in states:
         chain = chain_points(setup, X)
-        pts.append(chain.reshape(-1, 2) if chain is not None else np.concatenate(agent_xy(setup, X)))
+        paths.append(chain.reshape(-1, 2) if chain is not None else np.concatenate(agent_xy(setup, X)))
+    scene = [P[:1] for P in paths]  # the start of every path
     for centre, radius in setup.obstacles:
-        pts.append(np.array([[centre[0] - radius, centre[1] - radius], [centre[0] + radius, centre[1] + radius]]))
+        scene.append(np.array([[centre[0] - radius, centre[1] - radius], [centre[0] + radius, centre[1] + radius]]))
     if setup.goal is not None:
-        pts.append(np.array([setup.goal], dtype=float))
-    allp = np.concatenate(pts)
+        scene.append(np.array([setup.goal], dtype=float))
+    path_pts = np.concatenate(paths) if paths else np.zeros((0, 2))
+    path_pts = path_pts[np.all(np.isfinite(path_pts), axis=1)]
+    if len(path_pts):
+        tail = (100.0 - coverage) / 2
+        scene.append(np.percentile(path_pts, [tail, 100.0 - tail], axis=0))
+    allp = np.concatenate(scene)
     allp = allp[np.all(np.isfinite(allp), axis=1)]
     lo, hi = allp.min(axis=0), allp.max(axis=0)
     margin = pad * float(max(hi - lo)) + 1e-6
