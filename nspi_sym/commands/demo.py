@@ -2,7 +2,7 @@
 
 Runs ``nspi compare`` on ``two-agents`` and ``single-agent`` with every controller of
 :data:`CONTROLLERS` that is installed (and says which are not), at the reduced settings of
-:data:`DEMO` (fewer trials; fewer samples for the single agent), writing
+:data:`DEMO` (fewer trials; the two-agent path integral with the options of docs/results.md), writing
 ``DIR/<scenario>/report.html`` etc. Running it again reuses the finished trials; a directory
 holding an older demo's results (other settings) is replaced. The full reproduction is
 ``nspi compare two-agents --trials 100 ...`` with the scenario defaults (see the README).
@@ -19,11 +19,11 @@ CONTROLLERS = ("pd", "pi", "ilqr", "ilqr-whole")
 
 # scenario -> (trials, overrides). Two agents: M = 10⁴, shrinking horizon, with the options that
 # take the path integral from 19 % to 99 % success over 100 trials (importance sampling, terminal
-# and clearance weights, docs/results.md), at 10 trials. Single agent: the paper's settings with
-# M = 2000 instead of 10⁴ (about 30 s per trial instead of minutes), 3 trials.
+# and clearance weights, docs/results.md), at 10 trials. Single agent: the paper's settings
+# (M = 10⁴, 1000-step shrinking horizon, about 100 s per PI trial), 2 trials, one per core.
 DEMO = {
     "two-agents": (10, {"importance_sampling": True, "terminal_weight": 1.0, "clearance_weight": 10.0}),
-    "single-agent": (3, {"samples": 2000}),
+    "single-agent": (2, {}),
 }
 
 
