@@ -14,7 +14,6 @@ import os
 import platform
 from pathlib import Path
 
-import numpy as np
 
 from nspi_sym.path_integral import bench_pi_step
 

@@ -25,7 +25,6 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from numpy_reference import rollout_costs  # noqa: E402
 
-import nspi_sym as ns  # noqa: E402
 from nspi_sym import scenarios  # noqa: E402
 from nspi_sym.path_integral import normalised_weights  # noqa: E402
 

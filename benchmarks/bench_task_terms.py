@@ -188,7 +188,7 @@ def main(argv=None) -> dict:
     print(f"  casadi_map / compiled = {result['ratio_casadi_map_over_compiled']:.1f}x (target >= 5)")
     print(f"  numpy / compiled      = {result['ratio_numpy_over_compiled']:.2f}x (target >= 1); "
           f"with 1 thread {result['ratio_numpy_over_compiled_1thread']:.2f}x")
-    print(f"  chunk sweep (1 thread): " + ", ".join(f"{k}: {v * 1e3:.3f} ms" for k, v in chunks.items()))
+    print("  chunk sweep (1 thread): " + ", ".join(f"{k}: {v * 1e3:.3f} ms" for k, v in chunks.items()))
     print(f"written {args.out}")
     return result
 

@@ -151,7 +151,6 @@ def emit_fold_c(step: ca.Function, final: ca.Function, lanes: int, symbol: str, 
     for i in range(n_const):
         if step.nnz_in(2 + n_steps_in + i) != final.nnz_in(1 + i):
             raise ConfigError("fold: step and final must take the same constants")
-    n_arg = 2 + n_steps_in + n_const
 
     def step_src(i, k):
         if i == 0:

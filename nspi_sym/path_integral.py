@@ -392,7 +392,6 @@ class PathIntegralPolicy(Policy):
         bufs = self._scratch[worker]
         noise, z_a, z_b = bufs["noise"], bufs["z_a"], bufs["z_b"]
         flat_noise = noise.reshape(-1)
-        M = ctrl.samples
         for k in range(worker, self.n_chunks, self.threads):
             rng = self.rngs[k]
             groups = slice(k * G, (k + 1) * G)
