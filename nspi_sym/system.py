@@ -143,7 +143,6 @@ class ControlAffineSystem:
             if any(i < 0 or i >= nx for i in idx):
                 raise ModelError(f"group {gname!r} has indices {idx} outside 0..{nx - 1}")
         self.agents = list(agents) if agents else [Agent(name, slice(0, nx), slice(0, nu))]
-        self._numeric_x = None
 
     # ------------------------------------------------------------------ sizes
     @property
