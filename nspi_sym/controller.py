@@ -17,7 +17,10 @@ f̃ = f + Σ_{i≠k} G N_i u_i and G̃ = G N_k (the paper's eq. (double integrat
 
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
+
+from .errors import ModelError
 
 
 class ExternalController:
@@ -40,3 +43,16 @@ class Policy:
 
     def command(self, step: int, t: float, x: np.ndarray, mem: np.ndarray) -> np.ndarray:  # pragma: no cover
         raise NotImplementedError
+
+
+def scalar_cost(expr, what: str) -> ca.SX:
+    """``expr`` as a scalar SX cost expression, or a :class:`ModelError` naming ``what``."""
+    if isinstance(expr, ca.MX):
+        raise ModelError(f"{what} is an MX expression; write costs with the system's SX symbols")
+    try:
+        out = ca.SX(expr)
+    except Exception:
+        raise ModelError(f"{what} must be a scalar SX expression of the state, got {type(expr).__name__}") from None
+    if out.numel() != 1:
+        raise ModelError(f"{what} has shape {out.shape}; a cost must be a scalar expression of x")
+    return out

@@ -65,7 +65,7 @@ import casadi as ca
 import numpy as np
 
 from .compile import compile_function
-from .controller import ExternalController, Policy
+from .controller import ExternalController, Policy, scalar_cost
 from .errors import ConfigError, ModelError
 from .params import Parameter, ParameterSet
 
@@ -801,18 +801,6 @@ def _parameter_list(params) -> list[Parameter]:
     return items
 
 
-def _scalar_cost(expr, what: str) -> ca.SX:
-    if isinstance(expr, ca.MX):
-        raise ConfigError(f"{what} is an MX expression; build it from the system's SX symbols")
-    try:
-        out = ca.SX(expr)
-    except Exception:
-        raise ConfigError(f"{what} must be a scalar SX expression of the state, got {type(expr).__name__}") from None
-    if out.shape != (1, 1):
-        raise ConfigError(f"{what} has shape {out.shape}; it must be a scalar (1, 1)")
-    return out
-
-
 def hierarchy_model(hierarchy, level_index: int, method: str = "euler"):
     """The rest of the hierarchy seen from an external level, one simulation step.
 
@@ -905,8 +893,8 @@ class ILQR(ExternalController):
         self.alpha = float(alpha)
         if running_cost is None:
             raise ConfigError("running_cost is required: an SX scalar L(x) of the system's state")
-        self.running_cost = _scalar_cost(running_cost, "running_cost")
-        self.terminal_cost = ca.SX(0) if terminal_cost is None else _scalar_cost(terminal_cost, "terminal_cost")
+        self.running_cost = scalar_cost(running_cost, "running_cost")
+        self.terminal_cost = ca.SX(0) if terminal_cost is None else scalar_cost(terminal_cost, "terminal_cost")
         self.params = ParameterSet(_parameter_list(params))
         if regularisation is not None and not isinstance(regularisation, Regularisation):
             raise ConfigError(f"regularisation must be a Regularisation, got {type(regularisation).__name__}")

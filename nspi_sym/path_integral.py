@@ -47,7 +47,7 @@ import numpy as np
 
 from .compile import compile_function
 from .lanes import lane_fold_kernel
-from .controller import ExternalController, Policy
+from .controller import ExternalController, Policy, scalar_cost
 from .errors import ConfigError, ModelError
 from .params import ParameterSet
 
@@ -120,8 +120,8 @@ class PathIntegral(ExternalController):
         self.noise = float(noise)
         self.alpha = float(alpha)
         self.lam = float(lam)
-        self.running_cost = _scalar_expr(running_cost, "running_cost")
-        self.terminal_cost = _scalar_expr(0 if terminal_cost is None else terminal_cost, "terminal_cost")
+        self.running_cost = scalar_cost(running_cost, "running_cost")
+        self.terminal_cost = scalar_cost(0 if terminal_cost is None else terminal_cost, "terminal_cost")
         self.horizon = None if horizon is None else int(horizon)
         self.importance_sampling = bool(importance_sampling)
         self.params = params if isinstance(params, ParameterSet) else ParameterSet(params)
@@ -147,18 +147,6 @@ class PathIntegral(ExternalController):
 
     def bind(self, hierarchy, level_index: int) -> "PathIntegralPolicy":
         return PathIntegralPolicy(self, hierarchy, level_index)
-
-
-def _scalar_expr(expr, what: str) -> ca.SX:
-    if isinstance(expr, ca.MX):
-        raise ModelError(f"{what} is an MX expression; write costs with the system's SX symbols")
-    try:
-        out = ca.SX(expr)
-    except Exception:
-        raise ModelError(f"{what} must be a scalar SX expression of the state, got {type(expr).__name__}") from None
-    if out.numel() != 1:
-        raise ModelError(f"{what} has shape {out.shape}; a cost must be a scalar expression of x")
-    return out
 
 
 class PathIntegralPolicy(Policy):

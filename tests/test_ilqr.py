@@ -341,3 +341,11 @@ def test_bad_line_search_and_controller_arguments():
     h_pd = ns.Hierarchy(system, [(goal, ns.PD(1.0, 1.0))])
     with pytest.raises(ConfigError, match="not external"):
         ILQR(running_cost=ca.sumsqr(system.x)).bind(h_pd, 0)
+
+
+@pytest.mark.parametrize("cost, match", [(ca.SX.sym("c", 2), "scalar"), (ca.MX.sym("m"), "MX")])
+def test_bad_cost_expression_is_rejected(cost, match):
+    from nspi_sym.errors import ModelError
+
+    with pytest.raises(ModelError, match=match):
+        ns.ILQR(horizon=5, alpha=1.0, running_cost=cost)
