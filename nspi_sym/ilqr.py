@@ -68,6 +68,7 @@ from .compile import compile_function
 from .controller import ExternalController, Policy, scalar_cost
 from .errors import ConfigError, ModelError
 from .params import Parameter, ParameterSet
+from .simulate import explicit_step
 
 STOP_REASONS = ("gradient", "cost", "stalled", "max_iterations", "regularisation_limit", "line_search")
 BOUNDS_MODES = ("box", "clamp")
@@ -835,16 +836,7 @@ def hierarchy_model(hierarchy, level_index: int, method: str = "euler"):
         return f + ca.mtimes(G, ca.fmin(ca.fmax(u, lo), hi))
 
     x = sys.x
-    if method == "euler":
-        x_next = x + dt * rhs(x)
-    elif method == "rk4":
-        k1 = rhs(x)
-        k2 = rhs(x + dt / 2 * k1)
-        k3 = rhs(x + dt / 2 * k2)
-        k4 = rhs(x + dt * k3)
-        x_next = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    else:
-        raise ConfigError(f"method={method!r} must be 'euler' or 'rk4'")
+    x_next = explicit_step(rhs, x, dt, method)
     return ut, x_next, ca.vertcat(mem, v, lo, hi, dt)
 
 

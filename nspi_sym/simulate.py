@@ -83,6 +83,19 @@ def _limit_vector(value, nu: int, what: str, names: list[str]) -> np.ndarray:
     return np.broadcast_to(arr.reshape(-1), (nu,)).copy()
 
 
+def explicit_step(rhs, x, dt, method: str):
+    """x⁺ = x + Δt·ẋ (``"euler"``) or the classical RK4 step, for ``rhs(x) -> ẋ`` (SX or MX)."""
+    if method == "euler":
+        return x + dt * rhs(x)
+    if method == "rk4":
+        k1 = rhs(x)
+        k2 = rhs(x + dt / 2 * k1)
+        k3 = rhs(x + dt / 2 * k2)
+        k4 = rhs(x + dt * k3)
+        return x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    raise ConfigError(f"method={method!r} must be 'euler' or 'rk4'")
+
+
 def _step_function(h: Hierarchy, method: str) -> ca.Function:
     x, mem, v, p = h.inputs
     dt = ca.SX.sym("dt")
@@ -90,18 +103,9 @@ def _step_function(h: Hierarchy, method: str) -> ca.Function:
     hi = ca.SX.sym("u_max", h.system.nu)
     clipped = ca.fmin(ca.fmax(h.u, lo), hi)
     rhs = h.system.f + ca.mtimes(h.system.G, clipped)
-    F = ca.Function("rhs", [x, mem, v, p, lo, hi], [rhs, clipped])
-    if method == "euler":
-        xdot, u = F(x, mem, v, p, lo, hi)
-        x_next = x + dt * xdot
-    elif method == "rk4":
-        k1, u = F(x, mem, v, p, lo, hi)
-        k2, _ = F(x + dt / 2 * k1, mem, v, p, lo, hi)
-        k3, _ = F(x + dt / 2 * k2, mem, v, p, lo, hi)
-        k4, _ = F(x + dt * k3, mem, v, p, lo, hi)
-        x_next = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    else:
-        raise ConfigError(f"method={method!r} must be 'euler' or 'rk4'")
+    F = ca.Function("rhs", [x, mem, v, p, lo, hi], [rhs])
+    x_next = explicit_step(lambda xx: F(xx, mem, v, p, lo, hi), x, dt, method)
+    u = clipped  # the input applied over the step: the one at its start state
     return ca.Function(f"{h.name}_step_{method}", [x, mem, v, p, dt, lo, hi],
                        [x_next, u, h.mem_next], ["x", "mem", "v", "p", "dt", "u_min", "u_max"],
                        ["x_next", "u", "mem_next"])

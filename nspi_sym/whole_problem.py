@@ -34,7 +34,7 @@ from .errors import ConfigError
 from .ilqr import (STAT_KEYS, ILQR, ILQRSolver, LineSearch, OptimalControlProblem, Regularisation, check_bounds,
                    record_stats)
 from .params import ParameterSet
-from .simulate import SimulationResult
+from .simulate import SimulationResult, explicit_step
 
 DEFAULT_GOAL_WEIGHT = 0.07  # 1/(m² s): the single-agent scenario's L = 0.07‖p − p_g‖²
 DEFAULT_OBSTACLE_WEIGHT = 10.0  # 1/(m² s)
@@ -100,16 +100,7 @@ def whole_problem(setup, *, alpha: float | None = None, method: str | None = Non
 
     x = sys.x
     method = method or setup.method
-    if method == "euler":
-        x_next = x + dt * rhs(x)
-    elif method == "rk4":
-        k1 = rhs(x)
-        k2 = rhs(x + dt / 2 * k1)
-        k3 = rhs(x + dt / 2 * k2)
-        k4 = rhs(x + dt * k3)
-        x_next = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    else:
-        raise ConfigError(f"method={method!r} must be 'euler' or 'rk4'")
+    x_next = explicit_step(rhs, x, dt, method)
     running = (L + 0.5 * alpha * ca.sumsqr(u)) * dt
     problem = OptimalControlProblem(x, u, x_next, running, phi, p=ca.vertcat(dt, h.p, cost_params.symbol),
                                     name=f"{h.name}_whole")
