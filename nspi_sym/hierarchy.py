@@ -45,7 +45,7 @@ import numpy as np
 
 from .derive import TaskTerms, derive
 from .errors import ConfigError, DerivationError, ModelError
-from .linalg import pinv
+from .linalg import PseudoInverse
 from .params import ParameterSet, parameter
 from .pd import PD, gain_matrix
 from .system import ControlAffineSystem
@@ -128,8 +128,8 @@ class Hierarchy:
         self._build(levels)
 
     # ------------------------------------------------------------------ build
-    def _pinv(self, A):
-        return pinv(A, self.damping, self.rank_tol)
+    def _pinv(self, A) -> PseudoInverse:
+        return PseudoInverse(A, self.damping, self.rank_tol)
 
     def _build(self, levels: list[Level]) -> None:
         system = self.system
@@ -156,17 +156,11 @@ class Hierarchy:
             err = task.target - sigma
             Lam = terms.expr["Lambda"]
             delta = terms.expr["delta"]
-            A = ca.diag(a)
-            if task.smooth:
-                Lam_pinv = self._pinv(Lam)
-                factor = I - ca.mtimes([Lam_pinv, A, Lam])
-                Lam_used = ca.mtimes(A, Lam)
-                apply = (lambda P, Ls: (lambda w: w - ca.mtimes(P, ca.mtimes(Ls, w))))(ca.mtimes(Lam_pinv, A), Lam)
-            else:
-                Lam_used = ca.mtimes(A, Lam)
-                Lam_pinv = self._pinv(Lam_used)
-                factor = I - ca.mtimes(Lam_pinv, Lam_used)
-                apply = (lambda P, Ls: (lambda w: w - ca.mtimes(P, ca.mtimes(Ls, w))))(Lam_pinv, Lam_used)
+            Lam_used = ca.mtimes(ca.diag(a), Lam)
+            # hard: Λ_a⁺ of the activated rows; smooth: Λ⁺ with the rows blended by a
+            inv = self._pinv(Lam if task.smooth else Lam_used)
+            factor = I - ca.mtimes(inv.matrix, Lam_used)
+            apply = (lambda P, Ls: (lambda w: w - P.apply(ca.mtimes(Ls, w))))(inv, Lam_used)
             entry = LevelTerms(k, task, ctrl, terms, a, Lam_used, delta, sigma, err)
             if getattr(ctrl, "external", False):
                 self.params.merge(getattr(ctrl, "params", ParameterSet()))
@@ -198,7 +192,7 @@ class Hierarchy:
                     rhs = ca.mtimes(Kp, err) + ca.mtimes(Kd, err_rate) - delta
                 else:
                     rhs = ca.mtimes(Kp, err) - delta
-                entry.u = ca.mtimes([Lam_pinv, A, rhs])
+                entry.u = inv.apply(a * rhs)
             else:
                 raise ConfigError(
                     f"level {k + 1} ({task.name}): controller {ctrl!r} is not a PD, PathIntegral or ILQR controller"
@@ -221,6 +215,7 @@ class Hierarchy:
         # projectors
         N = I
         stacked = []
+        self._stacked_inverses = [None]  # augmented: Λ̄_{k−1}⁺ for each level k ≥ 2
         for k, entry in enumerate(self.levels):
             if k == 0:
                 entry.N = I
@@ -230,7 +225,9 @@ class Hierarchy:
             else:
                 stacked.append(self.levels[k - 1].Lambda)
                 Lbar = ca.vertcat(*stacked)
-                entry.N = I - ca.mtimes(self._pinv(Lbar), Lbar)
+                inv = self._pinv(Lbar)
+                self._stacked_inverses.append(inv)
+                entry.N = I - ca.mtimes(inv.matrix, Lbar)
         self.mem = ca.vertcat(*mem_parts) if mem_parts else ca.SX(0, 1)
         self.mem_next = ca.vertcat(*mem_next_parts) if mem_next_parts else ca.SX(0, 1)
         self.v = ca.vertcat(*v_parts) if v_parts else ca.SX(0, 1)
@@ -259,7 +256,7 @@ class Hierarchy:
         for k in range(1, len(levels)):
             stacked.append(levels[k - 1].Lambda)
             Lbar = ca.vertcat(*stacked)
-            u = u + levels[k].u - ca.mtimes(self._pinv(Lbar), ca.mtimes(Lbar, levels[k].u))
+            u = u + levels[k].u - self._stacked_inverses[k].apply(ca.mtimes(Lbar, levels[k].u))
         return u
 
     # ------------------------------------------------------------------ sizes

@@ -49,33 +49,76 @@ def pinv_rank_revealing(A: ca.SX, rank_tol: float = 1e-9) -> ca.SX:
 
 
 def pinv_damped(A: ca.SX, damping: float) -> ca.SX:
-    """Damped least-squares inverse Aᵀ (A Aᵀ + μ² I)⁻¹ with μ = ``damping`` > 0.
+    """Damped least-squares inverse Aᵀ (A Aᵀ + μ² I)⁻¹ with μ = ``damping`` > 0, as a matrix."""
+    return PseudoInverse(A, damping).matrix
 
-    A Aᵀ + μ² I is symmetric positive definite (eigenvalues ≥ μ²), so it is solved by a
-    Cholesky factorisation, which is backward stable. (CasADi's SX ``solve`` factorises by
-    Gram–Schmidt QR, whose error grows with the square of the condition number: for a
-    rank-deficient A and μ = 1e-3 it returned A⁺_μ with errors ~1e-4 where Cholesky's are ~1e-10.)
+
+class PseudoInverse:
+    """A⁺ of an m × n SX matrix, applied to vectors without forming it where that is cheaper.
+
+    ``damping`` = μ > 0: A⁺_μ b = Aᵀ (A Aᵀ + μ² I)⁻¹ b through one Cholesky factor of the
+    m × m matrix A Aᵀ + μ² I (symmetric positive definite, eigenvalues ≥ μ²), so it is backward
+    stable. (CasADi's SX ``solve`` factorises by Gram–Schmidt QR, whose error grows with the
+    square of the condition number: for a rank-deficient A and μ = 1e-3 it returned A⁺_μ with
+    errors ~1e-4 where Cholesky's are ~1e-10.) The factor keeps the sparsity of A Aᵀ: for a
+    banded A Aᵀ (tasks coupling neighbouring agents only) the factor is banded and
+    :meth:`apply` costs O(m) operations, where the matrix A⁺_μ would be dense, O(m n).
+
+    ``damping`` = 0: the exact Moore–Penrose inverse by Greville's recursion
+    (:func:`pinv_rank_revealing`), which is formed as a matrix.
     """
-    m = A.size1()
-    if m == 0:
-        return ca.SX(A.size2(), 0)
-    M = ca.mtimes(A, A.T) + damping**2 * ca.SX.eye(m)
-    return _spd_solve(M, A, damping**2).T
+
+    def __init__(self, A: ca.SX, damping: float = 0.0, rank_tol: float = 1e-9):
+        self.A = A
+        self.damping = float(damping)
+        self._matrix = None
+        self._factor = None
+        if self.damping > 0:
+            m = A.size1()
+            self._factor = _cholesky(ca.mtimes(A, A.T) + self.damping**2 * ca.SX.eye(m), self.damping**2)
+        else:
+            self._matrix = pinv_rank_revealing(A, rank_tol)
+
+    def apply(self, b: ca.SX) -> ca.SX:
+        """A⁺ b for an m × c ``b``."""
+        if self._factor is None:
+            return ca.mtimes(self._matrix, b)
+        if self.A.size1() == 0:
+            return ca.SX(self.A.size2(), b.size2())
+        return ca.mtimes(self.A.T, _cholesky_solve(self._factor, b))
+
+    @property
+    def matrix(self) -> ca.SX:
+        """A⁺ as an n × m matrix (dense in general; formed on first use)."""
+        if self._matrix is None:
+            if self.A.size1() == 0:
+                self._matrix = ca.SX(self.A.size2(), 0)
+            else:
+                self._matrix = _cholesky_solve(self._factor, self.A).T
+        return self._matrix
 
 
-def _spd_solve(M: ca.SX, B: ca.SX, floor: float) -> ca.SX:
-    """M⁻¹ B for a symmetric positive definite M whose eigenvalues are all ≥ ``floor`` > 0.
+def _cholesky(M: ca.SX, floor: float) -> list[list]:
+    """Lower Cholesky factor L (rows of SX scalars, L[i][j] for j ≤ i) of the symmetric positive
+    definite M, whose eigenvalues are all ≥ ``floor`` > 0.
 
-    Cholesky M = L Lᵀ, then two triangular solves. A pivot is never below the smallest
-    eigenvalue in exact arithmetic, so clamping it at ``floor`` only guards against round-off.
+    Structural zeros of M below its profile stay exact zeros in L (SX folds 0·x and x + 0), so
+    no work is spent on them. A pivot is never below the smallest eigenvalue in exact
+    arithmetic, so clamping it at ``floor`` only guards against round-off.
     """
     m = M.size1()
-    L = [[None] * m for _ in range(m)]
+    L = [[None] * (i + 1) for i in range(m)]
     for j in range(m):
         d = M[j, j] - sum((L[j][k] * L[j][k] for k in range(j)), ca.SX(0))
         L[j][j] = ca.sqrt(ca.fmax(d, floor))
         for i in range(j + 1, m):
             L[i][j] = (M[i, j] - sum((L[i][k] * L[j][k] for k in range(j)), ca.SX(0))) / L[j][j]
+    return L
+
+
+def _cholesky_solve(L: list[list], B: ca.SX) -> ca.SX:
+    """M⁻¹ B = L⁻ᵀ L⁻¹ B by forward then backward substitution, row by row of B."""
+    m = len(L)
     Y = [None] * m  # L Y = B
     for i in range(m):
         Y[i] = (B[i, :] - sum((L[i][k] * Y[k] for k in range(i)), ca.SX.zeros(1, B.size2()))) / L[i][i]
@@ -86,7 +129,5 @@ def _spd_solve(M: ca.SX, B: ca.SX, floor: float) -> ca.SX:
 
 
 def pinv(A: ca.SX, damping: float = 0.0, rank_tol: float = 1e-9) -> ca.SX:
-    """Robust pseudo-inverse: damped when ``damping`` > 0, exact rank-revealing otherwise."""
-    if damping > 0:
-        return pinv_damped(A, damping)
-    return pinv_rank_revealing(A, rank_tol)
+    """Robust pseudo-inverse matrix: damped when ``damping`` > 0, exact rank-revealing otherwise."""
+    return PseudoInverse(A, damping, rank_tol).matrix

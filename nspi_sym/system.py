@@ -174,15 +174,23 @@ class ControlAffineSystem:
                 return ag
         raise ModelError(f"no agent {name_or_index!r}; agents are {[a.name for a in self.agents]}")
 
+    def group_key(self, group: str, agent=None) -> str:
+        """Name of ``group`` of ``agent`` in ``groups``: "agent2.position" in a composed system
+        (also one composed of a single agent), plain "position" in a model's own system."""
+        if agent is None:
+            return group
+        prefixed = f"{self.agent(agent).name}.{group}"
+        return prefixed if prefixed in self.groups or len(self.agents) > 1 else group
+
     def select(self, group: str, agent=None) -> ca.SX:
         """States of ``group`` (e.g. "position"), of one ``agent`` of a composed system if given."""
-        key = group if agent is None or len(self.agents) == 1 else f"{self.agent(agent).name}.{group}"
+        key = self.group_key(group, agent)
         if key not in self.groups:
             raise ModelError(f"system {self.name!r} has no state group {key!r}; groups are {sorted(self.groups)}")
         return ca.vertcat(*(self.x[i] for i in self.groups[key]))
 
     def group_index(self, group: str, agent=None) -> list[int]:
-        key = group if agent is None or len(self.agents) == 1 else f"{self.agent(agent).name}.{group}"
+        key = self.group_key(group, agent)
         if key not in self.groups:
             raise ModelError(f"system {self.name!r} has no state group {key!r}; groups are {sorted(self.groups)}")
         return list(self.groups[key])

@@ -10,7 +10,7 @@ from .arm import end_effector_position, joint_centering, link_point_obstacle
 from .heading import heading
 from .obstacle import obstacle_distance
 from .position import centroid, position
-from .spacing import formation_offsets, half_squared_distance
+from .spacing import formation_offsets, half_squared_distance, neighbour_offsets
 
 __all__ = [
     "centroid",
@@ -21,6 +21,7 @@ __all__ = [
     "heading",
     "joint_centering",
     "link_point_obstacle",
+    "neighbour_offsets",
     "obstacle_distance",
     "position",
     "smooth_activation",

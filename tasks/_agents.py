@@ -36,7 +36,7 @@ def motion_direction(system: ControlAffineSystem, agent, point: ca.SX, approach:
         from nspi_sym.errors import ModelError
 
         raise ModelError(f"approach={approach!r} must be 'velocity' or 'heading'")
-    key = "heading" if len(system.agents) == 1 else f"{system.agent(agent).name}.heading"
+    key = system.group_key("heading", agent)
     if approach == "heading" and key in system.groups and point.size1() == 2:
         th = system.select("heading", agent)
         return ca.vertcat(ca.cos(th), ca.sin(th))

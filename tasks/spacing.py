@@ -1,4 +1,5 @@
-"""Inter-agent tasks: the paper's σ₃ = ½‖p⁽¹⁾ − p⁽²⁾‖², and formation offsets."""
+"""Inter-agent tasks: the paper's σ₃ = ½‖p⁽¹⁾ − p⁽²⁾‖², and formation offsets (from a reference
+agent or between neighbours)."""
 
 from __future__ import annotations
 
@@ -53,4 +54,32 @@ def formation_offsets(system, offsets, reference=None, name: str = "formation") 
     off = parameter(f"{name}.offsets", flat)
     pref = agent_position(system, ref)
     h = ca.vertcat(*(agent_position(system, a) - pref for a in others))
+    return Task(name=name, h=h, target=off.symbol, params=ParameterSet([off]))
+
+
+def neighbour_offsets(system, offsets, pairs=None, name: str = "formation") -> Task:
+    """σ = [p⁽ʲ⁾ − p⁽ⁱ⁾] (m) for each pair (i, j), desired values ``offsets`` (m, one planar
+    offset per pair).
+
+    ``pairs`` defaults to consecutive agents (1,2), (2,3), ... For a chain each row couples two
+    neighbours only, so Λ Λᵀ is block tridiagonal and the level's solve costs O(N) for N agents
+    (:class:`nspi_sym.linalg.PseudoInverse`), where :func:`formation_offsets` (every row shares
+    the reference agent) gives a dense Λ Λᵀ and an O(N³) solve. Parameter ``{name}.offsets``.
+    """
+    names = agent_names(system, None)
+    if pairs is None:
+        pairs = list(zip(names[:-1], names[1:]))
+    pairs = [(system.agent(a).name, system.agent(b).name) for a, b in pairs]
+    if not pairs:
+        raise ModelError(f"neighbour_offsets needs at least two agents (or explicit pairs); system {system.name!r} "
+                         f"has only {names}")
+    same = [(a, b) for a, b in pairs if a == b]
+    if same:
+        raise ModelError(f"neighbour_offsets: pairs {same} join an agent to itself; give pairs of distinct agents")
+    flat = [float(v) for row in offsets for v in row]
+    if len(flat) != 2 * len(pairs):
+        raise ModelError(f"neighbour_offsets: need {len(pairs)} planar offsets (one per pair {pairs}), "
+                         f"got {len(flat) / 2:g}")
+    off = parameter(f"{name}.offsets", flat)
+    h = ca.vertcat(*(agent_position(system, b) - agent_position(system, a) for a, b in pairs))
     return Task(name=name, h=h, target=off.symbol, params=ParameterSet([off]))

@@ -45,7 +45,7 @@ import pytest
 
 import nspi_sym
 from nspi_sym import compose, derive, models, tasks
-from nspi_sym.errors import NspiError
+from nspi_sym.errors import ModelError, NspiError
 
 N_STATES = 20
 N_ZERO_SPEED = 6  # states 0..2: every unicycle agent has s = 0; 3..5: only the first agent
@@ -137,6 +137,11 @@ def _formation(system):
     return tasks.formation_offsets(system, {a: (1.0 + i, -0.5 * i) for i, a in enumerate(others)})
 
 
+def _neighbours(system):
+    n = len(system.agents)
+    return tasks.neighbour_offsets(system, [(1.0 - 0.3 * i, 0.5 * i) for i in range(n - 1)])
+
+
 OBST = dict(centre=(0.5, -0.5), min_h=0.5)
 ARM_OBST = dict(centre=(0.8, 0.6), min_h=0.2)
 
@@ -181,6 +186,9 @@ CASES: list[Case] = [
     Case(tasks.formation_offsets, "team2_unicycle", 2, build=_formation),
     Case(tasks.formation_offsets, "team3_unicycle", 2, build=_formation),
     Case(tasks.formation_offsets, "team3_kinematic", 1, build=_formation),
+    Case(tasks.neighbour_offsets, "team2_unicycle", 2, build=_neighbours),
+    Case(tasks.neighbour_offsets, "team3_unicycle", 2, build=_neighbours),
+    Case(tasks.neighbour_offsets, "team3_kinematic", 1, build=_neighbours),
     # heading σ = θ: θ̇ = ω, relative degree 1 on both unicycles
     Case(tasks.heading, "unicycle", 1),
     Case(tasks.heading, "kinematic_unicycle", 1),
@@ -388,7 +396,7 @@ def test_helpers_are_not_task_constructors():
 
 def _default_build(constructor, system):
     """The constructor with the arguments every call needs (formation offsets need one per agent)."""
-    if constructor is tasks.formation_offsets:
+    if constructor in (tasks.formation_offsets, tasks.neighbour_offsets):
         others = [a.name for a in system.agents[1:]]
         return constructor(system, [(1.0, 0.0)] * len(others))
     return constructor(system)
@@ -494,6 +502,25 @@ def test_parameters_set_targets_without_rederiving(constructor, model, pname, va
     new = np.asarray(fn(task.params.vector({pname: value}))).ravel()
     np.testing.assert_allclose(new, expected, rtol=1e-15)
     assert not np.allclose(new, default)
+
+
+def test_neighbour_offsets_rows_and_errors():
+    """h = [p⁽ʲ⁾ − p⁽ⁱ⁾] per pair (default consecutive); bad pairs and offset counts are named."""
+    system = MODELS["team3_unicycle"]()
+    task = tasks.neighbour_offsets(system, [(1.0, 0.0), (0.0, 2.0)])
+    fn = ca.Function("no", [system.x, task.params.symbol], [task.h, task.target])
+    x = np.arange(12.0)  # positions (0, 1), (4, 5), (8, 9)
+    h, target = fn(x, task.params.vector())
+    np.testing.assert_array_equal(h.full().ravel(), [4, 4, 4, 4])
+    np.testing.assert_array_equal(target.full().ravel(), [1, 0, 0, 2])
+    pair13 = tasks.neighbour_offsets(system, [(0.0, 0.0)], pairs=[("agent1", "agent3")])
+    np.testing.assert_array_equal(ca.Function("p", [system.x], [pair13.h])(x).full().ravel(), [8, 8])
+    with pytest.raises(ModelError, match="need 2 planar offsets"):
+        tasks.neighbour_offsets(system, [(1.0, 0.0)])
+    with pytest.raises(ModelError, match="join an agent to itself"):
+        tasks.neighbour_offsets(system, [(1.0, 0.0)], pairs=[("agent2", "agent2")])
+    with pytest.raises(ModelError, match="no agent 'agent9'"):
+        tasks.neighbour_offsets(system, [(1.0, 0.0)], pairs=[("agent1", "agent9")])
 
 
 def test_formation_offsets_parameter():

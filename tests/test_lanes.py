@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from nspi_sym.errors import ConfigError
+from nspi_sym import lanes
 from nspi_sym.lanes import emit_fold_c, lane_fold_kernel
 
 L = 8
@@ -39,8 +40,15 @@ def _reference(step, final, z0, E, K, C):
     return out
 
 
-def test_fold_kernel_matches_casadi():
+@pytest.mark.parametrize("segment", [None, 4], ids=["one-function", "split-into-functions"])
+def test_fold_kernel_matches_casadi(segment, monkeypatch):
+    """Also with the body split into many small C functions (as for large hierarchies)."""
+    if segment is not None:
+        monkeypatch.setattr(lanes, "SEGMENT", segment)
     step, final = _functions()
+    assert step.n_instructions() > 4 * 3 and final.n_instructions() > 4
+    source = emit_fold_c(step, final, L, "k")
+    assert ("k_step_2(" in source and "k_final_1(" in source) == (segment is not None)
     kern = lane_fold_kernel(step, final, lanes=L)
     assert kern is not None
     rng = np.random.default_rng(0)
@@ -59,7 +67,10 @@ def test_fold_kernel_matches_casadi():
     np.testing.assert_allclose(got, _reference(step, final, z0, E, K, C), rtol=1e-12, atol=1e-12)
 
 
-def test_box_muller_writes_back_the_normals_it_used():
+@pytest.mark.parametrize("segment", [None, 3], ids=["one-function", "split-into-functions"])
+def test_box_muller_writes_back_the_normals_it_used(segment, monkeypatch):
+    if segment is not None:
+        monkeypatch.setattr(lanes, "SEGMENT", segment)
     z = ca.SX.sym("z", 2)
     e = ca.SX.sym("e", 3)  # odd count: draws are padded to 4 per step
     c = ca.SX.sym("c", 1)

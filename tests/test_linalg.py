@@ -6,7 +6,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from nspi_sym.linalg import pinv, pinv_damped, pinv_rank_revealing
+from nspi_sym.linalg import PseudoInverse, pinv, pinv_damped, pinv_rank_revealing
 
 # NumPy's SVD pseudo-inverse with a cut-off that treats round-off singular values as zero;
 # the matrices below are either well conditioned or exactly rank deficient.
@@ -203,3 +203,37 @@ def test_pinv_dispatch():
     np.testing.assert_allclose(exact, np.linalg.pinv(M, rcond=RCOND), atol=1e-12)
     damped = _numeric(pinv, M.shape, damping=0.5)(M)
     np.testing.assert_allclose(damped, M.T @ np.linalg.inv(M @ M.T + 0.25 * np.eye(2)), atol=1e-12)
+
+
+@pytest.mark.parametrize("damping", [0.0, 0.1])
+@pytest.mark.parametrize("name", ["random3x5_0", "rank2_4x5", "zero_middle_row", "all_zero_2x4"])
+def test_pseudo_inverse_apply_equals_the_matrix(name, damping):
+    """PseudoInverse.apply(b) (vector solves through the factor) is its matrix times b."""
+    M = CASES[name]
+    A = ca.SX.sym("A", *M.shape)
+    b = ca.SX.sym("b", M.shape[0], 2)
+    inv = PseudoInverse(A, damping)
+    f = ca.Function("f", [A, b], [ca.densify(inv.apply(b)), ca.densify(ca.mtimes(inv.matrix, b))])
+    B = np.random.default_rng(3).normal(size=(M.shape[0], 2))
+    applied, via_matrix = (o.full() for o in f(M, B))
+    np.testing.assert_allclose(applied, via_matrix, rtol=1e-10, atol=1e-12)
+    if damping == 0:
+        np.testing.assert_allclose(applied, np.linalg.pinv(M, rcond=RCOND) @ B, atol=1e-10)
+
+
+def test_damped_apply_keeps_a_banded_solve_linear():
+    """A chain of neighbour couplings (A Aᵀ tridiagonal): applying A⁺_μ costs O(m), while the
+    matrix A⁺_μ is dense, O(m²)."""
+    def instructions(m):
+        A = ca.SX(m, m + 1)
+        for i in range(m):
+            A[i, i], A[i, i + 1] = ca.SX.sym(f"a{i}"), ca.SX.sym(f"c{i}")
+        b = ca.SX.sym("b", m)
+        inv = PseudoInverse(A, 0.1)
+        applied = ca.Function("a", [ca.vertcat(*ca.symvar(A)), b], [inv.apply(b)])
+        matrix = ca.Function("m", [ca.vertcat(*ca.symvar(A))], [inv.matrix])
+        return applied.n_instructions(), matrix.n_instructions()
+
+    (a10, m10), (a40, m40) = instructions(10), instructions(40)
+    assert a40 / a10 < 4.5  # linear: 4× the rows
+    assert m40 / m10 > 10  # the explicit inverse is quadratic

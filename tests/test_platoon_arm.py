@@ -3,6 +3,7 @@ obstacle where the same PD reaches the goal once the obstacle is out of the way.
 
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -35,8 +36,39 @@ def test_platoon_structure_follows_the_number_of_agents():
     xy = np.array([setup.x0[i] for idx in setup.agent_positions for i in idx]).reshape(3, 2)
     np.testing.assert_allclose(np.linalg.norm(np.diff(xy, axis=0), axis=1), 3.0)  # neighbours l = 3 m apart
     np.testing.assert_allclose(xy.mean(axis=0)[1], 0.0, atol=0.5)
-    with pytest.raises(ConfigError, match="agents=1 must be >= 2"):
-        scenarios.get("platoon").build("pd", {"agents": 1})
+    with pytest.raises(ConfigError, match="agents=0 must be >= 1"):
+        scenarios.get("platoon").build("pd", {"agents": 0})
+
+
+@pytest.mark.parametrize("formation", ["chain", "reference"])
+def test_platoon_starts_in_its_formation(formation):
+    """Level 3's desired offsets are the start's: zero formation error at x0, either form."""
+    setup = scenarios.get("platoon").build("pd", {"agents": 4, "formation": formation})
+    h = setup.hierarchy
+    level = h.level("formation")
+    assert level.task.dim == 6
+    p = h.parameter_vector(setup.params)
+    err = ca.Function("err", [h.system.x, h.p], [level.error])(setup.x0, p).full().ravel()
+    np.testing.assert_allclose(err, 0.0, atol=1e-12)
+
+
+def test_platoon_of_one_has_no_formation_level():
+    setup = scenarios.get("platoon").build("pd", {"agents": 1})
+    assert [e.task.name for e in setup.hierarchy.levels] == ["obstacle", "centroid"]
+    assert setup.spacing_pairs == []
+
+
+def test_platoon_step_cost_grows_linearly_with_the_chain_formation():
+    """Instructions of the closed-loop input u(x): O(N) with neighbour offsets, superlinear with
+    offsets from agent 1 (every row shares it, so its Λ Λᵀ is dense)."""
+    def count(n, formation):
+        h = scenarios.get("platoon").build("pd", {"agents": n, "formation": formation}).hierarchy
+        return h.function("u", [h.u]).n_instructions()
+
+    chain = [count(n, "chain") for n in (4, 8, 16)]
+    assert chain[2] / chain[1] < 2.2 and chain[1] / chain[0] < 2.2
+    reference = [count(n, "reference") for n in (4, 8, 16)]
+    assert reference[2] / reference[1] > 3.0
 
 
 def test_platoon_pd_is_stuck_in_front_of_the_obstacle():

@@ -7,8 +7,13 @@ method; this scenario is the two-agent example grown to N agents:
   active within 11 m of the centre while the agent moves toward the obstacle.
 * Level 2, the platoon's centroid to the goal: PD (K_p = 0.04, K_d = 0.3), path integral or
   iLQR with L = w‖σ₂ − p_g‖² and φ = w_T‖σ₂ − p_g‖² (:func:`nspi_sym.scenario.goal_costs`).
-* Level 3, formation (PD, K_p = 0.5, K_d = 1): every agent keeps its start offset from agent 1,
-  σ₃ = [p⁽ⁱ⁾ − p⁽¹⁾]_{i≥2} (2(N−1) rows), which keeps the spacing l between neighbours.
+* Level 3, formation (PD, K_p = 0.5, K_d = 1), for N ≥ 2: every agent keeps its start offset
+  from its predecessor, σ₃ = [p⁽ⁱ⁺¹⁾ − p⁽ⁱ⁾]_{i<N} (2(N−1) rows, ``formation="chain"``,
+  :func:`nspi_sym.tasks.neighbour_offsets`), which keeps the spacing l between neighbours. Each
+  row couples two neighbours, so Λ₃Λ₃ᵀ is block tridiagonal and a control step costs O(N)
+  (``benchmarks/bench_pi_scaling.py``). ``formation="reference"`` keeps the offsets from agent 1
+  instead, σ₃ = [p⁽ⁱ⁾ − p⁽¹⁾]_{i≥2} (:func:`nspi_sym.tasks.formation_offsets`): every row shares
+  agent 1, Λ₃Λ₃ᵀ is dense and its solve costs O(N³).
 
 Start: a zig-zag strip of N agents heading east (+x) at 1 m/s, neighbours l = 3 m apart
 (an equilateral strip: agent i at x = −i·l/2, y = ±(√3/4)·l), centred on the line through the
@@ -72,6 +77,8 @@ PARAMETERS = {
     "obstacle_kd": ScenarioParam(1.0, "obstacle task K_d", "1/s"),
     "goal_kp": ScenarioParam(0.04, "centroid task K_p (PD)", "1/s²"),
     "goal_kd": ScenarioParam(0.3, "centroid task K_d (PD)", "1/s"),
+    "formation": ScenarioParam("chain", "level 3 keeps each agent's start offset from its predecessor (chain, "
+                               "O(N) per step) or from agent 1 (reference, O(N³))", choices=("chain", "reference")),
     "formation_kp": ScenarioParam(0.5, "formation task K_p", "1/s²"),
     "formation_kd": ScenarioParam(1.0, "formation task K_d", "1/s"),
     "derivative": ScenarioParam("analytic", "PD error rate", choices=("analytic", "finite_difference")),
@@ -95,8 +102,8 @@ def start_offsets(n: int, spacing: float) -> list[tuple[float, float]]:
 
 def build(values: dict, controller: str) -> Setup:
     n = values["agents"]
-    if n < 2:
-        raise ConfigError(f"platoon: agents={n} must be >= 2 (use single-agent for one robot)")
+    if n < 1:
+        raise ConfigError(f"platoon: agents={n} must be >= 1")
     if values["spacing"] <= 0:
         raise ConfigError(f"platoon: spacing={values['spacing']} must be > 0 (m)")
     names = [f"agent{i + 1}" for i in range(n)]
@@ -108,18 +115,26 @@ def build(values: dict, controller: str) -> Setup:
     )
     centroid = tasks.centroid(system, goal=values["goal"])
     offsets = start_offsets(n, values["spacing"])
-    formation = tasks.formation_offsets(system, offsets[1:], reference=names[0])
     goal_symbol = centroid.params["centroid.goal"].symbol
     running, terminal, cost_params = goal_costs(centroid.h - goal_symbol, obstacle, values)
     centroid_ctrl = level_controller(
         controller, ns.PD(values["goal_kp"], values["goal_kd"], values["derivative"]), values,
         running_cost=running, terminal_cost=terminal, cost_params=cost_params,
     )
-    hierarchy = ns.Hierarchy(system, [
+    levels = [
         (obstacle, ns.PD(values["obstacle_kp"], values["obstacle_kd"], values["derivative"])),
         (centroid, centroid_ctrl),
-        (formation, ns.PD(values["formation_kp"], values["formation_kd"], values["derivative"])),
-    ], projector=values["projector"], damping=values["damping"], name=f"platoon{n}")
+    ]
+    if n >= 2:
+        if values["formation"] == "chain":
+            steps = [(b[0] - a[0], b[1] - a[1]) for a, b in zip(offsets[:-1], offsets[1:])]
+            formation = tasks.neighbour_offsets(system, steps)
+        else:
+            x1, y1 = offsets[0]
+            formation = tasks.formation_offsets(system, [(x - x1, y - y1) for x, y in offsets[1:]], reference=names[0])
+        levels.append((formation, ns.PD(values["formation_kp"], values["formation_kd"], values["derivative"])))
+    hierarchy = ns.Hierarchy(system, levels, projector=values["projector"], damping=values["damping"],
+                             name=f"platoon{n}")
     fx, fy = values["start_front"]
     x0 = np.concatenate([[fx + ox, fy + oy, values["start_speed"], 0.0] for ox, oy in offsets])
     return Setup(
