@@ -3,7 +3,8 @@
 :func:`compile_function` generates C for a ``casadi.Function``, compiles it with optimisation
 flags and loads it with ``casadi.external``. Libraries are cached on disk (``$NSPI_SYM_CACHE``,
 default ``~/.cache/nspi_sym``) under a hash of the function's serialisation, the flags, the
-compiler and the CasADi version, so a second run compiles nothing. A library is written to
+compiler (path and version), the CPU's instruction-set flags (code is built with
+``-march=native``) and the CasADi version, so a second run compiles nothing. A library is written to
 a temporary name and renamed into place, so processes building the same entry at once never
 see a half-written file. Without a C compiler the function is returned as is (CasADi's own
 evaluation) after one warning.
@@ -18,9 +19,11 @@ Memory layout: CasADi is column-major, so the samples of a mapped input of size 
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import itertools
 import os
+import platform
 import shutil
 import subprocess
 import tempfile
@@ -62,13 +65,36 @@ def find_compiler() -> str | None:
     return None
 
 
+@functools.lru_cache(maxsize=None)
+def toolchain_identity(compiler: str | None) -> str:
+    """What a compiled library depends on besides its source: the compiler's path and version
+    and, because code is built with ``-march=native``, the CPU's instruction-set flags (a cache
+    shared between machines must not hand one CPU another's binary)."""
+    version = ""
+    if compiler:
+        try:
+            proc = subprocess.run([compiler, "--version"], capture_output=True, text=True, timeout=30)
+            version = proc.stdout.splitlines()[0] if proc.stdout else ""
+        except (OSError, subprocess.SubprocessError):
+            version = "unknown"
+    cpu = platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith(("flags", "Features")):
+                cpu += " " + line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        cpu += " " + platform.processor()
+    return f"{compiler}|{version}|{cpu}"
+
+
 def function_key(fn: ca.Function, flags) -> str:
     """Hash identifying the compiled library of ``fn`` built with ``flags``."""
     h = hashlib.sha256()
     h.update(fn.serialize().encode())
     h.update(repr(tuple(flags)).encode())
     h.update(ca.__version__.encode())
-    h.update((find_compiler() or "").encode())
+    h.update(toolchain_identity(find_compiler()).encode())
     return h.hexdigest()[:24]
 
 

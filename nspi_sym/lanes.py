@@ -30,7 +30,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .compile import cache_dir, find_compiler
+from .compile import cache_dir, find_compiler, toolchain_identity
 from .errors import ConfigError
 
 _SIMD_MATH = ("sin", "cos", "tan", "exp", "log", "pow", "atan", "atan2", "tanh", "sinh", "cosh", "asin", "acos", "erf")
@@ -276,7 +276,7 @@ def lane_fold_kernel(step: ca.Function, final: ca.Function, lanes: int = 8, box_
     h = hashlib.sha256()
     h.update(step.serialize().encode())
     h.update(final.serialize().encode())
-    h.update(repr((_EMITTER_VERSION, SEGMENT, lanes, box_muller, LANE_FLAGS, ca.__version__, compiler)).encode())
+    h.update(repr((_EMITTER_VERSION, SEGMENT, lanes, box_muller, LANE_FLAGS, ca.__version__, toolchain_identity(compiler))).encode())
     key = h.hexdigest()[:24]
     symbol = f"nspi_fold_{key}"
     with _lock:

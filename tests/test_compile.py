@@ -292,6 +292,7 @@ _CHILD = textwrap.dedent(
     sys.path.insert(0, {tests!r})
     from nspi_sym import compile as cm
     from test_compile import _fresh_function
+    cm.toolchain_identity(cm.find_compiler())  # asks the compiler its version: not a build
     calls = []
     real_run = cm.subprocess.run
     def run(*a, **k):
@@ -463,3 +464,12 @@ def test_threads_share_one_batch_evaluator(terms_fn, states, reference):
         th.join()
     be.close()
     assert not errors, errors[:5]
+
+
+def test_cache_key_follows_the_toolchain(monkeypatch):
+    """Another compiler version or CPU (code is built with -march=native) is another library."""
+    fn = _fresh_function(2.5)
+    key = compile_mod.function_key(fn, compile_mod.DEFAULT_FLAGS)
+    assert "|" in compile_mod.toolchain_identity(compile_mod.find_compiler())
+    monkeypatch.setattr(compile_mod, "toolchain_identity", lambda compiler: "cc|gcc 99.1|x86_64 avx512f")
+    assert compile_mod.function_key(fn, compile_mod.DEFAULT_FLAGS) != key
