@@ -18,8 +18,10 @@ import time
 from pathlib import Path
 
 
+import numpy as np
+
 from nspi_sym import scenarios
-from nspi_sym.path_integral import bench_pi_step
+from nspi_sym.path_integral import prepare_pi_step, timing_summary
 
 
 def main() -> None:
@@ -30,37 +32,51 @@ def main() -> None:
     ap.add_argument("--horizon", type=int, default=100)
     ap.add_argument("--repeat", type=int, default=5)
     args = ap.parse_args()
-    rows = []
-    for n in [int(v) for v in args.agents.split(",")]:
+    sizes = [int(v) for v in args.agents.split(",")]
+    prepared = []
+    for n in sizes:
         overrides = {"agents": n, "formation": args.formation}
         setup = scenarios.get("platoon").build("pi", {**overrides, "samples": 16})
-        level = setup.hierarchy.external_levels[0]
         start = time.perf_counter()
-        bound = level.controller.bind(setup.hierarchy, level.index)  # compiles (or loads) the kernel
-        bind_s = time.perf_counter() - start
-        r = bench_pi_step("platoon", samples=args.samples, horizon=args.horizon, repeat=args.repeat, overrides=overrides)
-        r.update(agents=n, backend=bound.backend, bind_s=round(bind_s, 2),
-                 input_instructions=setup.hierarchy.function("u", [setup.hierarchy.u]).n_instructions())
+        step, info = prepare_pi_step("platoon", samples=args.samples, horizon=args.horizon, overrides=overrides)
+        prepared.append((n, step, info, time.perf_counter() - start,
+                         setup.hierarchy.function("u", [setup.hierarchy.u]).n_instructions()))
+        print(f"{n:3d} agents: compiled and warmed up in {prepared[-1][3]:.1f} s", flush=True)
+    # sizes interleaved in every round, so a slow spell of the shared machine hits all of them
+    times = {n: [] for n in sizes}
+    for _ in range(args.repeat):
+        for n, step, *_ in prepared:
+            t0 = time.perf_counter()
+            step()
+            times[n].append((time.perf_counter() - t0) * 1e3)
+    rows = []
+    for n, _, info, prepare_s, instructions in prepared:
+        r = timing_summary(times[n], info)
+        r.update(agents=n, prepare_s=round(prepare_s, 2), input_instructions=instructions, times_ms=times[n])
         rows.append(r)
         print(f"{n:3d} agents: median {r['median_ms']:9.1f} ms  ({r['median_ms'] / n:7.1f} ms per agent), "
-              f"{r['input_instructions']} instructions in u, {r['backend']} backend, bind {bind_s:.1f} s", flush=True)
+              f"{instructions} instructions in u, {r['backend']} backend", flush=True)
     per_agent = [r["median_ms"] / r["agents"] for r in rows]
+    # growth exponent b of time ∝ N^b, least squares in log-log over the sizes N ≥ 4 (N = 1 is
+    # mostly the fixed cost of a step: noise set-up, weights, Python)
+    big = [r for r in rows if r["agents"] >= 4]
+    exponent = (float(np.polyfit(np.log([r["agents"] for r in big]), np.log([r["median_ms"] for r in big]), 1)[0])
+                if len(big) >= 2 else None)
     result = {
         "machine": {"platform": platform.platform(), "cpus": os.cpu_count()},
         "settings": {"samples": args.samples, "horizon": args.horizon, "repeat": args.repeat, "formation": args.formation},
         "rows": rows,
         "ms_per_agent": per_agent,
-        "time_ratio_largest_to_second": rows[-1]["median_ms"] / rows[1]["median_ms"] if len(rows) > 2 else None,
-        "agent_ratio_largest_to_second": rows[-1]["agents"] / rows[1]["agents"] if len(rows) > 2 else None,
-        "at_most_linear": bool(per_agent[-1] <= per_agent[1] * 1.1) if len(rows) > 2 else None,
-        "note": "at_most_linear compares ms per agent at the largest platoon with that at the second size (10% slack); "
-                "the first size mostly measures the fixed cost of a step (noise, weights, Python)",
+        "growth_exponent": exponent,
+        "at_most_linear": bool(exponent <= 1.1) if exponent is not None else None,
+        "note": "growth_exponent: b of a least-squares fit median_ms ∝ N^b over N >= 4; at_most_linear: b <= 1.1 "
+                "(medians of one run on a shared machine)",
     }
     suffix = "" if args.formation == "chain" else f"_{args.formation}"
     out = Path(__file__).parent / "results" / f"pi_scaling{suffix}.json"
     out.parent.mkdir(exist_ok=True)
     out.write_text(json.dumps(result, indent=2))
-    print(f"wrote {out}")
+    print(f"growth exponent {exponent:.2f} (time ∝ N^b over N >= 4); wrote {out}")
 
 
 if __name__ == "__main__":

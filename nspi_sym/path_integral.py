@@ -422,13 +422,14 @@ def normalised_weights(S: np.ndarray, lam: float) -> np.ndarray:
     return w / np.sum(w)
 
 
-def bench_pi_step(scenario: str, samples=None, horizon: int = 100, repeat: int = 20, state=None,
-                  threads=None, overrides=None) -> dict:
-    """Time one full PI control step (noise, rollouts, weights, input) of ``scenario``."""
+def prepare_pi_step(scenario: str, samples=None, horizon: int = 100, state=None, threads=None, overrides=None):
+    """A bound PI policy of ``scenario`` at ``state`` (default its start), compiled and warmed up.
+
+    Returns ``(step, info)``: ``step()`` runs one full PI control step (noise, rollouts,
+    weights, input) from that state; ``info`` holds samples, horizon, threads and scenario.
+    """
     from . import scenarios
 
-    if repeat < 1:
-        raise ConfigError(f"repeat={repeat} must be >= 1")
     values = dict(overrides or {})
     if samples is not None:
         values["samples"] = samples
@@ -444,13 +445,31 @@ def bench_pi_step(scenario: str, samples=None, horizon: int = 100, repeat: int =
     mem = h.initial_memory(x0, p)
     policy.reset(x0=x0, mem=mem, t0=0.0, T=setup.T, dt=setup.dt, p=p, rng=np.random.default_rng(0))
     policy.command(0, 0.0, x0, mem)  # warm-up
+
+    def step() -> None:
+        policy.command(0, 0.0, x0, mem)
+
+    info = {"samples": level.controller.samples, "horizon": horizon, "threads": policy.threads,
+            "scenario": scenario, "backend": policy.backend}
+    return step, info
+
+
+def timing_summary(times_ms, info: dict) -> dict:
+    """Median, 95th percentile and sample-steps per second of one PI step's times (ms)."""
+    med = float(np.median(times_ms))
+    return {"median_ms": med, "p95_ms": float(np.percentile(times_ms, 95)),
+            "sample_steps_per_s": info["samples"] * info["horizon"] / (med / 1e3), **info}
+
+
+def bench_pi_step(scenario: str, samples=None, horizon: int = 100, repeat: int = 20, state=None,
+                  threads=None, overrides=None) -> dict:
+    """Time one full PI control step (noise, rollouts, weights, input) of ``scenario``."""
+    if repeat < 1:
+        raise ConfigError(f"repeat={repeat} must be >= 1")
+    step, info = prepare_pi_step(scenario, samples, horizon, state, threads, overrides)
     times = []
     for _ in range(repeat):
         t0 = time.perf_counter()
-        policy.command(0, 0.0, x0, mem)
+        step()
         times.append((time.perf_counter() - t0) * 1e3)
-    med = float(np.median(times))
-    M = level.controller.samples
-    return {"median_ms": med, "p95_ms": float(np.percentile(times, 95)),
-            "sample_steps_per_s": M * horizon / (med / 1e3), "samples": M, "horizon": horizon,
-            "threads": policy.threads, "scenario": scenario}
+    return timing_summary(times, info)
