@@ -325,10 +325,14 @@ def _execute_inline(tasks, on_result) -> None:
 
 
 def _terminate(executor: ProcessPoolExecutor) -> None:
-    # Python < 3.14 has no public way to stop running workers; ask them to terminate directly.
-    for proc in list((getattr(executor, "_processes", None) or {}).values()):
+    terminate_workers = getattr(executor, "terminate_workers", None)  # Python ≥ 3.14
+    if terminate_workers is not None:
         with contextlib.suppress(Exception):
-            proc.terminate()
+            terminate_workers()
+    else:  # older Pythons have no public way to stop running workers: terminate them directly
+        for proc in list((getattr(executor, "_processes", None) or {}).values()):
+            with contextlib.suppress(Exception):
+                proc.terminate()
     executor.shutdown(wait=False, cancel_futures=True)
 
 

@@ -25,14 +25,16 @@ it (measured: centroid about 30 m from the goal at T = 30 s with the defaults, m
 Path integral: M = 2000 samples, ŝ² = 1 (the paper's 0.1 hardly moves the centroid of 8
 agents: independent noise on each agent averages out in it), α = 10 (λ = 10), the paper's
 shrinking horizon, and a terminal weight w_T = 1 ≫ w = 0.04, so the rollouts aim at being at
-the goal *at T*. Measured (``nspi compare platoon --controllers pd,pi --trials 4``, report in
-``docs/reports/platoon``): PI took all 4 trials around the obstacle and within the 5 m
-tolerance of the goal (first at 20.7–29.5 s), but 2 of them coasted on past it and ended
-7.6 and 11.8 m away at T, so 2/4 succeed (final errors 11.8, 2.7, 7.6, 3.8 m; minimum clearance
-1.7 m); PD 0/4, stuck 29.8 m away. About 0.5 s per control step on one free core (about 2.5 min
-per trial). With a receding horizon of 50 or 100
-steps the platoon got around but coasted through the goal (unforced unicycles keep their
-speed) and ended 8–34 m away; importance sampling made it worse (45.8 m).
+the goal *at T*. Measured with the neighbour-offset formation (``nspi compare platoon
+--controllers pd,pi --trials 20``, report in ``docs/reports/platoon``): PI took all 20 trials
+around the obstacle (minimum clearance 1.67 m) and 11 of them came within the 5 m tolerance of
+the goal (median first time 27.9 s of 30 s), but only 6/20 were still within it at T (final
+error 8.8 ± 6.3 m): the platoon is slow to get round and several coast on past the goal;
+PD 0/20, stuck 30.5 m away. About 94 ms per PI control step (p95 183 ms, sharing two cores
+with other runs), 32 s per trial. (With the earlier offsets-from-agent-1 formation, 4 trials:
+2/4, about 2 s per step.) With a receding horizon of 50 or 100 steps the platoon got around but
+coasted through the goal (unforced unicycles keep their speed) and ended 8–34 m away;
+importance sampling made it worse (45.8 m); both were measured with the earlier formation.
 
 Two choices differ from the paper's two-agent numbers, both measured necessary for N = 8:
 
