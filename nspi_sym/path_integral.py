@@ -66,6 +66,10 @@ class PathIntegral(ExternalController):
     terminal_cost : φ(x_T), a scalar SX expression (default 0).
     horizon : None (shrinking to T, the paper's) or H ≥ 1 steps (receding).
     importance_sampling : sample around the warm-started nominal sequence (see module doc).
+    task_space : act only in the row space of the level's own task: the level's input is
+        u_k = Λ_k⁺Λ_k v instead of v, as a PD level's u_k = Λ_k⁺(…) is (then G̃ = G N_k Λ_k⁺Λ_k).
+        The paper's ũ also has components that do not move σ_k; they only disturb the levels
+        below (two agents: the spacing drifts). Default False (the paper's).
     params : extra parameters the costs use (e.g. a cost weight), as Parameters.
     threads : sampler threads (default: all cores).
     block : B, rollout steps folded into one compiled call.
@@ -82,7 +86,7 @@ class PathIntegral(ExternalController):
                  alpha: float | None = None, lam: float | None = None, running_cost=None, terminal_cost=None,
                  horizon: int | None = None, importance_sampling: bool = False, params=(),
                  threads: int | None = None, block: int = 20, chunk: int = 256, keep_noise: bool = False,
-                 backend: str = "auto", lanes: int = 8):
+                 backend: str = "auto", lanes: int = 8, task_space: bool = False):
         if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 1:
             raise ConfigError(f"samples={samples!r} must be an integer >= 1 (M, the number of rollouts)")
         if noise is not None and noise_variance is not None:
@@ -135,6 +139,7 @@ class PathIntegral(ExternalController):
             raise ConfigError(f"lanes={lanes!r} must be an integer >= 1")
         self.backend = backend
         self.lanes = lanes
+        self.task_space = bool(task_space)
 
     @property
     def noise_variance(self) -> float:
@@ -143,7 +148,8 @@ class PathIntegral(ExternalController):
     def __repr__(self) -> str:
         hz = "shrinking" if self.horizon is None else self.horizon
         return (f"PathIntegral(M={self.samples}, ŝ²={self.noise_variance:g}, α={self.alpha:g}, λ={self.lam:g}, "
-                f"horizon={hz}, importance_sampling={self.importance_sampling})")
+                f"horizon={hz}, importance_sampling={self.importance_sampling}"
+                + (", task_space=True)" if self.task_space else ")"))
 
     def bind(self, hierarchy, level_index: int) -> "PathIntegralPolicy":
         return PathIntegralPolicy(self, hierarchy, level_index)
@@ -190,7 +196,9 @@ class PathIntegralPolicy(Policy):
         self.chunk = -(-ctrl.chunk // self.L) * self.L
         if self._lanes is None:
             self._kernel = self._casadi_block(step, final)
-        self._projector = ca.Function("pi_G2", hierarchy.inputs, [ca.mtimes(system.G, self.level.N)[system.actuated_rows(), :]])
+        v_k = hierarchy.v[self.level.external_slice]
+        G_tilde = ca.mtimes([system.G, self.level.N, ca.jacobian(self.level.u, v_k)])  # G N_k ∂u_k/∂v_k
+        self._projector = ca.Function("pi_G2", hierarchy.inputs, [G_tilde[system.actuated_rows(), :]])
         self._pool = None
 
     # ---------------------------------------------------------------- symbolic

@@ -169,6 +169,7 @@ def level_controller(kind: str, pd: PD, values: dict, running_cost: ca.SX, termi
             terminal_cost=terminal_cost,
             horizon=None if values["horizon"] == 0 else values["horizon"],
             importance_sampling=values["importance_sampling"],
+            task_space=values.get("task_space", False),
             params=cost_params,
             threads=values.get("threads") or None,
         )
@@ -252,6 +253,8 @@ def sampling_parameters(samples: int = 10_000, noise_variance: float = 0.1, alph
         "alpha": ScenarioParam(alpha, "control cost weight α of (α/2)‖ũ‖²; λ = α ŝ²"),
         "horizon": ScenarioParam(horizon, "path integral: rollout steps H; 0 = shrinking horizon to T (the paper's)", "steps"),
         "importance_sampling": ScenarioParam(False, "path integral: sample around the warm-started nominal input"),
+        "task_space": ScenarioParam(False, "path integral: act only in the row space of the level's task "
+                                    "(u_k = Λ⁺Λ v), leaving the rest to the levels below"),
         "threads": ScenarioParam(0, "path integral: sampler threads (0 = all cores)"),
         "ilqr_horizon": ScenarioParam(100, "iLQR: receding horizon H", "steps"),
         "ilqr_max_iterations": ScenarioParam(20, "iLQR: iterations per control step"),

@@ -41,8 +41,11 @@ def _bound(h, x0, T=1.0, dt=0.01, seed=0, **kwargs):
 ACTIVE = np.array([11.0, 1.0, 1.5, 0.1])
 
 
-def brute_force_control(h, x0, noise, dt, s_hat, lam, running, terminal, p):
-    """The paper's estimator, written out sample by sample and step by step in NumPy."""
+def brute_force_control(h, x0, noise, dt, s_hat, lam, running, terminal, p, level=1, task_space=False):
+    """The paper's estimator, written out sample by sample and step by step in NumPy.
+
+    ``task_space``: G̃ = G N_k Λ_k⁺Λ_k, with Λ_k⁺Λ_k from NumPy's pseudo-inverse of the
+    activation-scaled Λ_k at x0."""
     control = h.control_function()
     system = h.system
     xdot = ca.Function("xdot", [system.x, system.u], [system.f + ca.mtimes(system.G, system.u)])
@@ -60,8 +63,11 @@ def brute_force_control(h, x0, noise, dt, s_hat, lam, running, terminal, p):
         S[j] += float(phi(x, p))
     w = np.exp(-(S - S.min()) / lam)
     u_tilde = s_hat / math.sqrt(dt) * (w @ noise[:, 0, :]) / w.sum()
-    G2 = ca.Function("G2", h.inputs, [ca.mtimes(system.G, h.levels[1].N)[system.actuated_rows(), :]])(
-        x0, np.zeros(0), np.zeros(h.n_v), p).full()
+    entry = h.levels[level]
+    G_N, Lam = (f.full() for f in ca.Function("G2", h.inputs, [ca.mtimes(system.G, entry.N), entry.Lambda])(
+        x0, np.zeros(h.n_mem), np.zeros(h.n_v), p))
+    G_tilde = G_N @ (np.linalg.pinv(Lam, rcond=1e-10) @ Lam if task_space else np.eye(system.nu))
+    G2 = G_tilde[system.actuated_rows(), :]
     return np.linalg.pinv(G2, rcond=1e-10) @ (G2 @ u_tilde), S
 
 
@@ -80,6 +86,66 @@ def test_estimator_matches_brute_force_numpy(backend):
     np.testing.assert_allclose(u, ref, rtol=1e-7, atol=1e-12)
     # the obstacle task is active here, so the projector is rank deficient: u is in its range
     assert h.diagnostics_function()(ACTIVE, mem, np.zeros(h.n_v), p)[1][0] == 1
+
+
+def _two_agents(task_space: bool, **pi_kwargs):
+    """Obstacle (PD) above the centroid (PI) above the spacing (PD), two unicycles."""
+    system = ns.compose([ns.models.unicycle(), ns.models.unicycle()], names=["a", "b"])
+    obstacle = tasks.obstacle_distance(system, approach="velocity")
+    centroid = tasks.centroid(system, goal=(40.0, -5.0))
+    spacing = tasks.half_squared_distance(system, distance=4.0)
+    cost = 0.04 * ca.sumsqr(centroid.h - centroid.params["centroid.goal"].symbol)
+    opts = dict(samples=40, noise_variance=0.1, alpha=10.0, running_cost=cost, terminal_cost=cost, chunk=16, block=3,
+                keep_noise=True, task_space=task_space)
+    opts.update(pi_kwargs)
+    pi = PathIntegral(**opts)
+    h = ns.Hierarchy(system, [(obstacle, ns.PD(3.0, 0.0)), (centroid, pi), (spacing, ns.PD(1.0, 1.0))])
+    return h, pi, cost
+
+
+# agent a inside the activation zone heading for the centre, agent b outside it
+TWO_ACTIVE = np.array([11.0, 1.0, 1.5, 0.1, 8.0, -4.0, 1.0, 0.0])
+
+
+@pytest.mark.parametrize("backend", ["lanes", "casadi"])
+@pytest.mark.parametrize("task_space", [False, True], ids=["paper", "task-space"])
+def test_estimator_matches_brute_force_on_two_agents(task_space, backend):
+    """Three levels, PI in the middle, obstacle active for one agent: the same estimator, with
+    G̃ = G N₂ (the paper's) or G N₂ Λ₂⁺Λ₂ (task space)."""
+    h, pi, cost = _two_agents(task_space, backend=backend)
+    T, dt = 0.5, 0.1
+    policy, p, mem = _bound(h, TWO_ACTIVE, T=T, dt=dt)
+    u = policy.command(0, 0.0, TWO_ACTIVE, mem)
+    ref, S_ref = brute_force_control(h, TWO_ACTIVE, policy.noise[:, :5], dt, pi.noise, pi.lam, cost, cost, p,
+                                     task_space=task_space)
+    # CasADi's code agrees to ~1e-14; the lane kernel's libmvec sin/cos (≤ 4 ulp) through this
+    # hierarchy's pseudo-inverses move costs of ~55 by up to ~7e-9
+    np.testing.assert_allclose(policy.S[: pi.samples], S_ref, rtol=1e-12 if backend == "casadi" else 1e-9)
+    np.testing.assert_allclose(u, ref, rtol=1e-7, atol=1e-12)
+    Lam = ca.Function("L", h.inputs, [h.levels[1].Lambda])(TWO_ACTIVE, mem, np.zeros(h.n_v), p).full()
+    in_row_space = np.allclose(np.linalg.pinv(Lam) @ Lam @ u, u, atol=1e-9)
+    assert in_row_space == task_space  # the paper's ũ also moves the spacing's directions
+
+
+def test_task_space_input_ignores_the_null_space_of_its_task():
+    """u(x, v) with task_space: moving v along null(Λ₂) changes nothing; along its rows it acts.
+    Level 1's acceleration (its active rows) never depends on v (strict priority)."""
+    h, _, _ = _two_agents(True)
+    p = h.parameter_vector()
+    level1 = h.levels[0]
+    fn = ca.Function("f", h.inputs, [h.u, h.levels[1].Lambda, level1.activation * h.task_acceleration(0)])
+    rng = np.random.default_rng(4)
+    for x in [TWO_ACTIVE, *(rng.normal(size=8) * np.tile([10.0, 10.0, 2.0, 3.0], 2) for _ in range(5))]:
+        v = rng.normal(size=4)
+        u0, Lam, acc0 = (o.full() for o in fn(x, np.zeros(0), v, p))
+        null = np.linalg.svd(Lam)[2][np.linalg.matrix_rank(Lam):].T  # basis of null(Λ₂)
+        for n in null.T:
+            u1, _, acc1 = (o.full() for o in fn(x, np.zeros(0), v + 3.0 * n, p))
+            np.testing.assert_allclose(u1, u0, atol=1e-9)
+        row = np.linalg.pinv(Lam) @ Lam @ rng.normal(size=4)
+        u2, _, acc2 = (o.full() for o in fn(x, np.zeros(0), v + row, p))
+        assert np.abs(u2 - u0).max() > 1e-3
+        np.testing.assert_allclose(acc2, acc0, atol=1e-9)
 
 
 def test_shrinking_horizon_counts_down_and_receding_is_fixed():
