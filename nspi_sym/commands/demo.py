@@ -17,12 +17,16 @@ from nspi_sym.errors import ConfigError
 
 CONTROLLERS = ("pd", "pi", "ilqr", "ilqr-whole")
 
+# The project's options (docs/results.md): importance sampling, terminal and clearance weights,
+# the velocity-based activation test, and (two agents) the task-space PI input.
+OPTIONS = {"importance_sampling": True, "terminal_weight": 1.0, "clearance_weight": 100.0, "approach": "velocity"}
+
 # scenario -> (trials, overrides). Two agents: M = 10⁴, shrinking horizon, with the options that
-# take the path integral from 19 % to 99 % success over 100 trials (importance sampling, terminal
-# and clearance weights, docs/results.md), at 10 trials. Single agent: the paper's settings
-# (M = 10⁴, 1000-step shrinking horizon, about 100 s per PI trial), 2 trials, one per core.
+# take the path integral from 19 % to 100 % success over 100 trials with the spacing kept, at 10
+# trials. Single agent: the paper's settings (M = 10⁴, 1000-step shrinking horizon, about 100 s
+# per PI trial), 2 trials, one per core.
 DEMO = {
-    "two-agents": (10, {"importance_sampling": True, "terminal_weight": 1.0, "clearance_weight": 10.0}),
+    "two-agents": (10, {**OPTIONS, "task_space": True}),
     "single-agent": (2, {}),
 }
 
