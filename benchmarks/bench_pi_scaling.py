@@ -76,7 +76,9 @@ def main() -> None:
     out = Path(__file__).parent / "results" / f"pi_scaling{suffix}.json"
     out.parent.mkdir(exist_ok=True)
     out.write_text(json.dumps(result, indent=2))
-    print(f"growth exponent {exponent:.2f} (time ∝ N^b over N >= 4); wrote {out}")
+    growth = f"growth exponent {exponent:.2f} (time ∝ N^b over N >= 4)" if exponent is not None else \
+        "growth exponent needs two sizes >= 4"
+    print(f"{growth}; wrote {out}")
 
 
 if __name__ == "__main__":

@@ -33,7 +33,8 @@ does not change when a row is scaled), so a smooth level above the last is refus
 Everything is one SX expression, so the whole hierarchy evaluates as one compiled call.
 Controllers that are not PD (path integral, iLQR) are *external*: their level's input u_k is a
 free input ``v_k`` (n_u numbers) of the hierarchy's functions, chosen at run time; with
-``task_space=True`` on the controller, u_k = Λ_k⁺Λ_k v_k, the part of v_k that moves σ_k.
+``task_space=True`` on the controller, u_k = (I − F_k) v_k, the part of v_k that moves σ_k
+(Λ_a⁺Λ_a v_k with a hard activation, Λ⁺ diag(a) Λ v_k with a smooth one).
 """
 
 from __future__ import annotations
@@ -167,7 +168,8 @@ class Hierarchy:
                 self.params.merge(getattr(ctrl, "params", ParameterSet()))
                 v_k = ca.SX.sym(f"v_{task.name}", nu)
                 v_parts.append(v_k)
-                # task_space: keep only the part of v_k that moves σ_k, Λ⁺Λ v_k = v_k − F_k v_k
+                # task_space: keep only the part of v_k that moves σ_k (I − F_k) v_k: Λ_a⁺Λ_a v_k (hard),
+                # Λ⁺ diag(a) Λ v_k (smooth); with damping Λ_μ⁺Λ v_k, not exactly a projector
                 entry.u = v_k - apply(v_k) if getattr(ctrl, "task_space", False) else v_k
                 entry.external_slice = slice(n_ext, n_ext + nu)
                 n_ext += nu

@@ -67,7 +67,8 @@ class PathIntegral(ExternalController):
     horizon : None (shrinking to T, the paper's) or H ≥ 1 steps (receding).
     importance_sampling : sample around the warm-started nominal sequence (see module doc).
     task_space : act only in the row space of the level's own task: the level's input is
-        u_k = Λ_k⁺Λ_k v instead of v, as a PD level's u_k = Λ_k⁺(…) is (then G̃ = G N_k Λ_k⁺Λ_k).
+        u_k = Λ_k⁺Λ_k v instead of v (Λ_k activation-scaled as for a PD level; with damping
+        Λ_μ⁺Λ_k v), as a PD level's u_k = Λ_k⁺(…) is; the estimator uses G̃ = G N_k ∂u_k/∂v.
         The paper's ũ also has components that do not move σ_k; they only disturb the levels
         below (two agents: the spacing drifts). Default False (the paper's).
     params : extra parameters the costs use (e.g. a cost weight), as Parameters.

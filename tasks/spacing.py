@@ -69,6 +69,11 @@ def neighbour_offsets(system, offsets, pairs=None, name: str = "formation") -> T
     names = agent_names(system, None)
     if pairs is None:
         pairs = list(zip(names[:-1], names[1:]))
+    pairs = list(pairs)
+    bad = [pair for pair in pairs if isinstance(pair, (str, int)) or len(pair) != 2]
+    if bad:
+        raise ModelError(f"neighbour_offsets: pairs must be (agent, agent) pairs, e.g. [('agent1', 'agent2')]; "
+                         f"got {bad}")
     pairs = [(system.agent(a).name, system.agent(b).name) for a, b in pairs]
     if not pairs:
         raise ModelError(f"neighbour_offsets needs at least two agents (or explicit pairs); system {system.name!r} "
@@ -76,10 +81,12 @@ def neighbour_offsets(system, offsets, pairs=None, name: str = "formation") -> T
     same = [(a, b) for a, b in pairs if a == b]
     if same:
         raise ModelError(f"neighbour_offsets: pairs {same} join an agent to itself; give pairs of distinct agents")
-    flat = [float(v) for row in offsets for v in row]
-    if len(flat) != 2 * len(pairs):
-        raise ModelError(f"neighbour_offsets: need {len(pairs)} planar offsets (one per pair {pairs}), "
-                         f"got {len(flat) / 2:g}")
+    rows = list(offsets)
+    bad = [row for row in rows if isinstance(row, (str, bytes)) or not hasattr(row, "__len__") or len(row) != 2]
+    if bad or len(rows) != len(pairs):
+        raise ModelError(f"neighbour_offsets: need {len(pairs)} planar offsets (dx, dy), one per pair {pairs}; "
+                         f"got {rows!r}")
+    flat = [float(v) for row in rows for v in row]
     off = parameter(f"{name}.offsets", flat)
     h = ca.vertcat(*(agent_position(system, b) - agent_position(system, a) for a, b in pairs))
     return Task(name=name, h=h, target=off.symbol, params=ParameterSet([off]))

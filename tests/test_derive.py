@@ -517,6 +517,12 @@ def test_neighbour_offsets_rows_and_errors():
     np.testing.assert_array_equal(ca.Function("p", [system.x], [pair13.h])(x).full().ravel(), [8, 8])
     with pytest.raises(ModelError, match="need 2 planar offsets"):
         tasks.neighbour_offsets(system, [(1.0, 0.0)])
+    with pytest.raises(ModelError, match=r"need 2 planar offsets \(dx, dy\)"):
+        tasks.neighbour_offsets(system, [(1.0, 2.0, 3.0), (4.0,)])
+    with pytest.raises(ModelError, match="need 2 planar offsets"):
+        tasks.neighbour_offsets(system, [1.0, 0.0, 0.0, 2.0])
+    with pytest.raises(ModelError, match=r"\(agent, agent\) pairs"):
+        tasks.neighbour_offsets(system, [(1.0, 0.0)], pairs=[("agent1", "agent2", "agent3")])
     with pytest.raises(ModelError, match="join an agent to itself"):
         tasks.neighbour_offsets(system, [(1.0, 0.0)], pairs=[("agent2", "agent2")])
     with pytest.raises(ModelError, match="no agent 'agent9'"):

@@ -219,6 +219,9 @@ def test_pseudo_inverse_apply_equals_the_matrix(name, damping):
     np.testing.assert_allclose(applied, via_matrix, rtol=1e-10, atol=1e-12)
     if damping == 0:
         np.testing.assert_allclose(applied, np.linalg.pinv(M, rcond=RCOND) @ B, atol=1e-10)
+    else:
+        reference = M.T @ np.linalg.solve(M @ M.T + damping**2 * np.eye(M.shape[0]), B)
+        np.testing.assert_allclose(applied, reference, rtol=1e-10, atol=1e-12)
 
 
 def test_damped_apply_keeps_a_banded_solve_linear():

@@ -31,8 +31,8 @@ around the obstacle (minimum clearance 1.67 m) and 11 of them came within the 5 
 the goal (median first time 27.9 s of 30 s), but only 6/20 were still within it at T (final
 error 8.8 ± 6.3 m): the platoon is slow to get round and several coast on past the goal;
 PD 0/20, stuck 30.5 m away. About 94 ms per PI control step (p95 183 ms, sharing two cores
-with other runs), 32 s per trial. (With the earlier offsets-from-agent-1 formation, 4 trials:
-2/4, about 2 s per step.) With a receding horizon of 50 or 100 steps the platoon got around but
+with other runs), 32 s per trial. (With the earlier offsets-from-agent-1 formation, whose
+desired offsets were then 1.3 m off in y for every second agent, 4 trials: 2/4, about 2 s per step.) With a receding horizon of 50 or 100 steps the platoon got around but
 coasted through the goal (unforced unicycles keep their speed) and ended 8–34 m away;
 importance sampling made it worse (45.8 m); both were measured with the earlier formation.
 
@@ -97,7 +97,8 @@ PARAMETERS = {
 
 
 def start_offsets(n: int, spacing: float) -> list[tuple[float, float]]:
-    """Positions of the N agents relative to agent 1: an equilateral zig-zag strip trailing it."""
+    """Positions of the N agents relative to the front point ``start_front`` (agent 1 sits at
+    (0, −√3/4·l) from it): an equilateral zig-zag strip trailing it."""
     half_gap = spacing * math.sqrt(3) / 4
     return [(-spacing / 2 * i, -half_gap if i % 2 == 0 else half_gap) for i in range(n)]
 
