@@ -245,7 +245,7 @@ def cost_parameters(weight: float, error: str = "e") -> dict[str, ScenarioParam]
 
 
 def sampling_parameters(samples: int = 10_000, noise_variance: float = 0.1, alpha: float = 10.0,
-                        horizon: int = 0) -> dict[str, ScenarioParam]:
+                        horizon: int = 0, task_space: bool = False) -> dict[str, ScenarioParam]:
     """The parameters every scenario with a path-integral / iLQR level shares."""
     return {
         "samples": ScenarioParam(samples, "path integral: Monte Carlo samples M per control step"),
@@ -253,7 +253,7 @@ def sampling_parameters(samples: int = 10_000, noise_variance: float = 0.1, alph
         "alpha": ScenarioParam(alpha, "control cost weight α of (α/2)‖ũ‖²; λ = α ŝ²"),
         "horizon": ScenarioParam(horizon, "path integral: rollout steps H; 0 = shrinking horizon to T (the paper's)", "steps"),
         "importance_sampling": ScenarioParam(False, "path integral: sample around the warm-started nominal input"),
-        "task_space": ScenarioParam(False, "path integral: act only in the row space of the level's task "
+        "task_space": ScenarioParam(task_space, "path integral: act only in the row space of the level's task "
                                     "(u_k = Λ⁺Λ v), leaving the rest to the levels below"),
         "threads": ScenarioParam(0, "path integral: sampler threads (0 = all cores)"),
         "ilqr_horizon": ScenarioParam(100, "iLQR: receding horizon H", "steps"),

@@ -24,17 +24,21 @@ it (measured: centroid about 30 m from the goal at T = 30 s with the defaults, m
 
 Path integral: M = 2000 samples, ŝ² = 1 (the paper's 0.1 hardly moves the centroid of 8
 agents: independent noise on each agent averages out in it), α = 10 (λ = 10), the paper's
-shrinking horizon, and a terminal weight w_T = 1 ≫ w = 0.04, so the rollouts aim at being at
-the goal *at T*. Measured with the neighbour-offset formation (``nspi compare platoon
---controllers pd,pi --trials 20``, report in ``docs/reports/platoon``): PI took all 20 trials
-around the obstacle (minimum clearance 1.67 m) and 11 of them came within the 5 m tolerance of
-the goal (median first time 27.9 s of 30 s), but only 6/20 were still within it at T (final
-error 8.8 ± 6.3 m): the platoon is slow to get round and several coast on past the goal;
-PD 0/20, stuck 30.5 m away. About 94 ms per PI control step (p95 183 ms, sharing two cores
-with other runs), 32 s per trial. (With the earlier offsets-from-agent-1 formation, whose
-desired offsets were then 1.3 m off in y for every second agent, 4 trials: 2/4, about 2 s per step.) With a receding horizon of 50 or 100 steps the platoon got around but
-coasted through the goal (unforced unicycles keep their speed) and ended 8–34 m away;
-importance sampling made it worse (45.8 m); both were measured with the earlier formation.
+shrinking horizon, a terminal weight w_T = 1 ≫ w = 0.04, so the rollouts aim at being at
+the goal *at T*, and the task-space input (``task_space=True``: the PI level moves only the
+centroid, u₂ = Λ₂⁺Λ₂ v, and leaves the formation to level 3). Measured (``nspi compare platoon
+--controllers pd,pi --trials 20``, report in ``docs/reports/platoon``): PI 20/20, final error
+1.17 ± 0.21 m, first within 5 m at 19.1 s (median), minimum clearance 2.13 m, 42 ms per
+control step (p95 82 ms), about 13 s per trial; PD 0/20, stuck 30.5 m away.
+
+Without the task-space input (``--set task_space=False``, the paper's ũ, which also pushes
+the agents relative to each other) the same 20 trials gave 6/20: all went around, but late
+(within 5 m at 27.9 s of 30 s, median, in 11 of them) and several coasted on past the goal.
+Importance sampling made it worse, with or without the task-space input (6 trials: 0/6,
+final errors 23–37 m, three collisions). Earlier measurements, with the formation kept
+from agent 1 (whose desired offsets were then 1.3 m off in y for every second agent): 2/4,
+about 2 s per step; receding horizons of 50 or 100 steps got around but coasted through the
+goal and ended 8–34 m away.
 
 Two choices differ from the paper's two-agent numbers, both measured necessary for N = 8:
 
@@ -92,7 +96,7 @@ PARAMETERS = {
     "T": ScenarioParam(30.0, "duration", "s"),
     "dt": ScenarioParam(0.1, "time step Δt (explicit Euler)", "s"),
     "tolerance": ScenarioParam(5.0, "success: centroid distance to goal at T within this", "m"),
-    **sampling_parameters(samples=2000, noise_variance=1.0, horizon=0),
+    **sampling_parameters(samples=2000, noise_variance=1.0, horizon=0, task_space=True),
 }
 
 
