@@ -12,13 +12,12 @@ Usage: python benchmarks/bench_importance_sampling.py [--trials N] [--samples 25
 from __future__ import annotations
 
 import argparse
-import json
 import multiprocessing as mp
 import os
 import time
-from pathlib import Path
 
 import numpy as np
+from results_io import RESULTS, write_results
 
 DEFAULT_SET = ["terminal_weight=1.0", "clearance_weight=10.0"]  # the options of docs/results.md
 
@@ -66,10 +65,7 @@ def main() -> None:
     result = {"scenario": "two-agents", "overrides": base, "trials": args.trials, "target": args.target,
               "rows": rows, "samples_needed": needed}
     print(f"samples needed for {args.target:.0%}: {needed}")
-    out = Path(__file__).parent / "results" / "importance_sampling.json"
-    out.parent.mkdir(exist_ok=True)
-    out.write_text(json.dumps(result, indent=2))
-    print(f"wrote {out}")
+    write_results(RESULTS / "importance_sampling.json", result)
 
 
 if __name__ == "__main__":

@@ -10,15 +10,14 @@ Usage: python benchmarks/bench_pi_closed_loop.py [--single N] [--two N] [--set N
 from __future__ import annotations
 
 import argparse
-import json
 import multiprocessing as mp
 import os
 import platform
 import resource
 import time
-from pathlib import Path
 
 import numpy as np
+from results_io import RESULTS, write_results
 
 
 def _trial(args):
@@ -67,10 +66,7 @@ def main() -> None:
                 "max_peak_rss_mb": float(max(r["peak_rss_mb"] for r in rows)),
                 "success_rate": float(np.mean([r["success"] for r in rows])),
             }
-    out = Path(__file__).parent / "results" / "pi_closed_loop.json"
-    out.parent.mkdir(exist_ok=True)
-    out.write_text(json.dumps(results, indent=2))
-    print(f"wrote {out}")
+    write_results(RESULTS / "pi_closed_loop.json", results)
 
 
 if __name__ == "__main__":

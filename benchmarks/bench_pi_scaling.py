@@ -11,17 +11,16 @@ benchmarks/results/pi_scaling.json. Usage: python benchmarks/bench_pi_scaling.py
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import time
-from pathlib import Path
 
 
 import numpy as np
 
 from nspi_sym import scenarios
 from nspi_sym.path_integral import prepare_pi_step, timing_summary
+from results_io import RESULTS, write_results
 
 
 def main() -> None:
@@ -73,12 +72,9 @@ def main() -> None:
                 "(medians of one run on a shared machine)",
     }
     suffix = "" if args.formation == "chain" else f"_{args.formation}"
-    out = Path(__file__).parent / "results" / f"pi_scaling{suffix}.json"
-    out.parent.mkdir(exist_ok=True)
-    out.write_text(json.dumps(result, indent=2))
-    growth = f"growth exponent {exponent:.2f} (time ∝ N^b over N >= 4)" if exponent is not None else \
-        "growth exponent needs two sizes >= 4"
-    print(f"{growth}; wrote {out}")
+    print(f"growth exponent {exponent:.2f} (time ∝ N^b over N >= 4)" if exponent is not None else
+          "growth exponent needs two sizes >= 4")
+    write_results(RESULTS / f"pi_scaling{suffix}.json", result)
 
 
 if __name__ == "__main__":

@@ -11,7 +11,6 @@ Writes benchmarks/results/pi_step.json. Usage: python benchmarks/bench_pi_step.p
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import platform
@@ -24,6 +23,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 from numpy_reference import rollout_costs  # noqa: E402
+from results_io import RESULTS, write_results  # noqa: E402
 
 from nspi_sym import scenarios  # noqa: E402
 from nspi_sym.path_integral import normalised_weights  # noqa: E402
@@ -121,10 +121,7 @@ def main() -> None:
     results["targets"] = {"median_ms<=25": c <= 25.0, "numpy_ratio>=4": results["ratio_numpy_over_compiled"] >= 4}
     print(f"ratios: NumPy/compiled {results['ratio_numpy_over_compiled']:.1f}x, "
           f"CasADi-map/compiled {results['ratio_casadi_map_over_compiled']:.1f}x")
-    out = Path(__file__).parent / "results" / "pi_step.json"
-    out.parent.mkdir(exist_ok=True)
-    out.write_text(json.dumps(results, indent=2))
-    print(f"wrote {out}")
+    write_results(RESULTS / "pi_step.json", results)
 
 
 if __name__ == "__main__":

@@ -25,13 +25,11 @@ Run: ``.venv/bin/python benchmarks/bench_task_terms.py [--n 10000] [--repeat 50]
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import statistics
 import sys
 import time
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -39,6 +37,7 @@ import numpy as np
 import nspi_sym
 from nspi_sym import BatchEvaluator, derive, models, tasks
 from nspi_sym.compile import DEFAULT_FLAGS, find_compiler
+from results_io import RESULTS, write_results
 
 OUTPUTS = ("h", "J", "Jdot", "Lambda", "delta")
 
@@ -112,7 +111,7 @@ def main(argv=None) -> dict:
     ap.add_argument("--n", type=int, default=10_000, help="number of states N")
     ap.add_argument("--repeat", type=int, default=50, help="timed repetitions per variant")
     ap.add_argument("--threads", type=int, default=None, help="threads of (a) (default: all cores)")
-    ap.add_argument("--out", default=str(Path(__file__).parent / "results" / "task_terms.json"))
+    ap.add_argument("--out", default=str(RESULTS / "task_terms.json"))
     args = ap.parse_args(argv)
 
     n = args.n
@@ -180,8 +179,7 @@ def main(argv=None) -> dict:
     }
     batch.close()
     batch1.close()
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
+    write_results(args.out, result, trailing_newline=True)
     print(f"N = {n} states, medians over {args.repeat} repeats ((b): {len(t_b)})")
     for k in ("compiled", "compiled_1thread", "casadi_map", "numpy"):
         print(f"  {k:18s} {med[k] * 1e3:9.3f} ms  ({med[k] / n * 1e9:7.1f} ns/state)")
@@ -189,7 +187,6 @@ def main(argv=None) -> dict:
     print(f"  numpy / compiled      = {result['ratio_numpy_over_compiled']:.2f}x (target >= 1); "
           f"with 1 thread {result['ratio_numpy_over_compiled_1thread']:.2f}x")
     print("  chunk sweep (1 thread): " + ", ".join(f"{k}: {v * 1e3:.3f} ms" for k, v in chunks.items()))
-    print(f"written {args.out}")
     return result
 
 
