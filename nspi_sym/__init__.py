@@ -2,6 +2,7 @@
 and iLQR task controllers, derived symbolically with CasADi and compiled to C."""
 
 from . import models
+from .codegen.export import export
 from .compile import BatchEvaluator, BufferedCall, compile_function
 from .derive import TaskTerms, derive
 from .errors import CompileError, ConfigError, DerivationError, ModelError, NspiError
@@ -39,6 +40,7 @@ __all__ = [
     "compile_function",
     "compose",
     "derive",
+    "export",
     "models",
     "parameter",
     "simulate",

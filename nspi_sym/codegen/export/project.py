@@ -1,0 +1,232 @@
+"""Write an exported controller's C project: generated sources, header, Makefile, CMakeLists.txt, example.
+
+Layout of ``out_dir``:
+
+* ``nspi_controller.h`` / ``nspi_controller.c``: the API (options, parameters by name, step,
+  stats, status codes) and the hierarchy's input with the PD memory and input limits;
+* ``nspi_model.h`` / ``nspi_model.c`` (generated): sizes, state/input names, the parameter
+  table (names as in ``nspi show``, offsets, sizes), default parameter values, x₀, Δt, T;
+* ``nspi_generated.c`` / ``.h``: CasADi's generated code of the hierarchy's functions
+  (:mod:`.functions`) and of the external level's functions;
+* ``nspi_level.h`` and one level implementation: ``nspi_level_none.c`` (PD only),
+  ``nspi_level_pi.c`` (:mod:`.pi`) or ``nspi_level_ilqr.c`` (:mod:`.ilqr`);
+* ``main.c``: the closed loop on the design model from x₀, CSV on standard output;
+* ``Makefile`` (default target: ``example`` and the static and shared libraries) and
+  ``CMakeLists.txt``.
+
+It needs a C99 compiler and libm only.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from ...errors import ConfigError
+from ...hierarchy import Hierarchy
+from ...simulate import _number
+from .functions import generate_c, hierarchy_functions, work_sizes
+
+KINDS = ("pd", "pi", "ilqr")
+_CORE_TEMPLATES = ("nspi_controller.h", "nspi_controller.c", "nspi_level.h", "main.c")
+_SIMD_MATH = ("sin", "cos", "tan", "exp", "log", "pow", "atan", "atan2", "tanh", "sinh", "cosh", "asin", "acos", "erf")
+
+
+@dataclass
+class Design:
+    """What the exported controller is designed for: start state, times, parameters, method."""
+
+    hierarchy: Hierarchy
+    x0: np.ndarray
+    T: float
+    dt: float
+    p: np.ndarray  # the full parameter vector (defaults of the exported library)
+    method: str
+    seed: int
+    n_steps: int
+
+
+@dataclass
+class LevelCode:
+    """The external level's part of the project (nothing for a PD-only hierarchy)."""
+
+    sources: list[str] = field(default_factory=lambda: ["nspi_level_none.c"])  # templates to copy, compiled
+    headers: list[str] = field(default_factory=list)  # templates to copy
+    files: dict[str, str] = field(default_factory=dict)  # generated file name -> text
+    functions: list[ca.Function] = field(default_factory=list)  # added to nspi_generated.c
+    defines: dict[str, object] = field(default_factory=dict)  # added to nspi_model.h
+
+
+def c_double(value: float) -> str:
+    """A C literal of ``value`` that reads back to the same double."""
+    value = float(value)
+    if math.isnan(value):
+        return "NAN"
+    if math.isinf(value):
+        return "INFINITY" if value > 0 else "-INFINITY"
+    return repr(value)
+
+
+def c_string(text: str) -> str:
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def c_array(values) -> str:
+    values = [c_double(v) for v in np.asarray(values, dtype=float).ravel()]
+    return "{" + ", ".join(values or ["0.0"]) + "}"
+
+
+def check_design(hierarchy, controller: str, *, x0, T, dt, params=None, seed=0, method="euler") -> Design:
+    """The checked export arguments (clear :class:`ConfigError` for each bad one)."""
+    if not isinstance(hierarchy, Hierarchy):
+        raise ConfigError(f"export() needs a Hierarchy, got {type(hierarchy).__name__}")
+    if controller not in KINDS:
+        raise ConfigError(f"controller={controller!r} must be one of {list(KINDS)}")
+    ext = hierarchy.external_levels
+    if controller == "pd" and ext:
+        raise ConfigError(
+            f"controller='pd' but level(s) {[e.task.name for e in ext]} have external controllers "
+            f"({[type(e.controller).__name__ for e in ext]}); export with controller='pi' or 'ilqr', or use PD levels"
+        )
+    if controller != "pd":
+        if len(ext) != 1:
+            raise ConfigError(
+                f"controller={controller!r} exports a hierarchy with exactly one external level; this one has "
+                f"{len(ext)} ({[e.task.name for e in ext]})"
+                + ("; a hierarchy of PD levels exports with controller='pd'" if not ext else "")
+            )
+        want = {"pi": "PathIntegral", "ilqr": "ILQR"}[controller]
+        if type(ext[0].controller).__name__ != want:
+            raise ConfigError(
+                f"controller={controller!r} but level {ext[0].task.name!r} is controlled by "
+                f"{type(ext[0].controller).__name__}; give controller="
+                f"{'pi' if type(ext[0].controller).__name__ == 'PathIntegral' else 'ilqr'!r}"
+            )
+    if method not in ("euler", "rk4"):
+        raise ConfigError(f"method={method!r} must be 'euler' or 'rk4'")
+    T, dt = _number(T, "T"), _number(dt, "dt")
+    if not (np.isfinite(dt) and dt > 0):
+        raise ConfigError(f"dt={dt!r} must be a finite number > 0 (s)")
+    if not (np.isfinite(T) and T >= dt):
+        raise ConfigError(f"T={T!r} must be a finite number >= dt = {dt} (s)")
+    n_steps = round(T / dt)
+    if abs(n_steps * dt - T) > 1e-9 * T:
+        raise ConfigError(f"T={T!r} is not a whole number of steps dt={dt!r}; choose T = N·dt")
+    x = hierarchy.system.check_state(x0, "x0")
+    values = dict(params or {})
+    for e in hierarchy.levels:  # as simulate: the finite-difference step defaults to Δt
+        name = f"{e.task.name}.fd_dt"
+        if name in hierarchy.params and name not in values:
+            values[name] = dt
+    p = hierarchy.parameter_vector(values)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**64:
+        raise ConfigError(f"seed={seed!r} must be an integer in [0, 2⁶⁴)")
+    return Design(hierarchy, x, T, dt, p, method, int(seed), n_steps)
+
+
+def model_files(d: Design, level: LevelCode, sizes: dict[str, int]) -> tuple[str, str]:
+    """nspi_model.h and nspi_model.c: sizes, names, parameter table and defaults."""
+    h = d.hierarchy
+    sysm = h.system
+    defines = {
+        "NSPI_NX": sysm.nx,
+        "NSPI_NU": sysm.nu,
+        "NSPI_NMEM": h.n_mem,
+        "NSPI_NV": h.n_v,
+        "NSPI_NP": h.params.size,
+        "NSPI_NPARAMS": len(h.params),
+        "NSPI_DT": c_double(d.dt),
+        "NSPI_T0": "0.0",
+        "NSPI_T_FINAL": c_double(d.T),
+        "NSPI_N_STEPS": d.n_steps,
+        "NSPI_SEED": f"{d.seed}ULL",
+        "NSPI_METHOD": c_string(d.method),
+        **{f"NSPI_SZ_{k}": v for k, v in sizes.items()},
+        **level.defines,
+    }
+    lines = [
+        f"/* nspi_model.h: generated by nspi_sym.export for hierarchy {h.name!r} (do not edit). */",
+        "#ifndef NSPI_MODEL_H",
+        "#define NSPI_MODEL_H",
+        "",
+    ]
+    lines += [f"#define {k} {v}" for k, v in defines.items()]
+    lines += [
+        "",
+        "typedef struct {",
+        "    const char *name;  /* as in `nspi show` */",
+        "    int offset;        /* in p */",
+        "    int size;",
+        "} nspi_param_info;",
+        "",
+        "extern const nspi_param_info nspi_params[];  /* NSPI_NPARAMS entries */",
+        "extern const double nspi_p_default[];       /* NSPI_NP values */",
+        "extern const double nspi_x0[];              /* NSPI_NX values: the scenario's start state */",
+        "extern const char *const nspi_state_names[];",
+        "extern const char *const nspi_input_names[];",
+        "",
+        "#endif",
+        "",
+    ]
+    header = "\n".join(lines)
+    table, off = [], 0
+    for par in h.params:
+        table.append(f"    {{{c_string(par.name)}, {off}, {par.size}}},")
+        off += par.size
+    if not table:
+        table.append('    {"", 0, 0},')
+    source = "\n".join(
+        [
+            f"/* nspi_model.c: generated by nspi_sym.export for hierarchy {h.name!r} (do not edit). */",
+            "#include <math.h>",
+            '#include "nspi_model.h"',
+            "",
+            "const nspi_param_info nspi_params[] = {",
+            *table,
+            "};",
+            f"const double nspi_p_default[] = {c_array(d.p)};",
+            f"const double nspi_x0[] = {c_array(d.x0)};",
+            f"const char *const nspi_state_names[] = {{{', '.join(c_string(s) for s in sysm.state_names)}}};",
+            f"const char *const nspi_input_names[] = {{{', '.join(c_string(s) for s in sysm.input_names)}}};",
+            "",
+        ]
+    )
+    return header, source
+
+
+def _template(name: str) -> str:
+    return resources.files(__package__).joinpath("templates", name).read_text()
+
+
+def write_project(d: Design, level: LevelCode, out_dir) -> Path:
+    """Write the project into ``out_dir`` (created; nspi's files in it are overwritten)."""
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"out_dir={str(out)!r} exists and is not a directory")
+    out.mkdir(parents=True, exist_ok=True)
+    core = hierarchy_functions(d.hierarchy, d.method)
+    generate_c(core + level.functions, out)
+    header, source = model_files(d, level, work_sizes(core))
+    (out / "nspi_model.h").write_text(header)
+    (out / "nspi_model.c").write_text(source)
+    for name in (*_CORE_TEMPLATES, *level.sources, *level.headers):
+        (out / name).write_text(_template(name))
+    for name, text in level.files.items():
+        (out / name).write_text(text)
+    level_sources = " ".join([*level.sources, *(n for n in level.files if n.endswith(".c"))])
+    no_builtin = " ".join(f"-fno-builtin-{f}" for f in ("sincos", *_SIMD_MATH))
+    (out / "Makefile").write_text(
+        _template("Makefile.in").replace("@LEVEL_SOURCES@", level_sources).replace("@NO_BUILTIN@", no_builtin)
+    )
+    (out / "CMakeLists.txt").write_text(_template("CMakeLists.txt.in").replace("@LEVEL_SOURCES@", level_sources))
+    for stale in ("example", "libnspi_controller.a", "libnspi_controller.so"):
+        if (out / stale).exists():
+            (out / stale).unlink()
+    for obj in out.glob("*.o"):
+        obj.unlink()
+    return out

@@ -1,0 +1,41 @@
+"""``nspi export SCENARIO --controller pd|pi|ilqr [--preset P] [--set ...] --out DIR``: a C project.
+
+Writes the self-contained C99 project of :mod:`nspi_sym.codegen.export` (``make -C DIR``
+builds ``DIR/example``, which prints the closed loop as CSV). ``--preset options`` applies the
+project's options of docs/results.md (importance sampling is refused by the exported PI, so
+the preset is the rest of them); ``--set`` overrides scenario parameters.
+"""
+
+from __future__ import annotations
+
+from nspi_sym import scenarios
+from nspi_sym.errors import ConfigError
+
+from ._common import add_set_option, overrides
+
+# docs/results.md, "with the project's options", less importance sampling (not exported)
+PRESETS = {
+    "paper": {},
+    "options": {"terminal_weight": 1.0, "clearance_weight": 100.0, "approach": "velocity", "task_space": True},
+}
+
+
+def register(sub) -> None:
+    p = sub.add_parser("export", help="write a scenario's controller as a self-contained C project")
+    p.add_argument("scenario", help=f"one of {scenarios.names()}")
+    p.add_argument("--controller", required=True, choices=("pd", "pi", "ilqr"), help="the controller to export")
+    p.add_argument("--preset", default="paper", help=f"parameter preset, one of {list(PRESETS)} (default: paper)")
+    add_set_option(p)
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
+    p.set_defaults(func=main)
+
+
+def main(args) -> int:
+    from nspi_sym.codegen.export import export_scenario
+
+    if args.preset not in PRESETS:
+        raise ConfigError(f"--preset {args.preset!r} must be one of {list(PRESETS)}")
+    values = {**PRESETS[args.preset], **overrides(args)}
+    out = export_scenario(args.scenario, args.controller, args.out, values)
+    print(f"wrote {out}/; build with `make -C {out}` and run `{out}/example` (CSV on standard output)")
+    return 0

@@ -1,0 +1,173 @@
+"""Exported C controllers: built with the system compiler, run, and compared with the Python ones."""
+
+from __future__ import annotations
+
+import ctypes
+import io
+import math
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+import nspi_sym as ns
+from nspi_sym import scenarios
+from nspi_sym.codegen.export import export, export_scenario
+
+pytestmark = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None, reason="needs a C compiler")
+
+
+def build(directory, *make_args) -> None:
+    proc = subprocess.run(["make", "-C", str(directory), *make_args], check=False, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+
+
+def run_example(directory) -> tuple[list[str], np.ndarray]:
+    proc = subprocess.run([str(directory / "example")], check=False, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    header = proc.stdout.splitlines()[0].split(",")
+    return header, np.loadtxt(io.StringIO(proc.stdout), delimiter=",", skiprows=1)
+
+
+class Library:
+    """The exported shared library through ctypes."""
+
+    def __init__(self, path):
+        self.lib = lib = ctypes.CDLL(str(path))
+        lib.nspi_controller_new.restype = ctypes.c_void_p
+        lib.nspi_controller_new.argtypes = [ctypes.c_void_p]
+        for name in ("nspi_controller_set_param", "nspi_controller_get_param"):
+            getattr(lib, name).argtypes = [
+                ctypes.c_void_p,
+                ctypes.c_char_p,
+                ctypes.POINTER(ctypes.c_double),
+                ctypes.c_int,
+            ]
+        lib.nspi_controller_step.argtypes = [
+            ctypes.c_void_p,
+            ctypes.c_double,
+            ctypes.POINTER(ctypes.c_double),
+            ctypes.POINTER(ctypes.c_double),
+        ]
+        lib.nspi_controller_free.argtypes = [ctypes.c_void_p]
+        lib.nspi_controller_reset.argtypes = [ctypes.c_void_p]
+
+    def new(self):
+        ptr = self.lib.nspi_controller_new(None)
+        assert ptr
+        return ptr
+
+    def step(self, c, t, x, nu):
+        u = np.zeros(nu)
+        x = np.ascontiguousarray(x, dtype=float)
+        status = self.lib.nspi_controller_step(c, t, _ptr(x), _ptr(u))
+        return status, u
+
+
+def _ptr(a: np.ndarray):
+    return a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+
+
+# ------------------------------------------------------------------------------------------ PD
+@pytest.fixture(scope="module")
+def pd_project(tmp_path_factory):
+    out = export_scenario("single-agent", "pd", tmp_path_factory.mktemp("pd") / "c")
+    build(out)
+    return out
+
+
+def test_pd_example_matches_simulate(pd_project):
+    setup = scenarios.get("single-agent").build("pd")
+    res = ns.simulate(setup.hierarchy, setup.x0, setup.T, setup.dt, params=setup.params)
+    header, rows = run_example(pd_project)
+    sysm = setup.hierarchy.system
+    assert header == ["t", *sysm.state_names, *sysm.input_names]
+    n = res.u.shape[0]
+    assert rows.shape == (n + 1, 1 + sysm.nx + sysm.nu)
+    np.testing.assert_allclose(rows[:, 0], res.t, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(rows[:, 1 : 1 + sysm.nx], res.x, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(rows[:-1, 1 + sysm.nx :], res.u, rtol=0, atol=1e-9)
+    assert np.all(np.isnan(rows[-1, 1 + sysm.nx :]))
+
+
+def test_pd_finite_difference_memory_and_parameters(tmp_path):
+    """A finite-difference PD (controller memory) with a parameter changed by name."""
+    setup = scenarios.get("single-agent").build("pd", {"derivative": "finite_difference", "goal": [30.0, 5.0]})
+    h = setup.hierarchy
+    out = export(h, "pd", tmp_path / "c", x0=setup.x0, T=1.0, dt=setup.dt, params=setup.params)
+    build(out)
+    res = ns.simulate(h, setup.x0, 1.0, setup.dt, params={"goal.goal": [30.0, 5.0]})
+    lib = Library(out / "libnspi_controller.so")
+    c = lib.new()
+    goal = np.array([30.0, 5.0])
+    assert lib.lib.nspi_controller_set_param(c, b"goal.goal", _ptr(goal), 2) == 0
+    x = setup.x0.copy()
+    for i in range(res.u.shape[0]):
+        status, u = lib.step(c, i * setup.dt, res.x[i], h.system.nu)
+        assert status == 0
+        np.testing.assert_allclose(u, res.u[i], rtol=0, atol=1e-9)
+    lib.lib.nspi_controller_free(c)
+    del x
+
+
+def test_status_codes(pd_project):
+    lib = Library(pd_project / "libnspi_controller.so")
+    c = lib.new()
+    value = np.array([1.0, 2.0])
+    assert lib.lib.nspi_controller_set_param(c, b"goal.goal", _ptr(value), 3) == -2  # wrong size
+    assert lib.lib.nspi_controller_set_param(c, b"no.such", _ptr(value), 2) == -3  # unknown name
+    assert lib.lib.nspi_controller_set_param(c, b"goal.goal", _ptr(np.array([1.0, np.nan])), 2) == -4
+    assert lib.lib.nspi_controller_set_param(None, b"goal.goal", _ptr(value), 2) == -1
+    got = np.zeros(2)
+    assert lib.lib.nspi_controller_get_param(c, b"goal.goal", _ptr(got), 2) == 0
+    np.testing.assert_array_equal(got, [40.0, 0.0])  # the failed calls changed nothing
+    status, u = lib.step(c, 0.0, [0.0, np.inf, 1.0, 0.0], 2)
+    assert status == -4
+    status, _ = lib.step(c, math.nan, [0.0, 0.0, 1.0, 0.0], 2)
+    assert status == -4
+    assert lib.lib.nspi_controller_step(c, 0.0, None, _ptr(u)) == -1
+    status, u = lib.step(c, 0.0, [0.0, 0.0, 1.0, 0.0], 2)
+    assert status == 0 and np.all(np.isfinite(u))
+    lib.lib.nspi_controller_free(c)
+
+
+def test_bad_export_arguments(tmp_path):
+    setup = scenarios.get("single-agent").build("pd")
+    h = setup.hierarchy
+    with pytest.raises(ns.ConfigError, match="exactly one external level.*controller='pd'"):
+        export(h, "pi", tmp_path, x0=setup.x0, T=1.0, dt=0.01)
+    with pytest.raises(ns.ConfigError, match="must be one of"):
+        export(h, "mpc", tmp_path, x0=setup.x0, T=1.0, dt=0.01)
+    with pytest.raises(ns.ConfigError, match="whole number of steps"):
+        export(h, "pd", tmp_path, x0=setup.x0, T=1.005, dt=0.01)
+    with pytest.raises(ns.ModelError, match="x0 has 3 entries"):
+        export(h, "pd", tmp_path, x0=[0.0, 0.0, 1.0], T=1.0, dt=0.01)
+    with pytest.raises(ns.ConfigError, match="unknown parameter"):
+        export(h, "pd", tmp_path, x0=setup.x0, T=1.0, dt=0.01, params={"goal.gaol": [1.0, 2.0]})
+    pi = scenarios.get("single-agent").build("pi").hierarchy
+    with pytest.raises(ns.ConfigError, match="controller='pd' but level"):
+        export(pi, "pd", tmp_path, x0=setup.x0, T=1.0, dt=0.01)
+
+
+def test_cli_export(tmp_path, capsys):
+    from nspi_sym.cli import main
+
+    assert main(["export", "single-agent", "--controller", "pd", "--set", "T=0.5", "--out", str(tmp_path / "c")]) == 0
+    assert "make -C" in capsys.readouterr().out
+    build(tmp_path / "c")
+    _, rows = run_example(tmp_path / "c")
+    assert rows.shape[0] == 51
+    assert main(["export", "single-agent", "--controller", "pd", "--preset", "nope", "--out", str(tmp_path / "d")]) == 2
+    assert "--preset 'nope' must be one of" in capsys.readouterr().err
+
+
+@pytest.mark.skipif(shutil.which("cmake") is None, reason="needs cmake")
+def test_cmake_build(pd_project, tmp_path):
+    build_dir = tmp_path / "build"
+    for cmd in (["cmake", "-S", str(pd_project), "-B", str(build_dir)], ["cmake", "--build", str(build_dir)]):
+        proc = subprocess.run(cmd, check=False, capture_output=True, text=True)
+        assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
+    _, rows = run_example(build_dir)
+    _, ref = run_example(pd_project)
+    np.testing.assert_allclose(rows, ref, rtol=0, atol=1e-12, equal_nan=True)
