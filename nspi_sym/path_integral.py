@@ -81,13 +81,19 @@ class PathIntegral(ExternalController):
         "casadi" (CasADi's generated code of the mapped block) or "auto" (lanes when they
         compile). Results are reproducible for a given seed and backend; the backends lay
         the noise out differently, so the same seed gives different draws on each.
+    rng : "numpy" (default: NumPy's PCG64 streams per chunk) or "philox": the counter-based
+        Philox4x64-10 stream of :mod:`nspi_sym.codegen.philox`, drawn inside the lane kernel,
+        which an exported C controller reproduces (needs the lanes backend).
+    seed : with ``rng="philox"``, word 0 of the Philox key (an integer in [0, 2⁶⁴)); None
+        takes it from the simulation's seed stream. Ignored by ``rng="numpy"``.
     """
 
     def __init__(self, samples: int = 10_000, noise: float | None = None, noise_variance: float | None = None,
                  alpha: float | None = None, lam: float | None = None, running_cost=None, terminal_cost=None,
                  horizon: int | None = None, importance_sampling: bool = False, params=(),
                  threads: int | None = None, block: int = 20, chunk: int = 256, keep_noise: bool = False,
-                 backend: str = "auto", lanes: int = 8, task_space: bool = False):
+                 backend: str = "auto", lanes: int = 8, task_space: bool = False, rng: str = "numpy",
+                 seed: int | None = None):
         if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 1:
             raise ConfigError(f"samples={samples!r} must be an integer >= 1 (M, the number of rollouts)")
         if noise is not None and noise_variance is not None:
@@ -141,6 +147,15 @@ class PathIntegral(ExternalController):
         self.backend = backend
         self.lanes = lanes
         self.task_space = bool(task_space)
+        if rng not in ("numpy", "philox"):
+            raise ConfigError(f"rng={rng!r} must be 'numpy' or 'philox'")
+        if rng == "philox" and backend == "casadi":
+            raise ConfigError("rng='philox' draws its noise inside the lane kernel; use backend='lanes' or 'auto'")
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer))
+                                 or not 0 <= seed < 2**64):
+            raise ConfigError(f"seed={seed!r} must be None or an integer in [0, 2⁶⁴) (word 0 of the Philox key)")
+        self.rng = rng
+        self.seed = None if seed is None else int(seed)
 
     @property
     def noise_variance(self) -> float:
@@ -160,6 +175,21 @@ class PathIntegralPolicy(Policy):
     """The sampler of one :class:`PathIntegral` level, bound to a hierarchy."""
 
     def __init__(self, ctrl: PathIntegral, hierarchy, level_index: int):
+        self._bind_level(ctrl, hierarchy, level_index)
+        step, final = self._step_functions()
+        self._compile(step, final)
+        self._projector = ca.Function("pi_G2", hierarchy.inputs, [self.G2])
+        self._pool = None
+
+    @classmethod
+    def symbolic(cls, ctrl: PathIntegral, hierarchy, level_index: int) -> "PathIntegralPolicy":
+        """The checked level with its SX functions (``_step_functions()``, ``G2``) and nothing compiled,
+        for code generation (:mod:`nspi_sym.codegen.export`)."""
+        obj = cls.__new__(cls)
+        obj._bind_level(ctrl, hierarchy, level_index)
+        return obj
+
+    def _bind_level(self, ctrl: PathIntegral, hierarchy, level_index: int) -> None:
         self.ctrl = ctrl
         self.h = hierarchy
         self.level = hierarchy.levels[level_index]
@@ -181,26 +211,31 @@ class PathIntegralPolicy(Policy):
         self.n_mem = hierarchy.n_mem
         self.nz = self.nx + self.n_mem + 1
         self.stats = {"ess": [], "entropy": [], "dropped": [], "min_cost": [], "rollout_ms": [], "horizon": []}
-        step, final = self._step_functions()
+        v_k = hierarchy.v[self.level.external_slice]
+        G_tilde = ca.mtimes([system.G, self.level.N, ca.jacobian(self.level.u, v_k)])  # G N_k ∂u_k/∂v_k
+        self.G2 = G_tilde[system.actuated_rows(), :]  # the rows the input drives
+
+    def _compile(self, step: ca.Function, final: ca.Function) -> None:
+        ctrl = self.ctrl
         self._lanes = None
+        self.philox = ctrl.rng == "philox"
         if ctrl.backend in ("auto", "lanes"):
-            self._lanes = lane_fold_kernel(step, final, ctrl.lanes, box_muller=True)
-            if self._lanes is None and ctrl.backend == "lanes":
-                raise ConfigError("backend='lanes' needs a C compiler and glibc's vector math library (libmvec)")
+            self._lanes = lane_fold_kernel(step, final, ctrl.lanes, box_muller=not self.philox, philox=self.philox)
+            if self._lanes is None and (ctrl.backend == "lanes" or self.philox):
+                raise ConfigError(f"{'rng=philox' if self.philox else 'backend=lanes'} needs the lane kernel: a C "
+                                  f"compiler and glibc's vector math library (libmvec)")
         self.backend = "lanes" if self._lanes is not None else "casadi"
         self.L = ctrl.lanes if self._lanes is not None else 1
         # Lane kernel: NumPy draws float32 uniforms, the kernel turns them into normals (Box–Muller,
         # vectorised) and writes them back; ~4x cheaper than NumPy's normals. CasADi backend:
         # NumPy's float64 standard normals.
-        self.noise_dtype = np.float32 if self._lanes is not None else np.float64
-        self.n_draw = 2 * (-(-self.nu // 2)) if self._lanes is not None else self.nu
+        # Philox: the kernel draws float64 normals itself (:mod:`nspi_sym.codegen.philox`).
+        box = self._lanes is not None and not self.philox
+        self.noise_dtype = np.float32 if box else np.float64
+        self.n_draw = 2 * (-(-self.nu // 2)) if box else self.nu
         self.chunk = -(-ctrl.chunk // self.L) * self.L
         if self._lanes is None:
             self._kernel = self._casadi_block(step, final)
-        v_k = hierarchy.v[self.level.external_slice]
-        G_tilde = ca.mtimes([system.G, self.level.N, ca.jacobian(self.level.u, v_k)])  # G N_k ∂u_k/∂v_k
-        self._projector = ca.Function("pi_G2", hierarchy.inputs, [G_tilde[system.actuated_rows(), :]])
-        self._pool = None
 
     # ---------------------------------------------------------------- symbolic
     def _step_functions(self) -> tuple[ca.Function, ca.Function]:
@@ -281,7 +316,9 @@ class PathIntegralPolicy(Policy):
         G = c // L
         self.n_chunks = -(-M // c)
         self.M_pad = self.n_chunks * c
-        seeds = np.random.SeedSequence(int(rng.integers(2**63))).spawn(self.n_chunks)
+        draw = int(rng.integers(2**63))
+        seeds = np.random.SeedSequence(draw).spawn(self.n_chunks)
+        self.philox_seed = (draw if ctrl.seed is None else ctrl.seed) if self.philox else None
         self.rngs = [np.random.Generator(np.random.PCG64(s)) for s in seeds]
         self.threads = max(1, min(ctrl.threads or os.cpu_count() or 1, self.n_chunks))
         B = ctrl.block
@@ -297,6 +334,8 @@ class PathIntegralPolicy(Policy):
         for _ in range(self.threads):
             bufs = {"noise": np.zeros((G, B, self.n_draw, L), dtype=self.noise_dtype), "z_a": np.zeros((G, self.nz, L)),
                     "z_b": np.zeros((G, self.nz, L))}
+            if self.philox:  # (k0, k1, n, j0, t0): key (seed, level index), control step, first sample, first step
+                bufs["ctl"] = np.array([self.philox_seed, self.level.index, 0, 0, 0], dtype=np.uint64)
             if self._lanes is None:
                 bufs["casadi"] = self._kernel.buffer()
             self._scratch.append(bufs)
@@ -339,7 +378,7 @@ class PathIntegralPolicy(Policy):
         nominal_blocks = [nominal[b * B : (b + 1) * B].copy() for b in range(n_blocks)]
         mask_blocks = [np.ascontiguousarray(masks[b]) for b in range(n_blocks)]
         t0 = time.perf_counter()
-        args = (z0, n_blocks, nominal_blocks, mask_blocks, mem, v_now)
+        args = (z0, n_blocks, nominal_blocks, mask_blocks, mem, v_now, step)
         if self._pool is None:
             self._work(0, *args)
         else:
@@ -381,7 +420,7 @@ class PathIntegralPolicy(Policy):
         self.stats["horizon"].append(H)
         return u_tilde
 
-    def _work(self, worker: int, z0, n_blocks, nominal_blocks, mask_blocks, mem, v_now) -> None:
+    def _work(self, worker: int, z0, n_blocks, nominal_blocks, mask_blocks, mem, v_now, step: int = 0) -> None:
         """Roll out chunks worker, worker + threads, ... over the whole horizon."""
         ctrl = self.ctrl
         c, B, L = self.chunk, ctrl.block, self.L
@@ -396,7 +435,11 @@ class PathIntegralPolicy(Policy):
             for b in range(n_blocks):
                 term = self._terminal_on if b == n_blocks - 1 else self._terminal_off
                 inputs = (z_a, noise, nominal_blocks[b], mask_blocks[b], mem, v_now, self.p, self.consts, term)
-                if self._lanes is not None:
+                if self.philox:
+                    ctl = bufs["ctl"]
+                    ctl[2], ctl[3], ctl[4] = step, k * c, b * B
+                    self._lanes(self._lanes.pointers(inputs), self._lanes.pointers((z_b,)), G, B, ctl)
+                elif self._lanes is not None:
                     rng.random(out=flat_noise, dtype=np.float32)  # uniforms; normals after the call
                     self._lanes(self._lanes.pointers(inputs), self._lanes.pointers((z_b,)), G, B)
                 else:

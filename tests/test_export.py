@@ -30,6 +30,31 @@ def run_example(directory) -> tuple[list[str], np.ndarray]:
     return header, np.loadtxt(io.StringIO(proc.stdout), delimiter=",", skiprows=1)
 
 
+class Options(ctypes.Structure):
+    _fields_ = [
+        ("dt", ctypes.c_double),
+        ("t0", ctypes.c_double),
+        ("T", ctypes.c_double),
+        ("seed", ctypes.c_ulonglong),
+        ("threads", ctypes.c_int),
+        ("u_min", ctypes.c_void_p),
+        ("u_max", ctypes.c_void_p),
+    ]
+
+
+class Stats(ctypes.Structure):
+    _fields_ = [
+        ("steps", ctypes.c_long),
+        ("step_ms", ctypes.c_double),
+        ("ess", ctypes.c_double),
+        ("min_cost", ctypes.c_double),
+        ("dropped", ctypes.c_int),
+        ("horizon", ctypes.c_int),
+        ("iterations", ctypes.c_int),
+        ("stop", ctypes.c_int),
+    ]
+
+
 class Library:
     """The exported shared library through ctypes."""
 
@@ -37,6 +62,8 @@ class Library:
         self.lib = lib = ctypes.CDLL(str(path))
         lib.nspi_controller_new.restype = ctypes.c_void_p
         lib.nspi_controller_new.argtypes = [ctypes.c_void_p]
+        lib.nspi_options_default.argtypes = [ctypes.c_void_p]
+        lib.nspi_controller_stats.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
         for name in ("nspi_controller_set_param", "nspi_controller_get_param"):
             getattr(lib, name).argtypes = [
                 ctypes.c_void_p,
@@ -53,10 +80,19 @@ class Library:
         lib.nspi_controller_free.argtypes = [ctypes.c_void_p]
         lib.nspi_controller_reset.argtypes = [ctypes.c_void_p]
 
-    def new(self):
-        ptr = self.lib.nspi_controller_new(None)
+    def new(self, **options):
+        opt = Options()
+        self.lib.nspi_options_default(ctypes.byref(opt))
+        for key, value in options.items():
+            setattr(opt, key, value)
+        ptr = self.lib.nspi_controller_new(ctypes.byref(opt))
         assert ptr
         return ptr
+
+    def stats(self, c) -> Stats:
+        st = Stats()
+        assert self.lib.nspi_controller_stats(c, ctypes.byref(st)) == 0
+        return st
 
     def step(self, c, t, x, nu):
         u = np.zeros(nu)
@@ -67,6 +103,19 @@ class Library:
 
 def _ptr(a: np.ndarray):
     return a.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+
+
+def assert_example_matches(directory, res, sysm) -> np.ndarray:
+    """The example's CSV equals ``res`` (a SimulationResult): inputs and states to 1e-9."""
+    header, rows = run_example(directory)
+    assert header == ["t", *sysm.state_names, *sysm.input_names]
+    n = res.u.shape[0]
+    assert rows.shape == (n + 1, 1 + sysm.nx + sysm.nu)
+    np.testing.assert_allclose(rows[:, 0], res.t, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(rows[:-1, 1 + sysm.nx :], res.u, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(rows[:, 1 : 1 + sysm.nx], res.x, rtol=0, atol=1e-9)
+    assert np.all(np.isnan(rows[-1, 1 + sysm.nx :]))
+    return rows
 
 
 # ------------------------------------------------------------------------------------------ PD
@@ -80,15 +129,7 @@ def pd_project(tmp_path_factory):
 def test_pd_example_matches_simulate(pd_project):
     setup = scenarios.get("single-agent").build("pd")
     res = ns.simulate(setup.hierarchy, setup.x0, setup.T, setup.dt, params=setup.params)
-    header, rows = run_example(pd_project)
-    sysm = setup.hierarchy.system
-    assert header == ["t", *sysm.state_names, *sysm.input_names]
-    n = res.u.shape[0]
-    assert rows.shape == (n + 1, 1 + sysm.nx + sysm.nu)
-    np.testing.assert_allclose(rows[:, 0], res.t, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(rows[:, 1 : 1 + sysm.nx], res.x, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(rows[:-1, 1 + sysm.nx :], res.u, rtol=0, atol=1e-9)
-    assert np.all(np.isnan(rows[-1, 1 + sysm.nx :]))
+    assert_example_matches(pd_project, res, setup.hierarchy.system)
 
 
 def test_pd_finite_difference_memory_and_parameters(tmp_path):
@@ -171,3 +212,57 @@ def test_cmake_build(pd_project, tmp_path):
     _, rows = run_example(build_dir)
     _, ref = run_example(pd_project)
     np.testing.assert_allclose(rows, ref, rtol=0, atol=1e-12, equal_nan=True)
+
+
+# ------------------------------------------------------------------------------------------ PI
+def pi_setup(**values):
+    """The single agent with a small PI level on the shared Philox generator."""
+    base = {"samples": 64, "horizon": 10, "T": 0.5}
+    setup = scenarios.get("single-agent").build("pi", {**base, **values})
+    level = setup.hierarchy.external_levels[0]
+    level.controller.rng = "philox"
+    level.controller.seed = 2**63 + 11
+    level.controller.block = 4  # blocks that do not divide the horizon exercise the masks
+    return setup
+
+
+@pytest.mark.parametrize(
+    "values",
+    [
+        {},
+        {"importance_sampling": True},
+        {"horizon": 0, "T": 0.3},
+        {"horizon": 0, "T": 0.3, "importance_sampling": True},
+    ],
+    ids=["receding", "receding-importance-sampling", "shrinking", "shrinking-importance-sampling"],
+)
+def test_pi_example_matches_python_sampler(tmp_path, values):
+    setup = pi_setup(**values)
+    h = setup.hierarchy
+    out = export(h, "pi", tmp_path / "c", x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params)
+    build(out)
+    res = ns.simulate(h, setup.x0, setup.T, setup.dt, params=setup.params)
+    rows = assert_example_matches(out, res, h.system)
+    assert np.abs(rows[:-1, 1 + h.system.nx :]).max() > 0.05  # the PI input is not trivially zero
+
+
+def test_pi_threads_and_status(tmp_path):
+    """A threaded build gives the single-threaded inputs; the shrinking horizon ends at T; ESS is reported."""
+    setup = pi_setup(horizon=0, T=0.1, samples=100)
+    h = setup.hierarchy
+    out = export(h, "pi", tmp_path / "c", x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params)
+    build(out, "NSPI_THREADS=1")
+    res = ns.simulate(h, setup.x0, setup.T, setup.dt, params=setup.params)
+    lib = Library(out / "libnspi_controller.so")
+    for threads in (1, 3):
+        c = lib.new(threads=threads)
+        for i in range(res.u.shape[0]):
+            status, u = lib.step(c, i * setup.dt, res.x[i], h.system.nu)
+            assert status == 0
+            np.testing.assert_allclose(u, res.u[i], rtol=0, atol=1e-9)
+        st = lib.stats(c)
+        assert st.steps == res.u.shape[0] and st.horizon == 1 and 1.0 <= st.ess <= 100.0 + 1e-9
+        np.testing.assert_allclose(st.ess, res.stats["goal.ess"][-1], rtol=1e-9)
+        status, _ = lib.step(c, setup.T, res.x[-1], h.system.nu)
+        assert status == -5  # past the final time of the shrinking horizon
+        lib.lib.nspi_controller_free(c)

@@ -2,8 +2,9 @@
 
 Writes the self-contained C99 project of :mod:`nspi_sym.codegen.export` (``make -C DIR``
 builds ``DIR/example``, which prints the closed loop as CSV). ``--preset options`` applies the
-project's options of docs/results.md (importance sampling is refused by the exported PI, so
-the preset is the rest of them); ``--set`` overrides scenario parameters.
+project's options of docs/results.md (importance sampling, terminal weight 1, clearance weight
+100, velocity-based activation test, task-space PI input); ``--set`` overrides scenario
+parameters. An exported PI level draws the Philox noise of ``PathIntegral(rng="philox")``.
 """
 
 from __future__ import annotations
@@ -13,10 +14,16 @@ from nspi_sym.errors import ConfigError
 
 from ._common import add_set_option, overrides
 
-# docs/results.md, "with the project's options", less importance sampling (not exported)
+# docs/results.md, "with the project's options"
 PRESETS = {
     "paper": {},
-    "options": {"terminal_weight": 1.0, "clearance_weight": 100.0, "approach": "velocity", "task_space": True},
+    "options": {
+        "importance_sampling": True,
+        "terminal_weight": 1.0,
+        "clearance_weight": 100.0,
+        "approach": "velocity",
+        "task_space": True,
+    },
 }
 
 

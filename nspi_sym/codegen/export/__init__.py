@@ -14,11 +14,21 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ...hierarchy import Hierarchy
 from .project import KINDS, LevelCode, check_design, write_project
 
 
 def export(
-    hierarchy, controller: str, out_dir, *, x0, T: float, dt: float, params=None, seed: int = 0, method: str = "euler"
+    hierarchy,
+    controller: str,
+    out_dir,
+    *,
+    x0,
+    T: float,
+    dt: float,
+    params=None,
+    seed: int | None = None,
+    method: str = "euler",
 ) -> Path:
     """Write the C project of ``hierarchy`` into ``out_dir`` and return its path.
 
@@ -26,9 +36,11 @@ def export(
     level PD), "pi" (one PathIntegral level) or "ilqr" (one ILQR level). ``x0`` (the example's
     start state), ``T`` and ``dt`` (s; T = N·dt) and ``params`` (overrides by name) become the
     library's defaults (``nspi_options_default``, ``nspi_p_default``); ``seed`` is word 0 of a
-    PI level's Philox key (a PathIntegral with ``rng="philox", seed=S`` exports S). ``method``
+    PI level's Philox key (default: the PathIntegral's ``seed``, else 0). ``method``
     ("euler" or "rk4") is the example's plant integrator.
     """
+    if seed is None and isinstance(hierarchy, Hierarchy):
+        seed = _seed_of(hierarchy)
     d = check_design(hierarchy, controller, x0=x0, T=T, dt=dt, params=params, seed=seed, method=method)
     if controller == "pd":
         level = LevelCode()
