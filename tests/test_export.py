@@ -266,3 +266,61 @@ def test_pi_threads_and_status(tmp_path):
         status, _ = lib.step(c, setup.T, res.x[-1], h.system.nu)
         assert status == -5  # past the final time of the shrinking horizon
         lib.lib.nspi_controller_free(c)
+
+
+# ------------------------------------------------------------------------------------------ iLQR
+@pytest.mark.parametrize("bounds", [None, ([-1.5, -0.4], [1.5, 0.4])], ids=["free", "box-bounds"])
+def test_ilqr_example_matches_python_solver(tmp_path, bounds):
+    """Off the symmetry axis, through the obstacle's activation: every stop rule is exercised."""
+    setup = scenarios.get("single-agent").build("ilqr", {"ilqr_horizon": 30, "T": 2.0, "start": [8.0, 1.5, 3.0, 0.2]})
+    h = setup.hierarchy
+    h.external_levels[0].controller.bounds = bounds
+    out = export(h, "ilqr", tmp_path / "c", x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params)
+    build(out)
+    res = ns.simulate(h, setup.x0, setup.T, setup.dt, params=setup.params)
+    assert_example_matches(out, res, h.system)
+    stops = set(res.stats["goal.stop"].tolist())
+    assert len(stops) >= 2 and res.stats["goal.iterations"].max() > 3
+    assert res.activation[:, 0].max() == 1.0  # the obstacle level switched on on the way
+    lib = Library(out / "libnspi_controller.so")
+    c = lib.new()
+    for i in range(5):
+        status, u = lib.step(c, i * setup.dt, res.x[i], h.system.nu)
+        assert status == 0
+        np.testing.assert_allclose(u, res.u[i], rtol=0, atol=1e-9)
+        st = lib.stats(c)
+        assert st.iterations == res.stats["goal.iterations"][i] and st.stop == res.stats["goal.stop"][i]
+        np.testing.assert_allclose(st.min_cost, res.stats["goal.cost"][i], rtol=1e-9)
+    lib.lib.nspi_controller_free(c)
+
+
+def test_ilqr_refuses_initial_noise(tmp_path):
+    setup = scenarios.get("single-agent").build("ilqr", {"ilqr_initial_noise": 0.1})
+    with pytest.raises(ns.ConfigError, match="initial_noise=0.1"):
+        export(setup.hierarchy, "ilqr", tmp_path, x0=setup.x0, T=setup.T, dt=setup.dt)
+
+
+def test_input_limits_option(pd_project):
+    """u clipped to [u_min, u_max] after the projection, as simulate(input_limits=...) does."""
+    setup = scenarios.get("single-agent").build("pd")
+    lo, hi = np.array([-0.5, -0.2]), np.array([0.8, 0.2])
+    res = ns.simulate(setup.hierarchy, setup.x0, 3.0, setup.dt, params=setup.params, input_limits=(lo, hi))
+    lib = Library(pd_project / "libnspi_controller.so")
+    c = lib.new(u_min=lo.ctypes.data, u_max=hi.ctypes.data)
+    for i in range(res.u.shape[0]):
+        status, u = lib.step(c, i * setup.dt, res.x[i], 2)
+        assert status == 0
+        np.testing.assert_allclose(u, res.u[i], rtol=0, atol=1e-9)
+    assert np.any(res.u[:, 0] == hi[0])  # the limit was active
+    lib.lib.nspi_controller_free(c)
+    bad = lib.lib.nspi_controller_new(ctypes.byref(_options(lib, u_min=hi.ctypes.data, u_max=lo.ctypes.data)))
+    assert not bad  # u_min > u_max: refused
+    assert not lib.lib.nspi_controller_new(ctypes.byref(_options(lib, dt=0.0)))
+
+
+def _options(lib, **values) -> Options:
+    opt = Options()
+    lib.lib.nspi_options_default(ctypes.byref(opt))
+    for key, value in values.items():
+        setattr(opt, key, value)
+    return opt
