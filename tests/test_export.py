@@ -5,8 +5,11 @@ from __future__ import annotations
 import ctypes
 import io
 import math
+import os
 import shutil
 import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -324,3 +327,69 @@ def _options(lib, **values) -> Options:
     for key, value in values.items():
         setattr(opt, key, value)
     return opt
+
+
+# ------------------------------------------------------------------------------------------ memory
+DATA = Path(__file__).parent / "data"
+
+
+@pytest.fixture(scope="module")
+def small_projects(tmp_path_factory, pd_project):
+    """PD, PI (importance sampling, so every buffer is used) and iLQR projects, built."""
+    root = tmp_path_factory.mktemp("memory")
+    pi = pi_setup(importance_sampling=True)
+    ilqr = scenarios.get("single-agent").build("ilqr", {"ilqr_horizon": 20, "T": 2.0, "start": [8.0, 1.5, 3.0, 0.2]})
+    out = {"pd": pd_project}
+    for kind, setup in (("pi", pi), ("ilqr", ilqr)):
+        out[kind] = export(setup.hierarchy, kind, root / kind, x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params)
+        build(out[kind])
+    return out
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").exists() or shutil.which("cc") is None, reason="needs Linux and cc")
+@pytest.mark.parametrize("kind,steps", [("pd", 300), ("pi", 50), ("ilqr", 200)])
+def test_step_allocates_nothing_and_free_releases_everything(small_projects, tmp_path, kind, steps):
+    """Through ctypes, with malloc/calloc/realloc/free counted (tests/data/alloc_counter.c, preloaded)."""
+    shim = tmp_path / "alloc_counter.so"
+    subprocess.run(["cc", "-shared", "-fPIC", "-O2", str(DATA / "alloc_counter.c"), "-o", str(shim)], check=True)
+    lib = small_projects[kind] / "libnspi_controller.so"
+    env = {**os.environ, "LD_PRELOAD": str(shim)}
+    proc = subprocess.run(
+        [sys.executable, str(DATA / "alloc_driver.py"), str(lib), str(shim), str(steps), "0.01", "4", "2"],
+        check=False,
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    allocs_new, frees_new, bytes_new, allocs_step, frees_step, allocs_free, frees_free, bytes_left, rss = map(
+        int, proc.stdout.split()
+    )
+    assert allocs_new >= 1 and bytes_new > 0  # the counter sees the allocations of nspi_controller_new
+    assert frees_new == 0
+    assert allocs_step == 0 and frees_step == 0  # nothing allocated or freed in any step
+    assert allocs_free == 0 and frees_free == allocs_new and bytes_left == 0  # free releases everything
+    assert rss < 1024  # kB: the process does not grow over the steps
+
+
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed")
+@pytest.mark.parametrize("kind", ["pd", "pi", "ilqr"])
+def test_example_is_clean_under_valgrind(small_projects, kind):
+    """No invalid read or write, no use of uninitialised memory, no leak, in the whole closed loop."""
+    proc = subprocess.run(
+        [
+            "valgrind",
+            "--error-exitcode=3",
+            "--leak-check=full",
+            "--errors-for-leak-kinds=all",
+            "--show-leak-kinds=all",
+            str(small_projects[kind] / "example"),
+        ],
+        check=False,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "All heap blocks were freed" in proc.stderr
