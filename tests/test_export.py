@@ -269,6 +269,11 @@ def test_pi_threads_and_status(tmp_path):
         status, _ = lib.step(c, setup.T, res.x[-1], h.system.nu)
         assert status == -5  # past the final time of the shrinking horizon
         lib.lib.nspi_controller_free(c)
+    # the shrinking horizon's buffers hold the exported T: a longer one is refused
+    assert not lib.lib.nspi_controller_new(ctypes.byref(_options(lib, T=1.0)))
+    shorter = lib.lib.nspi_controller_new(ctypes.byref(_options(lib, T=0.05)))
+    assert shorter
+    lib.lib.nspi_controller_free(shorter)
 
 
 # ------------------------------------------------------------------------------------------ iLQR
@@ -393,3 +398,16 @@ def test_example_is_clean_under_valgrind(small_projects, kind):
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "All heap blocks were freed" in proc.stderr
+
+
+@pytest.mark.skipif(shutil.which("g++") is None, reason="needs a C++ compiler")
+def test_cpp_control_loop_example(pd_project, tmp_path):
+    """examples/export_control_loop.cpp builds against the exported library and ends where the example does."""
+    source = Path(__file__).parents[1] / "examples" / "export_control_loop.cpp"
+    exe = tmp_path / "loop"
+    subprocess.run(["g++", "-std=c++17", "-O2", "-Wall", "-I", str(pd_project), str(source),
+                    str(pd_project / "libnspi_controller.a"), "-lm", "-o", str(exe)], check=True)
+    out = subprocess.run([str(exe), "--fast"], check=True, capture_output=True, text=True).stdout
+    _, rows = run_example(pd_project)
+    final = [float(v) for v in out.split("x =")[1].split(";")[0].split()]
+    np.testing.assert_allclose(final, rows[-1, 1:5], rtol=1e-5)

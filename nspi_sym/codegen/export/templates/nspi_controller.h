@@ -34,7 +34,8 @@ typedef struct nspi_controller nspi_controller;
 typedef struct {
     double dt;                 /* control period Δt (s) the controller was designed for */
     double t0;                 /* start time (s) */
-    double T;                  /* final time (s): fixes the shrinking horizon of a PI level */
+    double T;                  /* final time (s): fixes the shrinking horizon of a PI level
+                                  (T − t0 at most the exported one: its buffers are sized for it) */
     unsigned long long seed;   /* PI: word 0 of the Philox key (word 1 is the level index) */
     int threads;               /* PI: sampler threads (used when built with NSPI_THREADS=1) */
     const double *u_min;       /* NSPI_NU lower input limits, or NULL for none */

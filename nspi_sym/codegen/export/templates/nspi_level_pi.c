@@ -174,6 +174,10 @@ nspi_level *nspi_level_new(const nspi_options *opt) {
     lv->opt = *opt;
     lv->threads = threads;
     lv->n_total = lround((opt->T - opt->t0) / opt->dt);
+    if (NSPI_PI_HORIZON == 0 && (lv->n_total < 1 || lv->n_total > NSPI_PI_H_MAX)) {
+        free(lv); /* the shrinking horizon's buffers hold the exported T − t0 at most */
+        return NULL;
+    }
     lv->consts[0] = opt->dt; lv->consts[1] = NSPI_PI_NOISE; lv->consts[2] = NSPI_PI_ALPHA;
     lv->consts[3] = NSPI_PI_IMPORTANCE_SAMPLING;
     lv->term_on = 1.0; lv->term_off = 0.0;

@@ -1,0 +1,200 @@
+"""Exported C controllers against the Python-called compiled ones, on one machine in one run.
+
+* PD step (single agent): ``nspi_controller_step`` vs the compiled hierarchy input called from
+  Python (:class:`nspi_sym.compile.BufferedCall`, what :func:`nspi_sym.simulate` calls).
+* iLQR iteration (single agent, H = 100): the exported controller with one iteration per step
+  and no warm start (a step is then the start rollout plus one iteration: backward pass and line
+  search) vs ``ILQRSolver.start`` + ``iterate`` from Python, both from zero inputs at the start.
+* PI step (single agent, M = 1000, H = 100, one thread): the exported step vs the Python sampler
+  at one thread, with NumPy's noise (the default) and with the shared Philox noise.
+* Export plus compile (``make``) of the two-agent PI controller, wall time.
+
+Exported builds: the Makefile's defaults (-O3, portable: any CPU of the architecture, libm) and
+``make FAST=1`` (-O3 -march=native, fused multiply-adds, glibc's libmvec: the flags nspi_sym
+compiles its own code with). Writes
+benchmarks/results/export.json. Usage: python benchmarks/bench_export.py [--repeat R]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from results_io import RESULTS, write_results  # noqa: E402
+
+from nspi_sym import scenarios  # noqa: E402
+from nspi_sym.codegen.export import export, export_scenario  # noqa: E402
+from nspi_sym.compile import BufferedCall, compile_function  # noqa: E402
+from nspi_sym.ilqr import bind_setup  # noqa: E402
+
+HERE = Path(__file__).parent
+BUILDS = {"default": [], "fast": ["FAST=1"]}
+
+
+def timed(fn, repeat: int) -> dict:
+    fn()
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append((time.perf_counter() - t0) * 1e3)
+    return {"median_ms": float(np.median(times)), "p95_ms": float(np.percentile(times, 95)), "repeat": repeat}
+
+
+def exported_timing(setup, kind: str, repeat: int, root: Path) -> dict:
+    """Median step time of the exported controller of ``setup`` (a scenario Setup), per build."""
+    out = {}
+    for build, flags in BUILDS.items():
+        d = export(
+            setup.hierarchy, kind, root / f"{kind}-{build}", x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params
+        )
+        subprocess.run(["make", "-C", str(d), "libnspi_controller.a", *flags], check=True, capture_output=True)
+        exe = d / "export_timing"
+        cflags = ["-O3", "-march=native"] if flags else ["-O3"]  # the harness itself: as the library
+        subprocess.run(
+            [
+                "cc",
+                *cflags,
+                "-std=c99",
+                "-I",
+                str(d),
+                str(HERE / "export_timing.c"),
+                str(d / "libnspi_controller.a"),
+                *(["-lmvec"] if flags else []),
+                "-lm",
+                "-o",
+                str(exe),
+            ],
+            check=True,
+        )
+        med, p95, iterations, ess = subprocess.run(
+            [str(exe), str(repeat)], check=True, capture_output=True, text=True
+        ).stdout.split()
+        out[build] = {
+            "median_ms": float(med),
+            "p95_ms": float(p95),
+            "repeat": repeat,
+            **({"iterations": int(iterations)} if kind == "ilqr" else {}),
+            **({"ess": float(ess)} if kind == "pi" else {}),
+        }
+    return out
+
+
+def pd_python(repeat: int) -> dict:
+    setup = scenarios.get("single-agent").build("pd")
+    h = setup.hierarchy
+    call = BufferedCall(compile_function(h.control_function()))
+    p = h.parameter_vector(setup.params)
+    mem = h.initial_memory(setup.x0, p)
+    v = np.zeros(h.n_v)
+    return timed(lambda: call(setup.x0, mem, v, p), repeat)
+
+
+def ilqr_setup(overrides: dict):
+    """The single agent's iLQR level with one iteration per step and no warm start."""
+    setup = scenarios.get("single-agent").build("ilqr", overrides)
+    setup.hierarchy.external_levels[0].controller.warm_start = False
+    return setup
+
+
+def ilqr_python(repeat: int, overrides: dict) -> dict:
+    setup = ilqr_setup(overrides)
+    policy, x0 = bind_setup(setup)
+    solver = policy.solver
+    U0 = np.zeros((setup.hierarchy.external_levels[0].controller.horizon, policy.nu))
+
+    def one():
+        solver.start(x0, U0, policy.P)
+        solver.iterate()
+
+    return timed(one, repeat)
+
+
+def pi_setup(overrides: dict, rng: str):
+    setup = scenarios.get("single-agent").build("pi", overrides)
+    setup.hierarchy.external_levels[0].controller.rng = rng
+    return setup
+
+
+def pi_python(repeat: int, overrides: dict, rng: str) -> dict:
+    setup = pi_setup(overrides, rng)
+    h = setup.hierarchy
+    level = h.external_levels[0]
+    policy = level.controller.bind(h, level.index)
+    p = h.parameter_vector(setup.params)
+    mem = h.initial_memory(setup.x0, p)
+    policy.reset(x0=setup.x0, mem=mem, t0=0.0, T=setup.T, dt=setup.dt, p=p, rng=np.random.default_rng(0))
+    step = [0]
+
+    def one():
+        policy.command(step[0], 0.0, setup.x0, mem)
+        step[0] += 1
+
+    res = timed(one, repeat)
+    policy.close()
+    return {**res, "threads": policy.threads, "backend": policy.backend}
+
+
+def export_compile_time(root: Path) -> dict:
+    t0 = time.perf_counter()
+    d = export_scenario("two-agents", "pi", root / "two-agents-pi")
+    t1 = time.perf_counter()
+    subprocess.run(["make", "-C", str(d)], check=True, capture_output=True)
+    t2 = time.perf_counter()
+    return {"export_s": t1 - t0, "make_s": t2 - t1, "total_s": t2 - t0, "target_s": 30.0}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--repeat", type=int, default=30, help="timed PI steps and iLQR iterations")
+    args = ap.parse_args()
+    pi_values = {"samples": 1000, "horizon": 100, "threads": 1}
+    ilqr_values = {"ilqr_horizon": 100, "ilqr_max_iterations": 1}
+    results = {
+        "machine": {
+            "platform": platform.platform(),
+            "cpus": os.cpu_count(),
+            "python": platform.python_version(),
+            "numpy": np.__version__,
+            "casadi": ca.__version__,
+        }
+    }
+    with tempfile.TemporaryDirectory(prefix="nspi-bench-export-") as tmp:
+        root = Path(tmp)
+        results["export_compile_two_agents_pi"] = export_compile_time(root)
+        print("export + make, two-agent PI:", results["export_compile_two_agents_pi"])
+        results["pd_step"] = {
+            "python_compiled": pd_python(20_000),
+            "exported": exported_timing(scenarios.get("single-agent").build("pd"), "pd", 20_000, root),
+        }
+        print("PD step:", results["pd_step"])
+        # one iteration per step, no warm start: the Python side times start + iterate from zeros
+        results["ilqr_iteration"] = {
+            "python_compiled": ilqr_python(args.repeat * 10, ilqr_values),
+            "exported": exported_timing(ilqr_setup(ilqr_values), "ilqr", args.repeat * 10, root),
+            "horizon": 100,
+        }
+        print("iLQR iteration:", results["ilqr_iteration"])
+        results["pi_step"] = {
+            "samples": 1000,
+            "horizon": 100,
+            "python_1thread_numpy_rng": pi_python(args.repeat, pi_values, "numpy"),
+            "python_1thread_philox_rng": pi_python(args.repeat, pi_values, "philox"),
+            "exported_1thread": exported_timing(pi_setup(pi_values, "philox"), "pi", args.repeat, root),
+        }
+        print("PI step:", results["pi_step"])
+    write_results(RESULTS / "export.json", results, trailing_newline=True)
+
+
+if __name__ == "__main__":
+    main()
