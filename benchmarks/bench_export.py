@@ -8,6 +8,8 @@
 * PI step (single agent, M = 1000, H = 100, one thread): the exported step vs the Python sampler
   at one thread, with NumPy's noise (the default) and with the shared Philox noise.
 * Export plus compile (``make``) of the two-agent PI controller, wall time.
+* ``nspi export two-agents --controller pi [--preset options] --out DIR && make -C DIR && DIR/example``:
+  the exported closed loop's final centroid error, smallest obstacle clearance and final spacing.
 
 Exported builds: the Makefile's defaults (-O3, portable: any CPU of the architecture, libm) and
 ``make FAST=1`` (-O3 -march=native, fused multiply-adds, glibc's libmvec: the flags nspi_sym
@@ -154,6 +156,35 @@ def export_compile_time(root: Path) -> dict:
     return {"export_s": t1 - t0, "make_s": t2 - t1, "total_s": t2 - t0, "target_s": 30.0}
 
 
+def two_agents_closed_loop(root: Path) -> dict:
+    """The exported two-agent PI example, paper settings and the project's options (one seed: 0)."""
+    from nspi_sym.cli import main as nspi
+
+    out = {}
+    for preset in ("paper", "options"):
+        d = root / f"two-agents-{preset}"
+        t0 = time.perf_counter()
+        assert nspi(["export", "two-agents", "--controller", "pi", "--preset", preset, "--out", str(d)]) == 0
+        subprocess.run(["make", "-C", str(d)], check=True, capture_output=True)
+        t1 = time.perf_counter()
+        csv = subprocess.run([str(d / "example")], check=True, capture_output=True, text=True).stdout
+        t2 = time.perf_counter()
+        rows = np.genfromtxt(csv.splitlines(), delimiter=",", names=True)
+        p1 = np.stack([rows["agent1_px"], rows["agent1_py"]], axis=1)
+        p2 = np.stack([rows["agent2_px"], rows["agent2_py"]], axis=1)
+        centroid_error = np.linalg.norm((p1 + p2) / 2 - np.array([40.0, -5.0]), axis=1)
+        clearance = np.minimum(np.linalg.norm(p1 - [20.0, 0.0], axis=1), np.linalg.norm(p2 - [20.0, 0.0], axis=1)) - 8
+        out[preset] = {
+            "final_centroid_error_m": float(centroid_error[-1]),
+            "reached_goal": bool(centroid_error[-1] <= 5.0 and clearance.min() >= 0),
+            "min_clearance_m": float(clearance.min()),
+            "final_spacing_m": float(np.linalg.norm(p1[-1] - p2[-1])),
+            "export_make_s": t1 - t0,
+            "run_s": t2 - t1,
+        }
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=30, help="timed PI steps and iLQR iterations")
@@ -193,6 +224,8 @@ def main() -> None:
             "exported_1thread": exported_timing(pi_setup(pi_values, "philox"), "pi", args.repeat, root),
         }
         print("PI step:", results["pi_step"])
+        results["two_agents_example"] = two_agents_closed_loop(root)
+        print("two agents:", results["two_agents_example"])
     write_results(RESULTS / "export.json", results, trailing_newline=True)
 
 
