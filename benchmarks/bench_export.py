@@ -5,8 +5,9 @@
 * iLQR iteration (single agent, H = 100): the exported controller with one iteration per step
   and no warm start (a step is then the start rollout plus one iteration: backward pass and line
   search) vs ``ILQRSolver.start`` + ``iterate`` from Python, both from zero inputs at the start.
-* PI step (single agent, M = 1000, H = 100, one thread): the exported step vs the Python sampler
-  at one thread, with NumPy's noise (the default) and with the shared Philox noise.
+* PI step (single agent, M = 1000, H = 100, one thread): the exported step (through ctypes) vs the
+  Python sampler at one thread, with NumPy's noise (the default) and with the shared Philox
+  noise, interleaved in one process (see :func:`pi_interleaved`).
 * Export plus compile (``make``) of the two-agent PI controller, wall time.
 * ``nspi export two-agents --controller pi [--preset options] --out DIR && make -C DIR && DIR/example``:
   the exported closed loop's final centroid error, smallest obstacle clearance and final spacing.
@@ -20,6 +21,8 @@ benchmarks/results/export.json. Usage: python benchmarks/bench_export.py [--repe
 from __future__ import annotations
 
 import argparse
+import ctypes
+import itertools
 import os
 import platform
 import subprocess
@@ -128,23 +131,65 @@ def pi_setup(overrides: dict, rng: str):
     return setup
 
 
-def pi_python(repeat: int, overrides: dict, rng: str) -> dict:
-    setup = pi_setup(overrides, rng)
-    h = setup.hierarchy
-    level = h.external_levels[0]
-    policy = level.controller.bind(h, level.index)
-    p = h.parameter_vector(setup.params)
-    mem = h.initial_memory(setup.x0, p)
-    policy.reset(x0=setup.x0, mem=mem, t0=0.0, T=setup.T, dt=setup.dt, p=p, rng=np.random.default_rng(0))
-    step = [0]
+def pi_interleaved(repeat: int, overrides: dict, root: Path) -> dict:
+    """One PI step of each variant in turn, ``repeat`` rounds, in this process.
 
-    def one():
-        policy.command(step[0], 0.0, setup.x0, mem)
-        step[0] += 1
-
-    res = timed(one, repeat)
-    policy.close()
-    return {**res, "threads": policy.threads, "backend": policy.backend}
+    The Python sampler (NumPy noise and Philox noise) and the exported libraries (default and
+    FAST=1 builds, called through ctypes: ~1 µs of a several-ms step) alternate, so a change
+    in the shared machine's load hits every variant alike; the ratio is the median of the
+    per-round ratios.
+    """
+    variants = {}
+    for rng in ("numpy", "philox"):
+        setup = pi_setup(overrides, rng)
+        h = setup.hierarchy
+        level = h.external_levels[0]
+        policy = level.controller.bind(h, level.index)
+        p = h.parameter_vector(setup.params)
+        mem = h.initial_memory(setup.x0, p)
+        policy.reset(x0=setup.x0, mem=mem, t0=0.0, T=setup.T, dt=setup.dt, p=p, rng=np.random.default_rng(0))
+        counter = itertools.count()
+        variants[f"python_{rng}_rng"] = lambda pol=policy, x0=setup.x0, mem=mem, counter=counter: pol.command(
+            next(counter), 0.0, x0, mem
+        )
+    setup = pi_setup(overrides, "philox")
+    libs = []
+    for build, flags in BUILDS.items():
+        d = export(
+            setup.hierarchy, "pi", root / f"pi-lib-{build}", x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params
+        )
+        subprocess.run(["make", "-C", str(d), "libnspi_controller.so", *flags], check=True, capture_output=True)
+        lib = ctypes.CDLL(str(d / "libnspi_controller.so"))
+        lib.nspi_controller_new.restype = ctypes.c_void_p
+        lib.nspi_controller_new.argtypes = [ctypes.c_void_p]
+        lib.nspi_controller_step.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_void_p, ctypes.c_void_p]
+        lib.nspi_controller_free.argtypes = [ctypes.c_void_p]
+        c = lib.nspi_controller_new(None)
+        x0 = np.ascontiguousarray(setup.x0, dtype=float)
+        u = np.zeros(setup.hierarchy.system.nu)
+        libs.append((lib, c, x0, u))
+        variants[f"exported_{build}"] = lambda lib=lib, c=c, x0=x0, u=u: lib.nspi_controller_step(
+            c, 0.0, x0.ctypes.data, u.ctypes.data
+        )
+    times = {name: [] for name in variants}
+    for fn in variants.values():
+        fn()  # warm-up
+    names = list(variants)
+    for r in range(repeat):
+        for name in names[r % len(names) :] + names[: r % len(names)]:
+            t0 = time.perf_counter()
+            variants[name]()
+            times[name].append((time.perf_counter() - t0) * 1e3)
+    for lib, c, _, _ in libs:
+        lib.nspi_controller_free(c)
+    out = {name: {"median_ms": float(np.median(t)), "p95_ms": float(np.percentile(t, 95))} for name, t in times.items()}
+    for build in BUILDS:
+        for ref in ("python_numpy_rng", "python_philox_rng"):
+            ratio = np.array(times[f"exported_{build}"]) / np.array(times[ref])
+            out[f"exported_{build}_over_{ref}"] = float(np.median(ratio))
+    out["repeat"] = repeat
+    out["threads"] = 1
+    return out
 
 
 def export_compile_time(root: Path) -> dict:
@@ -216,13 +261,7 @@ def main() -> None:
             "horizon": 100,
         }
         print("iLQR iteration:", results["ilqr_iteration"])
-        results["pi_step"] = {
-            "samples": 1000,
-            "horizon": 100,
-            "python_1thread_numpy_rng": pi_python(args.repeat, pi_values, "numpy"),
-            "python_1thread_philox_rng": pi_python(args.repeat, pi_values, "philox"),
-            "exported_1thread": exported_timing(pi_setup(pi_values, "philox"), "pi", args.repeat, root),
-        }
+        results["pi_step"] = {"samples": 1000, "horizon": 100, **pi_interleaved(args.repeat, pi_values, root)}
         print("PI step:", results["pi_step"])
         results["two_agents_example"] = two_agents_closed_loop(root)
         print("two agents:", results["two_agents_example"])

@@ -55,6 +55,7 @@ class Stats(ctypes.Structure):
         ("horizon", ctypes.c_int),
         ("iterations", ctypes.c_int),
         ("stop", ctypes.c_int),
+        ("threads", ctypes.c_int),
     ]
 
 
@@ -251,7 +252,7 @@ def test_pi_example_matches_python_sampler(tmp_path, values):
 
 def test_pi_threads_and_status(tmp_path):
     """A threaded build gives the single-threaded inputs; the shrinking horizon ends at T; ESS is reported."""
-    setup = pi_setup(horizon=0, T=0.1, samples=100)
+    setup = pi_setup(horizon=0, T=0.1, samples=600)  # three chunks of 256: three workers
     h = setup.hierarchy
     out = export(h, "pi", tmp_path / "c", x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params)
     build(out, "NSPI_THREADS=1")
@@ -264,7 +265,8 @@ def test_pi_threads_and_status(tmp_path):
             assert status == 0
             np.testing.assert_allclose(u, res.u[i], rtol=0, atol=1e-9)
         st = lib.stats(c)
-        assert st.steps == res.u.shape[0] and st.horizon == 1 and 1.0 <= st.ess <= 100.0 + 1e-9
+        assert st.steps == res.u.shape[0] and st.horizon == 1 and 1.0 <= st.ess <= 600.0 + 1e-9
+        assert st.threads == threads
         np.testing.assert_allclose(st.ess, res.stats["goal.ess"][-1], rtol=1e-9)
         status, _ = lib.step(c, setup.T, res.x[-1], h.system.nu)
         assert status == -5  # past the final time of the shrinking horizon
@@ -405,8 +407,22 @@ def test_cpp_control_loop_example(pd_project, tmp_path):
     """examples/export_control_loop.cpp builds against the exported library and ends where the example does."""
     source = Path(__file__).parents[1] / "examples" / "export_control_loop.cpp"
     exe = tmp_path / "loop"
-    subprocess.run(["g++", "-std=c++17", "-O2", "-Wall", "-I", str(pd_project), str(source),
-                    str(pd_project / "libnspi_controller.a"), "-lm", "-o", str(exe)], check=True)
+    subprocess.run(
+        [
+            "g++",
+            "-std=c++17",
+            "-O2",
+            "-Wall",
+            "-I",
+            str(pd_project),
+            str(source),
+            str(pd_project / "libnspi_controller.a"),
+            "-lm",
+            "-o",
+            str(exe),
+        ],
+        check=True,
+    )
     out = subprocess.run([str(exe), "--fast"], check=True, capture_output=True, text=True).stdout
     _, rows = run_example(pd_project)
     final = [float(v) for v in out.split("x =")[1].split(";")[0].split()]

@@ -51,6 +51,7 @@ typedef struct {
     int horizon;               /* PI/iLQR: rollout steps used in the last step */
     int iterations;            /* iLQR: iterations of the last solve */
     int stop;                  /* iLQR: stop reason (index in nspi_stop_reason) */
+    int threads;               /* PI: sampler threads in use (1 unless built with NSPI_THREADS=1) */
 } nspi_stats;
 
 void nspi_options_default(nspi_options *opt);   /* the exported scenario's values */

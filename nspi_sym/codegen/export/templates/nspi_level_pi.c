@@ -281,6 +281,7 @@ int nspi_level_command(nspi_level *lv, long step, double t, const double *x, con
     st->min_cost = s_min;
     st->dropped = dropped;
     st->horizon = H;
+    st->threads = lv->threads;
     return NSPI_OK;
 }
 
