@@ -55,7 +55,9 @@ typedef struct {
 } nspi_stats;
 
 void nspi_options_default(nspi_options *opt);   /* the exported scenario's values */
-nspi_controller *nspi_controller_new(const nspi_options *opt);   /* NULL on bad options or no memory */
+/* opt NULL: the defaults. Returns NULL on bad options (dt <= 0, u_min > u_max, threads < 1, a PI
+ * shrinking horizon longer than the exported one) or when memory runs out. */
+nspi_controller *nspi_controller_new(const nspi_options *opt);
 int nspi_controller_set_param(nspi_controller *c, const char *name, const double *value, int n);
 int nspi_controller_get_param(const nspi_controller *c, const char *name, double *value, int n);
 /* Restart: step count, PD memory (from the next state) and warm starts back to their start. */
