@@ -3,7 +3,7 @@
 crocoddyl's ``ActionModelUnicycle``: x = (p_x, p_y, θ), u = (v, ω),
 x_{t+1} = x_t + Δt (v cos θ, v sin θ, ω), node cost ½‖r‖² with r = [w_x x; w_u u],
 terminal cost ½‖w_x x‖², weights (w_x, w_u) = (10, 1), Δt = 0.1, H = 100, x0 = (−1, −1, 1).
-The same problem is written as an :class:`nspi_sym.ilqr.OptimalControlProblem`; the script
+The same problem is written as an :class:`nspi_sym.controllers.ilqr.OptimalControlProblem`; the script
 first checks that both models give the same next states and costs on random points, then
 solves both from zero inputs and compares the optimal costs and the time per iteration
 (solve time / iterations, median of ``--repeat`` solves; crocoddyl's FDDP and DDP, measured
@@ -26,7 +26,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from nspi_sym.ilqr import ILQRSolver, OptimalControlProblem
+from nspi_sym.controllers.ilqr import ILQRSolver, OptimalControlProblem
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 X0 = np.array([-1.0, -1.0, 1.0])

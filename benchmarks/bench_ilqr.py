@@ -2,14 +2,14 @@
 
 1. ``iteration``: one iLQR iteration (backward pass + forward pass with line search) of the
    receding-horizon problem of the goal level, H = 100, median of ``--repeat`` iterations
-   from the same trajectory (:func:`nspi_sym.ilqr.bench_ilqr_iter`): the single agent at its
+   from the same trajectory (:func:`nspi_sym.controllers.ilqr.bench_ilqr_iter`): the single agent at its
    start and near the obstacle, the two agents at their start. Target: single agent ≤ 2 ms.
 2. ``lbfgsb``: the single agent with the obstacle moved far away (no activation switch),
    goal by iLQR, H = 100, from several start states: iLQR's final cost against scipy's
    L-BFGS-B on the same discretised problem (objective and gradient by CasADi's reverse-mode
    AD through the rollout, independent of the iLQR backward pass). Target: within 1 %.
 3. ``closed_loop``: both paper scenarios, full duration, PD / PI / iLQR in the hierarchy /
-   whole-problem iLQR through :mod:`nspi_sym.runner` (the campaign's own metrics: success,
+   whole-problem iLQR through :mod:`nspi_sym.campaigns.trial` (the campaign's own metrics: success,
    final error, minimum clearance, ms per control step). PI at the paper's settings costs
    about 1.3 s per single-agent step (≈ 11 min per trial) on the 2-core machine, so the
    single-agent PI row uses ``--pi-samples`` samples and a ``--pi-horizon`` step receding
@@ -31,9 +31,12 @@ import time
 import numpy as np
 from scipy.optimize import minimize
 
-from nspi_sym import runner, scenarios
-from nspi_sym.compile import BufferedCall, compile_function
-from nspi_sym.ilqr import bench_ilqr_iter, bind_setup, objective_function
+from nspi_sym.campaigns import json_output, provenance, summary, trial
+from nspi_sym.campaigns.spec import trial_seed
+from nspi_sym import scenarios
+from nspi_sym.codegen.compile import BufferedCall, compile_function
+from nspi_sym.commands.bench import bench_ilqr_iter, bind_setup
+from nspi_sym.controllers.ilqr import objective_function
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 SECTIONS = ("iteration", "lbfgsb", "closed_loop")
@@ -71,7 +74,7 @@ def lbfgsb_section() -> dict:
         call = BufferedCall(compile_function(objective_function(solver.problem, solver.horizon)))
         n_calls = [0]
 
-        def fun(z, x0=x0, P=policy.P):
+        def fun(z, x0=x0, P=policy.P, call=call, n_calls=n_calls):
             n_calls[0] += 1
             J, dJ = call(x0, z, P)
             return float(J[0]), dJ.copy()
@@ -122,7 +125,7 @@ def closed_loop_rows(trials: int, pi_trials: int, pi_samples: int, pi_horizon: i
 def closed_loop_section(trials: int, pi_trials: int, pi_samples: int, pi_horizon: int, seed: int = 0) -> dict:
     out = []
     for scenario, controller, overrides, n, label in closed_loop_rows(trials, pi_trials, pi_samples, pi_horizon):
-        ok, why = runner.controller_available(controller)
+        ok, why = trial.controller_available(controller)
         if not ok:
             print(f"  {scenario} {label}: skipped ({why})")
             continue
@@ -130,9 +133,9 @@ def closed_loop_section(trials: int, pi_trials: int, pi_samples: int, pi_horizon
         t0 = time.perf_counter()
         for i in range(n):
             task = {"scenario": scenario, "controller": controller, "overrides": overrides, "index": i,
-                    "trial_seed": runner.trial_seed(seed, i)}
-            arrays = runner.run_trial(task)["arrays"]
-            metrics.append(runner.trial_metrics(arrays))
+                    "trial_seed": trial_seed(seed, i)}
+            arrays = trial.run_trial(task)["arrays"]
+            metrics.append(summary.trial_metrics(arrays))
             ms.append(np.asarray(arrays["controller_ms"], dtype=float))
             iters = arrays.get("stats_goal.iterations", arrays.get("stats_centroid.iterations",
                                                                    arrays.get("stats_whole.iterations")))
@@ -167,7 +170,7 @@ def main(argv=None) -> int:
     ap.add_argument("--skip", action="append", default=[], choices=SECTIONS, help="skip a section (repeatable)")
     ap.add_argument("--out", default=os.path.join(HERE, "results", "ilqr.json"))
     args = ap.parse_args(argv)
-    result = {"machine": runner.machine(), "versions": runner.versions(), "started": time.strftime("%Y-%m-%d %H:%M:%S")}
+    result = {"machine": provenance.machine(), "versions": provenance.versions(), "started": time.strftime("%Y-%m-%d %H:%M:%S")}
     ok = True
     if "iteration" not in args.skip:
         print("iteration time (backward + forward with line search), H = 100:")
@@ -187,7 +190,7 @@ def main(argv=None) -> int:
             previous = json.load(fh)  # keep sections not rerun
     previous.update(result)
     with open(args.out, "w") as fh:
-        json.dump(runner.clean_json(previous), fh, indent=2)
+        json.dump(json_output.clean_json(previous), fh, indent=2)
     print(f"wrote {args.out}; targets {'met' if ok else 'NOT met'}")
     return 0 if ok else 1
 

@@ -41,7 +41,7 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=os.cpu_count())
     ap.add_argument("--set", dest="overrides", action="append", default=None, metavar="NAME=VALUE")
     args = ap.parse_args()
-    from nspi_sym.scenario import parse_assignment
+    from nspi_sym.campaigns.scenario import parse_assignment
 
     base = dict(parse_assignment(t) for t in (args.overrides if args.overrides is not None else DEFAULT_SET))
     base["threads"] = 1  # one trial per worker process

@@ -46,7 +46,7 @@ def main() -> None:
     ap.add_argument("--two", type=int, default=5, help="two-agent trials")
     ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE")
     args = ap.parse_args()
-    from nspi_sym.scenario import parse_assignment
+    from nspi_sym.campaigns.scenario import parse_assignment
 
     overrides = dict(parse_assignment(t) for t in args.overrides)
     ctx = mp.get_context("spawn")

@@ -19,7 +19,7 @@ import time
 import numpy as np
 
 from nspi_sym import scenarios
-from nspi_sym.path_integral import prepare_pi_step, timing_summary
+from nspi_sym.commands.bench import prepare_pi_step, timing_summary
 from results_io import RESULTS, write_results
 
 

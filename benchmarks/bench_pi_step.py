@@ -1,7 +1,7 @@
 """One path-integral control step of the single-agent hierarchy (M = 10⁴, H = 100).
 
 Compares, on one machine in one run:
-  * the compiled sampler (nspi_sym.path_integral): noise, rollouts, weights, input;
+  * the compiled sampler (nspi_sym.controllers.path_integral): noise, rollouts, weights, input;
   * the hand-vectorised NumPy rollout of the identical hierarchy (benchmarks/numpy_reference.py)
     plus the same noise generation and weights, after checking both give the same costs;
   * a direct CasADi ``map`` of the closed-loop step fed NumPy arrays (the conversion path).
@@ -26,7 +26,7 @@ from numpy_reference import rollout_costs  # noqa: E402
 from results_io import RESULTS, write_results  # noqa: E402
 
 from nspi_sym import scenarios  # noqa: E402
-from nspi_sym.path_integral import normalised_weights  # noqa: E402
+from nspi_sym.controllers.path_integral import normalised_weights  # noqa: E402
 
 X_START = np.array([0.0, 0.0, 1.0, 0.0])
 X_ACTIVE = np.array([11.0, 1.0, 1.5, 0.1])  # obstacle task active: the projector is rank deficient
@@ -64,7 +64,7 @@ def main() -> None:
         policy = pi.bind(h, level.index)
         mem = h.initial_memory(x0, p)
         policy.reset(x0=x0, mem=mem, t0=0.0, T=setup.T, dt=setup.dt, p=p, rng=np.random.default_rng(0))
-        med, p95 = _median_ms(lambda: policy.command(0, 0.0, x0, mem), args.repeat)
+        med, p95 = _median_ms(lambda policy=policy, x0=x0, mem=mem: policy.command(0, 0.0, x0, mem), args.repeat)
         results[label] = {"median_ms": med, "p95_ms": p95, "sample_steps_per_s": M * H / (med / 1e3),
                           "threads": policy.threads}
         print(f"{label:18s} median {med:8.2f} ms  p95 {p95:8.2f} ms  ({policy.threads} threads)")

@@ -5,7 +5,7 @@ paper's unicycle (x ∈ R⁴, p = the task's 5 parameters, shared by all states)
 states:
 
 (a) ``compiled``: :class:`nspi_sym.BatchEvaluator`, the function mapped over chunks, compiled
-    to C with the flags of :mod:`nspi_sym.compile`, called with zero copies on NumPy arrays
+    to C with the flags of :mod:`nspi_sym.codegen.compile`, called with zero copies on NumPy arrays
     (states as an (N, 4) C-ordered array, outputs written into preallocated (N, k) arrays);
 (b) ``casadi_map``: ``terms.map(N)`` (CasADi's SX virtual machine) called with NumPy arrays,
     so inputs and outputs go through DM conversion;
@@ -36,7 +36,7 @@ import numpy as np
 
 import nspi_sym
 from nspi_sym import BatchEvaluator, derive, models, tasks
-from nspi_sym.compile import DEFAULT_FLAGS, find_compiler
+from nspi_sym.codegen.compile import DEFAULT_FLAGS, find_compiler
 from results_io import RESULTS, write_results
 
 OUTPUTS = ("h", "J", "Jdot", "Lambda", "delta")
@@ -150,7 +150,7 @@ def main(argv=None) -> dict:
     chunks = {}
     for chunk in (128, 512, 2048, n):
         be = BatchEvaluator(fn, n, mapped_inputs=[0], threads=1, chunk=chunk)
-        chunks[str(chunk)] = statistics.median(_time(lambda: be(X, p, out=out_a), max(10, args.repeat // 2)))
+        chunks[str(chunk)] = statistics.median(_time(lambda be=be: be(X, p, out=out_a), max(10, args.repeat // 2)))
         be.close()
 
     med = {k: statistics.median(v) for k, v in (("compiled", t_a), ("casadi_map", t_b), ("numpy", t_c),

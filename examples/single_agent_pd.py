@@ -16,7 +16,7 @@ import numpy as np
 
 import nspi_sym as ns
 from nspi_sym import scenarios
-from nspi_sym.scenario import parse_assignment
+from nspi_sym.campaigns.scenario import parse_assignment
 
 
 def main(argv=None):

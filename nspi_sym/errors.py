@@ -22,3 +22,7 @@ class ConfigError(NspiError, ValueError):
 
 class CompileError(NspiError, RuntimeError):
     """Generating or compiling C code for a CasADi function failed."""
+
+
+class CampaignError(NspiError, RuntimeError):
+    """A campaign could not finish (a trial failed, a worker died); finished trials are kept."""

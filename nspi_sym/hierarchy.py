@@ -31,7 +31,14 @@ transition band strict priority is approximate. The augmented projector cannot b
 does not change when a row is scaled), so a smooth level above the last is refused there.
 
 Everything is one SX expression, so the whole hierarchy evaluates as one compiled call.
-Controllers that are not PD (path integral, iLQR) are *external*: their level's input u_k is a
+A level's controller takes part in one of two ways (the protocol of
+:mod:`nspi_sym.controllers.base`; the hierarchy imports no controller):
+
+* *inline* (PD): ``controller.level_law(level, inverse, system)`` returns a :class:`LevelLaw`,
+  the level's input u_k as an SX expression of the state (and of the parameters and memory it
+  declares), from the level's terms (``level.error``, ``level.delta``, ``level.activation``,
+  ``level.terms``) and its pseudo-inverse ``inverse`` (``inverse.apply(w)`` = Λ_a⁺ w);
+* *external* (path integral, iLQR; ``controller.external = True``): their level's input u_k is a
 free input ``v_k`` (n_u numbers) of the hierarchy's functions, chosen at run time; with
 ``task_space=True`` on the controller, u_k = (I − F_k) v_k, the part of v_k that moves σ_k
 (Λ_a⁺Λ_a v_k with a hard activation, Λ⁺ diag(a) Λ v_k with a smooth one).
@@ -48,8 +55,7 @@ import numpy as np
 from .derive import TaskTerms, derive
 from .errors import ConfigError, DerivationError, ModelError
 from .linalg import PseudoInverse
-from .params import ParameterSet, parameter
-from .pd import PD, gain_matrix
+from .params import ParameterSet
 from .system import ControlAffineSystem
 from .task import Task, stack
 
@@ -67,6 +73,21 @@ class Level:
             if not all(isinstance(t, Task) for t in tasks):
                 raise ConfigError("Level.task must be a Task or a list of Tasks")
             self.task = stack(tasks)
+
+
+@dataclass
+class LevelLaw:
+    """A level input written as part of the hierarchy's SX expression (a PD law, say).
+
+    ``u``: the level's input u_k (n_u × 1) before projection. ``parameters``: named parameters
+    it introduces (gains). ``memory``/``memory_next``: controller state carried between control
+    steps (SX vectors, e.g. the previous error of a finite-difference rate) and its update.
+    """
+
+    u: ca.SX
+    parameters: list = field(default_factory=list)
+    memory: list = field(default_factory=list)
+    memory_next: list = field(default_factory=list)
 
 
 @dataclass
@@ -173,33 +194,17 @@ class Hierarchy:
                 entry.u = v_k - apply(v_k) if getattr(ctrl, "task_space", False) else v_k
                 entry.external_slice = slice(n_ext, n_ext + nu)
                 n_ext += nu
-            elif isinstance(ctrl, PD):
-                kp_par, kd_par = ctrl.gain_parameters(task.name, m)
-                if terms.relative_degree == 1 and np.any(ctrl.kd != 0):
-                    raise ConfigError(
-                        f"level {k + 1} ({task.name}): the task has relative degree 1 on system {system.name!r}, "
-                        f"so its PD law is first order, u = Λ⁺(K_p σ̃ − δ), with no derivative term; "
-                        f"kd={ctrl.kd.tolist()} would be ignored, give kd=0"
-                    )
-                gains += [kp_par, kd_par] if terms.relative_degree == 2 else [kp_par]
-                Kp, Kd = gain_matrix(kp_par, m), gain_matrix(kd_par, m)
-                if terms.relative_degree == 2:
-                    if ctrl.derivative == "analytic":
-                        err_rate = -terms.expr["hdot"]
-                    else:
-                        prev = ca.SX.sym(f"prev_err_{task.name}", m)
-                        fd_dt = parameter(f"{task.name}.fd_dt", 0.01)
-                        gains.append(fd_dt)
-                        mem_parts.append(prev)
-                        mem_next_parts.append(err)
-                        err_rate = (err - prev) / fd_dt.symbol
-                    rhs = ca.mtimes(Kp, err) + ca.mtimes(Kd, err_rate) - delta
-                else:
-                    rhs = ca.mtimes(Kp, err) - delta
-                entry.u = inv.apply(a * rhs)
+            elif callable(getattr(ctrl, "level_law", None)):
+                law = ctrl.level_law(entry, inv, system)
+                gains += law.parameters
+                mem_parts += law.memory
+                mem_next_parts += law.memory_next
+                entry.u = law.u
             else:
                 raise ConfigError(
-                    f"level {k + 1} ({task.name}): controller {ctrl!r} is not a PD, PathIntegral or ILQR controller"
+                    f"level {k + 1} ({task.name}): controller {ctrl!r} is not a PD, PathIntegral or ILQR controller "
+                    f"(a custom controller has `external = True` and `bind()`, or `level_law()`; see "
+                    f"nspi_sym.controllers.base)"
                 )
             entry.factor = factor
             entry.apply_factor = apply

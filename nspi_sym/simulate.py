@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .compile import BufferedCall, compile_function
+from .codegen.compile import BufferedCall, compile_function
 from .errors import ConfigError
 from .hierarchy import Hierarchy
 

@@ -12,9 +12,11 @@ from pathlib import Path
 
 import pytest
 
-from nspi_sym import runner
-from nspi_sym.campaign import CampaignError, TrialStore, make_spec, run_campaign
-from nspi_sym.errors import ConfigError
+from nspi_sym.campaigns.summary import deterministic_view
+from nspi_sym.campaigns.engine import run_campaign
+from nspi_sym.campaigns.spec import make_spec
+from nspi_sym.campaigns.storage import TrialStore
+from nspi_sym.errors import CampaignError, ConfigError
 
 TINY = {"T": 1.5}  # single-agent: 150 Euler steps, well under a second per trial
 N = 6
@@ -42,7 +44,7 @@ def test_worker_pool_gives_the_same_numbers_as_one_process(reference, tmp_path):
     assert outcome.computed == N
     pids = {json.loads(p.read_text())["worker"]["pid"] for p in (tmp_path / "pool/trials/pd").glob("*.json")}
     assert os.getpid() not in pids and len(pids) >= 1  # trials ran in worker processes
-    assert runner.deterministic_view(summary(tmp_path / "pool")) == runner.deterministic_view(summary(reference))
+    assert deterministic_view(summary(tmp_path / "pool")) == deterministic_view(summary(reference))
 
 
 def test_interrupted_then_resumed_equals_uninterrupted(reference, tmp_path):
@@ -63,7 +65,7 @@ def test_interrupted_then_resumed_equals_uninterrupted(reference, tmp_path):
         run_campaign(spec(), out, workers=1, quiet=True, outputs=False)  # neither resume nor force
     outcome = run_campaign(spec(), out, workers=2, quiet=True, outputs=False, resume=True)
     assert (outcome.computed, outcome.reused) == (N - 2, 2)
-    assert runner.deterministic_view(summary(out)) == runner.deterministic_view(summary(reference))
+    assert deterministic_view(summary(out)) == deterministic_view(summary(reference))
     again = run_campaign(spec(), out, workers=2, quiet=True, outputs=False, resume=True)
     assert (again.computed, again.reused) == (0, N)
 
@@ -89,7 +91,7 @@ def test_corrupted_truncated_and_half_written_trials_are_recomputed(reference, t
     assert outcome.computed == 3 and sorted(outcome.recomputed) == ["pd/1", "pd/3", "pd/4"]
     assert not list(store.trial_dir("pd").glob(".*tmp*"))
     assert all(store.check(sp, "pd", i) is None for i in range(N))
-    assert runner.deterministic_view(summary(out)) == runner.deterministic_view(summary(reference))
+    assert deterministic_view(summary(out)) == deterministic_view(summary(reference))
 
 
 def test_a_trial_of_another_campaign_is_not_used(tmp_path):
@@ -166,7 +168,7 @@ def test_local_dask_cluster_gives_the_same_numbers_even_when_a_worker_is_lost(re
     workers = {json.loads(p.read_text())["worker"]["pid"] for p in (tmp_path / "dask/trials/pd").glob("*.json")}
     assert os.getpid() not in workers
     assert json.loads((tmp_path / "dask/campaign.json").read_text())["executor"]["mode"] == "dask"
-    assert runner.deterministic_view(summary(tmp_path / "dask")) == runner.deterministic_view(summary(reference))
+    assert deterministic_view(summary(tmp_path / "dask")) == deterministic_view(summary(reference))
 
 
 def test_a_killed_worker_loses_nothing(reference, tmp_path):
@@ -186,7 +188,7 @@ def test_a_killed_worker_loses_nothing(reference, tmp_path):
     outcome = run_campaign(spec(trials=12, overrides={"T": 3.0}), out, workers=2, quiet=True, outputs=False, resume=True)
     assert outcome.computed == 12 - len(saved)
     ref = run_campaign(spec(trials=12, overrides={"T": 3.0}), tmp_path / "ref12", workers=1, quiet=True, outputs=False)
-    assert runner.deterministic_view(summary(out)) == runner.deterministic_view(ref.summary)
+    assert deterministic_view(summary(out)) == deterministic_view(ref.summary)
 
 
 def test_ctrl_c_on_the_command_line_then_resume(reference, tmp_path):
@@ -208,7 +210,7 @@ def test_ctrl_c_on_the_command_line_then_resume(reference, tmp_path):
     assert resumed.returncode == 0, resumed.stderr
     assert f"{16 - done} trial(s) computed, {done} reused" in resumed.stdout
     ref = run_campaign(spec(trials=16, overrides={"T": 10.0}), tmp_path / "ref16", workers=2, quiet=True, outputs=False)
-    got, want = runner.deterministic_view(summary(out)), runner.deterministic_view(ref.summary)
+    got, want = deterministic_view(summary(out)), deterministic_view(ref.summary)
     assert got == want, {k: (got.get(k), want.get(k)) for k in set(got) | set(want) if got.get(k) != want.get(k)}
 
 

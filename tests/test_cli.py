@@ -7,7 +7,8 @@ import json
 import pytest
 from PIL import Image
 
-from nspi_sym import cli, runner
+from nspi_sym import cli
+from nspi_sym.campaigns import trial
 from nspi_sym.commands import demo
 
 TINY = ["--set", "T=1.0"]
@@ -35,7 +36,7 @@ def test_run_writes_summary_trajectories_and_prints_a_table(tmp_path, capsys):
 
 
 def test_progress_bar_on_a_terminal_unless_quiet(tmp_path, capsys, monkeypatch):
-    from nspi_sym import progress
+    from nspi_sym.campaigns import progress
 
     monkeypatch.setattr(progress, "is_terminal", lambda stream=None: True)
     code, _, stderr = nspi(capsys, "run", "single-agent", "--trials", "2", "--out", str(tmp_path / "a"),
@@ -104,8 +105,8 @@ def test_demo_runs_the_available_controllers_and_names_the_skipped_ones(tmp_path
     tiny = {"T": 1.0, "samples": 32, "horizon": 5}
     monkeypatch.setattr(demo, "DEMO", {"two-agents": (2, tiny), "single-agent": (1, dict(tiny, T=0.3))})
     monkeypatch.setattr(demo, "CONTROLLERS", ("pd", "ilqr-whole"))
-    real = runner.controller_available
-    monkeypatch.setattr(runner, "controller_available",
+    real = trial.controller_available
+    monkeypatch.setattr(trial, "controller_available",
                         lambda c: (False, "not built here") if c == "ilqr-whole" else real(c))
     code, stdout, err = nspi(capsys, "demo", "--out", str(tmp_path / "d"), "--workers", "1", "--quiet")
     assert code == 0, err

@@ -1,4 +1,4 @@
-"""Compiled, cached, zero-copy, batched evaluation (nspi_sym.compile).
+"""Compiled, cached, zero-copy, batched evaluation (nspi_sym.codegen.compile).
 
 * compile_function(fn) evaluates like fn (same inputs/outputs, values to rounding);
 * BatchEvaluator over N = 10⁴ states equals N single evaluations of the CasADi function, with
@@ -28,7 +28,7 @@ import numpy as np
 import pytest
 
 from nspi_sym import BatchEvaluator, BufferedCall, compile_function, derive, models, tasks
-from nspi_sym import compile as compile_mod
+from nspi_sym.codegen import compile as compile_mod
 from nspi_sym.errors import CompileError, ConfigError
 
 N = 10_000
@@ -290,7 +290,7 @@ _CHILD = textwrap.dedent(
     import numpy as np
     from pathlib import Path
     sys.path.insert(0, {tests!r})
-    from nspi_sym import compile as cm
+    from nspi_sym.codegen import compile as cm
     from test_compile import _fresh_function
     cm.toolchain_identity(cm.find_compiler())  # asks the compiler its version: not a build
     calls = []

@@ -17,7 +17,7 @@ import pytest
 
 import nspi_sym as ns
 from nspi_sym import scenarios, tasks
-from nspi_sym.controller import ExternalController
+from nspi_sym.controllers.base import ExternalController
 from nspi_sym.errors import ConfigError, DerivationError, ModelError
 
 EXACT = 1e-9  # "unchanged" with the undamped (rank-revealing) projector

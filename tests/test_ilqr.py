@@ -11,19 +11,19 @@ from scipy.optimize import minimize
 
 import nspi_sym as ns
 from nspi_sym import scenarios, tasks
-from nspi_sym.compile import BufferedCall, compile_function
+from nspi_sym.codegen.compile import BufferedCall, compile_function
 from nspi_sym.errors import ConfigError
-from nspi_sym.ilqr import (
+from nspi_sym.controllers.ilqr import (
     ILQR,
     STOP_REASONS,
     ILQRSolver,
     LineSearch,
     OptimalControlProblem,
     Regularisation,
-    bench_ilqr_iter,
-    bind_setup,
     objective_function,
 )
+from nspi_sym.commands.bench import bench_ilqr_iter, bind_setup
+from nspi_sym.controllers.whole_problem import simulate_whole_problem
 from nspi_sym.simulate import _step_function
 
 # crocoddyl 3.2.1's FDDP/DDP optimum of its ActionModelUnicycle problem (weights (10, 1),
@@ -249,7 +249,7 @@ def test_bench_ilqr_iter_reports():
 # --------------------------------------------------------------------------- whole problem
 def test_whole_problem_simulation_result():
     setup = scenarios.get("two-agents").build("ilqr", {"ilqr_horizon": 40})
-    res = ns.ilqr.simulate_whole_problem(setup, seed=0, T=1.0)
+    res = simulate_whole_problem(setup, seed=0, T=1.0)
     assert isinstance(res, ns.SimulationResult)
     assert res.x.shape == (11, 8) and res.u.shape == (10, 4) and res.errors.shape == (11, 3)
     assert res.level_names == ["obstacle", "centroid", "spacing"]
@@ -265,7 +265,7 @@ def test_whole_problem_simulation_result():
 
 
 def test_whole_problem_penalty_is_one_sided():
-    from nspi_sym.whole_problem import whole_problem_costs
+    from nspi_sym.controllers.whole_problem import whole_problem_costs
 
     setup = scenarios.get("single-agent").build("ilqr")
     L, _, _ = whole_problem_costs(setup, obstacle_weight=10.0)

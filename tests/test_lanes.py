@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from nspi_sym.errors import ConfigError
-from nspi_sym import lanes
-from nspi_sym.lanes import emit_fold_c, lane_fold_kernel
+from nspi_sym.codegen import lanes
+from nspi_sym.codegen.lanes import emit_fold_c, lane_fold_kernel
 
 L = 8
 

@@ -11,7 +11,7 @@ import pytest
 import nspi_sym as ns
 from nspi_sym import tasks
 from nspi_sym.errors import ConfigError, ModelError
-from nspi_sym.path_integral import PathIntegral, normalised_weights
+from nspi_sym.controllers.path_integral import PathIntegral, normalised_weights
 
 
 def _single_agent(pi: PathIntegral | None = None, **pi_kwargs):

@@ -8,14 +8,15 @@ import numpy as np
 import pytest
 
 import nspi_sym as ns
-from nspi_sym import runner, scenarios
+from nspi_sym.campaigns import summary, trial
+from nspi_sym import scenarios
 from nspi_sym.errors import ConfigError
 
 
 def simulate(name, **overrides):
     setup = scenarios.get(name).build("pd", overrides)
     res = ns.simulate(setup.hierarchy, setup.x0, setup.T, setup.dt, params=setup.params, method=setup.method)
-    return setup, res, runner.trial_metrics(runner.trial_arrays(setup, res))
+    return setup, res, summary.trial_metrics(trial.trial_arrays(setup, res))
 
 
 def test_both_are_registered_and_describe_their_parameters():

@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from nspi_sym import plots, runner
-from nspi_sym.animate import animate_trial
+from nspi_sym.campaigns import plots
+from nspi_sym.campaigns.spec import trial_seed
+from nspi_sym.campaigns import summary, trial
+from nspi_sym.campaigns.animate import animate_trial
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -28,20 +30,20 @@ def _trials(scenario, controller="pd", n=2, overrides=None):
     out = []
     for i in range(n):
         task = {"scenario": scenario, "controller": controller, "overrides": overrides or {}, "index": i,
-                "trial_seed": runner.trial_seed(0, i)}
-        out.append(runner.run_trial(task)["arrays"])
+                "trial_seed": trial_seed(0, i)}
+        out.append(trial.run_trial(task)["arrays"])
     return out
 
 
 @pytest.fixture(scope="module")
 def two_agents():
     ov = {"T": 3.0}
-    return runner.build_setup("two-agents", "pd", ov), {"pd": _trials("two-agents", overrides=ov)}
+    return trial.build_setup("two-agents", "pd", ov), {"pd": _trials("two-agents", overrides=ov)}
 
 
 def test_every_figure_of_a_multi_agent_run(two_agents, tmp_path):
     setup, trials = two_agents
-    s = runner.summarize({"scenario": "two-agents", "seed": 0, "values": {}}, "pd", trials["pd"])
+    s = summary.summarize({"scenario": "two-agents", "seed": 0, "values": {}}, "pd", trials["pd"])
     figs = plots.figure_set(setup, trials, tmp_path, {"pd": s}, desired_spacing=4.0, scenario="two-agents")
     names = [n for n, _, _ in figs]
     assert names == ["paths", "goal_distance", "agent_distance", "activation", "task_errors"]
@@ -61,7 +63,7 @@ def test_pair_distances_are_the_agents_distance(two_agents):
 
 def test_single_agent_has_no_agent_distance_figure(tmp_path):
     ov = {"T": 1.0}
-    setup = runner.build_setup("single-agent", "pd", ov)
+    setup = trial.build_setup("single-agent", "pd", ov)
     trials = {"pd": _trials("single-agent", n=1, overrides=ov)}
     figs = plots.figure_set(setup, trials, tmp_path)
     assert "agent_distance" not in [n for n, _, _ in figs]
@@ -71,7 +73,7 @@ def test_single_agent_has_no_agent_distance_figure(tmp_path):
 
 def test_arm_figures_use_its_chain(tmp_path):
     ov = {"T": 1.0, "dt": 0.02}
-    setup = runner.build_setup("planar-arm", "pd", ov)
+    setup = trial.build_setup("planar-arm", "pd", ov)
     trials = {"pd": _trials("planar-arm", n=1, overrides=ov)}
     pts = plots.chain_points(setup, trials["pd"][0]["x"])
     assert pts.shape == (51, 4, 2)

@@ -15,8 +15,10 @@ import pytest
 from PIL import Image
 
 import nspi_sym
-from nspi_sym import runner
-from nspi_sym.campaign import make_spec, run_campaign
+from nspi_sym.campaigns import summary, trial
+from nspi_sym.campaigns.spec import trial_seed
+from nspi_sym.campaigns.engine import run_campaign
+from nspi_sym.campaigns.spec import make_spec
 
 PNG = b"\x89PNG\r\n\x1a\n"
 REQUIRED = ("scenario", "controller", "trials", "seed", "success_rate", "final_error", "final_errors",
@@ -24,7 +26,7 @@ REQUIRED = ("scenario", "controller", "trials", "seed", "success_rate", "final_e
 
 
 def _controllers():
-    return ["pd", "pi"] if runner.controller_available("pi")[0] else ["pd"]
+    return ["pd", "pi"] if trial.controller_available("pi")[0] else ["pd"]
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +53,7 @@ def test_summary_has_one_entry_per_controller_with_the_run_fields(compared):
         assert entry["ms_per_step"]["median"] > 0 and entry["ms_per_step"]["p95"] >= entry["ms_per_step"]["median"]
     # every controller saw the same seeds
     seeds = {tuple(s["controllers"][c]["trial_seeds"]) for c in controllers}
-    assert seeds == {(runner.trial_seed(11, 0), runner.trial_seed(11, 1))}
+    assert seeds == {(trial_seed(11, 0), trial_seed(11, 1))}
 
 
 def test_markdown_report_links_valid_figures_and_states_its_provenance(compared):
@@ -67,7 +69,7 @@ def test_markdown_report_links_valid_figures_and_states_its_provenance(compared)
             assert im.size[0] >= 300 and im.size[1] >= 200
     for fact in (f"numpy {np.__version__}", f"casadi {casadi.__version__}", f"nspi_sym {nspi_sym.__version__}",
                  f"python {platform.python_version()}", "logical CPUs", platform.platform(), "campaign seed 11",
-                 str(runner.trial_seed(11, 1)), "| cost_weight |", "| samples (set) | 64 |",
+                 str(trial_seed(11, 1)), "| cost_weight |", "| samples (set) | 64 |",
                  "nspi compare two-agents --controllers " + ",".join(controllers)):
         assert fact in md, fact
     for name in controllers:
@@ -95,4 +97,4 @@ def test_report_is_rewritten_on_resume_without_recomputing(compared, tmp_path):
     spec = make_spec("compare", "two-agents", controllers, 2, 11, {"T": 2.0, "samples": 64, "horizon": 5, "threads": 1})
     again = run_campaign(spec, out, workers=1, quiet=True, resume=True)
     assert again.computed == 0 and (out / "report.html").exists()
-    assert runner.deterministic_view(json.loads((out / "summary.json").read_text())) == runner.deterministic_view(before)
+    assert summary.deterministic_view(json.loads((out / "summary.json").read_text())) == summary.deterministic_view(before)

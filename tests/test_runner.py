@@ -1,4 +1,4 @@
-"""Trial seeds, the worker entry point, per-trial metrics and summaries (nspi_sym.runner)."""
+"""Trial seeds, the worker entry point, per-trial metrics and summaries (nspi_sym.campaigns.trial)."""
 
 from __future__ import annotations
 
@@ -8,48 +8,49 @@ import numpy as np
 import pytest
 
 import nspi_sym as ns
-from nspi_sym import runner
+from nspi_sym.campaigns import json_output, summary, trial
+from nspi_sym.campaigns.spec import check_trials, trial_seed
 from nspi_sym.errors import ConfigError
 
 TINY = {"T": 2.0}  # single-agent, 200 Euler steps
 
 
 def test_trial_seed_is_the_spawned_child_and_independent_of_order():
-    seeds = [runner.trial_seed(7, i) for i in range(5)]
+    seeds = [trial_seed(7, i) for i in range(5)]
     children = np.random.SeedSequence(7).spawn(5)
     assert seeds == [int(c.generate_state(1, dtype=np.uint64)[0]) for c in children]
     assert len(set(seeds)) == 5
-    assert runner.trial_seed(7, 3) == seeds[3]  # asking for one alone gives the same value
-    assert runner.trial_seed(8, 3) != seeds[3]
+    assert trial_seed(7, 3) == seeds[3]  # asking for one alone gives the same value
+    assert trial_seed(8, 3) != seeds[3]
 
 
 @pytest.mark.parametrize("bad", [-1, 1.5, "3", True])
 def test_bad_seed_is_a_clear_error(bad):
     with pytest.raises(ConfigError, match="seed"):
-        runner.trial_seed(bad, 0)
+        trial_seed(bad, 0)
 
 
 @pytest.mark.parametrize("bad", [0, -3, 2.0, True])
 def test_trials_must_be_a_positive_integer(bad):
     with pytest.raises(ConfigError, match="trials"):
-        runner.check_trials(bad)
+        check_trials(bad)
 
 
 def test_controller_names_are_checked():
-    assert runner.parse_controllers("pd") == ["pd"]
+    assert trial.parse_controllers("pd") == ["pd"]
     with pytest.raises(ConfigError, match=r"unknown controller\(s\) \['pid'\].*valid names.*'pd'"):
-        runner.parse_controllers("pd,pid")
+        trial.parse_controllers("pd,pid")
     with pytest.raises(ConfigError, match="more than once"):
-        runner.parse_controllers("pd,pd")
+        trial.parse_controllers("pd,pd")
     with pytest.raises(ConfigError, match="no controller"):
-        runner.parse_controllers(" , ")
+        trial.parse_controllers(" , ")
 
 
 def test_run_trial_equals_a_direct_simulation():
     task = {"scenario": "single-agent", "controller": "pd", "overrides": TINY, "index": 2,
-            "trial_seed": runner.trial_seed(0, 2)}
-    out = runner.run_trial(task)
-    setup = runner.build_setup("single-agent", "pd", TINY)
+            "trial_seed": trial_seed(0, 2)}
+    out = trial.run_trial(task)
+    setup = trial.build_setup("single-agent", "pd", TINY)
     direct = ns.simulate(setup.hierarchy, setup.x0, setup.T, setup.dt, params=setup.params, seed=task["trial_seed"])
     assert out["index"] == 2 and out["controller"] == "pd"
     np.testing.assert_array_equal(out["arrays"]["x"], direct.x)
@@ -78,7 +79,7 @@ def _arrays(goal_err, clearance, u, dt=0.5, tol=1.0):
 
 def test_trial_metrics_by_hand():
     a = _arrays([3.0, 2.0, 0.9, 1.5, 0.5], [2.0, 1.0, 0.5, 0.2, 0.3], [[1.0, 0.0], [0.0, 2.0], [1.0, 1.0], [0.0, 0.0]])
-    m = runner.trial_metrics(a)
+    m = summary.trial_metrics(a)
     assert m["final_error"] == 0.5
     assert m["min_clearance"] == 0.2
     assert m["success"] is True and m["collided"] is False
@@ -87,11 +88,11 @@ def test_trial_metrics_by_hand():
 
 
 def test_a_collision_or_a_far_end_is_a_failure():
-    collided = runner.trial_metrics(_arrays([3.0, 0.1], [0.5, -0.01], [[0.0, 0.0]]))
+    collided = summary.trial_metrics(_arrays([3.0, 0.1], [0.5, -0.01], [[0.0, 0.0]]))
     assert collided["collided"] and not collided["success"] and collided["final_error"] == 0.1
-    far = runner.trial_metrics(_arrays([3.0, 1.2], [0.5, 0.5], [[0.0, 0.0]]))
+    far = summary.trial_metrics(_arrays([3.0, 1.2], [0.5, 0.5], [[0.0, 0.0]]))
     assert not far["success"] and far["time_to_tolerance"] is None
-    none = runner.trial_metrics(_arrays([3.0, 0.2], np.zeros((2, 0)), [[0.0, 0.0]]))
+    none = summary.trial_metrics(_arrays([3.0, 0.2], np.zeros((2, 0)), [[0.0, 0.0]]))
     assert none["min_clearance"] is None and none["success"]
 
 
@@ -102,25 +103,25 @@ def test_summary_fields_and_pooled_timing():
     trials[1]["stats_goal.ess"] = np.array([30.0])
     trials[0]["stats_goal.rollout_ms"] = np.array([1.0])
     info = {"scenario": "x", "seed": 3, "values": {"T": 1.0}, "overrides": {}}
-    s = runner.summarize(info, "pd", trials)
+    s = summary.summarize(info, "pd", trials)
     assert s["success_rate"] == 0.5 and s["successes"] == 1 and s["collisions"] == 1
     assert s["final_errors"] == [0.5, 2.0]
     assert s["final_error"]["mean"] == 1.25 and s["final_error"]["max"] == 2.0
     assert s["min_clearance"] == -0.1
-    assert s["trial_seeds"] == [runner.trial_seed(3, 0), runner.trial_seed(3, 1)]
+    assert s["trial_seeds"] == [trial_seed(3, 0), trial_seed(3, 1)]
     assert s["ms_per_step"]["median"] == 3.0
     assert s["controller_stats"]["goal.ess"]["mean"] == 20.0
-    det = runner.deterministic_view(s)
+    det = summary.deterministic_view(s)
     assert "ms_per_step" not in det and "goal.rollout_ms" not in det["controller_stats"]
     assert "goal.ess" in det["controller_stats"]
-    json.loads(runner.dumps(s))  # strict JSON (no NaN)
+    json.loads(json_output.dumps(s))  # strict JSON (no NaN)
 
 
 def test_clean_json_turns_non_finite_into_null():
-    assert runner.clean_json({"a": np.float64("nan"), "b": [np.int64(3), np.inf], "c": np.bool_(True)}) == \
+    assert json_output.clean_json({"a": np.float64("nan"), "b": [np.int64(3), np.inf], "c": np.bool_(True)}) == \
         {"a": None, "b": [3, None], "c": True}
 
 
 def test_timing_keys():
-    assert runner.is_timing_key("goal.rollout_ms") and runner.is_timing_key("solve_time") and runner.is_timing_key("wall_s")
-    assert not runner.is_timing_key("goal.ess") and not runner.is_timing_key("iterations")
+    assert summary.is_timing_key("goal.rollout_ms") and summary.is_timing_key("solve_time") and summary.is_timing_key("wall_s")
+    assert not summary.is_timing_key("goal.ess") and not summary.is_timing_key("iterations")

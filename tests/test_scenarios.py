@@ -16,7 +16,7 @@ import pytest
 import nspi_sym as ns
 from nspi_sym import scenarios
 from nspi_sym.errors import ConfigError
-from nspi_sym.scenario import parse_assignment
+from nspi_sym.campaigns.scenario import parse_assignment
 
 
 def run(name, overrides=None):

@@ -7,7 +7,7 @@ import pytest
 
 import nspi_sym as ns
 from nspi_sym import scenarios, tasks
-from nspi_sym.controller import ExternalController, Policy
+from nspi_sym.controllers.base import ExternalController, Policy
 from nspi_sym.errors import ConfigError, ModelError
 
 

@@ -1,6 +1,6 @@
 """The scenario registry (installed as :mod:`nspi_sym.scenarios`).
 
-Each module defines ``SCENARIO``, a :class:`nspi_sym.scenario.Scenario`. ``get(name)`` finds one
+Each module defines ``SCENARIO``, a :class:`nspi_sym.campaigns.scenario.Scenario`. ``get(name)`` finds one
 by its CLI name ("single-agent", "two-agents", ...).
 """
 
@@ -31,7 +31,7 @@ def names() -> list[str]:
 
 
 def get(name: str):
-    """The :class:`~nspi_sym.scenario.Scenario` called ``name``."""
+    """The :class:`~nspi_sym.campaigns.scenario.Scenario` called ``name``."""
     module = _MODULES.get(name)
     if module is None:
         raise ConfigError(f"unknown scenario {name!r}; available: {names()}")

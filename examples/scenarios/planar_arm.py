@@ -42,7 +42,7 @@ import numpy as np
 import nspi_sym as ns
 from nspi_sym import tasks
 from nspi_sym.errors import ConfigError
-from nspi_sym.scenario import Scenario, ScenarioParam, Setup, level_controller, sampling_parameters
+from nspi_sym.campaigns.scenario import Scenario, ScenarioParam, Setup, level_controller, sampling_parameters
 from nspi_sym.tasks.arm import link_point
 
 PARAMETERS = {

@@ -6,7 +6,7 @@ method; this scenario is the two-agent example grown to N agents:
 * Level 1, obstacle avoidance per agent (PD, K_p = 3, K_d = 1): σ₁⁽ⁱ⁾ = ‖p⁽ⁱ⁾ − c‖ → 12 m,
   active within 11 m of the centre while the agent moves toward the obstacle.
 * Level 2, the platoon's centroid to the goal: PD (K_p = 0.04, K_d = 0.3), path integral or
-  iLQR with L = w‖σ₂ − p_g‖² and φ = w_T‖σ₂ − p_g‖² (:func:`nspi_sym.scenario.goal_costs`).
+  iLQR with L = w‖σ₂ − p_g‖² and φ = w_T‖σ₂ − p_g‖² (:func:`nspi_sym.campaigns.scenario.goal_costs`).
 * Level 3, formation (PD, K_p = 0.5, K_d = 1), for N ≥ 2: every agent keeps its start offset
   from its predecessor, σ₃ = [p⁽ⁱ⁺¹⁾ − p⁽ⁱ⁾]_{i<N} (2(N−1) rows, ``formation="chain"``,
   :func:`nspi_sym.tasks.neighbour_offsets`), which keeps the spacing l between neighbours. Each
@@ -63,7 +63,7 @@ import numpy as np
 import nspi_sym as ns
 from nspi_sym import tasks
 from nspi_sym.errors import ConfigError
-from nspi_sym.scenario import Scenario, ScenarioParam, Setup, goal_costs, level_controller, sampling_parameters
+from nspi_sym.campaigns.scenario import Scenario, ScenarioParam, Setup, goal_costs, level_controller, sampling_parameters
 
 PARAMETERS = {
     "agents": ScenarioParam(8, "number of unicycles N (>= 2)"),

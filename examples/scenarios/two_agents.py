@@ -14,7 +14,7 @@ import numpy as np
 
 import nspi_sym as ns
 from nspi_sym import tasks
-from nspi_sym.scenario import (Scenario, ScenarioParam, Setup, cost_parameters, goal_costs, hierarchy_parameters,
+from nspi_sym.campaigns.scenario import (Scenario, ScenarioParam, Setup, cost_parameters, goal_costs, hierarchy_parameters,
                                level_controller, obstacle_parameters, sampling_parameters)
 
 PARAMETERS = {

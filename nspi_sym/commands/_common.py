@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from nspi_sym.scenario import parse_assignment
+from nspi_sym.campaigns.scenario import parse_assignment
 
 
 def add_set_option(parser) -> None:

@@ -15,7 +15,7 @@ def register(sub) -> None:
 
 
 def main(args) -> int:
-    from nspi_sym.animate import animate_campaign
+    from nspi_sym.campaigns.animate import animate_campaign
 
     path = animate_campaign(args.dir, args.trial, args.controller, args.out, fps=args.fps, max_frames=args.max_frames)
     print(path)

@@ -42,7 +42,7 @@ def register(sub) -> None:
 
 def _mode(root: Path, spec, force: bool) -> dict:
     """resume when ``root`` holds this campaign, force when it holds an older demo, else new."""
-    from nspi_sym.campaign import CAMPAIGN_FILE, load_campaign
+    from nspi_sym.campaigns.storage import CAMPAIGN_FILE, load_campaign
 
     if force:
         return {"force": True}
@@ -56,8 +56,10 @@ def _mode(root: Path, spec, force: bool) -> dict:
 
 
 def main(args) -> int:
-    from nspi_sym.campaign import make_spec, run_campaign
-    from nspi_sym.runner import controller_available, format_table
+    from nspi_sym.campaigns.engine import run_campaign
+    from nspi_sym.campaigns.spec import make_spec
+    from nspi_sym.campaigns.summary import format_table
+    from nspi_sym.campaigns.trial import controller_available
 
     ran, skipped = [], {}
     for c in CONTROLLERS:

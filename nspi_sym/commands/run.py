@@ -2,14 +2,15 @@
 
 Writes ``DIR/summary.json``, the trajectories (``DIR/trials/C/trial-*.npz``), figures and
 ``report.md``/``report.html``, and prints a short table. The campaign options (workers, Dask
-scheduler, resume, force, quiet) are shared with ``nspi compare``; see :mod:`nspi_sym.campaign`.
+scheduler, resume, force, quiet) are shared with ``nspi compare``; see :mod:`nspi_sym.campaigns.engine`.
 """
 
 from __future__ import annotations
 
 from nspi_sym import scenarios
 from nspi_sym.errors import ConfigError
-from nspi_sym.runner import CONTROLLERS, format_table
+from nspi_sym.campaigns.summary import format_table
+from nspi_sym.campaigns.trial import CONTROLLERS
 
 from ._common import add_set_option, overrides
 
@@ -50,7 +51,8 @@ def campaign_overrides(args) -> dict:
 
 
 def run_campaign_from_args(args, kind: str, controllers):
-    from nspi_sym.campaign import make_spec, run_campaign
+    from nspi_sym.campaigns.engine import run_campaign
+    from nspi_sym.campaigns.spec import make_spec
 
     spec = make_spec(kind, args.scenario, controllers, args.trials, args.seed, campaign_overrides(args))
     return run_campaign(spec, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,

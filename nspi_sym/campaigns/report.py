@@ -12,7 +12,11 @@ import html
 import shlex
 from pathlib import Path
 
-from . import plots, runner
+from . import plots
+from .provenance import machine, versions
+from .storage import atomic_write
+from .summary import format_number, summary_rows
+from .trial import build_setup, is_failed
 
 CSS = """
 body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
@@ -41,7 +45,7 @@ def reproduce_command(spec) -> str:
 
 def blocks(spec, summaries: dict, figures: list, record: dict) -> list[tuple]:
     """The report's content as blocks: ("h1"|"h2"|"p"|"code"|"table"|"img"|"list", ...)."""
-    from . import scenarios
+    from .. import scenarios
 
     scen = scenarios.get(spec.scenario)
     first = next(iter(summaries.values()))
@@ -51,7 +55,7 @@ def blocks(spec, summaries: dict, figures: list, record: dict) -> list[tuple]:
                      f"of the goal task '{first['goal_level']}' at T = {first['T']:g} s is at most the tolerance "
                      f"{first['tolerance']:g} and it never entered an obstacle (minimum clearance ≥ 0)."))
     out.append(("h2", "Results"))
-    header, rows = runner.summary_rows(summaries)
+    header, rows = summary_rows(summaries)
     out.append(("table", header, rows))
     out.append(("p", "Final error: the goal task's ‖σ_d − σ‖ at T. Time to tolerance: median first time the goal "
                      "error is within the tolerance, over the trials that reach it. Minimum clearance: the smallest "
@@ -61,7 +65,7 @@ def blocks(spec, summaries: dict, figures: list, record: dict) -> list[tuple]:
     stats_rows = []
     for name, s in summaries.items():
         for key, st in s.get("controller_stats", {}).items():
-            stats_rows.append([name, key, *(runner._fmt(st.get(k)) for k in ("mean", "median", "p95", "max"))])
+            stats_rows.append([name, key, *(format_number(st.get(k)) for k in ("mean", "median", "p95", "max"))])
     if stats_rows:
         out.append(("h2", "Controller statistics (per control step)"))
         out.append(("table", ["controller", "statistic", "mean", "median", "p95", "max"], stats_rows))
@@ -70,15 +74,15 @@ def blocks(spec, summaries: dict, figures: list, record: dict) -> list[tuple]:
             out.append(("p", f"{name}, trial {d['trial']}: diverged ({d['error']}); counted as a failure, "
                              f"not drawn."))
     out.append(("h2", "Figures"))
-    for name, path, caption in figures:
+    for _name, path, caption in figures:
         out.append(("img", path, caption))
     out.append(("h2", "Per-trial results"))
     trial_rows = []
     for name, s in summaries.items():
         for i in range(s["trials"]):
-            trial_rows.append([name, str(i), str(s["trial_seeds"][i]), runner._fmt(s["final_errors"][i], ".4g"),
-                               runner._fmt(s["min_clearances"][i], ".4g"), runner._fmt(s["times_to_tolerance"][i], ".4g"),
-                               runner._fmt(s["control_efforts"][i], ".4g")])
+            trial_rows.append([name, str(i), str(s["trial_seeds"][i]), format_number(s["final_errors"][i], ".4g"),
+                               format_number(s["min_clearances"][i], ".4g"), format_number(s["times_to_tolerance"][i], ".4g"),
+                               format_number(s["control_efforts"][i], ".4g")])
     out.append(("table", ["controller", "trial", "seed", "final error", "min clearance", "time to tol. (s)", "effort"],
                 trial_rows))
     out.append(("h2", "Parameters"))
@@ -92,10 +96,10 @@ def blocks(spec, summaries: dict, figures: list, record: dict) -> list[tuple]:
     out.append(("h2", "Reproduce"))
     out.append(("code", reproduce_command(spec)))
     out.append(("p", f"Trial i's seed is SeedSequence({spec.seed}, spawn_key=(i,)) drawn as a 64-bit integer "
-                     f"(nspi_sym.runner.trial_seed), independent of the number of workers and their order."))
+                     f"(nspi_sym.campaigns.spec.trial_seed), independent of the number of workers and their order."))
     out.append(("h2", "Software and machine"))
-    ver = record.get("versions") or runner.versions()
-    mach = record.get("machine") or runner.machine()
+    ver = record.get("versions") or versions()
+    mach = record.get("machine") or machine()
     ex = record.get("executor", {})
     items = [f"{k} {v}" for k, v in ver.items()]
     items += [f"platform: {mach.get('platform')}", f"CPU: {mach.get('cpu')} ({mach.get('cpu_count')} logical CPUs)",
@@ -165,12 +169,11 @@ def render_html(content: list[tuple], title: str) -> str:
 
 def write_report(root, spec, summaries: dict, trials: dict, record: dict) -> list[Path]:
     """Figures (``figures/*.png``), ``report.md`` and ``report.html`` of a finished campaign."""
-    from .campaign import _atomic_write
 
     root = Path(root)
-    setup = runner.build_setup(spec.scenario, "pd", spec.overrides)
+    setup = build_setup(spec.scenario, "pd", spec.overrides)
     desired = spec.values.get("spacing") if isinstance(spec.values.get("spacing"), (int, float)) else None
-    drawable = {c: [a for a in arrays if not runner.is_failed(a)] for c, arrays in trials.items()}
+    drawable = {c: [a for a in arrays if not is_failed(a)] for c, arrays in trials.items()}
     drawable = {c: arrays for c, arrays in drawable.items() if arrays}  # diverged trials have no trajectory
     figures = []
     if drawable:
@@ -178,6 +181,6 @@ def write_report(root, spec, summaries: dict, trials: dict, record: dict) -> lis
                                    scenario=spec.scenario)
     content = blocks(spec, summaries, figures, record)
     title = f"nspi {spec.kind} {spec.scenario}"
-    _atomic_write(root / "report.md", render_markdown(content, root).encode("utf-8"))
-    _atomic_write(root / "report.html", render_html(content, title).encode("utf-8"))
+    atomic_write(root / "report.md", render_markdown(content, root).encode("utf-8"))
+    atomic_write(root / "report.html", render_html(content, title).encode("utf-8"))
     return [root / "report.md", root / "report.html", *(p for _, p, _ in figures)]

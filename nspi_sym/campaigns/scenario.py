@@ -15,9 +15,12 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .errors import ConfigError
-from .hierarchy import Hierarchy
-from .pd import PD
+from ..controllers.ilqr import ILQR
+from ..controllers.path_integral import PathIntegral
+from ..controllers.pd import PD
+from ..errors import ConfigError
+from ..hierarchy import Hierarchy
+from ..params import parameter
 
 CONTROLLERS = ("pd", "pi", "ilqr")
 
@@ -159,7 +162,6 @@ def level_controller(kind: str, pd: PD, values: dict, running_cost: ca.SX, termi
     if kind == "pd":
         return pd
     if kind == "pi":
-        from .path_integral import PathIntegral
 
         return PathIntegral(
             samples=values["samples"],
@@ -174,7 +176,6 @@ def level_controller(kind: str, pd: PD, values: dict, running_cost: ca.SX, termi
             threads=values.get("threads") or None,
         )
     if kind == "ilqr":
-        from .ilqr import ILQR
 
         return ILQR(
             horizon=values["ilqr_horizon"],
@@ -196,7 +197,6 @@ def goal_costs(error: ca.SX, obstacle, values: dict):
     w_c = ``clearance_weight`` penalising rollouts that enter the obstacle task's activation
     zone (d_i < d_on, the obstacle task's threshold). Returns (L, φ, [parameters]).
     """
-    from .params import parameter
 
     w = parameter("cost.weight", values["cost_weight"])
     w_T = parameter("cost.terminal_weight", values["terminal_weight"])

@@ -45,11 +45,11 @@ from concurrent.futures import ThreadPoolExecutor
 import casadi as ca
 import numpy as np
 
-from .compile import compile_function
-from .lanes import lane_fold_kernel
-from .controller import ExternalController, Policy, scalar_cost
-from .errors import ConfigError, ModelError
-from .params import ParameterSet
+from ..codegen.compile import compile_function
+from ..codegen.lanes import lane_fold_kernel
+from .base import ExternalController, Policy, scalar_cost
+from ..errors import ConfigError, ModelError
+from ..params import ParameterSet
 
 
 class PathIntegral(ExternalController):
@@ -77,7 +77,7 @@ class PathIntegral(ExternalController):
     chunk : samples per compiled call (fixed, so results do not depend on ``threads``).
     keep_noise : keep every rollout's whole noise sequence after each step (``policy.noise``),
         for inspection; always on with importance sampling, which needs it for the update.
-    backend : "lanes" (SIMD code over ``lanes`` samples at once, :mod:`nspi_sym.lanes`),
+    backend : "lanes" (SIMD code over ``lanes`` samples at once, :mod:`nspi_sym.codegen.lanes`),
         "casadi" (CasADi's generated code of the mapped block) or "auto" (lanes when they
         compile). Results are reproducible for a given seed and backend; the backends lay
         the noise out differently, so the same seed gives different draws on each.
@@ -429,56 +429,3 @@ def normalised_weights(S: np.ndarray, lam: float) -> np.ndarray:
     shifted = np.where(finite, S - np.min(S[finite]), np.inf)
     w = np.exp(-shifted / lam)
     return w / np.sum(w)
-
-
-def prepare_pi_step(scenario: str, samples=None, horizon: int = 100, state=None, threads=None, overrides=None):
-    """A bound PI policy of ``scenario`` at ``state`` (default its start), compiled and warmed up.
-
-    Returns ``(step, info)``: ``step()`` runs one full PI control step (noise, rollouts,
-    weights, input) from that state; ``info`` holds samples, horizon, threads and scenario.
-    """
-    from . import scenarios
-
-    values = dict(overrides or {})
-    if samples is not None:
-        values["samples"] = samples
-    values["horizon"] = horizon
-    if threads:
-        values["threads"] = threads
-    setup = scenarios.get(scenario).build("pi", values)
-    h = setup.hierarchy
-    level = h.external_levels[0]
-    policy = level.controller.bind(h, level.index)
-    x0 = setup.x0 if state is None else h.system.check_state(state, "state")
-    p = h.parameter_vector(setup.params)
-    mem = h.initial_memory(x0, p)
-    policy.reset(x0=x0, mem=mem, t0=0.0, T=setup.T, dt=setup.dt, p=p, rng=np.random.default_rng(0))
-    policy.command(0, 0.0, x0, mem)  # warm-up
-
-    def step() -> None:
-        policy.command(0, 0.0, x0, mem)
-
-    info = {"samples": level.controller.samples, "horizon": horizon, "threads": policy.threads,
-            "scenario": scenario, "backend": policy.backend}
-    return step, info
-
-
-def timing_summary(times_ms, info: dict) -> dict:
-    """Median, 95th percentile and sample-steps per second of one PI step's times (ms)."""
-    med = float(np.median(times_ms))
-    return {"median_ms": med, "p95_ms": float(np.percentile(times_ms, 95)),
-            "sample_steps_per_s": info["samples"] * info["horizon"] / (med / 1e3), **info}
-
-
-def bench_pi_step(scenario: str, samples=None, horizon: int = 100, repeat: int = 20, state=None,
-                  threads=None, overrides=None) -> dict:
-    """Time one full PI control step (noise, rollouts, weights, input) of ``scenario``."""
-    if repeat < 1:
-        raise ConfigError(f"repeat={repeat} must be >= 1")
-    step, info = prepare_pi_step(scenario, samples, horizon, state, threads, overrides)
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        step()
-        times.append((time.perf_counter() - t0) * 1e3)
-    return timing_summary(times, info)

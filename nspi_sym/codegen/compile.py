@@ -35,7 +35,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .errors import CompileError, ConfigError
+from ..errors import CompileError, ConfigError
 
 DEFAULT_FLAGS = ("-O3", "-march=native", "-fno-math-errno", "-fno-trapping-math")
 AUTO_CHUNK_MIN = 1024  # samples per chunk chosen by BatchEvaluator(chunk=None): at least ...

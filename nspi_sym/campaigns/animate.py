@@ -13,9 +13,10 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from . import plots, runner
-from .campaign import TrialStore, load_campaign
-from .errors import ConfigError
+from ..errors import ConfigError
+from . import plots
+from .storage import TrialStore, load_campaign
+from .trial import build_setup, is_failed
 
 
 def _heading_indices(setup) -> list[int | None]:
@@ -130,9 +131,9 @@ def animate_campaign(root, trial: int, controller: str | None = None, out=None, 
     if isinstance(trial, bool) or not isinstance(trial, int) or not 0 <= trial < spec.trials:
         raise ConfigError(f"--trial {trial!r} must be an integer from 0 to {spec.trials - 1} (the campaign has {spec.trials})")
     arrays = TrialStore(root).load(spec, controller, trial)
-    if runner.is_failed(arrays):
+    if is_failed(arrays):
         raise ConfigError(f"trial {trial} of {controller!r} diverged ({arrays['error']}); it has no trajectory to animate")
-    setup = runner.build_setup(spec.scenario, "pd", spec.overrides)
+    setup = build_setup(spec.scenario, "pd", spec.overrides)
     path = Path(out) if out else root / "animations" / f"{controller}-trial-{trial:05d}.gif"
     return animate_trial(setup, arrays, path, title=f"{spec.scenario}, {controller}, trial {trial}", fps=fps,
                          max_frames=max_frames)

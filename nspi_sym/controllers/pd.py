@@ -19,8 +19,9 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from .errors import ConfigError
-from .params import Parameter, parameter
+from ..errors import ConfigError
+from ..hierarchy import LevelLaw
+from ..params import Parameter, parameter
 
 
 class PD:
@@ -38,6 +39,39 @@ class PD:
     def gain_parameters(self, task_name: str, dim: int) -> tuple[Parameter, Parameter]:
         """Gains as named parameters ``{task}.kp`` / ``{task}.kd``, validated against the task dimension."""
         return (_gain_parameter(self.kp, f"{task_name}.kp", dim), _gain_parameter(self.kd, f"{task_name}.kd", dim))
+
+    def level_law(self, level, inverse, system) -> LevelLaw:
+        """The PD law of ``level`` as SX (the inline-controller protocol of the hierarchy).
+
+        u_k = Λ_a⁺ (a ⊙ (K_p σ̃ + K_d dσ̃/dt − δ)) for relative degree 2, Λ_a⁺ (a ⊙ (K_p σ̃ − δ))
+        for relative degree 1, with Λ_a⁺ applied by ``inverse`` and a the level's activation.
+        """
+        task, terms, m = level.task, level.terms, level.task.dim
+        kp_par, kd_par = self.gain_parameters(task.name, m)
+        if terms.relative_degree == 1 and np.any(self.kd != 0):
+            raise ConfigError(
+                f"level {level.index + 1} ({task.name}): the task has relative degree 1 on system {system.name!r}, "
+                f"so its PD law is first order, u = Λ⁺(K_p σ̃ − δ), with no derivative term; "
+                f"kd={self.kd.tolist()} would be ignored, give kd=0"
+            )
+        Kp = gain_matrix(kp_par, m)
+        err = level.error
+        if terms.relative_degree == 1:
+            return LevelLaw(inverse.apply(level.activation * (ca.mtimes(Kp, err) - level.delta)), [kp_par])
+        Kd = gain_matrix(kd_par, m)
+        law = LevelLaw(None, [kp_par, kd_par])
+        if self.derivative == "analytic":
+            err_rate = -terms.expr["hdot"]
+        else:
+            prev = ca.SX.sym(f"prev_err_{task.name}", m)
+            fd_dt = parameter(f"{task.name}.fd_dt", 0.01)
+            law.parameters.append(fd_dt)
+            law.memory.append(prev)
+            law.memory_next.append(err)
+            err_rate = (err - prev) / fd_dt.symbol
+        rhs = ca.mtimes(Kp, err) + ca.mtimes(Kd, err_rate) - level.delta
+        law.u = inverse.apply(level.activation * rhs)
+        return law
 
     def __repr__(self) -> str:
         return f"PD(kp={self.kp.tolist()}, kd={self.kd.tolist()}, derivative={self.derivative!r})"

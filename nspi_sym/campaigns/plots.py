@@ -1,6 +1,6 @@
 """Figures of runs and comparisons (PNG, headless).
 
-Every function takes the scenario's :class:`~nspi_sym.scenario.Setup` (for the geometry:
+Every function takes the scenario's :class:`~nspi_sym.campaigns.scenario.Setup` (for the geometry:
 obstacles, goal, which states are the agents' positions) and the stored trial arrays grouped
 by controller, ``{controller: [arrays of trial 0, trial 1, ...]}``, and writes one PNG. The
 figures reproduce the paper's (Section V):

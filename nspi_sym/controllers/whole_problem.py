@@ -2,7 +2,7 @@
 
 The classic alternative to a task hierarchy: forget priorities and projections, write one
 cost for all tasks and let iLQR find the inputs u of the system ẋ = f(x) + G(x)u directly,
-as a receding-horizon controller. From a scenario :class:`~nspi_sym.scenario.Setup`:
+as a receding-horizon controller. From a scenario :class:`~nspi_sym.campaigns.scenario.Setup`:
 
 * the goal task (``setup.goal_level``) contributes the running cost L(x) and terminal cost
   φ(x) of its controller when it has them (a setup built for ``"ilqr"`` or ``"pi"``), else
@@ -29,12 +29,12 @@ import time
 import casadi as ca
 import numpy as np
 
-from .compile import BufferedCall, compile_function
-from .errors import ConfigError
+from ..codegen.compile import BufferedCall, compile_function
+from ..errors import ConfigError
 from .ilqr import (STAT_KEYS, ILQR, ILQRSolver, LineSearch, OptimalControlProblem, Regularisation, check_bounds,
                    record_stats)
-from .params import ParameterSet
-from .simulate import SimulationResult, explicit_step
+from ..params import ParameterSet
+from ..simulate import SimulationResult, explicit_step
 
 DEFAULT_GOAL_WEIGHT = 0.07  # 1/(m² s): the single-agent scenario's L = 0.07‖p − p_g‖²
 DEFAULT_OBSTACLE_WEIGHT = 10.0  # 1/(m² s)
@@ -76,7 +76,7 @@ def whole_problem_costs(setup, *, goal_weight: float | None = None, obstacle_wei
 
 
 def whole_problem(setup, *, alpha: float | None = None, method: str | None = None, **weights):
-    """The folded problem as an :class:`~nspi_sym.ilqr.OptimalControlProblem` and its parameters.
+    """The folded problem as an :class:`~nspi_sym.controllers.ilqr.OptimalControlProblem` and its parameters.
 
     Returns (problem, parameter ParameterSet of the extra cost parameters). The problem's p is
     [dt; hierarchy parameters; extra cost parameters].
@@ -138,7 +138,7 @@ def simulate_whole_problem(
     applied input. ``T`` overrides the setup's duration (s). Errors, activation and
     clearance are the hierarchy's diagnostics evaluated on the states; ``stats`` holds
     ``whole.iterations``, ``whole.cost``, ``whole.solve_ms``, ... (see
-    :data:`nspi_sym.ilqr.STAT_KEYS`), one number per control step.
+    :data:`nspi_sym.controllers.ilqr.STAT_KEYS`), one number per control step.
     """
     h = setup.hierarchy
     sys = h.system

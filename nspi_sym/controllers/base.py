@@ -20,7 +20,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from .errors import ModelError
+from ..errors import ModelError
 
 
 class ExternalController:

@@ -1,0 +1,103 @@
+"""What a campaign computes: its spec, its identity (the key of its results) and its seeds.
+
+A campaign runs ``trials`` seeded trials of each of its controllers on one scenario. Trial i's
+seed is derived from the campaign seed S and the index alone, ``SeedSequence(S, spawn_key=(i,))``
+(the i-th child of ``SeedSequence(S)``), so a trial's result does not depend on how many workers
+run the campaign or in which order. The key is a hash of the kind, scenario, seed and every
+parameter value that can change a result (:data:`RESULT_NEUTRAL` ones are left out).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import ConfigError
+from .json_output import clean_json
+from .trial import parse_controllers
+
+FORMAT = 1
+RESULT_NEUTRAL = ("threads",)
+
+
+@dataclass
+class CampaignSpec:
+    """What a campaign computes. ``key`` identifies its results (scenario, parameters, seed, kind)."""
+
+    kind: str  # "run" (one controller, flat summary) or "compare" (summary per controller)
+    scenario: str
+    controllers: list[str]
+    trials: int
+    seed: int
+    overrides: dict = field(default_factory=dict)
+    values: dict = field(default_factory=dict)
+    key: str = ""
+
+    def identity(self) -> dict:
+        return {"kind": self.kind, "scenario": self.scenario, "seed": self.seed,
+                "values": {k: v for k, v in self.values.items() if k not in RESULT_NEUTRAL}}
+
+    def to_json(self) -> dict:
+        return {"format": FORMAT, "kind": self.kind, "scenario": self.scenario, "controllers": self.controllers,
+                "trials": self.trials, "seed": self.seed, "overrides": self.overrides, "values": self.values,
+                "key": self.key}
+
+
+def make_spec(kind: str, scenario: str, controllers, trials, seed, overrides: dict | None = None) -> CampaignSpec:
+    """A validated :class:`CampaignSpec`; every mistake is a :class:`ConfigError` naming it."""
+    from .. import scenarios
+
+    if kind not in ("run", "compare"):
+        raise ConfigError(f"campaign kind {kind!r} must be 'run' or 'compare'")
+    controllers = parse_controllers(controllers)
+    if kind == "run" and len(controllers) != 1:
+        raise ConfigError(f"a run has one controller, got {controllers}; use compare for several")
+    trials = check_trials(trials)
+    seed = check_seed(seed)
+    scen = scenarios.get(scenario)
+    overrides = dict(overrides or {})
+    values = clean_json(scen.values(overrides))
+    spec = CampaignSpec(kind, scenario, controllers, trials, seed, clean_json(overrides), values)
+    spec.key = hashlib.sha256(json.dumps(spec.identity(), sort_keys=True).encode()).hexdigest()[:20]
+    return spec
+
+
+def describe_difference(old: dict, spec: CampaignSpec) -> str:
+    """What differs between a stored campaign.json and ``spec``, for error messages."""
+    diffs = []
+    for name in ("kind", "scenario", "seed"):
+        if old.get(name) != getattr(spec, name):
+            diffs.append(f"{name} {old.get(name)!r} (stored) vs {getattr(spec, name)!r} (asked)")
+    old_values = {k: v for k, v in (old.get("values") or {}).items() if k not in RESULT_NEUTRAL}
+    new_values = spec.identity()["values"]
+    changed = sorted(k for k in set(old_values) | set(new_values) if old_values.get(k) != new_values.get(k))
+    if changed:
+        shown = ", ".join(f"{k}: {old_values.get(k)!r} vs {new_values.get(k)!r}" for k in changed[:6])
+        diffs.append(f"parameters {shown}" + (" ..." if len(changed) > 6 else ""))
+    if old.get("controllers") != spec.controllers:
+        diffs.append(f"controllers {old.get('controllers')} vs {spec.controllers}")
+    if old.get("trials") != spec.trials:
+        diffs.append(f"trials {old.get('trials')} vs {spec.trials}")
+    return "; ".join(diffs) if diffs else "nothing"
+
+
+def check_trials(trials) -> int:
+    if isinstance(trials, bool) or not isinstance(trials, (int, np.integer)) or trials < 1:
+        raise ConfigError(f"trials={trials!r} must be an integer >= 1 (the number of seeds to run)")
+    return int(trials)
+
+
+def check_seed(seed) -> int:
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ConfigError(f"seed={seed!r} must be an integer >= 0")
+    return int(seed)
+
+
+def trial_seed(seed: int, index: int) -> int:
+    """The seed of trial ``index`` of a campaign seeded ``seed``: a 64-bit integer drawn from
+    ``SeedSequence(seed, spawn_key=(index,))``, independent of worker count and order."""
+    ss = np.random.SeedSequence(check_seed(seed), spawn_key=(int(index),))
+    return int(ss.generate_state(1, dtype=np.uint64)[0])

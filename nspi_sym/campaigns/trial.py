@@ -1,0 +1,169 @@
+"""One trial: build a scenario for one controller, simulate it with one seed, return its arrays.
+
+:func:`run_trial` is what a worker process (local or Dask) executes: it builds the scenario,
+simulates and returns the trajectory arrays. A trial whose state became non-finite
+(``FloatingPointError`` from the simulation) is an outcome, not an error: it is stored with its
+error message and counts as a failure. Any other exception stops the campaign (it is a bug or
+a bad parameter). The metrics of a trial are computed from the returned arrays alone
+(:mod:`nspi_sym.campaigns.summary`), so a summary rebuilt from stored trial files equals the
+summary of the run that produced them.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import socket
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..controllers.whole_problem import simulate_whole_problem
+from ..errors import ConfigError
+from ..simulate import simulate
+
+@dataclass(frozen=True)
+class ControllerKind:
+    """A controller the CLI can run: how to build the scenario and how to simulate it."""
+
+    name: str
+    build_kind: str  # the kind passed to Scenario.build ("pd", "pi", "ilqr")
+    module: str | None  # module that must be importable for it to be available
+    doc: str
+    whole: bool = False  # simulate the whole problem with iLQR (no hierarchy in the loop)
+
+
+CONTROLLERS: dict[str, ControllerKind] = {
+    "pd": ControllerKind("pd", "pd", None, "PD on every level (the paper's baseline)"),
+    "pi": ControllerKind("pi", "pi", "nspi_sym.controllers.path_integral", "path integral on the goal level, PD elsewhere (the paper's method)"),
+    "ilqr": ControllerKind("ilqr", "ilqr", "nspi_sym.controllers.ilqr", "receding-horizon iLQR on the goal level, PD elsewhere"),
+    "ilqr-whole": ControllerKind("ilqr-whole", "ilqr", "nspi_sym.controllers.whole_problem",
+                                 "iLQR on the whole problem, no hierarchy (nspi_sym.controllers.whole_problem.simulate_whole_problem)", whole=True),
+}
+
+
+def controller_available(name: str) -> tuple[bool, str]:
+    """(True, "") if controller ``name`` can run in this installation, else (False, why)."""
+    kind = CONTROLLERS.get(name)
+    if kind is None:
+        return False, f"unknown controller {name!r}; valid: {list(CONTROLLERS)}"
+    if kind.module is None:
+        return True, ""
+    try:
+        module = importlib.import_module(kind.module)
+    except ModuleNotFoundError as exc:
+        if exc.name == kind.module:
+            return False, f"controller {name!r} needs {kind.module}, which is not installed in this tree yet"
+        raise
+    if kind.whole and not hasattr(module, "simulate_whole_problem"):
+        return False, f"controller {name!r} needs {kind.module}.simulate_whole_problem, which does not exist yet"
+    return True, ""
+
+
+def available_controllers() -> list[str]:
+    return [name for name in CONTROLLERS if controller_available(name)[0]]
+
+
+def parse_controllers(text_or_list, require_available: bool = True) -> list[str]:
+    """Controller names from ``"pd,pi"`` or a list, checked: known, unique, (available)."""
+    if isinstance(text_or_list, str):
+        names = [n.strip() for n in text_or_list.split(",") if n.strip()]
+    else:
+        names = [str(n).strip() for n in text_or_list]
+    if not names:
+        raise ConfigError(f"no controller given; choose from {list(CONTROLLERS)}, e.g. --controllers pd,pi")
+    unknown = [n for n in names if n not in CONTROLLERS]
+    if unknown:
+        raise ConfigError(f"unknown controller(s) {unknown}; valid names: {list(CONTROLLERS)}")
+    dupes = sorted({n for n in names if names.count(n) > 1})
+    if dupes:
+        raise ConfigError(f"controller(s) {dupes} given more than once; list each once")
+    if require_available:
+        for n in names:
+            ok, why = controller_available(n)
+            if not ok:
+                raise ConfigError(f"{why}; available now: {available_controllers()}")
+    return names
+
+
+def build_setup(scenario: str, controller: str, overrides: dict | None = None):
+    """The :class:`~nspi_sym.campaigns.scenario.Setup` of ``scenario`` for controller ``controller``."""
+    from .. import scenarios
+
+    kind = CONTROLLERS.get(controller)
+    if kind is None:
+        raise ConfigError(f"unknown controller {controller!r}; valid names: {list(CONTROLLERS)}")
+    return scenarios.get(scenario).build(kind.build_kind, overrides or {})
+
+
+def simulate_setup(setup, controller: str, seed: int):
+    """Run ``setup`` once with ``controller`` and ``seed``; a :class:`SimulationResult`."""
+    kind = CONTROLLERS[controller]
+    if kind.whole:
+        return simulate_whole_problem(setup, seed=seed)
+    return simulate(setup.hierarchy, setup.x0, setup.T, setup.dt, params=setup.params, seed=seed, method=setup.method)
+
+
+def trial_arrays(setup, result) -> dict[str, np.ndarray]:
+    """The arrays stored for one trial: the trajectory plus what its metrics need."""
+    out = {}
+    for key, val in result.to_npz_dict().items():
+        arr = np.asarray(val)
+        if arr.dtype == object:
+            try:
+                arr = arr.astype(float)
+            except (TypeError, ValueError):
+                continue  # a non-numeric statistic cannot be stored without pickling; skip it
+        out[key] = arr
+    out["level_names"] = np.asarray(result.level_names, dtype=str)
+    goal = list(result.level_names).index(setup.goal_level)
+    out["goal_index"] = np.asarray(goal)
+    out["tolerance"] = np.asarray(float(setup.tolerance))
+    out["dt"] = np.asarray(float(setup.dt))
+    return out
+
+
+def failed_arrays(setup, error: BaseException) -> dict[str, np.ndarray]:
+    """What is stored for a trial whose simulation diverged (the state became non-finite)."""
+    names = [e.task.name for e in setup.hierarchy.levels]
+    return {
+        "failed": np.asarray(1),
+        "error": np.asarray(f"{type(error).__name__}: {error}"),
+        "level_names": np.asarray(names, dtype=str),
+        "goal_index": np.asarray(names.index(setup.goal_level)),
+        "tolerance": np.asarray(float(setup.tolerance)),
+        "dt": np.asarray(float(setup.dt)),
+        "T": np.asarray(float(setup.T)),
+    }
+
+
+def is_failed(arrays: dict) -> bool:
+    """Whether a stored trial diverged (no trajectory, counted as a failure)."""
+    return "failed" in arrays and bool(int(arrays["failed"]))
+
+
+def run_trial(task: dict) -> dict:
+    """Worker entry point: simulate one trial described by ``task`` and return its arrays.
+
+    ``task`` holds ``scenario``, ``controller``, ``overrides``, ``index`` and ``trial_seed``.
+    Compiled CasADi libraries come from :mod:`nspi_sym.codegen.compile`'s disk cache (built at most
+    once per machine) and its in-process table (loaded at most once per worker process).
+    """
+    t0 = time.perf_counter()
+    setup = build_setup(task["scenario"], task["controller"], task.get("overrides"))
+    try:
+        result = simulate_setup(setup, task["controller"], task["trial_seed"])
+    except FloatingPointError as exc:
+        # The closed loop diverged: an outcome of this controller and seed (deterministic, so
+        # recomputing cannot help), stored and counted as a failed trial.
+        arrays = failed_arrays(setup, exc)
+    else:
+        arrays = trial_arrays(setup, result)
+    return {
+        "controller": task["controller"],
+        "index": int(task["index"]),
+        "trial_seed": int(task["trial_seed"]),
+        "arrays": arrays,
+        "worker": {"pid": os.getpid(), "host": socket.gethostname(), "wall_s": time.perf_counter() - t0},
+    }

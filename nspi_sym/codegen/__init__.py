@@ -1,0 +1,15 @@
+"""Code generation: SX functions compiled to C, cached on disk and evaluated with zero copies.
+
+* :mod:`.compile`: CasADi C code generation, the compiler call, the on-disk cache keyed by the
+  function, flags and toolchain, and the zero-copy evaluators (:class:`~.compile.BufferedCall`,
+  :class:`~.compile.BatchEvaluator`).
+* :mod:`.lanes`: the lane-parallel C emitter of the path integral's rollouts (one SIMD lane
+  per sample).
+
+Imports only :mod:`nspi_sym.errors`: the core (:mod:`nspi_sym.simulate`) and the controllers
+build on it, so it knows nothing of tasks, hierarchies or controllers.
+"""
+
+from .compile import BatchEvaluator, BufferedCall, compile_function
+
+__all__ = ["BatchEvaluator", "BufferedCall", "compile_function"]
