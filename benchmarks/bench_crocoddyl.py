@@ -52,8 +52,11 @@ def check_same_model(crocoddyl, model, problem) -> float:
     for _ in range(50):
         x, u = rng.standard_normal(3), rng.standard_normal(2)
         model.calc(data, x, u)
-        worst = max(worst, float(np.max(np.abs(np.asarray(F(x, u, [])).ravel() - data.xnext))),
-                    abs(float(l(x, u, [])) - data.cost))
+        worst = max(
+            worst,
+            float(np.max(np.abs(np.asarray(F(x, u, [])).ravel() - data.xnext))),
+            abs(float(l(x, u, [])) - data.cost),
+        )
         model.calc(data, x)  # terminal node
         worst = max(worst, abs(float(phi(x, [])) - data.cost))
     return worst
@@ -72,8 +75,12 @@ def time_crocoddyl(crocoddyl, problem, solver_cls, repeat: int) -> dict:
             continue  # warm-up
         iters, cost = solver.iter, solver.cost
         per_iter.append(elapsed / max(1, solver.iter))
-    return {"cost": float(cost), "iterations": int(iters), "ms_per_iteration": float(np.median(per_iter) * 1e3),
-            "ms_per_solve": float(np.median(per_iter) * iters * 1e3)}
+    return {
+        "cost": float(cost),
+        "iterations": int(iters),
+        "ms_per_iteration": float(np.median(per_iter) * 1e3),
+        "ms_per_solve": float(np.median(per_iter) * iters * 1e3),
+    }
 
 
 def time_nspi(solver: ILQRSolver, repeat: int) -> dict:
@@ -83,10 +90,15 @@ def time_nspi(solver: ILQRSolver, repeat: int) -> dict:
         if r == 0:
             continue
         per_iter.append(res.time_s / max(1, res.iterations))
-    return {"cost": float(res.cost), "iterations": int(res.iterations), "reason": res.reason,
-            "ms_per_iteration": float(np.median(per_iter) * 1e3),
-            "ms_per_solve": float(np.median(per_iter) * res.iterations * 1e3),
-            "U": res.U, "X": res.X}
+    return {
+        "cost": float(res.cost),
+        "iterations": int(res.iterations),
+        "reason": res.reason,
+        "ms_per_iteration": float(np.median(per_iter) * 1e3),
+        "ms_per_solve": float(np.median(per_iter) * res.iterations * 1e3),
+        "U": res.U,
+        "X": res.X,
+    }
 
 
 def main(argv=None) -> int:
@@ -119,8 +131,14 @@ def main(argv=None) -> int:
     rel = abs(ours["cost"] - fddp["cost"]) / abs(fddp["cost"])
     ratio = ours["ms_per_iteration"] / fddp["ms_per_iteration"]
     result = {
-        "problem": {"model": "crocoddyl.ActionModelUnicycle", "cost_weights": [w_x, w_u], "dt": dt, "horizon": H,
-                    "x0": X0.tolist(), "model_max_difference": model_diff},
+        "problem": {
+            "model": "crocoddyl.ActionModelUnicycle",
+            "cost_weights": [w_x, w_u],
+            "dt": dt,
+            "horizon": H,
+            "x0": X0.tolist(),
+            "model_max_difference": model_diff,
+        },
         "crocoddyl_version": crocoddyl.__version__,
         "repeat": args.repeat,
         "crocoddyl_fddp": fddp,
@@ -135,10 +153,14 @@ def main(argv=None) -> int:
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     with open(args.out, "w") as fh:
         json.dump(result, fh, indent=2)
-    print(f"crocoddyl {crocoddyl.__version__} FDDP: cost {fddp['cost']:.10f}, {fddp['iterations']} iterations, "
-          f"{fddp['ms_per_iteration']:.4f} ms/iteration (DDP {ddp['ms_per_iteration']:.4f})")
-    print(f"nspi_sym iLQR:        cost {ours['cost']:.10f}, {ours['iterations']} iterations, "
-          f"{ours['ms_per_iteration']:.4f} ms/iteration ({ours['reason']})")
+    print(
+        f"crocoddyl {crocoddyl.__version__} FDDP: cost {fddp['cost']:.10f}, {fddp['iterations']} iterations, "
+        f"{fddp['ms_per_iteration']:.4f} ms/iteration (DDP {ddp['ms_per_iteration']:.4f})"
+    )
+    print(
+        f"nspi_sym iLQR:        cost {ours['cost']:.10f}, {ours['iterations']} iterations, "
+        f"{ours['ms_per_iteration']:.4f} ms/iteration ({ours['reason']})"
+    )
     print(f"relative cost difference {rel:.2e} (target <= 1e-6), time ratio iLQR/FDDP {ratio:.2f} (target <= 3)")
     print(f"wrote {args.out}")
     return 0 if result["pass"] else 1

@@ -31,9 +31,9 @@ import time
 import numpy as np
 from scipy.optimize import minimize
 
+from nspi_sym import scenarios
 from nspi_sym.campaigns import json_output, provenance, summary, trial
 from nspi_sym.campaigns.spec import trial_seed
-from nspi_sym import scenarios
 from nspi_sym.codegen.compile import BufferedCall, compile_function
 from nspi_sym.commands.bench import bench_ilqr_iter, bind_setup
 from nspi_sym.controllers.ilqr import objective_function
@@ -55,8 +55,10 @@ def iteration_section(repeat: int) -> dict:
         r["state"] = state
         r["label"] = label
         out.append(r)
-        print(f"  {scenario:13s} {label:22s} H=100: {r['median_ms']:.4f} ms/iteration "
-              f"(full solve {r['iterations']} iterations, {r['solve_ms']:.3f} ms, {r['reason']})")
+        print(
+            f"  {scenario:13s} {label:22s} H=100: {r['median_ms']:.4f} ms/iteration "
+            f"(full solve {r['iterations']} iterations, {r['solve_ms']:.3f} ms, {r['reason']})"
+        )
     single = [r["median_ms"] for r in out if r["scenario"] == "single-agent"]
     return {"cases": out, "target_ms": 2.0, "pass": bool(max(single) <= 2.0)}
 
@@ -64,7 +66,8 @@ def iteration_section(repeat: int) -> dict:
 def lbfgsb_section() -> dict:
     states = [[0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 1.0, 2.5], [5.0, -3.0, 2.0, -2.0], [-10.0, 8.0, 0.0, 1.0]]
     setup = scenarios.get("single-agent").build(
-        "ilqr", {"obstacle_centre": [1000.0, 1000.0], "ilqr_horizon": 100, "ilqr_max_iterations": 200})
+        "ilqr", {"obstacle_centre": [1000.0, 1000.0], "ilqr_horizon": 100, "ilqr_max_iterations": 200}
+    )
     out = []
     for state in states:
         policy, x0 = bind_setup(setup, state=state)
@@ -80,18 +83,38 @@ def lbfgsb_section() -> dict:
             return float(J[0]), dJ.copy()
 
         t0 = time.perf_counter()
-        ref = minimize(fun, np.zeros(solver.horizon * 2), jac=True, method="L-BFGS-B",
-                       options={"maxiter": 50000, "maxfun": 100000, "ftol": 1e-15, "gtol": 1e-10})
+        ref = minimize(
+            fun,
+            np.zeros(solver.horizon * 2),
+            jac=True,
+            method="L-BFGS-B",
+            options={"maxiter": 50000, "maxfun": 100000, "ftol": 1e-15, "gtol": 1e-10},
+        )
         t_ref = time.perf_counter() - t0
         rel = (res.cost - ref.fun) / abs(ref.fun)
-        row = {"state": state, "ilqr_cost": res.cost, "ilqr_iterations": res.iterations, "ilqr_reason": res.reason,
-               "ilqr_ms": res.time_s * 1e3, "lbfgsb_cost": float(ref.fun), "lbfgsb_iterations": int(ref.nit),
-               "lbfgsb_evaluations": n_calls[0], "lbfgsb_ms": t_ref * 1e3, "relative_difference": rel}
+        row = {
+            "state": state,
+            "ilqr_cost": res.cost,
+            "ilqr_iterations": res.iterations,
+            "ilqr_reason": res.reason,
+            "ilqr_ms": res.time_s * 1e3,
+            "lbfgsb_cost": float(ref.fun),
+            "lbfgsb_iterations": int(ref.nit),
+            "lbfgsb_evaluations": n_calls[0],
+            "lbfgsb_ms": t_ref * 1e3,
+            "relative_difference": rel,
+        }
         out.append(row)
-        print(f"  from {state}: iLQR {res.cost:.8f} ({res.iterations} it, {res.time_s * 1e3:.2f} ms), "
-              f"L-BFGS-B {ref.fun:.8f} ({ref.nit} it, {t_ref * 1e3:.1f} ms): (iLQR − L-BFGS-B)/L-BFGS-B = {rel:.2e}")
-    return {"horizon": 100, "cases": out, "target_relative": 0.01,
-            "pass": bool(all(r["relative_difference"] <= 0.01 for r in out))}
+        print(
+            f"  from {state}: iLQR {res.cost:.8f} ({res.iterations} it, {res.time_s * 1e3:.2f} ms), "
+            f"L-BFGS-B {ref.fun:.8f} ({ref.nit} it, {t_ref * 1e3:.1f} ms): (iLQR − L-BFGS-B)/L-BFGS-B = {rel:.2e}"
+        )
+    return {
+        "horizon": 100,
+        "cases": out,
+        "target_relative": 0.01,
+        "pass": bool(all(r["relative_difference"] <= 0.01 for r in out)),
+    }
 
 
 def closed_loop_rows(trials: int, pi_trials: int, pi_samples: int, pi_horizon: int) -> list[tuple]:
@@ -102,21 +125,43 @@ def closed_loop_rows(trials: int, pi_trials: int, pi_samples: int, pi_horizon: i
             (sc, "pd", {}, 1, "PD (deterministic)"),
             (sc, "ilqr", {}, 1, "iLQR in hierarchy, H=100, zero initial guess (deterministic)"),
             (sc, "ilqr", {"ilqr_initial_noise": 0.1}, trials, "iLQR in hierarchy, H=100, initial noise 0.1"),
-            (sc, "ilqr", {"ilqr_initial_noise": 0.1, "activation": "smooth"}, trials,
-             "iLQR in hierarchy, H=100, initial noise 0.1, smooth activation"),
+            (
+                sc,
+                "ilqr",
+                {"ilqr_initial_noise": 0.1, "activation": "smooth"},
+                trials,
+                "iLQR in hierarchy, H=100, initial noise 0.1, smooth activation",
+            ),
             (sc, "ilqr-whole", {}, 1, "whole-problem iLQR, H=100 (deterministic)"),
             (sc, "ilqr-whole", {"ilqr_initial_noise": 0.1}, trials, "whole-problem iLQR, H=100, initial noise 0.1"),
         ]
         if sc == "single-agent":
             rows += [
-                (sc, "ilqr", {"ilqr_initial_noise": 0.1, "ilqr_horizon": 300}, trials,
-                 "iLQR in hierarchy, H=300, initial noise 0.1"),
-                (sc, "ilqr-whole", {"ilqr_initial_noise": 0.1, "ilqr_horizon": 300}, trials,
-                 "whole-problem iLQR, H=300, initial noise 0.1"),
+                (
+                    sc,
+                    "ilqr",
+                    {"ilqr_initial_noise": 0.1, "ilqr_horizon": 300},
+                    trials,
+                    "iLQR in hierarchy, H=300, initial noise 0.1",
+                ),
+                (
+                    sc,
+                    "ilqr-whole",
+                    {"ilqr_initial_noise": 0.1, "ilqr_horizon": 300},
+                    trials,
+                    "whole-problem iLQR, H=300, initial noise 0.1",
+                ),
             ]
             if pi_trials:
-                rows.append((sc, "pi", {"samples": pi_samples, "horizon": pi_horizon}, pi_trials,
-                             f"PI, M={pi_samples}, receding H={pi_horizon} (reduced from the paper's 10^4, shrinking)"))
+                rows.append(
+                    (
+                        sc,
+                        "pi",
+                        {"samples": pi_samples, "horizon": pi_horizon},
+                        pi_trials,
+                        f"PI, M={pi_samples}, receding H={pi_horizon} (reduced from the paper's 10^4, shrinking)",
+                    )
+                )
         elif pi_trials:
             rows.append((sc, "pi", {}, pi_trials, "PI, paper's settings (M=10^4, shrinking horizon)"))
     return rows
@@ -132,31 +177,44 @@ def closed_loop_section(trials: int, pi_trials: int, pi_samples: int, pi_horizon
         metrics, ms = [], []
         t0 = time.perf_counter()
         for i in range(n):
-            task = {"scenario": scenario, "controller": controller, "overrides": overrides, "index": i,
-                    "trial_seed": trial_seed(seed, i)}
+            task = {
+                "scenario": scenario,
+                "controller": controller,
+                "overrides": overrides,
+                "index": i,
+                "trial_seed": trial_seed(seed, i),
+            }
             arrays = trial.run_trial(task)["arrays"]
             metrics.append(summary.trial_metrics(arrays))
             ms.append(np.asarray(arrays["controller_ms"], dtype=float))
-            iters = arrays.get("stats_goal.iterations", arrays.get("stats_centroid.iterations",
-                                                                   arrays.get("stats_whole.iterations")))
+            iters = arrays.get(
+                "stats_goal.iterations", arrays.get("stats_centroid.iterations", arrays.get("stats_whole.iterations"))
+            )
         wall = time.perf_counter() - t0
         ms = np.concatenate(ms)
         clear = [m["min_clearance"] for m in metrics]
         row = {
-            "scenario": scenario, "controller": controller, "overrides": overrides, "label": label, "trials": n,
+            "scenario": scenario,
+            "controller": controller,
+            "overrides": overrides,
+            "label": label,
+            "trials": n,
             "success_rate": float(np.mean([m["success"] for m in metrics])),
             "final_error_mean": float(np.mean([m["final_error"] for m in metrics])),
             "final_error_max": float(np.max([m["final_error"] for m in metrics])),
             "min_clearance": float(np.min(clear)),
             "collisions": int(sum(m["collided"] for m in metrics)),
-            "ms_per_step_median": float(np.median(ms)), "ms_per_step_p95": float(np.percentile(ms, 95)),
+            "ms_per_step_median": float(np.median(ms)),
+            "ms_per_step_p95": float(np.percentile(ms, 95)),
             "iterations_mean": None if iters is None else float(np.mean(iters)),
             "wall_s": wall,
         }
         out.append(row)
-        print(f"  {scenario:13s} {label:70s} success {row['success_rate']:.0%} final error "
-              f"{row['final_error_mean']:.2f} m, min clearance {row['min_clearance']:.2f} m, "
-              f"{row['ms_per_step_median']:.3f} ms/step")
+        print(
+            f"  {scenario:13s} {label:70s} success {row['success_rate']:.0%} final error "
+            f"{row['final_error_mean']:.2f} m, min clearance {row['min_clearance']:.2f} m, "
+            f"{row['ms_per_step_median']:.3f} ms/step"
+        )
     return {"seed": seed, "rows": out}
 
 
@@ -170,7 +228,11 @@ def main(argv=None) -> int:
     ap.add_argument("--skip", action="append", default=[], choices=SECTIONS, help="skip a section (repeatable)")
     ap.add_argument("--out", default=os.path.join(HERE, "results", "ilqr.json"))
     args = ap.parse_args(argv)
-    result = {"machine": provenance.machine(), "versions": provenance.versions(), "started": time.strftime("%Y-%m-%d %H:%M:%S")}
+    result = {
+        "machine": provenance.machine(),
+        "versions": provenance.versions(),
+        "started": time.strftime("%Y-%m-%d %H:%M:%S"),
+    }
     ok = True
     if "iteration" not in args.skip:
         print("iteration time (backward + forward with line search), H = 100:")

@@ -55,15 +55,22 @@ def main() -> None:
                 jobs = [({**base, "samples": M, "importance_sampling": is_on}, seed) for seed in range(args.trials)]
                 ok = pool.map(_trial, jobs)
                 rate = float(np.mean(ok))
-                rows.append({"variant": variant, "samples": M, "success_rate": rate,
-                             "seconds": time.perf_counter() - t0})
+                rows.append(
+                    {"variant": variant, "samples": M, "success_rate": rate, "seconds": time.perf_counter() - t0}
+                )
                 print(f"{variant:20s} M = {M:6d}: success {rate:.0%} ({args.trials} trials)")
     needed = {}
     for variant in ("plain", "importance_sampling"):
         hits = [r["samples"] for r in rows if r["variant"] == variant and r["success_rate"] >= args.target]
         needed[variant] = min(hits) if hits else None
-    result = {"scenario": "two-agents", "overrides": base, "trials": args.trials, "target": args.target,
-              "rows": rows, "samples_needed": needed}
+    result = {
+        "scenario": "two-agents",
+        "overrides": base,
+        "trials": args.trials,
+        "target": args.target,
+        "rows": rows,
+        "samples_needed": needed,
+    }
     print(f"samples needed for {args.target:.0%}: {needed}")
     write_results(RESULTS / "importance_sampling.json", result)
 

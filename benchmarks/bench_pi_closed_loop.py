@@ -32,7 +32,10 @@ def _trial(args):
     goal = res.level_names.index(setup.goal_level)
     final = float(res.errors[-1, goal])
     return {
-        "seed": seed, "seconds": seconds, "final_error": final, "min_clearance": res.min_clearance,
+        "seed": seed,
+        "seconds": seconds,
+        "final_error": final,
+        "min_clearance": res.min_clearance,
         "success": bool(final <= setup.tolerance and res.min_clearance >= 0),
         "finite": bool(np.all(np.isfinite(res.x))),
         "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
@@ -57,8 +60,10 @@ def main() -> None:
             with ctx.Pool(1) as pool:  # one fresh process per trial: its own peak memory
                 row = pool.map(_trial, [(scenario, seed, {"samples": 10_000, **overrides})])[0]
             rows.append(row)
-            print(f"{scenario} seed {seed}: {row['seconds']:.1f} s, final error {row['final_error']:.2f} m, "
-                  f"clearance {row['min_clearance']:.2f} m, peak {row['peak_rss_mb']:.0f} MB")
+            print(
+                f"{scenario} seed {seed}: {row['seconds']:.1f} s, final error {row['final_error']:.2f} m, "
+                f"clearance {row['min_clearance']:.2f} m, peak {row['peak_rss_mb']:.0f} MB"
+            )
         if rows:
             results[scenario] = {
                 "trials": rows,

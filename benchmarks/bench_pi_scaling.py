@@ -15,12 +15,11 @@ import os
 import platform
 import time
 
-
 import numpy as np
+from results_io import RESULTS, write_results
 
 from nspi_sym import scenarios
 from nspi_sym.commands.bench import prepare_pi_step, timing_summary
-from results_io import RESULTS, write_results
 
 
 def main() -> None:
@@ -38,8 +37,15 @@ def main() -> None:
         setup = scenarios.get("platoon").build("pi", {**overrides, "samples": 16})
         start = time.perf_counter()
         step, info = prepare_pi_step("platoon", samples=args.samples, horizon=args.horizon, overrides=overrides)
-        prepared.append((n, step, info, time.perf_counter() - start,
-                         setup.hierarchy.function("u", [setup.hierarchy.u]).n_instructions()))
+        prepared.append(
+            (
+                n,
+                step,
+                info,
+                time.perf_counter() - start,
+                setup.hierarchy.function("u", [setup.hierarchy.u]).n_instructions(),
+            )
+        )
         print(f"{n:3d} agents: compiled and warmed up in {prepared[-1][3]:.1f} s", flush=True)
     # sizes interleaved in every round, so a slow spell of the shared machine hits all of them
     times = {n: [] for n in sizes}
@@ -53,27 +59,41 @@ def main() -> None:
         r = timing_summary(times[n], info)
         r.update(agents=n, prepare_s=round(prepare_s, 2), input_instructions=instructions, times_ms=times[n])
         rows.append(r)
-        print(f"{n:3d} agents: median {r['median_ms']:9.1f} ms  ({r['median_ms'] / n:7.1f} ms per agent), "
-              f"{instructions} instructions in u, {r['backend']} backend", flush=True)
+        print(
+            f"{n:3d} agents: median {r['median_ms']:9.1f} ms  ({r['median_ms'] / n:7.1f} ms per agent), "
+            f"{instructions} instructions in u, {r['backend']} backend",
+            flush=True,
+        )
     per_agent = [r["median_ms"] / r["agents"] for r in rows]
     # growth exponent b of time ∝ N^b, least squares in log-log over the sizes N ≥ 4 (N = 1 is
     # mostly the fixed cost of a step: noise set-up, weights, Python)
     big = [r for r in rows if r["agents"] >= 4]
-    exponent = (float(np.polyfit(np.log([r["agents"] for r in big]), np.log([r["median_ms"] for r in big]), 1)[0])
-                if len(big) >= 2 else None)
+    exponent = (
+        float(np.polyfit(np.log([r["agents"] for r in big]), np.log([r["median_ms"] for r in big]), 1)[0])
+        if len(big) >= 2
+        else None
+    )
     result = {
         "machine": {"platform": platform.platform(), "cpus": os.cpu_count()},
-        "settings": {"samples": args.samples, "horizon": args.horizon, "repeat": args.repeat, "formation": args.formation},
+        "settings": {
+            "samples": args.samples,
+            "horizon": args.horizon,
+            "repeat": args.repeat,
+            "formation": args.formation,
+        },
         "rows": rows,
         "ms_per_agent": per_agent,
         "growth_exponent": exponent,
         "at_most_linear": bool(exponent <= 1.1) if exponent is not None else None,
         "note": "growth_exponent: b of a least-squares fit median_ms ∝ N^b over N >= 4; at_most_linear: b <= 1.1 "
-                "(medians of one run on a shared machine)",
+        "(medians of one run on a shared machine)",
     }
     suffix = "" if args.formation == "chain" else f"_{args.formation}"
-    print(f"growth exponent {exponent:.2f} (time ∝ N^b over N >= 4)" if exponent is not None else
-          "growth exponent needs two sizes >= 4")
+    print(
+        f"growth exponent {exponent:.2f} (time ∝ N^b over N >= 4)"
+        if exponent is not None
+        else "growth exponent needs two sizes >= 4"
+    )
     write_results(RESULTS / f"pi_scaling{suffix}.json", result)
 
 

@@ -54,19 +54,35 @@ def main() -> None:
     level = h.external_levels[0]
     pi = level.controller
     p = h.parameter_vector()
-    results = {"samples": M, "horizon": H, "machine": {"platform": platform.platform(), "cpus": os.cpu_count(),
-               "python": platform.python_version(), "numpy": np.__version__, "casadi": ca.__version__}}
+    results = {
+        "samples": M,
+        "horizon": H,
+        "machine": {
+            "platform": platform.platform(),
+            "cpus": os.cpu_count(),
+            "python": platform.python_version(),
+            "numpy": np.__version__,
+            "casadi": ca.__version__,
+        },
+    }
 
     # 1. the compiled sampler, all cores and one thread, from the start and from an active state
-    for label, threads, x0 in (("compiled", None, X_START), ("compiled_1thread", 1, X_START),
-                               ("compiled_active", None, X_ACTIVE)):
+    for label, threads, x0 in (
+        ("compiled", None, X_START),
+        ("compiled_1thread", 1, X_START),
+        ("compiled_active", None, X_ACTIVE),
+    ):
         pi.threads = threads
         policy = pi.bind(h, level.index)
         mem = h.initial_memory(x0, p)
         policy.reset(x0=x0, mem=mem, t0=0.0, T=setup.T, dt=setup.dt, p=p, rng=np.random.default_rng(0))
         med, p95 = _median_ms(lambda policy=policy, x0=x0, mem=mem: policy.command(0, 0.0, x0, mem), args.repeat)
-        results[label] = {"median_ms": med, "p95_ms": p95, "sample_steps_per_s": M * H / (med / 1e3),
-                          "threads": policy.threads}
+        results[label] = {
+            "median_ms": med,
+            "p95_ms": p95,
+            "sample_steps_per_s": M * H / (med / 1e3),
+            "threads": policy.threads,
+        }
         print(f"{label:18s} median {med:8.2f} ms  p95 {p95:8.2f} ms  ({policy.threads} threads)")
 
     # 2. same costs: compiled vs NumPy on the same noise
@@ -77,8 +93,17 @@ def main() -> None:
     policy.command(0, 0.0, X_ACTIVE, mem)
     noise = policy.noise[:, :H].astype(np.float64)  # float32 draws, used in double precision
     pi.keep_noise = False
-    kw = dict(dt=setup.dt, s_hat=pi.noise, centre=(20.0, 0.0), safe_distance=12.0, threshold=10.0, kp=3.0, kd=0.0,
-              goal=(40.0, 0.0), weight=0.07)
+    kw = dict(
+        dt=setup.dt,
+        s_hat=pi.noise,
+        centre=(20.0, 0.0),
+        safe_distance=12.0,
+        threshold=10.0,
+        kp=3.0,
+        kd=0.0,
+        goal=(40.0, 0.0),
+        weight=0.07,
+    )
     S_np = rollout_costs(X_ACTIVE, noise, **kw)
     rel = float(np.max(np.abs(S_np - policy.S[:M]) / np.maximum(1.0, np.abs(S_np))))
     results["costs_max_rel_diff"] = rel
@@ -119,8 +144,10 @@ def main() -> None:
     results["ratio_numpy_over_compiled"] = results["numpy_reference"]["median_ms"] / c
     results["ratio_casadi_map_over_compiled"] = results["casadi_map_numpy"]["median_ms"] / c
     results["targets"] = {"median_ms<=25": c <= 25.0, "numpy_ratio>=4": results["ratio_numpy_over_compiled"] >= 4}
-    print(f"ratios: NumPy/compiled {results['ratio_numpy_over_compiled']:.1f}x, "
-          f"CasADi-map/compiled {results['ratio_casadi_map_over_compiled']:.1f}x")
+    print(
+        f"ratios: NumPy/compiled {results['ratio_numpy_over_compiled']:.1f}x, "
+        f"CasADi-map/compiled {results['ratio_casadi_map_over_compiled']:.1f}x"
+    )
     write_results(RESULTS / "pi_step.json", results)
 
 

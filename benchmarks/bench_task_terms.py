@@ -33,11 +33,11 @@ import time
 
 import casadi as ca
 import numpy as np
+from results_io import RESULTS, write_results
 
 import nspi_sym
 from nspi_sym import BatchEvaluator, derive, models, tasks
 from nspi_sym.codegen.compile import DEFAULT_FLAGS, find_compiler
-from results_io import RESULTS, write_results
 
 OUTPUTS = ("h", "J", "Jdot", "Lambda", "delta")
 
@@ -48,8 +48,9 @@ def terms_function():
     task = tasks.obstacle_distance(system)
     terms = derive(system, task.h, task.params, name="obstacle")
     e = terms.expr
-    fn = ca.Function("obstacle_terms", [system.x, terms.params.symbol], [e[k] for k in OUTPUTS], ["x", "p"],
-                     list(OUTPUTS))
+    fn = ca.Function(
+        "obstacle_terms", [system.x, terms.params.symbol], [e[k] for k in OUTPUTS], ["x", "p"], list(OUTPUTS)
+    )
     return fn, terms.params
 
 
@@ -118,8 +119,9 @@ def main(argv=None) -> dict:
     fn, params = terms_function()
     rng = np.random.default_rng(0)
     # states around the paper's obstacle c = (20, 0): positions within 15 m, speeds, headings
-    X = np.column_stack([rng.uniform(5, 35, n), rng.uniform(-15, 15, n), rng.uniform(0, 2, n),
-                         rng.uniform(0, 2 * np.pi, n)])
+    X = np.column_stack(
+        [rng.uniform(5, 35, n), rng.uniform(-15, 15, n), rng.uniform(0, 2, n), rng.uniform(0, 2 * np.pi, n)]
+    )
     p = params.vector()
 
     # (a) compiled, batched, zero copy
@@ -134,8 +136,10 @@ def main(argv=None) -> dict:
         return [np.asarray(o) for o in fmap(XT, p)]
 
     res_b = casadi_map()
-    res_b = [r.reshape(fn.size_out(i)[0], n, fn.size_out(i)[1]).transpose(1, 0, 2).reshape(n, -1)
-             for i, r in enumerate(res_b)]
+    res_b = [
+        r.reshape(fn.size_out(i)[0], n, fn.size_out(i)[1]).transpose(1, 0, 2).reshape(n, -1)
+        for i, r in enumerate(res_b)
+    ]
     # (c) NumPy closed forms
     out_c = [np.empty((n, fn.nnz_out(i))) for i in range(fn.n_out())]
     numpy_terms(X, p, out_c)
@@ -153,8 +157,10 @@ def main(argv=None) -> dict:
         chunks[str(chunk)] = statistics.median(_time(lambda be=be: be(X, p, out=out_a), max(10, args.repeat // 2)))
         be.close()
 
-    med = {k: statistics.median(v) for k, v in (("compiled", t_a), ("casadi_map", t_b), ("numpy", t_c),
-                                                   ("compiled_1thread", t_a1))}
+    med = {
+        k: statistics.median(v)
+        for k, v in (("compiled", t_a), ("casadi_map", t_b), ("numpy", t_c), ("compiled_1thread", t_a1))
+    }
     result = {
         "benchmark": "unicycle obstacle task terms (h, J, Jdot, Lambda, delta)",
         "n_states": n,
@@ -173,9 +179,15 @@ def main(argv=None) -> dict:
         "chunk_sweep_1thread_median_s": chunks,
         "flags": list(DEFAULT_FLAGS),
         "compiler": find_compiler(),
-        "machine": {"cpus": os.cpu_count(), "load_average_1min": os.getloadavg()[0], "platform": platform.platform(),
-                    "python": sys.version.split()[0], "casadi": ca.__version__, "numpy": np.__version__,
-                    "nspi_sym": nspi_sym.__version__},
+        "machine": {
+            "cpus": os.cpu_count(),
+            "load_average_1min": os.getloadavg()[0],
+            "platform": platform.platform(),
+            "python": sys.version.split()[0],
+            "casadi": ca.__version__,
+            "numpy": np.__version__,
+            "nspi_sym": nspi_sym.__version__,
+        },
     }
     batch.close()
     batch1.close()
@@ -184,8 +196,10 @@ def main(argv=None) -> dict:
     for k in ("compiled", "compiled_1thread", "casadi_map", "numpy"):
         print(f"  {k:18s} {med[k] * 1e3:9.3f} ms  ({med[k] / n * 1e9:7.1f} ns/state)")
     print(f"  casadi_map / compiled = {result['ratio_casadi_map_over_compiled']:.1f}x (target >= 5)")
-    print(f"  numpy / compiled      = {result['ratio_numpy_over_compiled']:.2f}x (target >= 1); "
-          f"with 1 thread {result['ratio_numpy_over_compiled_1thread']:.2f}x")
+    print(
+        f"  numpy / compiled      = {result['ratio_numpy_over_compiled']:.2f}x (target >= 1); "
+        f"with 1 thread {result['ratio_numpy_over_compiled_1thread']:.2f}x"
+    )
     print("  chunk sweep (1 thread): " + ", ".join(f"{k}: {v * 1e3:.3f} ms" for k, v in chunks.items()))
     return result
 

@@ -27,8 +27,10 @@ from nspi_sym import tasks
 def build(projector="successive", damping=0.0):
     arm = ns.models.planar_arm(3)  # unit links, x = [q; q̇], u = q̈
     levels = [
-        (tasks.link_point_obstacle(arm, link=2, centre=(1.0, 1.0), radius=0.3, safe_distance=0.6, threshold=0.5),
-         ns.PD(20.0, 8.0)),
+        (
+            tasks.link_point_obstacle(arm, link=2, centre=(1.0, 1.0), radius=0.3, safe_distance=0.6, threshold=0.5),
+            ns.PD(20.0, 8.0),
+        ),
         (tasks.end_effector_position(arm, target=(0.2, 1.8)), ns.PD(4.0, 4.0)),
         (tasks.joint_centering(arm), ns.PD(1.0, 2.0)),
     ]
@@ -48,8 +50,10 @@ def main(argv=None):
     names = result.level_names
     for k, name in enumerate(names):
         print(f"level {k + 1} {name:16s} error: start {result.errors[0, k]:.3f}, end {result.errors[-1, k]:.3f}")
-    print(f"elbow clearance to the obstacle surface: min {result.min_clearance:.3f} m; "
-          f"obstacle task active {100 * result.activation[:, 0].mean():.0f}% of the time")
+    print(
+        f"elbow clearance to the obstacle surface: min {result.min_clearance:.3f} m; "
+        f"obstacle task active {100 * result.activation[:, 0].mean():.0f}% of the time"
+    )
 
     # strict priority while the elbow task is active: move the level-2 target, level 1 must not notice
     active = np.flatnonzero(result.activation[:, 0] == 1.0)
@@ -58,8 +62,10 @@ def main(argv=None):
         x = result.x[active[0]]
         a0 = float(acc(x=x, mem=[], v=[], p=h.parameter_vector())["acc"])
         a1 = float(acc(x=x, mem=[], v=[], p=h.parameter_vector({"end_effector.target": [1.5, -0.5]}))["acc"])
-        print(f"at t = {result.t[active[0]]:.3f} s (elbow task active): moving the end-effector target changes the "
-              f"elbow task's acceleration by {abs(a0 - a1):.1e} (it is {a0:.3f} m/s²)")
+        print(
+            f"at t = {result.t[active[0]]:.3f} s (elbow task active): moving the end-effector target changes the "
+            f"elbow task's acceleration by {abs(a0 - a1):.1e} (it is {a0:.3f} m/s²)"
+        )
     return result
 
 

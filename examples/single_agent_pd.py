@@ -32,11 +32,15 @@ def main(argv=None):
 
     k = result.level_names.index(setup.goal_level)
     final = result.final_errors[k]
-    print(f"final distance to goal: {final:.2f} m (tolerance {setup.tolerance} m) -> "
-          f"{'reached' if final <= setup.tolerance else 'NOT reached (stuck)'}")
+    print(
+        f"final distance to goal: {final:.2f} m (tolerance {setup.tolerance} m) -> "
+        f"{'reached' if final <= setup.tolerance else 'NOT reached (stuck)'}"
+    )
     print(f"closest approach to the obstacle surface: {result.min_clearance:.2f} m")
-    print(f"furthest x reached: {result.x[:, 0].max():.2f} m; obstacle task active "
-          f"{100 * result.activation[:, 0].mean():.0f}% of the time")
+    print(
+        f"furthest x reached: {result.x[:, 0].max():.2f} m; obstacle task active "
+        f"{100 * result.activation[:, 0].mean():.0f}% of the time"
+    )
     print(f"controller time per step: median {np.median(result.controller_ms) * 1e3:.1f} µs")
 
     if args.plot:

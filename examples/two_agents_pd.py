@@ -33,8 +33,13 @@ def main(argv=None):
     setup = scenarios.get("two-agents").build("pd", dict(parse_assignment(a) for a in args.set))
     h = setup.hierarchy
     if args.projector != h.projector:  # same tasks and controllers, other projector
-        h = ns.Hierarchy(h.system, [ns.Level(e.task, e.controller) for e in h.levels],
-                         projector=args.projector, damping=h.damping, name=f"{h.name}_{args.projector}")
+        h = ns.Hierarchy(
+            h.system,
+            [ns.Level(e.task, e.controller) for e in h.levels],
+            projector=args.projector,
+            damping=h.damping,
+            name=f"{h.name}_{args.projector}",
+        )
     print(h.describe())
     result = ns.simulate(h, setup.x0, setup.T, setup.dt, method=setup.method, params=setup.params)
 
@@ -43,11 +48,15 @@ def main(argv=None):
     centroid = (x[:, 0:2] + x[:, 4:6]) / 2
     spacing = np.linalg.norm(x[:, 0:2] - x[:, 4:6], axis=1)
     final = result.final_errors[k]
-    print(f"final centroid distance to goal: {final:.2f} m (tolerance {setup.tolerance} m) -> "
-          f"{'reached' if final <= setup.tolerance else 'NOT reached'}; closest ever {result.errors[:, k].min():.2f} m")
+    print(
+        f"final centroid distance to goal: {final:.2f} m (tolerance {setup.tolerance} m) -> "
+        f"{'reached' if final <= setup.tolerance else 'NOT reached'}; closest ever {result.errors[:, k].min():.2f} m"
+    )
     print(f"final centroid: ({centroid[-1, 0]:.1f}, {centroid[-1, 1]:.1f}) m, goal {setup.goal}")
     print(f"closest approach to the obstacle surface: {result.min_clearance:.2f} m")
-    print(f"agent spacing: {spacing.min():.2f}..{spacing.max():.2f} m (desired {setup.hierarchy.params['spacing.distance'].default[0]:g} m)")
+    print(
+        f"agent spacing: {spacing.min():.2f}..{spacing.max():.2f} m (desired {setup.hierarchy.params['spacing.distance'].default[0]:g} m)"
+    )
 
     if args.plot:
         import matplotlib

@@ -16,7 +16,9 @@ COMMANDS = ("derive", "show", "run", "compare", "bench", "animate", "demo")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="nspi", description="Task-hierarchical control with PD, path-integral and iLQR levels")
+    parser = argparse.ArgumentParser(
+        prog="nspi", description="Task-hierarchical control with PD, path-integral and iLQR levels"
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name in COMMANDS:

@@ -181,7 +181,5 @@ def derive(system: ControlAffineSystem, h, params: ParameterSet | None = None, n
         "delta": ca.densify(delta),
     }
     names_in = ["x"] + (["p"] if all_params.size else [])
-    funcs = {
-        key: ca.Function(f"{name}_{key}", inputs, [value], names_in, [key]) for key, value in expr.items()
-    }
+    funcs = {key: ca.Function(f"{name}_{key}", inputs, [value], names_in, [key]) for key, value in expr.items()}
     return TaskTerms(system=system, relative_degree=degree, params=all_params, expr=expr, **funcs)

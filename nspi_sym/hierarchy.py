@@ -122,8 +122,15 @@ class Hierarchy:
     rank_tol : relative threshold below which a row counts as dependent (rank-revealing form).
     """
 
-    def __init__(self, system: ControlAffineSystem, levels, projector: str = "successive",
-                 damping: float = 0.0, rank_tol: float = 1e-9, name: str = "hierarchy"):
+    def __init__(
+        self,
+        system: ControlAffineSystem,
+        levels,
+        projector: str = "successive",
+        damping: float = 0.0,
+        rank_tol: float = 1e-9,
+        name: str = "hierarchy",
+    ):
         if not isinstance(system, ControlAffineSystem):
             raise ConfigError(f"system must be a ControlAffineSystem, got {type(system).__name__}")
         if projector not in ("successive", "augmented"):
@@ -183,7 +190,7 @@ class Hierarchy:
             # hard: Λ_a⁺ of the activated rows; smooth: Λ⁺ with the rows blended by a
             inv = self._pinv(Lam if task.smooth else Lam_used)
             factor = I - ca.mtimes(inv.matrix, Lam_used)
-            apply = (lambda P, Ls: (lambda w: w - P.apply(ca.mtimes(Ls, w))))(inv, Lam_used)
+            apply = (lambda P, Ls: lambda w: w - P.apply(ca.mtimes(Ls, w)))(inv, Lam_used)
             entry = LevelTerms(k, task, ctrl, terms, a, Lam_used, delta, sigma, err)
             if getattr(ctrl, "external", False):
                 self.params.merge(getattr(ctrl, "params", ParameterSet()))
@@ -297,8 +304,13 @@ class Hierarchy:
     def function(self, name: str, outputs: Sequence[ca.SX], out_names: Sequence[str] | None = None) -> ca.Function:
         """A casadi.Function of (x, mem, v, p) returning ``outputs`` (dense)."""
         outs = [ca.densify(o) for o in outputs]
-        return ca.Function(f"{self.name}_{name}", self.inputs, outs, ["x", "mem", "v", "p"],
-                           list(out_names) if out_names else [f"o{i}" for i in range(len(outs))])
+        return ca.Function(
+            f"{self.name}_{name}",
+            self.inputs,
+            outs,
+            ["x", "mem", "v", "p"],
+            list(out_names) if out_names else [f"o{i}" for i in range(len(outs))],
+        )
 
     def control_function(self) -> ca.Function:
         """(x, mem, v, p) -> (u, mem_next): the hierarchy's input and the PD memory update."""
@@ -310,10 +322,14 @@ class Hierarchy:
         """(x, mem, v, p) -> (error norms per level, activation per level (max over rows), clearance, goal error)."""
         if "diag" not in self._functions:
             errs = ca.vertcat(*(ca.norm_2(e.error) for e in self.levels))
-            acts = ca.vertcat(*(ca.mmax(e.activation) if e.activation.numel() > 1 else e.activation for e in self.levels))
+            acts = ca.vertcat(
+                *(ca.mmax(e.activation) if e.activation.numel() > 1 else e.activation for e in self.levels)
+            )
             clear = [e.task.clearance for e in self.levels if e.task.clearance is not None]
             clearance = ca.vertcat(*clear) if clear else ca.SX(0, 1)
-            self._functions["diag"] = self.function("diagnostics", [errs, acts, clearance], ["errors", "activation", "clearance"])
+            self._functions["diag"] = self.function(
+                "diagnostics", [errs, acts, clearance], ["errors", "activation", "clearance"]
+            )
         return self._functions["diag"]
 
     def task_acceleration(self, level) -> ca.SX:
@@ -337,6 +353,8 @@ class Hierarchy:
     def describe(self) -> str:
         lines = [f"hierarchy {self.name!r} on {self.system!r}, projector={self.projector}, damping={self.damping}"]
         for e in self.levels:
-            lines.append(f"  level {e.index + 1}: task {e.task.name!r} (dim {e.task.dim}, relative degree "
-                         f"{e.terms.relative_degree}) controlled by {e.controller!r}")
+            lines.append(
+                f"  level {e.index + 1}: task {e.task.name!r} (dim {e.task.dim}, relative degree "
+                f"{e.terms.relative_degree}) controlled by {e.controller!r}"
+            )
         return "\n".join(lines)

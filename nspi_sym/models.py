@@ -23,7 +23,12 @@ def unicycle(name: str = "unicycle") -> ControlAffineSystem:
     f = ca.vertcat(s * ca.cos(th), s * ca.sin(th), 0, 0)
     G = ca.SX([[0, 0], [0, 0], [1, 0], [0, 1]])
     return ControlAffineSystem(
-        x=x, u=ca.vertcat(a, w), f=f, G=G, q=ca.vertcat(px, py, th), name=name,
+        x=x,
+        u=ca.vertcat(a, w),
+        f=f,
+        G=G,
+        q=ca.vertcat(px, py, th),
+        name=name,
         groups={"position": [0, 1], "speed": [2], "heading": [3]},
     )
 
@@ -38,8 +43,9 @@ def kinematic_unicycle(name: str = "kinematic_unicycle") -> ControlAffineSystem:
     x = ca.vertcat(px, py, th)
     f = ca.SX.zeros(3, 1)
     G = ca.vertcat(ca.horzcat(ca.cos(th), 0), ca.horzcat(ca.sin(th), 0), ca.horzcat(0, 1))
-    return ControlAffineSystem(x=x, u=ca.vertcat(v, w), f=f, G=G, name=name,
-                               groups={"position": [0, 1], "heading": [2]})
+    return ControlAffineSystem(
+        x=x, u=ca.vertcat(v, w), f=f, G=G, name=name, groups={"position": [0, 1], "heading": [2]}
+    )
 
 
 def double_integrator(name: str = "double_integrator", dim: int = 2) -> ControlAffineSystem:
@@ -51,8 +57,15 @@ def double_integrator(name: str = "double_integrator", dim: int = 2) -> ControlA
     a = ca.vertcat(*(ca.SX.sym(f"a{i}") for i in range(dim)))
     f = ca.vertcat(v, ca.SX.zeros(dim, 1))
     G = ca.vertcat(ca.SX.zeros(dim, dim), ca.SX.eye(dim))
-    return ControlAffineSystem(x=ca.vertcat(p, v), u=a, f=f, G=G, q=p, name=name,
-                               groups={"position": list(range(dim)), "velocity": list(range(dim, 2 * dim))})
+    return ControlAffineSystem(
+        x=ca.vertcat(p, v),
+        u=a,
+        f=f,
+        G=G,
+        q=p,
+        name=name,
+        groups={"position": list(range(dim)), "velocity": list(range(dim, 2 * dim))},
+    )
 
 
 def planar_arm(n_links: int = 3, lengths=None, name: str = "planar_arm") -> ControlAffineSystem:
@@ -68,8 +81,15 @@ def planar_arm(n_links: int = 3, lengths=None, name: str = "planar_arm") -> Cont
     acc = ca.vertcat(*(ca.SX.sym(f"ddq{i + 1}") for i in range(n_links)))
     f = ca.vertcat(dth, ca.SX.zeros(n_links, 1))
     G = ca.vertcat(ca.SX.zeros(n_links, n_links), ca.SX.eye(n_links))
-    system = ControlAffineSystem(x=ca.vertcat(th, dth), u=acc, f=f, G=G, q=th, name=name,
-                                 groups={"joints": list(range(n_links)), "joint_rates": list(range(n_links, 2 * n_links))})
+    system = ControlAffineSystem(
+        x=ca.vertcat(th, dth),
+        u=acc,
+        f=f,
+        G=G,
+        q=th,
+        name=name,
+        groups={"joints": list(range(n_links)), "joint_rates": list(range(n_links, 2 * n_links))},
+    )
     lengths = [1.0] * n_links if lengths is None else [float(v) for v in lengths]
     if len(lengths) != n_links or any(v <= 0 for v in lengths):
         raise ModelError(f"lengths={lengths!r} must be {n_links} positive numbers (m)")

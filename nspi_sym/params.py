@@ -55,7 +55,7 @@ class ParameterSet:
             )
         self._items[par.name] = par
 
-    def merge(self, other: "ParameterSet") -> None:
+    def merge(self, other: ParameterSet) -> None:
         for par in other:
             self.add(par)
 
@@ -103,9 +103,7 @@ class ParameterSet:
         for name, par in self._items.items():
             value = np.atleast_1d(np.asarray(values.get(name, par.default), dtype=float)).ravel()
             if value.size != par.size:
-                raise ConfigError(
-                    f"parameter {name!r} needs {par.size} value(s), got {value.size} ({values[name]!r})"
-                )
+                raise ConfigError(f"parameter {name!r} needs {par.size} value(s), got {value.size} ({values[name]!r})")
             if not np.all(np.isfinite(value)):
                 raise ConfigError(f"parameter {name!r} must be finite, got {values[name]!r}")
             parts.append(value)

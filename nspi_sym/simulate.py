@@ -106,9 +106,13 @@ def _step_function(h: Hierarchy, method: str) -> ca.Function:
     F = ca.Function("rhs", [x, mem, v, p, lo, hi], [rhs])
     x_next = explicit_step(lambda xx: F(xx, mem, v, p, lo, hi), x, dt, method)
     u = clipped  # the input applied over the step: the one at its start state
-    return ca.Function(f"{h.name}_step_{method}", [x, mem, v, p, dt, lo, hi],
-                       [x_next, u, h.mem_next], ["x", "mem", "v", "p", "dt", "u_min", "u_max"],
-                       ["x_next", "u", "mem_next"])
+    return ca.Function(
+        f"{h.name}_step_{method}",
+        [x, mem, v, p, dt, lo, hi],
+        [x_next, u, h.mem_next],
+        ["x", "mem", "v", "p", "dt", "u_min", "u_max"],
+        ["x_next", "u", "mem_next"],
+    )
 
 
 def simulate(
@@ -160,9 +164,7 @@ def simulate(
     p = h.parameter_vector(values)
     n_steps = int(round(T / dt))
     if abs(n_steps * dt - T) > 1e-9 * T:
-        raise ConfigError(
-            f"T={T!r} is not a whole number of steps dt={dt!r} ({T / dt:.4g} steps); choose T = N·dt"
-        )
+        raise ConfigError(f"T={T!r} is not a whole number of steps dt={dt!r} ({T / dt:.4g} steps); choose T = N·dt")
     step = BufferedCall(compile_function(_step_function(h, method)))
     diag = BufferedCall(compile_function(h.diagnostics_function()))
     mem = h.initial_memory(x, p)
@@ -172,8 +174,17 @@ def simulate(
     policies = []
     for e, stream in zip(h.external_levels, streams):
         pol = e.controller.bind(h, e.index)
-        pol.reset(x0=x, mem=mem, t0=0.0, T=n_steps * dt, dt=dt, p=p, rng=np.random.default_rng(stream),
-                  method=method, input_limits=(lo, hi))
+        pol.reset(
+            x0=x,
+            mem=mem,
+            t0=0.0,
+            T=n_steps * dt,
+            dt=dt,
+            p=p,
+            rng=np.random.default_rng(stream),
+            method=method,
+            input_limits=(lo, hi),
+        )
         takes_v = "v" in inspect.signature(pol.command).parameters
         policies.append((e, pol, takes_v))
     K = len(h.levels)
@@ -219,7 +230,14 @@ def simulate(
         for key, val in getattr(pol, "stats", {}).items():
             stats[f"{e.task.name}.{key}"] = np.asarray(val)
     return SimulationResult(
-        t=np.arange(n_steps + 1) * dt, x=X, u=U, errors=E, activation=A, clearance=C,
-        controller_ms=ms, level_names=[e.task.name for e in h.levels],
-        params=h.params.unpack(p), stats=stats,
+        t=np.arange(n_steps + 1) * dt,
+        x=X,
+        u=U,
+        errors=E,
+        activation=A,
+        clearance=C,
+        controller_ms=ms,
+        level_names=[e.task.name for e in h.levels],
+        params=h.params.unpack(p),
+        stats=stats,
     )

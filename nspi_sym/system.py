@@ -39,8 +39,7 @@ def _as_sx(value, what: str) -> ca.SX:
 def _check_symbols(vec, what: str) -> ca.SX:
     if not isinstance(vec, ca.SX):
         raise ModelError(
-            f"{what} must be a column of casadi.SX symbols (e.g. casadi.SX.sym('{what}', n)), "
-            f"got {type(vec).__name__}"
+            f"{what} must be a column of casadi.SX symbols (e.g. casadi.SX.sym('{what}', n)), got {type(vec).__name__}"
         )
     if vec.size2() != 1 and vec.size1() == 1:
         vec = vec.T
@@ -56,7 +55,9 @@ def _check_symbols(vec, what: str) -> ca.SX:
         seen = {}
         for i, h in enumerate(hashes):
             if h in seen:
-                raise ModelError(f"{what}[{seen[h]}] and {what}[{i}] are the same symbol {vec[i]}; each must be distinct")
+                raise ModelError(
+                    f"{what}[{seen[h]}] and {what}[{i}] are the same symbol {vec[i]}; each must be distinct"
+                )
             seen[h] = i
     return vec
 
@@ -167,7 +168,9 @@ class ControlAffineSystem:
         """The agent called ``name`` (or at position ``index``, 0-based)."""
         if isinstance(name_or_index, (int, np.integer)):
             if not 0 <= name_or_index < len(self.agents):
-                raise ModelError(f"agent index {name_or_index} out of range; the system has {len(self.agents)} agent(s)")
+                raise ModelError(
+                    f"agent index {name_or_index} out of range; the system has {len(self.agents)} agent(s)"
+                )
             return self.agents[int(name_or_index)]
         for ag in self.agents:
             if ag.name == name_or_index:
@@ -197,13 +200,17 @@ class ControlAffineSystem:
 
     def dynamics_function(self) -> ca.Function:
         """casadi.Function ``xdot(x, u, p)``."""
-        return ca.Function(f"{self.name}_xdot", [self.x, self.u, self.params.symbol], [self.xdot], ["x", "u", "p"], ["xdot"])
+        return ca.Function(
+            f"{self.name}_xdot", [self.x, self.u, self.params.symbol], [self.xdot], ["x", "u", "p"], ["xdot"]
+        )
 
     def check_state(self, x0, what: str = "x0") -> np.ndarray:
         """Return ``x0`` as a float vector of length n_x, or raise a clear error."""
         arr = np.asarray(x0, dtype=float).ravel()
         if arr.size != self.nx:
-            raise ModelError(f"{what} has {arr.size} entries; system {self.name!r} has n_x = {self.nx} states {self.state_names}")
+            raise ModelError(
+                f"{what} has {arr.size} entries; system {self.name!r} has n_x = {self.nx} states {self.state_names}"
+            )
         if not np.all(np.isfinite(arr)):
             bad = [self.state_names[i] for i in np.flatnonzero(~np.isfinite(arr))]
             raise ModelError(f"{what} is not finite in {bad}: {arr.tolist()}")
@@ -226,10 +233,14 @@ class ControlAffineSystem:
         return rows
 
     def __repr__(self) -> str:
-        return f"ControlAffineSystem({self.name!r}, n_x={self.nx}, n_u={self.nu}, agents={[a.name for a in self.agents]})"
+        return (
+            f"ControlAffineSystem({self.name!r}, n_x={self.nx}, n_u={self.nu}, agents={[a.name for a in self.agents]})"
+        )
 
 
-def compose(systems: Sequence[ControlAffineSystem], names: Sequence[str] | None = None, name: str = "team") -> ControlAffineSystem:
+def compose(
+    systems: Sequence[ControlAffineSystem], names: Sequence[str] | None = None, name: str = "team"
+) -> ControlAffineSystem:
     """Stack agents into one system: x = [x⁽¹⁾; x⁽²⁾; ...], u = [u⁽¹⁾; ...], block-diagonal G.
 
     Each agent's symbols are created anew (``names[i]`` prefix), so the same model can be

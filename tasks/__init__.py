@@ -3,6 +3,9 @@
 Installed as :mod:`nspi_sym.tasks`. Every constructor takes the system (and, for a composed
 system, which agents) and returns a :class:`nspi_sym.Task` whose numbers (obstacle centre,
 goal, desired distance...) are named parameters, changeable without re-deriving.
+
+Imports only the core (:mod:`nspi_sym.system`, :mod:`nspi_sym.task`, :mod:`nspi_sym.params`,
+:mod:`nspi_sym.errors`): a task is maths, independent of any controller.
 """
 
 from .activation import hard_activation, smooth_activation

@@ -14,7 +14,9 @@ from .activation import activation as make_activation
 def _lengths(system) -> list[float]:
     lengths = getattr(system, "link_lengths", None)
     if lengths is None:
-        raise ModelError(f"system {system.name!r} is not a planar arm (no link_lengths); build it with models.planar_arm")
+        raise ModelError(
+            f"system {system.name!r} is not a planar arm (no link_lengths); build it with models.planar_arm"
+        )
     return lengths
 
 
@@ -74,6 +76,11 @@ def link_point_obstacle(
     toward = ca.dot(-diff, velocity)
     act = make_activation(activation, d_on.symbol - dist, toward, sharpness=sharpness)
     return Task(
-        name=name, h=dist, target=d_safe.symbol, params=ParameterSet([c, r, d_safe, d_on]),
-        activation=act, clearance=dist - r.symbol, smooth=activation == "smooth",
+        name=name,
+        h=dist,
+        target=d_safe.symbol,
+        params=ParameterSet([c, r, d_safe, d_on]),
+        activation=act,
+        clearance=dist - r.symbol,
+        smooth=activation == "smooth",
     )

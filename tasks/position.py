@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-
 from nspi_sym.params import ParameterSet, parameter
 from nspi_sym.task import Task
 

@@ -50,7 +50,9 @@ def formation_offsets(system, offsets, reference=None, name: str = "formation") 
     else:
         flat = [float(v) for row in offsets for v in row]
     if len(flat) != 2 * len(others):
-        raise ModelError(f"formation_offsets: need {len(others)} planar offsets for agents {others}, got {len(flat) / 2:g}")
+        raise ModelError(
+            f"formation_offsets: need {len(others)} planar offsets for agents {others}, got {len(flat) / 2:g}"
+        )
     off = parameter(f"{name}.offsets", flat)
     pref = agent_position(system, ref)
     h = ca.vertcat(*(agent_position(system, a) - pref for a in others))
@@ -72,20 +74,23 @@ def neighbour_offsets(system, offsets, pairs=None, name: str = "formation") -> T
     pairs = list(pairs)
     bad = [pair for pair in pairs if isinstance(pair, (str, int)) or len(pair) != 2]
     if bad:
-        raise ModelError(f"neighbour_offsets: pairs must be (agent, agent) pairs, e.g. [('agent1', 'agent2')]; "
-                         f"got {bad}")
+        raise ModelError(
+            f"neighbour_offsets: pairs must be (agent, agent) pairs, e.g. [('agent1', 'agent2')]; got {bad}"
+        )
     pairs = [(system.agent(a).name, system.agent(b).name) for a, b in pairs]
     if not pairs:
-        raise ModelError(f"neighbour_offsets needs at least two agents (or explicit pairs); system {system.name!r} "
-                         f"has only {names}")
+        raise ModelError(
+            f"neighbour_offsets needs at least two agents (or explicit pairs); system {system.name!r} has only {names}"
+        )
     same = [(a, b) for a, b in pairs if a == b]
     if same:
         raise ModelError(f"neighbour_offsets: pairs {same} join an agent to itself; give pairs of distinct agents")
     rows = list(offsets)
     bad = [row for row in rows if isinstance(row, (str, bytes)) or not hasattr(row, "__len__") or len(row) != 2]
     if bad or len(rows) != len(pairs):
-        raise ModelError(f"neighbour_offsets: need {len(pairs)} planar offsets (dx, dy), one per pair {pairs}; "
-                         f"got {rows!r}")
+        raise ModelError(
+            f"neighbour_offsets: need {len(pairs)} planar offsets (dx, dy), one per pair {pairs}; got {rows!r}"
+        )
     flat = [float(v) for row in rows for v in row]
     off = parameter(f"{name}.offsets", flat)
     h = ca.vertcat(*(agent_position(system, b) - agent_position(system, a) for a, b in pairs))

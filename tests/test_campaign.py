@@ -12,10 +12,10 @@ from pathlib import Path
 
 import pytest
 
-from nspi_sym.campaigns.summary import deterministic_view
 from nspi_sym.campaigns.engine import run_campaign
 from nspi_sym.campaigns.spec import make_spec
 from nspi_sym.campaigns.storage import TrialStore
+from nspi_sym.campaigns.summary import deterministic_view
 from nspi_sym.errors import CampaignError, ConfigError
 
 TINY = {"T": 1.5}  # single-agent: 150 Euler steps, well under a second per trial
@@ -160,10 +160,17 @@ def test_local_dask_cluster_gives_the_same_numbers_even_when_a_worker_is_lost(re
             killed.append(result["worker"]["pid"])
             os.kill(result["worker"]["pid"], signal.SIGKILL)
 
-    with distributed.LocalCluster(processes=True, n_workers=2, threads_per_worker=1, host="127.0.0.1",
-                                  dashboard_address=None) as cluster:
-        outcome = run_campaign(spec(), tmp_path / "dask", scheduler=cluster.scheduler_address, quiet=True,
-                               outputs=False, on_trial=kill_a_worker)
+    with distributed.LocalCluster(
+        processes=True, n_workers=2, threads_per_worker=1, host="127.0.0.1", dashboard_address=None
+    ) as cluster:
+        outcome = run_campaign(
+            spec(),
+            tmp_path / "dask",
+            scheduler=cluster.scheduler_address,
+            quiet=True,
+            outputs=False,
+            on_trial=kill_a_worker,
+        )
     assert killed and outcome.computed == N
     workers = {json.loads(p.read_text())["worker"]["pid"] for p in (tmp_path / "dask/trials/pd").glob("*.json")}
     assert os.getpid() not in workers
@@ -181,11 +188,14 @@ def test_a_killed_worker_loses_nothing(reference, tmp_path):
             os.kill(result["worker"]["pid"], signal.SIGKILL)
 
     with pytest.raises(CampaignError, match="worker process died.*--resume"):
-        run_campaign(spec(trials=12, overrides={"T": 3.0}), out, workers=2, quiet=True, outputs=False,
-                     on_trial=kill_a_worker)
+        run_campaign(
+            spec(trials=12, overrides={"T": 3.0}), out, workers=2, quiet=True, outputs=False, on_trial=kill_a_worker
+        )
     saved = [i for i in range(12) if TrialStore(out).check(spec(trials=12, overrides={"T": 3.0}), "pd", i) is None]
     assert 1 <= len(saved) < 12
-    outcome = run_campaign(spec(trials=12, overrides={"T": 3.0}), out, workers=2, quiet=True, outputs=False, resume=True)
+    outcome = run_campaign(
+        spec(trials=12, overrides={"T": 3.0}), out, workers=2, quiet=True, outputs=False, resume=True
+    )
     assert outcome.computed == 12 - len(saved)
     ref = run_campaign(spec(trials=12, overrides={"T": 3.0}), tmp_path / "ref12", workers=1, quiet=True, outputs=False)
     assert deterministic_view(summary(out)) == deterministic_view(ref.summary)
@@ -194,8 +204,24 @@ def test_a_killed_worker_loses_nothing(reference, tmp_path):
 def test_ctrl_c_on_the_command_line_then_resume(reference, tmp_path):
     """A real SIGINT to `nspi run` with worker processes: exit 130, trials kept, resume completes."""
     out = tmp_path / "cli"
-    args = [sys.executable, "-m", "nspi_sym", "run", "single-agent", "--trials", "16", "--seed", "0", "--set", "T=10.0",
-            "--workers", "2", "--out", str(out), "--no-report"]
+    args = [
+        sys.executable,
+        "-m",
+        "nspi_sym",
+        "run",
+        "single-agent",
+        "--trials",
+        "16",
+        "--seed",
+        "0",
+        "--set",
+        "T=10.0",
+        "--workers",
+        "2",
+        "--out",
+        str(out),
+        "--no-report",
+    ]
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 60
     while time.time() < deadline and len(list(out.glob("trials/pd/*.json"))) < 2:

@@ -22,8 +22,22 @@ def nspi(capsys, *argv):
 
 def test_run_writes_summary_trajectories_and_prints_a_table(tmp_path, capsys):
     out = tmp_path / "run"
-    code, stdout, stderr = nspi(capsys, "run", "single-agent", "--controller", "pd", "--trials", "3", "--seed", "4",
-                                "--out", str(out), "--workers", "1", *TINY)
+    code, stdout, stderr = nspi(
+        capsys,
+        "run",
+        "single-agent",
+        "--controller",
+        "pd",
+        "--trials",
+        "3",
+        "--seed",
+        "4",
+        "--out",
+        str(out),
+        "--workers",
+        "1",
+        *TINY,
+    )
     assert code == 0, stderr
     assert "controller" in stdout and "success" in stdout and "\npd " in stdout
     assert "3 trial(s) computed, 0 reused" in stdout
@@ -39,36 +53,69 @@ def test_progress_bar_on_a_terminal_unless_quiet(tmp_path, capsys, monkeypatch):
     from nspi_sym.campaigns import progress
 
     monkeypatch.setattr(progress, "is_terminal", lambda stream=None: True)
-    code, _, stderr = nspi(capsys, "run", "single-agent", "--trials", "2", "--out", str(tmp_path / "a"),
-                           "--workers", "1", *TINY)
+    code, _, stderr = nspi(
+        capsys, "run", "single-agent", "--trials", "2", "--out", str(tmp_path / "a"), "--workers", "1", *TINY
+    )
     assert code == 0 and "single-agent trials: 100%" in stderr and "2/2" in stderr
-    code, stdout, stderr = nspi(capsys, "run", "single-agent", "--trials", "2", "--out", str(tmp_path / "b"),
-                                "--workers", "1", "--quiet", *TINY)
+    code, stdout, stderr = nspi(
+        capsys, "run", "single-agent", "--trials", "2", "--out", str(tmp_path / "b"), "--workers", "1", "--quiet", *TINY
+    )
     assert code == 0 and "trials:" not in stderr and "computing" not in stdout
 
 
 def test_samples_and_horizon_are_scenario_parameters(tmp_path, capsys):
     out = tmp_path / "r"
-    code, _, err = nspi(capsys, "run", "two-agents", "--trials", "1", "--out", str(out), "--samples", "77",
-                        "--horizon", "9", "--workers", "1", "--quiet", *TINY)
+    code, _, err = nspi(
+        capsys,
+        "run",
+        "two-agents",
+        "--trials",
+        "1",
+        "--out",
+        str(out),
+        "--samples",
+        "77",
+        "--horizon",
+        "9",
+        "--workers",
+        "1",
+        "--quiet",
+        *TINY,
+    )
     assert code == 0, err
     p = json.loads((out / "summary.json").read_text())["parameters"]
     assert (p["samples"], p["horizon"]) == (77, 9)
-    code, _, err = nspi(capsys, "run", "two-agents", "--trials", "1", "--out", str(tmp_path / "x"), "--samples", "5",
-                        "--set", "samples=6")
+    code, _, err = nspi(
+        capsys,
+        "run",
+        "two-agents",
+        "--trials",
+        "1",
+        "--out",
+        str(tmp_path / "x"),
+        "--samples",
+        "5",
+        "--set",
+        "samples=6",
+    )
     assert code == 2 and "--samples 5 contradicts --set samples=6" in err
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["run", "single-agent", "--controller", "pid", "--trials", "1"], "unknown controller(s) ['pid']"),
-    (["compare", "single-agent", "--controllers", "pd,foo", "--trials", "1"], "unknown controller(s) ['foo']"),
-    (["run", "single-agent", "--trials", "0"], "trials=0 must be an integer >= 1"),
-    (["run", "single-agent", "--trials", "1", "--set", "radius=3"], "no parameter(s) ['radius']"),
-    (["run", "single-agent", "--trials", "1", "--set", "T=fast"], "must be a finite number"),
-    (["run", "nowhere", "--trials", "1"], "unknown scenario 'nowhere'"),
-    (["run", "single-agent", "--trials", "1", "--scheduler", "tcp://127.0.0.1:9", "--timeout", "1"],
-     "cannot reach a Dask scheduler"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["run", "single-agent", "--controller", "pid", "--trials", "1"], "unknown controller(s) ['pid']"),
+        (["compare", "single-agent", "--controllers", "pd,foo", "--trials", "1"], "unknown controller(s) ['foo']"),
+        (["run", "single-agent", "--trials", "0"], "trials=0 must be an integer >= 1"),
+        (["run", "single-agent", "--trials", "1", "--set", "radius=3"], "no parameter(s) ['radius']"),
+        (["run", "single-agent", "--trials", "1", "--set", "T=fast"], "must be a finite number"),
+        (["run", "nowhere", "--trials", "1"], "unknown scenario 'nowhere'"),
+        (
+            ["run", "single-agent", "--trials", "1", "--scheduler", "tcp://127.0.0.1:9", "--timeout", "1"],
+            "cannot reach a Dask scheduler",
+        ),
+    ],
+)
 def test_bad_input_is_a_clear_error_and_writes_nothing(tmp_path, capsys, argv, message):
     out = tmp_path / "o"
     code, _, err = nspi(capsys, *argv, "--out", str(out))
@@ -79,13 +126,28 @@ def test_bad_input_is_a_clear_error_and_writes_nothing(tmp_path, capsys, argv, m
 
 def test_compare_then_animate(tmp_path, capsys):
     out = tmp_path / "cmp"
-    code, stdout, err = nspi(capsys, "compare", "two-agents", "--controllers", "pd", "--trials", "2", "--out", str(out),
-                             "--workers", "2", "--quiet", "--set", "T=2.0")
+    code, stdout, err = nspi(
+        capsys,
+        "compare",
+        "two-agents",
+        "--controllers",
+        "pd",
+        "--trials",
+        "2",
+        "--out",
+        str(out),
+        "--workers",
+        "2",
+        "--quiet",
+        "--set",
+        "T=2.0",
+    )
     assert code == 0, err
     s = json.loads((out / "summary.json").read_text())
     assert list(s["controllers"]) == ["pd"] and (out / "report.html").exists() and (out / "report.md").exists()
-    code, again, err = nspi(capsys, "compare", "two-agents", "--controllers", "pd", "--trials", "2", "--out", str(out),
-                            "--set", "T=2.0")
+    code, again, err = nspi(
+        capsys, "compare", "two-agents", "--controllers", "pd", "--trials", "2", "--out", str(out), "--set", "T=2.0"
+    )
     assert code == 2 and "already holds this campaign" in err and "--resume" in err
     code, stdout, err = nspi(capsys, "animate", str(out), "--trial", "1", "--max-frames", "10")
     assert code == 0, err
@@ -106,8 +168,9 @@ def test_demo_runs_the_available_controllers_and_names_the_skipped_ones(tmp_path
     monkeypatch.setattr(demo, "DEMO", {"two-agents": (2, tiny), "single-agent": (1, dict(tiny, T=0.3))})
     monkeypatch.setattr(demo, "CONTROLLERS", ("pd", "ilqr-whole"))
     real = trial.controller_available
-    monkeypatch.setattr(trial, "controller_available",
-                        lambda c: (False, "not built here") if c == "ilqr-whole" else real(c))
+    monkeypatch.setattr(
+        trial, "controller_available", lambda c: (False, "not built here") if c == "ilqr-whole" else real(c)
+    )
     code, stdout, err = nspi(capsys, "demo", "--out", str(tmp_path / "d"), "--workers", "1", "--quiet")
     assert code == 0, err
     assert "nspi demo: controllers pd; skipped ilqr-whole (not built here)" in stdout

@@ -40,8 +40,9 @@ def obstacle_terms():
     task = tasks.obstacle_distance(sysm)
     terms = derive(sysm, task.h, task.params, name="obstacle")
     keys = ("h", "J", "Jdot", "Lambda", "delta")
-    fn = ca.Function("obstacle_terms", [sysm.x, terms.params.symbol], [terms.expr[k] for k in keys], ["x", "p"],
-                     list(keys))
+    fn = ca.Function(
+        "obstacle_terms", [sysm.x, terms.params.symbol], [terms.expr[k] for k in keys], ["x", "p"], list(keys)
+    )
     return fn, terms.params
 
 
@@ -53,8 +54,9 @@ def terms_fn():
 @pytest.fixture(scope="module")
 def states():
     rng = np.random.default_rng(11)
-    X = np.column_stack([rng.uniform(5, 35, N), rng.uniform(-15, 15, N), rng.uniform(-2, 2, N),
-                         rng.uniform(0, 2 * np.pi, N)])
+    X = np.column_stack(
+        [rng.uniform(5, 35, N), rng.uniform(-15, 15, N), rng.uniform(-2, 2, N), rng.uniform(0, 2 * np.pi, N)]
+    )
     X[:100, 2] = 0.0
     return X
 
@@ -317,8 +319,13 @@ def _spawn(tag: float, go, cache, slow: float):
     env = dict(os.environ, NSPI_SYM_CACHE=str(cache), SLOW_COMPILE=str(slow))
     env.pop("NSPI_SYM_NO_COMPILE", None)
     code = _CHILD.format(tests=os.path.dirname(__file__))
-    return subprocess.Popen([sys.executable, "-c", code, str(tag), str(go)], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-c", code, str(tag), str(go)],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def _result(proc):
@@ -452,9 +459,9 @@ def test_threads_share_one_batch_evaluator(terms_fn, states, reference):
     def worker(t):
         for rep in range(5):
             lo = 1000 * ((t + rep) % 10)
-            got = be(states[lo:lo + 1000], params.vector())
+            got = be(states[lo : lo + 1000], params.vector())
             for i, g in enumerate(got):
-                if not np.allclose(g, reference[i][lo:lo + 1000], rtol=1e-12, atol=1e-15):
+                if not np.allclose(g, reference[i][lo : lo + 1000], rtol=1e-12, atol=1e-15):
                     errors.append((t, rep, i))
 
     threads = [threading.Thread(target=worker, args=(t,)) for t in range(3)]

@@ -147,8 +147,7 @@ ARM_OBST = dict(centre=(0.8, 0.6), min_h=0.2)
 
 
 def _obstacle(model, degree, **kw):
-    return Case(tasks.obstacle_distance, model, degree, kwargs={"centre": OBST["centre"], **kw},
-                min_h=OBST["min_h"])
+    return Case(tasks.obstacle_distance, model, degree, kwargs={"centre": OBST["centre"], **kw}, min_h=OBST["min_h"])
 
 
 CASES: list[Case] = [
@@ -159,8 +158,14 @@ CASES: list[Case] = [
     _obstacle("team2_unicycle", 2),
     _obstacle("team3_unicycle", 2),
     _obstacle("team3_kinematic", 1),
-    Case(tasks.obstacle_distance, "team3_unicycle", 2, label="agent2",
-         kwargs={"centre": OBST["centre"], "agents": ["agent2"]}, min_h=OBST["min_h"]),
+    Case(
+        tasks.obstacle_distance,
+        "team3_unicycle",
+        2,
+        label="agent2",
+        kwargs={"centre": OBST["centre"], "agents": ["agent2"]},
+        min_h=OBST["min_h"],
+    ),
     # position of one agent, σ = p
     Case(tasks.position, "unicycle", 2),
     Case(tasks.position, "kinematic_unicycle", 1),
@@ -179,8 +184,7 @@ CASES: list[Case] = [
     # half squared distance, σ = ½‖p⁽ⁱ⁾ − p⁽ʲ⁾‖² (the paper's σ3)
     Case(tasks.half_squared_distance, "team2_unicycle", 2),
     Case(tasks.half_squared_distance, "team3_unicycle", 2),
-    Case(tasks.half_squared_distance, "team3_unicycle", 2, label="pair13",
-         kwargs={"pairs": [("agent1", "agent3")]}),
+    Case(tasks.half_squared_distance, "team3_unicycle", 2, label="pair13", kwargs={"pairs": [("agent1", "agent3")]}),
     Case(tasks.half_squared_distance, "team3_kinematic", 1),
     # formation offsets, σ = [p⁽ⁱ⁾ − p⁽ʳᵉᶠ⁾]
     Case(tasks.formation_offsets, "team2_unicycle", 2, build=_formation),
@@ -198,10 +202,21 @@ CASES: list[Case] = [
     # planar arm
     Case(tasks.end_effector_position, "planar_arm", 2),
     Case(tasks.joint_centering, "planar_arm", 2, kwargs={"centre": [0.1, -0.2, 0.3]}),
-    Case(tasks.link_point_obstacle, "planar_arm", 2, kwargs={"link": 2, "centre": ARM_OBST["centre"]},
-         min_h=ARM_OBST["min_h"]),
-    Case(tasks.link_point_obstacle, "planar_arm", 2, label="link3",
-         kwargs={"link": 3, "centre": ARM_OBST["centre"]}, min_h=ARM_OBST["min_h"]),
+    Case(
+        tasks.link_point_obstacle,
+        "planar_arm",
+        2,
+        kwargs={"link": 2, "centre": ARM_OBST["centre"]},
+        min_h=ARM_OBST["min_h"],
+    ),
+    Case(
+        tasks.link_point_obstacle,
+        "planar_arm",
+        2,
+        label="link3",
+        kwargs={"link": 3, "centre": ARM_OBST["centre"]},
+        min_h=ARM_OBST["min_h"],
+    ),
 ]
 
 # Public names of nspi_sym.tasks that are not task constructors: they build activation
@@ -472,8 +487,11 @@ def test_obstacle_centre_changes_terms_without_rederiving():
         s, th = x[2], x[3]
         cross = r[1] * np.cos(th) - r[0] * np.sin(th)
         np.testing.assert_allclose(float(terms.h(x, p)), d, rtol=1e-14)
-        np.testing.assert_allclose(np.asarray(terms.Lambda(x, p)).ravel(),
-                                   [(r[0] * np.cos(th) + r[1] * np.sin(th)) / d, s * cross / d], rtol=1e-13)
+        np.testing.assert_allclose(
+            np.asarray(terms.Lambda(x, p)).ravel(),
+            [(r[0] * np.cos(th) + r[1] * np.sin(th)) / d, s * cross / d],
+            rtol=1e-13,
+        )
         np.testing.assert_allclose(float(terms.delta(x, p)), s**2 * cross**2 / d**3, rtol=1e-12)
         values[centre] = np.asarray(terms.delta(x, p)).item()
     assert values[(20.0, 0.0)] != values[(4.0, -2.0)]
@@ -491,8 +509,9 @@ TARGET_CASES = [
 ]
 
 
-@pytest.mark.parametrize("constructor, model, pname, value, expected", TARGET_CASES,
-                         ids=[f"{c[0].__name__}-{c[2]}" for c in TARGET_CASES])
+@pytest.mark.parametrize(
+    "constructor, model, pname, value, expected", TARGET_CASES, ids=[f"{c[0].__name__}-{c[2]}" for c in TARGET_CASES]
+)
 def test_parameters_set_targets_without_rederiving(constructor, model, pname, value, expected):
     """A task's desired value σ_d is an expression of its parameters: a new value, no new task."""
     system = MODELS[model]()

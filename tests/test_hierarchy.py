@@ -115,8 +115,12 @@ def arm_state(rng, active: bool):
         q1 = np.arctan2(e[1], e[0]) - q2 / 2.0
         q = np.array([q1, q2, rng.uniform(0.4, 2.6) * rng.choice([-1.0, 1.0])])
         dq = rng.uniform(-2, 2, 3)
-        J = np.array([[-np.sin(q1) - np.sin(q1 + q2), -np.sin(q1 + q2), 0.0],
-                      [np.cos(q1) + np.cos(q1 + q2), np.cos(q1 + q2), 0.0]])
+        J = np.array(
+            [
+                [-np.sin(q1) - np.sin(q1 + q2), -np.sin(q1 + q2), 0.0],
+                [np.cos(q1) + np.cos(q1 + q2), np.cos(q1 + q2), 0.0],
+            ]
+        )
         toward = (ARM_CENTRE - e) @ (J @ dq)
         if abs(toward) < 0.05:
             continue
@@ -136,10 +140,18 @@ def two_agents(**kw):
 def planar_arm(projector="successive", damping=0.0, external=(), activation="hard"):
     arm = ns.models.planar_arm(3)
     ctrl = {"elbow_obstacle": ns.PD(3.0, 1.0), "end_effector": ns.PD(4.0, 4.0), "joint_centering": ns.PD(1.0, 2.0)}
-    levels = [tasks.link_point_obstacle(arm, link=2, activation=activation), tasks.end_effector_position(arm),
-              tasks.joint_centering(arm)]
-    return ns.Hierarchy(arm, [(t, Free() if t.name in external else ctrl[t.name]) for t in levels],
-                        projector=projector, damping=damping, name="arm3")
+    levels = [
+        tasks.link_point_obstacle(arm, link=2, activation=activation),
+        tasks.end_effector_position(arm),
+        tasks.joint_centering(arm),
+    ]
+    return ns.Hierarchy(
+        arm,
+        [(t, Free() if t.name in external else ctrl[t.name]) for t in levels],
+        projector=projector,
+        damping=damping,
+        name="arm3",
+    )
 
 
 def random_override(rng, h: ns.Hierarchy, name: str):
@@ -155,8 +167,14 @@ def random_override(rng, h: ns.Hierarchy, name: str):
 LOWER = {
     "single": ["goal.goal", "goal.kp", "goal.kd"],
     "two": ["centroid.goal", "centroid.kp", "centroid.kd", "spacing.distance", "spacing.kp", "spacing.kd"],
-    "arm": ["end_effector.target", "end_effector.kp", "end_effector.kd",
-            "joint_centering.centre", "joint_centering.kp", "joint_centering.kd"],
+    "arm": [
+        "end_effector.target",
+        "end_effector.kp",
+        "end_effector.kd",
+        "joint_centering.centre",
+        "joint_centering.kp",
+        "joint_centering.kd",
+    ],
 }
 LEVEL_OF = {"goal": 1, "centroid": 1, "spacing": 2, "end_effector": 1, "joint_centering": 2}
 BUILD = {"single": single_agent, "two": two_agents, "arm": planar_arm}
@@ -285,8 +303,9 @@ def test_augmented_every_level_protected_from_every_lower_level(case):
             k = LEVEL_OF[n.split(".")[0]]
             new = probe(x, {n: random_override(rng, h, n)})
             for j in range(k):
-                np.testing.assert_allclose(active_rows(new, j), active_rows(base, j), rtol=0, atol=EXACT,
-                                           err_msg=f"{n} moved level {j + 1}")
+                np.testing.assert_allclose(
+                    active_rows(new, j), active_rows(base, j), rtol=0, atol=EXACT, err_msg=f"{n} moved level {j + 1}"
+                )
             if k == 2 and np.abs(new["u"] - base["u"]).max() > 1e-6:
                 moved_third += 1
     # the lowest level did act in some of these states (its null space was not always empty)
@@ -310,8 +329,9 @@ def test_successive_level2_not_protected_from_level3_when_level1_active(case):
         np.testing.assert_allclose(L1 @ N3, 0.0, atol=EXACT)
         leak.append(np.abs(L2 @ N3).max())
         non_idem.append(np.abs(N3 @ N3 - N3).max())
-        moved.append(max(np.abs(probe(x, {n: random_override(rng, h, n)})["acc"][1] - out["acc"][1]).max()
-                         for n in third))
+        moved.append(
+            max(np.abs(probe(x, {n: random_override(rng, h, n)})["acc"][1] - out["acc"][1]).max() for n in third)
+        )
     # nonzero at every state (round-off is ~1e-15), and large at typical ones
     assert min(leak) > 1e-6 and np.median(leak) > 1e-2
     assert min(non_idem) > 1e-9 and max(non_idem) > 1e-2
@@ -590,8 +610,14 @@ def test_augmented_with_smooth_activation_is_refused():
     rebuild(base, projector="successive")  # fine
     # a smooth task on the last level is never stacked, so it is allowed
     arm = ns.models.planar_arm(3)
-    ns.Hierarchy(arm, [(tasks.end_effector_position(arm), ns.PD(1.0, 1.0)),
-                       (tasks.link_point_obstacle(arm, activation="smooth"), ns.PD(1.0, 1.0))], projector="augmented")
+    ns.Hierarchy(
+        arm,
+        [
+            (tasks.end_effector_position(arm), ns.PD(1.0, 1.0)),
+            (tasks.link_point_obstacle(arm, activation="smooth"), ns.PD(1.0, 1.0)),
+        ],
+        projector="augmented",
+    )
 
 
 # ----------------------------------------------------------------------------- construction errors
@@ -635,6 +661,8 @@ def test_one_compiled_call_evaluates_a_batch():
     batch = fn.map(len(states))
     X = np.array(states).T
     p = h.parameter_vector()
-    U = np.asarray(batch(X, np.zeros((0, len(states))), np.zeros((0, len(states))), np.tile(p[:, None], len(states)))[0])
+    U = np.asarray(
+        batch(X, np.zeros((0, len(states))), np.zeros((0, len(states))), np.tile(p[:, None], len(states)))[0]
+    )
     for i, x in enumerate(states):
         np.testing.assert_allclose(U[:, i], np.asarray(fn(x, [], [], p)[0]).ravel(), atol=1e-13)

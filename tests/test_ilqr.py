@@ -12,7 +12,7 @@ from scipy.optimize import minimize
 import nspi_sym as ns
 from nspi_sym import scenarios, tasks
 from nspi_sym.codegen.compile import BufferedCall, compile_function
-from nspi_sym.errors import ConfigError
+from nspi_sym.commands.bench import bench_ilqr_iter, bind_setup
 from nspi_sym.controllers.ilqr import (
     ILQR,
     STOP_REASONS,
@@ -22,8 +22,8 @@ from nspi_sym.controllers.ilqr import (
     Regularisation,
     objective_function,
 )
-from nspi_sym.commands.bench import bench_ilqr_iter, bind_setup
 from nspi_sym.controllers.whole_problem import simulate_whole_problem
+from nspi_sym.errors import ConfigError
 from nspi_sym.simulate import _step_function
 
 # crocoddyl 3.2.1's FDDP/DDP optimum of its ActionModelUnicycle problem (weights (10, 1),
@@ -132,8 +132,15 @@ def test_cost_never_increases_across_accepted_iterations():
 @pytest.mark.parametrize("mode", ["box", "clamp"])
 def test_input_bounds_respected(mode):
     lo, hi = np.array([-0.6, -0.4]), np.array([0.6, 0.4])
-    solver = ILQRSolver(unicycle_problem(), 60, bounds=(lo, hi), bounds_mode=mode, max_iterations=200,
-                        cost_tolerance=1e-13, gradient_tolerance=1e-8)
+    solver = ILQRSolver(
+        unicycle_problem(),
+        60,
+        bounds=(lo, hi),
+        bounds_mode=mode,
+        max_iterations=200,
+        cost_tolerance=1e-13,
+        gradient_tolerance=1e-8,
+    )
     U0 = np.tile([3.0, -2.0], (60, 1))  # far outside: clamped by the first rollout
     res = solver.solve(X0_UNICYCLE, U0)
     assert np.all(res.U >= lo - 1e-15) and np.all(res.U <= hi + 1e-15)
@@ -151,16 +158,22 @@ def test_input_bounds_respected(mode):
             J, dJ = call(X0_UNICYCLE, z, np.zeros(0))
             return float(J[0]), dJ.copy()
 
-        ref = minimize(fun, np.zeros(120), jac=True, method="L-BFGS-B",
-                       bounds=[(lo[i % 2], hi[i % 2]) for i in range(120)],
-                       options={"maxiter": 20000, "maxfun": 40000, "ftol": 1e-15, "gtol": 1e-10})
+        ref = minimize(
+            fun,
+            np.zeros(120),
+            jac=True,
+            method="L-BFGS-B",
+            bounds=[(lo[i % 2], hi[i % 2]) for i in range(120)],
+            options={"maxiter": 20000, "maxfun": 40000, "ftol": 1e-15, "gtol": 1e-10},
+        )
         assert res.cost <= ref.fun * (1 + 1e-6)
 
 
 def test_solution_quality_against_lbfgsb_without_switches():
     """Single agent, obstacle far away (no activation switch), goal by iLQR: within 1 % of L-BFGS-B."""
-    setup = scenarios.get("single-agent").build("ilqr", {"obstacle_centre": [1000.0, 1000.0], "ilqr_horizon": 80,
-                                                          "ilqr_max_iterations": 100})
+    setup = scenarios.get("single-agent").build(
+        "ilqr", {"obstacle_centre": [1000.0, 1000.0], "ilqr_horizon": 80, "ilqr_max_iterations": 100}
+    )
     policy, x0 = bind_setup(setup, state=[0.0, 0.0, 1.0, 2.5])  # heading away from the goal
     solver = policy.solver
     res = solver.solve(x0, None, policy.P)
@@ -170,8 +183,13 @@ def test_solution_quality_against_lbfgsb_without_switches():
         J, dJ = call(x0, z, policy.P)
         return float(J[0]), dJ.copy()
 
-    ref = minimize(fun, np.zeros(160), jac=True, method="L-BFGS-B",
-                   options={"maxiter": 20000, "maxfun": 40000, "ftol": 1e-15, "gtol": 1e-9})
+    ref = minimize(
+        fun,
+        np.zeros(160),
+        jac=True,
+        method="L-BFGS-B",
+        options={"maxiter": 20000, "maxfun": 40000, "ftol": 1e-15, "gtol": 1e-9},
+    )
     assert res.cost <= ref.fun * 1.01, (res.cost, ref.fun)
     assert res.cost < res.costs[0]
 
@@ -219,8 +237,15 @@ def test_model_is_one_simulation_step_and_warm_start_shifts():
         step = BufferedCall(compile_function(_step_function(h, method)))
         x = x0.copy()
         for t in range(30):
-            x_next, _, _ = step(x, np.zeros(0), plan.U[t], h.parameter_vector(), np.array([setup.dt]),
-                                np.full(2, -np.inf), np.full(2, np.inf))
+            x_next, _, _ = step(
+                x,
+                np.zeros(0),
+                plan.U[t],
+                h.parameter_vector(),
+                np.array([setup.dt]),
+                np.full(2, -np.inf),
+                np.full(2, np.inf),
+            )
             x = x_next.copy()
             np.testing.assert_allclose(x, plan.X[t + 1], rtol=0, atol=1e-12)
         np.testing.assert_array_equal(u0, plan.U[0])

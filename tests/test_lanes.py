@@ -6,9 +6,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from nspi_sym.errors import ConfigError
 from nspi_sym.codegen import lanes
 from nspi_sym.codegen.lanes import emit_fold_c, lane_fold_kernel
+from nspi_sym.errors import ConfigError
 
 L = 8
 
@@ -21,9 +21,14 @@ def _functions():
     # every operation class the emitter translates: arithmetic, comparisons, if_else, math
     nxt = ca.vertcat(
         z[0] + c[0] * ca.sin(z[1]) * e[0] - ca.cos(z[2]) / (1 + z[0] ** 2),
-        ca.if_else(z[1] > 0, ca.sqrt(ca.fabs(z[1]) + 1), -ca.exp(-z[1] ** 2)) + k[0] * e[1],
-        z[2] + ca.atan2(z[0], 1 + z[1] ** 2) * c[1] + ca.fmin(z[0], 0.5) - ca.fmax(z[1], -0.5)
-        + ca.tanh(z[2]) + ca.log(1 + z[0] ** 2) + ca.logic_and(z[0] > 0, z[1] < 1),
+        ca.if_else(z[1] > 0, ca.sqrt(ca.fabs(z[1]) + 1), -ca.exp(-(z[1] ** 2))) + k[0] * e[1],
+        z[2]
+        + ca.atan2(z[0], 1 + z[1] ** 2) * c[1]
+        + ca.fmin(z[0], 0.5)
+        - ca.fmax(z[1], -0.5)
+        + ca.tanh(z[2])
+        + ca.log(1 + z[0] ** 2)
+        + ca.logic_and(z[0] > 0, z[1] < 1),
     )
     step = ca.Function("step", [z, e, k, c], [nxt])
     final = ca.Function("final", [z, c], [ca.vertcat(z[0], z[1], z[2] + c[0] * z[0] ** 2)])

@@ -227,6 +227,7 @@ def test_pseudo_inverse_apply_equals_the_matrix(name, damping):
 def test_damped_apply_keeps_a_banded_solve_linear():
     """A chain of neighbour couplings (A Aᵀ tridiagonal): applying A⁺_μ costs O(m), while the
     matrix A⁺_μ is dense, O(m²)."""
+
     def instructions(m):
         A = ca.SX(m, m + 1)
         for i in range(m):

@@ -61,14 +61,18 @@ def test_planar_arm():
     assert models.planar_arm().link_lengths == [1.0, 1.0, 1.0]
 
 
-@pytest.mark.parametrize("call, fragment", [
-    (lambda: models.double_integrator(dim=0), "dim=0 must be a positive integer"),
-    (lambda: models.double_integrator(dim=1.5), "dim=1.5 must be a positive integer"),
-    (lambda: models.planar_arm(0), "n_links=0 must be a positive integer"),
-    (lambda: models.planar_arm(2, lengths=[1.0]), "lengths=[1.0] must be 2 positive numbers"),
-    (lambda: models.planar_arm(2, lengths=[1.0, -1.0]), "lengths=[1.0, -1.0] must be 2 positive numbers"),
-    (lambda: models.unicycle(name="uni cycle"), "name='uni cycle' must be an identifier"),
-], ids=["dim0", "dim float", "links0", "lengths count", "lengths sign", "name"])
+@pytest.mark.parametrize(
+    "call, fragment",
+    [
+        (lambda: models.double_integrator(dim=0), "dim=0 must be a positive integer"),
+        (lambda: models.double_integrator(dim=1.5), "dim=1.5 must be a positive integer"),
+        (lambda: models.planar_arm(0), "n_links=0 must be a positive integer"),
+        (lambda: models.planar_arm(2, lengths=[1.0]), "lengths=[1.0] must be 2 positive numbers"),
+        (lambda: models.planar_arm(2, lengths=[1.0, -1.0]), "lengths=[1.0, -1.0] must be 2 positive numbers"),
+        (lambda: models.unicycle(name="uni cycle"), "name='uni cycle' must be an identifier"),
+    ],
+    ids=["dim0", "dim float", "links0", "lengths count", "lengths sign", "name"],
+)
 def test_model_arguments_rejected(call, fragment):
     with pytest.raises(ModelError) as info:
         call()

@@ -33,8 +33,9 @@ N = 20
 
 def _states(rng, n=N, zero_speed=4):
     """n unicycle states, positions around c = (20, 0); the first ``zero_speed`` have s = 0."""
-    X = np.column_stack([rng.uniform(10, 30, n), rng.uniform(-10, 10, n), rng.uniform(-2, 2, n),
-                         rng.uniform(0, 2 * np.pi, n)])
+    X = np.column_stack(
+        [rng.uniform(10, 30, n), rng.uniform(-10, 10, n), rng.uniform(-2, 2, n), rng.uniform(0, 2 * np.pi, n)]
+    )
     X[:zero_speed, 2] = 0.0
     return X
 
@@ -57,8 +58,12 @@ def paper_delta1(px, py, s, th, cx, cy):
 def paper_Lambda1(px, py, s, th, cx, cy):
     """eq. (lambda1) as typeset."""
     d = np.hypot(px - cx, py - cy)
-    return np.array([(px - cx) / d * np.cos(th) + (py - cy) / d * np.sin(th),
-                     (py - cy) / d * s * np.cos(th) + (px - cx) / d * s * np.sin(th)])
+    return np.array(
+        [
+            (px - cx) / d * np.cos(th) + (py - cy) / d * np.sin(th),
+            (py - cy) / d * s * np.cos(th) + (px - cx) / d * s * np.sin(th),
+        ]
+    )
 
 
 def paper_Lambda2(px, py, s, th):
@@ -69,8 +74,17 @@ def paper_Lambda2(px, py, s, th):
 def paper_Lambda2_two(x1, x2):
     """eq. (sigma2_ddot 2agents): ½ [[cos θ1, sin θ1], [−s1 sin θ1, s1 cos θ1], [cos θ2, sin θ2], [−s2 sin θ2, s2 cos θ2]]ᵀ."""
     (_, _, s1, t1), (_, _, s2, t2) = x1, x2
-    return 0.5 * np.array([[np.cos(t1), np.sin(t1)], [-s1 * np.sin(t1), s1 * np.cos(t1)],
-                           [np.cos(t2), np.sin(t2)], [-s2 * np.sin(t2), s2 * np.cos(t2)]]).T
+    return (
+        0.5
+        * np.array(
+            [
+                [np.cos(t1), np.sin(t1)],
+                [-s1 * np.sin(t1), s1 * np.cos(t1)],
+                [np.cos(t2), np.sin(t2)],
+                [-s2 * np.sin(t2), s2 * np.cos(t2)],
+            ]
+        ).T
+    )
 
 
 def paper_delta3(x1, x2):
@@ -82,12 +96,14 @@ def paper_delta3(x1, x2):
 def paper_Lambda3(x1, x2):
     """Λ3 of eq. (sigma3_ddot 2agents), entry by entry as printed."""
     (px1, py1, s1, t1), (px2, py2, s2, t2) = x1, x2
-    return np.array([
-        (px1 - px2) * np.cos(t1) + (py1 - py2) * np.sin(t1),
-        (px2 - px1) * s1 * np.sin(t1) + (py1 - py2) * s1 * np.cos(t1),
-        (px2 - px1) * np.cos(t2) + (py2 - py1) * np.sin(t2),
-        (px1 - px2) * s2 * np.sin(t2) + (py2 - py1) * s2 * np.cos(t2),
-    ])
+    return np.array(
+        [
+            (px1 - px2) * np.cos(t1) + (py1 - py2) * np.sin(t1),
+            (px2 - px1) * s1 * np.sin(t1) + (py1 - py2) * s1 * np.cos(t1),
+            (px2 - px1) * np.cos(t2) + (py2 - py1) * np.sin(t2),
+            (px1 - px2) * s2 * np.sin(t2) + (py2 - py1) * s2 * np.cos(t2),
+        ]
+    )
 
 
 # ----------------------------------------------------------------------------- corrected closed forms
@@ -102,8 +118,12 @@ def true_delta1(px, py, s, th, cx, cy):
 def true_Lambda1(px, py, s, th, cx, cy):
     """Λ1 = [((p_x − c_x) cos θ + (p_y − c_y) sin θ)/‖p − c‖, s ((p_y − c_y) cos θ − (p_x − c_x) sin θ)/‖p − c‖]."""
     d = np.hypot(px - cx, py - cy)
-    return np.array([((px - cx) * np.cos(th) + (py - cy) * np.sin(th)) / d,
-                     s * ((py - cy) * np.cos(th) - (px - cx) * np.sin(th)) / d])
+    return np.array(
+        [
+            ((px - cx) * np.cos(th) + (py - cy) * np.sin(th)) / d,
+            s * ((py - cy) * np.cos(th) - (px - cx) * np.sin(th)) / d,
+        ]
+    )
 
 
 # ----------------------------------------------------------------------------- fixtures
@@ -189,7 +209,9 @@ def test_paper_delta1_lacks_cross_term(single):
         d = np.hypot(px - cx, py - cy)
         cross = -2 * (px - cx) * (py - cy) * s**2 * np.sin(th) * np.cos(th) / d**3
         np.testing.assert_allclose(paper + cross, derived, rtol=1e-10, atol=1e-15)
-    relative = [abs(paper_delta1(*x, cx, cy) - float(t1.delta(x, p))) / max(abs(float(t1.delta(x, p))), 1e-12) for x in X]
+    relative = [
+        abs(paper_delta1(*x, cx, cy) - float(t1.delta(x, p))) / max(abs(float(t1.delta(x, p))), 1e-12) for x in X
+    ]
     assert np.median(relative) > 0.05, "the paper's δ1 should differ at generic states"
     # ... and agrees where the cross term vanishes: heading along an axis, or p on an axis through c
     for x in ([14.0, 3.0, 1.5, 0.0], [14.0, 3.0, 1.5, np.pi / 2], [14.0, 0.0, 1.5, 0.7]):
@@ -278,5 +300,9 @@ def test_obstacle_two_agents_is_block_diagonal(pair):
         expected[0, :2] = true_Lambda1(*x[:4], 20.0, 0.0)
         expected[1, 2:] = true_Lambda1(*x[4:], 20.0, 0.0)
         np.testing.assert_allclose(lam, expected, rtol=1e-12, atol=1e-15)
-        np.testing.assert_allclose(np.asarray(t1.delta(x, p)).ravel(),
-                                   [true_delta1(*x[:4], 20.0, 0.0), true_delta1(*x[4:], 20.0, 0.0)], rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(
+            np.asarray(t1.delta(x, p)).ravel(),
+            [true_delta1(*x[:4], 20.0, 0.0), true_delta1(*x[4:], 20.0, 0.0)],
+            rtol=1e-12,
+            atol=1e-15,
+        )

@@ -35,11 +35,15 @@ def test_vector_layout_and_overrides():
     assert ParameterSet().symbol.shape == (0, 1) and ParameterSet().vector().size == 0
 
 
-@pytest.mark.parametrize("values, fragment", [
-    ({"c": 1.0}, "unknown parameter(s) ['c']; valid names: ['a', 'b']"),
-    ({"a": [1.0]}, "parameter 'a' needs 2 value(s), got 1"),
-    ({"b": np.nan}, "parameter 'b' must be finite"),
-], ids=["unknown", "size", "nan"])
+@pytest.mark.parametrize(
+    "values, fragment",
+    [
+        ({"c": 1.0}, "unknown parameter(s) ['c']; valid names: ['a', 'b']"),
+        ({"a": [1.0]}, "parameter 'a' needs 2 value(s), got 1"),
+        ({"b": np.nan}, "parameter 'b' must be finite"),
+    ],
+    ids=["unknown", "size", "nan"],
+)
 def test_vector_rejects(values, fragment):
     ps = ParameterSet([parameter("a", [1.0, 2.0]), parameter("b", 3.0)])
     with pytest.raises(ConfigError) as info:

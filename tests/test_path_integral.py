@@ -10,8 +10,8 @@ import pytest
 
 import nspi_sym as ns
 from nspi_sym import tasks
-from nspi_sym.errors import ConfigError, ModelError
 from nspi_sym.controllers.path_integral import PathIntegral, normalised_weights
+from nspi_sym.errors import ConfigError, ModelError
 
 
 def _single_agent(pi: PathIntegral | None = None, **pi_kwargs):
@@ -21,7 +21,9 @@ def _single_agent(pi: PathIntegral | None = None, **pi_kwargs):
     p = system.select("position")
     cost = 0.07 * ca.sumsqr(p - goal.params["goal.goal"].symbol)
     if pi is None:
-        opts = dict(samples=50, noise_variance=0.1, alpha=10.0, running_cost=cost, terminal_cost=cost, chunk=16, block=3)
+        opts = dict(
+            samples=50, noise_variance=0.1, alpha=10.0, running_cost=cost, terminal_cost=cost, chunk=16, block=3
+        )
         opts.update(pi_kwargs)
         pi = PathIntegral(**opts)
     h = ns.Hierarchy(system, [(obstacle, ns.PD(3.0, 0.0)), (goal, pi)])
@@ -64,8 +66,12 @@ def brute_force_control(h, x0, noise, dt, s_hat, lam, running, terminal, p, leve
     w = np.exp(-(S - S.min()) / lam)
     u_tilde = s_hat / math.sqrt(dt) * (w @ noise[:, 0, :]) / w.sum()
     entry = h.levels[level]
-    G_N, Lam = (f.full() for f in ca.Function("G2", h.inputs, [ca.mtimes(system.G, entry.N), entry.Lambda])(
-        x0, np.zeros(h.n_mem), np.zeros(h.n_v), p))
+    G_N, Lam = (
+        f.full()
+        for f in ca.Function("G2", h.inputs, [ca.mtimes(system.G, entry.N), entry.Lambda])(
+            x0, np.zeros(h.n_mem), np.zeros(h.n_v), p
+        )
+    )
     G_tilde = G_N @ (np.linalg.pinv(Lam, rcond=1e-10) @ Lam if task_space else np.eye(system.nu))
     G2 = G_tilde[system.actuated_rows(), :]
     return np.linalg.pinv(G2, rcond=1e-10) @ (G2 @ u_tilde), S
@@ -95,8 +101,17 @@ def _two_agents(task_space: bool, **pi_kwargs):
     centroid = tasks.centroid(system, goal=(40.0, -5.0))
     spacing = tasks.half_squared_distance(system, distance=4.0)
     cost = 0.04 * ca.sumsqr(centroid.h - centroid.params["centroid.goal"].symbol)
-    opts = dict(samples=40, noise_variance=0.1, alpha=10.0, running_cost=cost, terminal_cost=cost, chunk=16, block=3,
-                keep_noise=True, task_space=task_space)
+    opts = dict(
+        samples=40,
+        noise_variance=0.1,
+        alpha=10.0,
+        running_cost=cost,
+        terminal_cost=cost,
+        chunk=16,
+        block=3,
+        keep_noise=True,
+        task_space=task_space,
+    )
     opts.update(pi_kwargs)
     pi = PathIntegral(**opts)
     h = ns.Hierarchy(system, [(obstacle, ns.PD(3.0, 0.0)), (centroid, pi), (spacing, ns.PD(1.0, 1.0))])
@@ -116,8 +131,9 @@ def test_estimator_matches_brute_force_on_two_agents(task_space, backend):
     T, dt = 0.5, 0.1
     policy, p, mem = _bound(h, TWO_ACTIVE, T=T, dt=dt)
     u = policy.command(0, 0.0, TWO_ACTIVE, mem)
-    ref, S_ref = brute_force_control(h, TWO_ACTIVE, policy.noise[:, :5], dt, pi.noise, pi.lam, cost, cost, p,
-                                     task_space=task_space)
+    ref, S_ref = brute_force_control(
+        h, TWO_ACTIVE, policy.noise[:, :5], dt, pi.noise, pi.lam, cost, cost, p, task_space=task_space
+    )
     # CasADi's code agrees to ~1e-14; the lane kernel's libmvec sin/cos (≤ 4 ulp) through this
     # hierarchy's pseudo-inverses move costs of ~55 by up to ~7e-9
     np.testing.assert_allclose(policy.S[: pi.samples], S_ref, rtol=1e-12 if backend == "casadi" else 1e-9)
@@ -138,7 +154,7 @@ def test_task_space_input_ignores_the_null_space_of_its_task():
     for x in [TWO_ACTIVE, *(rng.normal(size=8) * np.tile([10.0, 10.0, 2.0, 3.0], 2) for _ in range(5))]:
         v = rng.normal(size=4)
         u0, Lam, acc0 = (o.full() for o in fn(x, np.zeros(0), v, p))
-        null = np.linalg.svd(Lam)[2][np.linalg.matrix_rank(Lam):].T  # basis of null(Λ₂)
+        null = np.linalg.svd(Lam)[2][np.linalg.matrix_rank(Lam) :].T  # basis of null(Λ₂)
         for n in null.T:
             u1, _, acc1 = (o.full() for o in fn(x, np.zeros(0), v + 3.0 * n, p))
             np.testing.assert_allclose(u1, u0, atol=1e-9)
@@ -226,8 +242,16 @@ def test_importance_sampling_weights_are_unbiased():
     cost = 2.0 * x[0] ** 2
     estimates = {}
     for label, nominal in (("plain", None), ("is", 0.8)):
-        pi = PathIntegral(samples=40_000, noise_variance=0.5, alpha=2.0, running_cost=cost, terminal_cost=cost,
-                          importance_sampling=nominal is not None, chunk=512, block=5)
+        pi = PathIntegral(
+            samples=40_000,
+            noise_variance=0.5,
+            alpha=2.0,
+            running_cost=cost,
+            terminal_cost=cost,
+            importance_sampling=nominal is not None,
+            chunk=512,
+            block=5,
+        )
         h = ns.Hierarchy(system, [(task, pi)])
         policy, p, mem = _bound(h, [1.0, 0.0], T=0.1, dt=0.01, seed=1)
         if nominal is not None:
@@ -249,8 +273,9 @@ def test_pi_in_the_middle_keeps_strict_priority():
     p = h.parameter_vector()
     checked = 0
     for _ in range(200):
-        x = np.concatenate([[rng.uniform(10, 14), rng.uniform(-4, 4), rng.uniform(0.5, 2), rng.uniform(-0.5, 0.5)]
-                            for _ in range(2)])
+        x = np.concatenate(
+            [[rng.uniform(10, 14), rng.uniform(-4, 4), rng.uniform(0.5, 2), rng.uniform(-0.5, 0.5)] for _ in range(2)]
+        )
         a1, act = acc(x, np.zeros(0), np.zeros(h.n_v), p)
         if float(np.min(act.full())) < 1:
             continue

@@ -125,8 +125,9 @@ def test_gains_are_parameters_overridable_by_name():
 # ----------------------------------------------------------------------------- finite-difference derivative
 def _goal_hierarchy(derivative):
     uni = ns.models.unicycle()
-    return ns.Hierarchy(uni, [(tasks.position(uni, goal=(6.0, 3.0)), ns.PD(0.5, 1.2, derivative))],
-                        name=f"pd_fd_{derivative}")
+    return ns.Hierarchy(
+        uni, [(tasks.position(uni, goal=(6.0, 3.0)), ns.PD(0.5, 1.2, derivative))], name=f"pd_fd_{derivative}"
+    )
 
 
 def test_finite_difference_rate_matches_analytic_along_smooth_trajectory():
@@ -135,8 +136,14 @@ def test_finite_difference_rate_matches_analytic_along_smooth_trajectory():
     assert hf.n_mem == 2 and "goal.fd_dt" in hf.params and ha.n_mem == 0
 
     # a smooth trajectory of the unicycle's dynamics under a smooth input (a, ω) = (0.3, 0.5 sin t)
-    sol = solve_ivp(lambda t, x: [x[2] * np.cos(x[3]), x[2] * np.sin(x[3]), 0.3, 0.5 * np.sin(t)],
-                    (0.0, 2.5), [0.0, 0.0, 1.0, 0.2], dense_output=True, rtol=1e-12, atol=1e-12)
+    sol = solve_ivp(
+        lambda t, x: [x[2] * np.cos(x[3]), x[2] * np.sin(x[3]), 0.3, 0.5 * np.sin(t)],
+        (0.0, 2.5),
+        [0.0, 0.0, 1.0, 0.2],
+        dense_output=True,
+        rtol=1e-12,
+        atol=1e-12,
+    )
     traj = sol.sol
 
     err_fun = hf.function("err", [hf.levels[0].error], ["e"])
@@ -206,7 +213,11 @@ def test_relative_degree_one_rejects_derivative_gain():
 @pytest.mark.parametrize(
     "kp, kd, pattern",
     [
-        ([1.0, 2.0, 3.0], 0.0, r"gain goal\.kp has shape \(3,\); the task has dimension 2.*scalar, a vector of 2 or a 2×2 matrix"),
+        (
+            [1.0, 2.0, 3.0],
+            0.0,
+            r"gain goal\.kp has shape \(3,\); the task has dimension 2.*scalar, a vector of 2 or a 2×2 matrix",
+        ),
         (1.0, np.eye(3), r"gain goal\.kd has shape \(3, 3\); the task has dimension 2"),
         (np.ones((2, 3)), 0.0, r"gain goal\.kp has shape \(2, 3\)"),
     ],

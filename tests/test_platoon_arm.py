@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import nspi_sym as ns
-from nspi_sym.campaigns import summary, trial
 from nspi_sym import scenarios
+from nspi_sym.campaigns import summary, trial
 from nspi_sym.errors import ConfigError
 
 
@@ -62,6 +62,7 @@ def test_platoon_of_one_has_no_formation_level():
 def test_platoon_step_cost_grows_linearly_with_the_chain_formation():
     """Instructions of the closed-loop input u(x): O(N) with neighbour offsets, superlinear with
     offsets from agent 1 (every row shares it, so its Λ Λᵀ is dense)."""
+
     def count(n, formation):
         h = scenarios.get("platoon").build("pd", {"agents": n, "formation": formation}).hierarchy
         return h.function("u", [h.u]).n_instructions()
@@ -93,7 +94,7 @@ def test_arm_pd_is_stuck_behind_the_wall():
     setup, res, m = simulate("planar-arm")
     assert m["final_error"] > 1.0 and not m["success"] and m["min_clearance"] > 0
     ee_err = res.errors[:, res.level_names.index("end_effector")]
-    assert np.ptp(ee_err[len(ee_err) // 2:]) < 0.1  # settled: a local minimum, not slow progress
+    assert np.ptp(ee_err[len(ee_err) // 2 :]) < 0.1  # settled: a local minimum, not slow progress
     _, _, free = simulate("planar-arm", obstacle_a=[50.0, 50.0], obstacle_b=[50.0, 50.5])
     assert free["success"] and free["time_to_tolerance"] < 6.0
 

@@ -6,10 +6,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from nspi_sym.campaigns import plots
-from nspi_sym.campaigns.spec import trial_seed
-from nspi_sym.campaigns import summary, trial
+from nspi_sym.campaigns import plots, summary, trial
 from nspi_sym.campaigns.animate import animate_trial
+from nspi_sym.campaigns.spec import trial_seed
 
 PNG = b"\x89PNG\r\n\x1a\n"
 
@@ -29,8 +28,13 @@ def assert_png(path, min_w=300, min_h=200):
 def _trials(scenario, controller="pd", n=2, overrides=None):
     out = []
     for i in range(n):
-        task = {"scenario": scenario, "controller": controller, "overrides": overrides or {}, "index": i,
-                "trial_seed": trial_seed(0, i)}
+        task = {
+            "scenario": scenario,
+            "controller": controller,
+            "overrides": overrides or {},
+            "index": i,
+            "trial_seed": trial_seed(0, i),
+        }
         out.append(trial.run_trial(task)["arrays"])
     return out
 

@@ -16,13 +16,24 @@ from PIL import Image
 
 import nspi_sym
 from nspi_sym.campaigns import summary, trial
-from nspi_sym.campaigns.spec import trial_seed
 from nspi_sym.campaigns.engine import run_campaign
-from nspi_sym.campaigns.spec import make_spec
+from nspi_sym.campaigns.spec import make_spec, trial_seed
 
 PNG = b"\x89PNG\r\n\x1a\n"
-REQUIRED = ("scenario", "controller", "trials", "seed", "success_rate", "final_error", "final_errors",
-            "min_clearance", "ms_per_step", "parameters", "time_to_tolerance", "control_effort")
+REQUIRED = (
+    "scenario",
+    "controller",
+    "trials",
+    "seed",
+    "success_rate",
+    "final_error",
+    "final_errors",
+    "min_clearance",
+    "ms_per_step",
+    "parameters",
+    "time_to_tolerance",
+    "control_effort",
+)
 
 
 def _controllers():
@@ -60,17 +71,31 @@ def test_markdown_report_links_valid_figures_and_states_its_provenance(compared)
     out, outcome, controllers = compared
     md = (out / "report.md").read_text()
     links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md)
-    assert {l.split("/")[-1] for l in links} >= {"paths.png", "goal_distance.png", "agent_distance.png",
-                                                  "activation.png", "task_errors.png"}
+    assert {l.split("/")[-1] for l in links} >= {
+        "paths.png",
+        "goal_distance.png",
+        "agent_distance.png",
+        "activation.png",
+        "task_errors.png",
+    }
     for link in links:
         data = (out / link).read_bytes()
         assert data[:8] == PNG and len(data) > 1000
         with Image.open(out / link) as im:
             assert im.size[0] >= 300 and im.size[1] >= 200
-    for fact in (f"numpy {np.__version__}", f"casadi {casadi.__version__}", f"nspi_sym {nspi_sym.__version__}",
-                 f"python {platform.python_version()}", "logical CPUs", platform.platform(), "campaign seed 11",
-                 str(trial_seed(11, 1)), "| cost_weight |", "| samples (set) | 64 |",
-                 "nspi compare two-agents --controllers " + ",".join(controllers)):
+    for fact in (
+        f"numpy {np.__version__}",
+        f"casadi {casadi.__version__}",
+        f"nspi_sym {nspi_sym.__version__}",
+        f"python {platform.python_version()}",
+        "logical CPUs",
+        platform.platform(),
+        "campaign seed 11",
+        str(trial_seed(11, 1)),
+        "| cost_weight |",
+        "| samples (set) | 64 |",
+        "nspi compare two-agents --controllers " + ",".join(controllers),
+    ):
         assert fact in md, fact
     for name in controllers:
         assert re.search(rf"^\| {re.escape(name)} \| 2 \| \d/2", md, re.M), name
@@ -97,4 +122,6 @@ def test_report_is_rewritten_on_resume_without_recomputing(compared, tmp_path):
     spec = make_spec("compare", "two-agents", controllers, 2, 11, {"T": 2.0, "samples": 64, "horizon": 5, "threads": 1})
     again = run_campaign(spec, out, workers=1, quiet=True, resume=True)
     assert again.computed == 0 and (out / "report.html").exists()
-    assert summary.deterministic_view(json.loads((out / "summary.json").read_text())) == summary.deterministic_view(before)
+    assert summary.deterministic_view(json.loads((out / "summary.json").read_text())) == summary.deterministic_view(
+        before
+    )

@@ -47,8 +47,13 @@ def test_controller_names_are_checked():
 
 
 def test_run_trial_equals_a_direct_simulation():
-    task = {"scenario": "single-agent", "controller": "pd", "overrides": TINY, "index": 2,
-            "trial_seed": trial_seed(0, 2)}
+    task = {
+        "scenario": "single-agent",
+        "controller": "pd",
+        "overrides": TINY,
+        "index": 2,
+        "trial_seed": trial_seed(0, 2),
+    }
     out = trial.run_trial(task)
     setup = trial.build_setup("single-agent", "pd", TINY)
     direct = ns.simulate(setup.hierarchy, setup.x0, setup.T, setup.dt, params=setup.params, seed=task["trial_seed"])
@@ -118,10 +123,17 @@ def test_summary_fields_and_pooled_timing():
 
 
 def test_clean_json_turns_non_finite_into_null():
-    assert json_output.clean_json({"a": np.float64("nan"), "b": [np.int64(3), np.inf], "c": np.bool_(True)}) == \
-        {"a": None, "b": [3, None], "c": True}
+    assert json_output.clean_json({"a": np.float64("nan"), "b": [np.int64(3), np.inf], "c": np.bool_(True)}) == {
+        "a": None,
+        "b": [3, None],
+        "c": True,
+    }
 
 
 def test_timing_keys():
-    assert summary.is_timing_key("goal.rollout_ms") and summary.is_timing_key("solve_time") and summary.is_timing_key("wall_s")
+    assert (
+        summary.is_timing_key("goal.rollout_ms")
+        and summary.is_timing_key("solve_time")
+        and summary.is_timing_key("wall_s")
+    )
     assert not summary.is_timing_key("goal.ess") and not summary.is_timing_key("iterations")

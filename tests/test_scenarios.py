@@ -15,8 +15,8 @@ import pytest
 
 import nspi_sym as ns
 from nspi_sym import scenarios
-from nspi_sym.errors import ConfigError
 from nspi_sym.campaigns.scenario import parse_assignment
+from nspi_sym.errors import ConfigError
 
 
 def run(name, overrides=None):
@@ -73,8 +73,12 @@ def test_two_agents_pd_centroid_does_not_reach_goal(derivative):
 def test_two_agents_pd_same_with_augmented_projector():
     """The negative result is the PD's, not the projector's: the augmented projector fails alike."""
     s = scenarios.get("two-agents").build("pd")
-    h = ns.Hierarchy(s.hierarchy.system, [ns.Level(e.task, e.controller) for e in s.hierarchy.levels],
-                     projector="augmented", name="two_agents_augmented")
+    h = ns.Hierarchy(
+        s.hierarchy.system,
+        [ns.Level(e.task, e.controller) for e in s.hierarchy.levels],
+        projector="augmented",
+        name="two_agents_augmented",
+    )
     r = ns.simulate(h, s.x0, s.T, s.dt)
     assert r.min_clearance > 0.1 and 10.0 < r.final_errors[1] < 22.0
 
@@ -102,8 +106,17 @@ def test_overrides_reach_the_hierarchy():
     v = sc.values({"goal": [30, 5], "goal_kp": 1, "samples": 200.0})
     assert v["goal"] == [30.0, 5.0] and v["goal_kp"] == 1.0 and isinstance(v["goal_kp"], float)
     assert v["samples"] == 200 and isinstance(v["samples"], int)
-    s = sc.build("pd", {"goal": [30.0, 5.0], "goal_kp": 0.1, "obstacle_radius": 6.0, "start": [1.0, 2.0, 0.0, 0.5],
-                        "T": 4.0, "dt": 0.02})
+    s = sc.build(
+        "pd",
+        {
+            "goal": [30.0, 5.0],
+            "goal_kp": 0.1,
+            "obstacle_radius": 6.0,
+            "start": [1.0, 2.0, 0.0, 0.5],
+            "T": 4.0,
+            "dt": 0.02,
+        },
+    )
     p = s.hierarchy.params
     assert p["goal.goal"].default.tolist() == [30.0, 5.0] and p["goal.kp"].default.tolist() == [0.1]
     assert p["obstacle.radius"].default.tolist() == [6.0]

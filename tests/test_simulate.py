@@ -14,8 +14,14 @@ from nspi_sym.errors import ConfigError, ModelError
 def arm_hierarchy():
     """A smooth closed loop (no activation switch): end effector > joint centring on a 3-link arm."""
     arm = ns.models.planar_arm(3)
-    return ns.Hierarchy(arm, [(tasks.end_effector_position(arm, target=(1.2, 1.6)), ns.PD(4.0, 3.0)),
-                              (tasks.joint_centering(arm), ns.PD(1.0, 2.0))], name="sim_arm")
+    return ns.Hierarchy(
+        arm,
+        [
+            (tasks.end_effector_position(arm, target=(1.2, 1.6)), ns.PD(4.0, 3.0)),
+            (tasks.joint_centering(arm), ns.PD(1.0, 2.0)),
+        ],
+        name="sim_arm",
+    )
 
 
 ARM_X0 = np.array([0.3, 0.8, -0.4, 0.0, 0.5, 0.0])
@@ -171,8 +177,9 @@ class _NoisyPolicy(Policy):
 
 def test_seed_makes_stochastic_runs_reproducible():
     uni = ns.models.unicycle()
-    h = ns.Hierarchy(uni, [(tasks.obstacle_distance(uni), ns.PD(3.0)), (tasks.position(uni), NoisyLevel())],
-                     name="noisy")
+    h = ns.Hierarchy(
+        uni, [(tasks.obstacle_distance(uni), ns.PD(3.0)), (tasks.position(uni), NoisyLevel())], name="noisy"
+    )
     x0 = [0.0, 0.0, 1.0, 0.0]
     a, b = ns.simulate(h, x0, 1.0, 0.01, seed=5), ns.simulate(h, x0, 1.0, 0.01, seed=5)
     c = ns.simulate(h, x0, 1.0, 0.01, seed=6)
@@ -198,11 +205,19 @@ def test_seed_makes_stochastic_runs_reproducible():
         ({"T": 1.0, "dt": 0.3}, ConfigError, r"T=1\.0 is not a whole number of steps dt=0\.3"),
         ({"method": "rk45"}, ConfigError, r"method='rk45' must be 'euler' or 'rk4'"),
         ({"input_limits": ([1.0, 0.0], [0.0, 1.0])}, ConfigError, r"u_min \[1\.0, 0\.0\] exceeds u_max \[0\.0, 1\.0\]"),
-        ({"input_limits": ([-1.0, -1.0, -1.0], 1.0)}, ConfigError, r"u_min has shape \(3,\); give a number or 2 numbers.*\['a', 'omega'\]"),
+        (
+            {"input_limits": ([-1.0, -1.0, -1.0], 1.0)},
+            ConfigError,
+            r"u_min has shape \(3,\); give a number or 2 numbers.*\['a', 'omega'\]",
+        ),
         ({"input_limits": (-1.0, [np.nan, 1.0])}, ConfigError, r"u_max=\[nan, 1\.0\] contains NaN"),
         ({"input_limits": 1.0}, ConfigError, r"input_limits must be a pair \(u_min, u_max\)"),
         ({"params": {"goal.kp": [1.0, 2.0, 3.0]}}, ConfigError, r"parameter 'goal\.kp' needs 1 value\(s\), got 3"),
-        ({"params": {"goal.speed": 1.0}}, ConfigError, r"unknown parameter\(s\) \['goal\.speed'\]; valid names: .*'goal\.goal'"),
+        (
+            {"params": {"goal.speed": 1.0}},
+            ConfigError,
+            r"unknown parameter\(s\) \['goal\.speed'\]; valid names: .*'goal\.goal'",
+        ),
     ],
 )
 def test_bad_input_is_clear_error(kwargs, error, pattern):

@@ -56,7 +56,11 @@ REJECTED_SYSTEMS = [
     ("G row", dict(G=ca.horzcat(0, 1)), ["G has shape (1, 2)", "must be (2, 1)"]),
     ("f depends on u", dict(f=ca.vertcat(X[1], U)), ["f depends on the input(s) ['u']"]),
     ("G depends on u", dict(G=ca.vertcat(0, 1 + U**2)), ["G depends on the input(s) ['u']"]),
-    ("f free symbol", dict(f=ca.vertcat(X[1], Z)), ["f uses symbol(s) ['z']", "neither states nor declared parameters"]),
+    (
+        "f free symbol",
+        dict(f=ca.vertcat(X[1], Z)),
+        ["f uses symbol(s) ['z']", "neither states nor declared parameters"],
+    ),
     ("G free symbol", dict(G=ca.vertcat(0, Z)), ["G uses symbol(s) ['z']"]),
     ("f MX", dict(f=ca.MX.sym("f", 2)), ["f is an MX expression"]),
     ("G MX", dict(G=ca.MX.sym("G", 2)), ["G is an MX expression"]),
@@ -106,43 +110,99 @@ _Y = ca.SX.sym("y", 3)
 UNREACHED = ControlAffineSystem(x=_Y, u=U, f=ca.vertcat(_Y[1], 0, 0), G=ca.vertcat(0, 1, 0), name="unreached")
 # a 2-D double integrator whose only input drives the x axis: the y position is never reached
 _DI = models.double_integrator()
-DI_X_ONLY = ControlAffineSystem(x=_DI.x, u=ca.SX.sym("ax"), f=_DI.f, G=ca.vertcat(0, 0, 1, 0), q=_DI.q,
-                                name="di_x_only", groups=_DI.groups)
+DI_X_ONLY = ControlAffineSystem(
+    x=_DI.x, u=ca.SX.sym("ax"), f=_DI.f, G=ca.vertcat(0, 0, 1, 0), q=_DI.q, name="di_x_only", groups=_DI.groups
+)
 MIXED_TEAM = compose([models.unicycle(), models.kinematic_unicycle()], name="mixed")
 _OBST = tasks.obstacle_distance(UNI)
 _OBST_MIXED = tasks.obstacle_distance(MIXED_TEAM)
 
 REJECTED_TASKS = [
     # label, system, h, params, error type, message fragments
-    ("h depends on u", UNI, UNI.x[0] + UNI.u[1], None, DerivationError,
-     ["task map 'task' depends on the input(s) ['omega']"]),
+    (
+        "h depends on u",
+        UNI,
+        UNI.x[0] + UNI.u[1],
+        None,
+        DerivationError,
+        ["task map 'task' depends on the input(s) ['omega']"],
+    ),
     ("h MX", UNI, ca.MX.sym("h"), None, ModelError, ["h is an MX expression"]),
-    ("h free symbol", UNI, UNI.x[0] + ca.SX.sym("c"), None, ModelError,
-     ["uses symbol(s) ['c']", "neither states of system 'unicycle' nor declared parameters"]),
-    ("h undeclared task parameter", UNI, _OBST.h, None, ModelError,
-     ["['obstacle.centre_0', 'obstacle.centre_1']"]),
+    (
+        "h free symbol",
+        UNI,
+        UNI.x[0] + ca.SX.sym("c"),
+        None,
+        ModelError,
+        ["uses symbol(s) ['c']", "neither states of system 'unicycle' nor declared parameters"],
+    ),
+    ("h undeclared task parameter", UNI, _OBST.h, None, ModelError, ["['obstacle.centre_0', 'obstacle.centre_1']"]),
     ("h matrix", UNI, ca.SX.sym("a", 2, 2), None, ModelError, ["h has shape (2, 2)"]),
     ("h empty", UNI, ca.SX(0, 1), None, ModelError, ["h is empty"]),
     ("h string", UNI, "px", None, ModelError, ["h must be an SX expression", "str"]),
-    ("relative degree 3", TRIPLE, _X3[0], None, DerivationError,
-     ["rows [0] have L_G h ≡ 0 and L_G L_f h ≡ 0 on system 'triple'", "above 2"]),
-    ("state no input reaches", UNREACHED, _Y[2], None, DerivationError,
-     ["rows [0] have L_G h ≡ 0 and L_G L_f h ≡ 0 on system 'unreached'", "above 2 or undefined"]),
-    ("one unreached row", UNREACHED, ca.vertcat(_Y[0], _Y[2]), None, DerivationError,
-     ["rows [1] have L_G h ≡ 0 and L_G L_f h ≡ 0"]),
-    ("double integrator, unactuated axis", DI_X_ONLY, DI_X_ONLY.select("position"), None, DerivationError,
-     ["rows [1] have L_G h ≡ 0 and L_G L_f h ≡ 0 on system 'di_x_only'"]),
+    (
+        "relative degree 3",
+        TRIPLE,
+        _X3[0],
+        None,
+        DerivationError,
+        ["rows [0] have L_G h ≡ 0 and L_G L_f h ≡ 0 on system 'triple'", "above 2"],
+    ),
+    (
+        "state no input reaches",
+        UNREACHED,
+        _Y[2],
+        None,
+        DerivationError,
+        ["rows [0] have L_G h ≡ 0 and L_G L_f h ≡ 0 on system 'unreached'", "above 2 or undefined"],
+    ),
+    (
+        "one unreached row",
+        UNREACHED,
+        ca.vertcat(_Y[0], _Y[2]),
+        None,
+        DerivationError,
+        ["rows [1] have L_G h ≡ 0 and L_G L_f h ≡ 0"],
+    ),
+    (
+        "double integrator, unactuated axis",
+        DI_X_ONLY,
+        DI_X_ONLY.select("position"),
+        None,
+        DerivationError,
+        ["rows [1] have L_G h ≡ 0 and L_G L_f h ≡ 0 on system 'di_x_only'"],
+    ),
     ("constant task", UNI, ca.SX(3.0), None, DerivationError, ["rows [0] have L_G h ≡ 0 and L_G L_f h ≡ 0"]),
-    ("mixed: position and heading", UNI, ca.vertcat(UNI.select("position"), UNI.select("heading")), None,
-     DerivationError, ["rows [2] have relative degree 1 and the others 2 on system 'unicycle'"]),
-    ("mixed team obstacle", MIXED_TEAM, _OBST_MIXED.h, _OBST_MIXED.params, DerivationError,
-     ["rows [1] have relative degree 1 and the others 2 on system 'mixed'"]),
-    ("mixed: degree 1 and unreached", UNREACHED, ca.vertcat(_Y[1], _Y[2]), None, DerivationError,
-     ["rows [1] have L_G h ≡ 0 and L_G L_f h ≡ 0", "rows [0] have relative degree 1"]),
+    (
+        "mixed: position and heading",
+        UNI,
+        ca.vertcat(UNI.select("position"), UNI.select("heading")),
+        None,
+        DerivationError,
+        ["rows [2] have relative degree 1 and the others 2 on system 'unicycle'"],
+    ),
+    (
+        "mixed team obstacle",
+        MIXED_TEAM,
+        _OBST_MIXED.h,
+        _OBST_MIXED.params,
+        DerivationError,
+        ["rows [1] have relative degree 1 and the others 2 on system 'mixed'"],
+    ),
+    (
+        "mixed: degree 1 and unreached",
+        UNREACHED,
+        ca.vertcat(_Y[1], _Y[2]),
+        None,
+        DerivationError,
+        ["rows [1] have L_G h ≡ 0 and L_G L_f h ≡ 0", "rows [0] have relative degree 1"],
+    ),
 ]
 
 
-@pytest.mark.parametrize("label, system, h, params, error, fragments", REJECTED_TASKS, ids=[r[0] for r in REJECTED_TASKS])
+@pytest.mark.parametrize(
+    "label, system, h, params, error, fragments", REJECTED_TASKS, ids=[r[0] for r in REJECTED_TASKS]
+)
 def test_rejected_task_map(label, system, h, params, error, fragments):
     with pytest.raises(error) as info:
         derive(system, h, params)
@@ -172,8 +232,11 @@ def test_stacked_tasks_of_one_degree_derive():
 
 @pytest.fixture(scope="module")
 def team():
-    return compose([models.unicycle(), models.double_integrator(), models.kinematic_unicycle()],
-                   names=["lead", "mass", "kin"], name="mix")
+    return compose(
+        [models.unicycle(), models.double_integrator(), models.kinematic_unicycle()],
+        names=["lead", "mass", "kin"],
+        name="mix",
+    )
 
 
 def test_compose_agent_slices(team):
@@ -184,8 +247,16 @@ def test_compose_agent_slices(team):
     assert team.state_names[4:8] == ["mass_p0", "mass_p1", "mass_v0", "mass_v1"]
     assert team.input_names == ["lead_a", "lead_omega", "mass_a0", "mass_a1", "kin_v", "kin_omega"]
     # q: each agent's configuration, in order
-    assert [str(team.q[i]) for i in range(team.nq)] == ["lead_px", "lead_py", "lead_theta", "mass_p0", "mass_p1",
-                                                         "kin_px", "kin_py", "kin_theta"]
+    assert [str(team.q[i]) for i in range(team.nq)] == [
+        "lead_px",
+        "lead_py",
+        "lead_theta",
+        "mass_p0",
+        "mass_p1",
+        "kin_px",
+        "kin_py",
+        "kin_theta",
+    ]
     assert team.q_index == [0, 1, 3, 4, 5, 8, 9, 10]
 
 
@@ -215,17 +286,25 @@ def test_compose_dynamics_block_diagonal(team):
             fi, Gi = (np.asarray(v) for v in ca.Function("p", [part.x], [part.f, part.G])(x[ag.state]))
             np.testing.assert_array_equal(f[ag.state].ravel(), fi.ravel())
             np.testing.assert_array_equal(Gm[ag.state, ag.input], Gi)
-            assert not np.any(Gm[ag.state][:, np.r_[0:ag.input.start, ag.input.stop:team.nu]])
+            assert not np.any(Gm[ag.state][:, np.r_[0 : ag.input.start, ag.input.stop : team.nu]])
     for ag in team.agents:  # each agent's drift depends on its own states only
         others = [team.x[i] for i in range(team.nx) if not ag.state.start <= i < ag.state.stop]
-        assert not ca.depends_on(team.f[ag.state.start:ag.state.stop], ca.vertcat(*others))
+        assert not ca.depends_on(team.f[ag.state.start : ag.state.stop], ca.vertcat(*others))
 
 
 def test_compose_same_model_twice_gets_fresh_symbols():
     one = models.unicycle()
     pair = compose([one, one])
-    assert pair.state_names == ["agent1_px", "agent1_py", "agent1_s", "agent1_theta",
-                                "agent2_px", "agent2_py", "agent2_s", "agent2_theta"]
+    assert pair.state_names == [
+        "agent1_px",
+        "agent1_py",
+        "agent1_s",
+        "agent1_theta",
+        "agent2_px",
+        "agent2_py",
+        "agent2_s",
+        "agent2_theta",
+    ]
     assert not ca.depends_on(pair.f, one.x)
 
 
@@ -235,15 +314,21 @@ def test_compose_merges_parameters():
     s = ControlAffineSystem(x=x, u=u, f=-k.symbol * x, G=ca.SX(1), params=[k], name="lag")
     pair = compose([s, s])
     assert pair.params.names == ["gain"]
-    np.testing.assert_array_equal(np.asarray(pair.dynamics_function()([1.0, 2.0], [0.0, 0.0], [2.0])).ravel(), [-2.0, -4.0])
+    np.testing.assert_array_equal(
+        np.asarray(pair.dynamics_function()([1.0, 2.0], [0.0, 0.0], [2.0])).ravel(), [-2.0, -4.0]
+    )
 
 
-@pytest.mark.parametrize("args, fragment", [
-    (dict(systems=[]), "compose() needs at least one system"),
-    (dict(systems=[UNI, UNI], names=["a"]), "compose(): 2 systems but 1 names"),
-    (dict(systems=[UNI, UNI], names=["a", "a"]), "agent names must be unique, got ['a', 'a']"),
-    (dict(systems=[UNI], names=["agent 1"]), "agent name 'agent 1' must be an identifier"),
-], ids=["empty", "name count", "duplicate names", "bad name"])
+@pytest.mark.parametrize(
+    "args, fragment",
+    [
+        (dict(systems=[]), "compose() needs at least one system"),
+        (dict(systems=[UNI, UNI], names=["a"]), "compose(): 2 systems but 1 names"),
+        (dict(systems=[UNI, UNI], names=["a", "a"]), "agent names must be unique, got ['a', 'a']"),
+        (dict(systems=[UNI], names=["agent 1"]), "agent name 'agent 1' must be an identifier"),
+    ],
+    ids=["empty", "name count", "duplicate names", "bad name"],
+)
 def test_compose_rejects(args, fragment):
     with pytest.raises(ModelError) as info:
         compose(**args)

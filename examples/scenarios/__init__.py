@@ -1,7 +1,9 @@
 """The scenario registry (installed as :mod:`nspi_sym.scenarios`).
 
 Each module defines ``SCENARIO``, a :class:`nspi_sym.campaigns.scenario.Scenario`. ``get(name)`` finds one
-by its CLI name ("single-agent", "two-agents", ...).
+by its CLI name ("single-agent", "two-agents", ...). Scenario modules may import the core,
+the task library, the controllers and :mod:`nspi_sym.campaigns.scenario`; the campaign
+engine finds them here, at run time, by name.
 """
 
 from __future__ import annotations

@@ -41,8 +41,8 @@ import numpy as np
 
 import nspi_sym as ns
 from nspi_sym import tasks
-from nspi_sym.errors import ConfigError
 from nspi_sym.campaigns.scenario import Scenario, ScenarioParam, Setup, level_controller, sampling_parameters
+from nspi_sym.errors import ConfigError
 from nspi_sym.tasks.arm import link_point
 
 PARAMETERS = {
@@ -68,7 +68,9 @@ PARAMETERS = {
     "projector": ScenarioParam("successive", "null-space projector", choices=("successive", "augmented")),
     "cost_weight": ScenarioParam(10.0, "running cost L = w‖p_ee − p_target‖²", "1/(m² s)"),
     "terminal_weight": ScenarioParam(100.0, "terminal cost φ = w_T‖p_ee − p_target‖² at T", "1/m²"),
-    "clearance_weight": ScenarioParam(0.0, "running cost + w_c Σ max(0, threshold − d)²: rollouts entering an obstacle zone", "1/(m² s)"),
+    "clearance_weight": ScenarioParam(
+        0.0, "running cost + w_c Σ max(0, threshold − d)²: rollouts entering an obstacle zone", "1/(m² s)"
+    ),
     "T": ScenarioParam(10.0, "duration", "s"),
     "dt": ScenarioParam(0.02, "time step Δt (explicit Euler)", "s"),
     "tolerance": ScenarioParam(0.1, "success: end-effector distance to the target at T within this", "m"),
@@ -86,11 +88,19 @@ def build(values: dict, controller: str) -> Setup:
     rows = []
     for point, link in PROTECTED.items():
         for disc in ("a", "b"):
-            rows.append(tasks.link_point_obstacle(
-                system, link=link, centre=values[f"obstacle_{disc}"], radius=values["obstacle_radius"],
-                safe_distance=values["safe_distance"], threshold=values["threshold"], activation=values["activation"],
-                sharpness=values["sharpness"], name=f"{point}_obstacle_{disc}",
-            ))
+            rows.append(
+                tasks.link_point_obstacle(
+                    system,
+                    link=link,
+                    centre=values[f"obstacle_{disc}"],
+                    radius=values["obstacle_radius"],
+                    safe_distance=values["safe_distance"],
+                    threshold=values["threshold"],
+                    activation=values["activation"],
+                    sharpness=values["sharpness"],
+                    name=f"{point}_obstacle_{disc}",
+                )
+            )
     obstacle = ns.stack(rows, name="obstacle")
     ee = tasks.end_effector_position(system, target=values["target"])
     centering = tasks.joint_centering(system, centre=values["centering"])
@@ -104,29 +114,46 @@ def build(values: dict, controller: str) -> Setup:
     intrusion = ca.fmax(0, thresholds - obstacle.h)
     running = w.symbol * ca.sumsqr(error) + w_c.symbol * ca.sumsqr(intrusion)
     ee_ctrl = level_controller(
-        controller, ns.PD(values["goal_kp"], values["goal_kd"], values["derivative"]), values,
-        running_cost=running, terminal_cost=w_T.symbol * ca.sumsqr(error), cost_params=[w, w_T, w_c],
+        controller,
+        ns.PD(values["goal_kp"], values["goal_kd"], values["derivative"]),
+        values,
+        running_cost=running,
+        terminal_cost=w_T.symbol * ca.sumsqr(error),
+        cost_params=[w, w_T, w_c],
     )
-    hierarchy = ns.Hierarchy(system, [
-        (obstacle, ns.PD(values["obstacle_kp"], values["obstacle_kd"], values["derivative"])),
-        (ee, ee_ctrl),
-        (centering, ns.PD(values["centering_kp"], values["centering_kd"], values["derivative"])),
-    ], projector=values["projector"], damping=values["damping"], name="planar_arm")
+    hierarchy = ns.Hierarchy(
+        system,
+        [
+            (obstacle, ns.PD(values["obstacle_kp"], values["obstacle_kd"], values["derivative"])),
+            (ee, ee_ctrl),
+            (centering, ns.PD(values["centering_kp"], values["centering_kd"], values["derivative"])),
+        ],
+        projector=values["projector"],
+        damping=values["damping"],
+        name="planar_arm",
+    )
     points = ca.horzcat(ca.SX.zeros(2, 1), *(link_point(system, k) for k in (1, 2, 3)))
     chain = ca.Function("planar_arm_chain", [system.x], [points], ["x"], ["points"])
     return Setup(
-        hierarchy=hierarchy, x0=np.array(values["start"]), T=values["T"], dt=values["dt"],
-        tolerance=values["tolerance"], goal_level="end_effector",
-        obstacles=[(tuple(values["obstacle_a"]), values["obstacle_radius"]),
-                   (tuple(values["obstacle_b"]), values["obstacle_radius"])],
-        goal=tuple(values["target"]), chain=chain,
+        hierarchy=hierarchy,
+        x0=np.array(values["start"]),
+        T=values["T"],
+        dt=values["dt"],
+        tolerance=values["tolerance"],
+        goal_level="end_effector",
+        obstacles=[
+            (tuple(values["obstacle_a"]), values["obstacle_radius"]),
+            (tuple(values["obstacle_b"]), values["obstacle_radius"]),
+        ],
+        goal=tuple(values["target"]),
+        chain=chain,
     )
 
 
 SCENARIO = Scenario(
     name="planar-arm",
     description="3-link planar arm: wrist and end-effector obstacle avoidance (PD) above end effector to a target "
-                "behind a wall (PD, PI or iLQR) above joint centering (PD)",
+    "behind a wall (PD, PI or iLQR) above joint centering (PD)",
     parameters=PARAMETERS,
     build_fn=build,
 )

@@ -62,8 +62,15 @@ import numpy as np
 
 import nspi_sym as ns
 from nspi_sym import tasks
+from nspi_sym.campaigns.scenario import (
+    Scenario,
+    ScenarioParam,
+    Setup,
+    goal_costs,
+    level_controller,
+    sampling_parameters,
+)
 from nspi_sym.errors import ConfigError
-from nspi_sym.campaigns.scenario import Scenario, ScenarioParam, Setup, goal_costs, level_controller, sampling_parameters
 
 PARAMETERS = {
     "agents": ScenarioParam(8, "number of unicycles N (>= 2)"),
@@ -77,14 +84,22 @@ PARAMETERS = {
     "threshold": ScenarioParam(11.0, "obstacle task active within this distance (and moving toward it)", "m"),
     "activation": ScenarioParam("hard", "obstacle task activation", choices=("hard", "smooth")),
     "sharpness": ScenarioParam(5.0, "smooth activation: sigmoid sharpness", "1/m"),
-    "approach": ScenarioParam("velocity", "'moving toward the obstacle' judged by the velocity (safe when reversing) "
-                              "or by the heading (the authors' reference code)", choices=("velocity", "heading")),
+    "approach": ScenarioParam(
+        "velocity",
+        "'moving toward the obstacle' judged by the velocity (safe when reversing) "
+        "or by the heading (the authors' reference code)",
+        choices=("velocity", "heading"),
+    ),
     "obstacle_kp": ScenarioParam(3.0, "obstacle task K_p", "1/s²"),
     "obstacle_kd": ScenarioParam(1.0, "obstacle task K_d", "1/s"),
     "goal_kp": ScenarioParam(0.04, "centroid task K_p (PD)", "1/s²"),
     "goal_kd": ScenarioParam(0.3, "centroid task K_d (PD)", "1/s"),
-    "formation": ScenarioParam("chain", "level 3 keeps each agent's start offset from its predecessor (chain, "
-                               "O(N) per step) or from agent 1 (reference, O(N³))", choices=("chain", "reference")),
+    "formation": ScenarioParam(
+        "chain",
+        "level 3 keeps each agent's start offset from its predecessor (chain, "
+        "O(N) per step) or from agent 1 (reference, O(N³))",
+        choices=("chain", "reference"),
+    ),
     "formation_kp": ScenarioParam(0.5, "formation task K_p", "1/s²"),
     "formation_kd": ScenarioParam(1.0, "formation task K_d", "1/s"),
     "derivative": ScenarioParam("analytic", "PD error rate", choices=("analytic", "finite_difference")),
@@ -92,7 +107,9 @@ PARAMETERS = {
     "projector": ScenarioParam("successive", "null-space projector", choices=("successive", "augmented")),
     "cost_weight": ScenarioParam(0.04, "running cost L = w‖σ₂ − p_g‖²", "1/(m² s)"),
     "terminal_weight": ScenarioParam(1.0, "terminal cost φ = w_T‖σ₂ − p_g‖² at T", "1/m²"),
-    "clearance_weight": ScenarioParam(0.0, "running cost + w_c Σ max(0, threshold − d_i)²: rollouts entering the obstacle zone", "1/(m² s)"),
+    "clearance_weight": ScenarioParam(
+        0.0, "running cost + w_c Σ max(0, threshold − d_i)²: rollouts entering the obstacle zone", "1/(m² s)"
+    ),
     "T": ScenarioParam(30.0, "duration", "s"),
     "dt": ScenarioParam(0.1, "time step Δt (explicit Euler)", "s"),
     "tolerance": ScenarioParam(5.0, "success: centroid distance to goal at T within this", "m"),
@@ -116,17 +133,26 @@ def build(values: dict, controller: str) -> Setup:
     names = [f"agent{i + 1}" for i in range(n)]
     system = ns.compose([ns.models.unicycle() for _ in range(n)], names=names, name=f"platoon{n}")
     obstacle = tasks.obstacle_distance(
-        system, centre=values["obstacle_centre"], radius=values["obstacle_radius"],
-        safe_distance=values["safe_distance"], threshold=values["threshold"], activation=values["activation"],
-        sharpness=values["sharpness"], approach=values["approach"],
+        system,
+        centre=values["obstacle_centre"],
+        radius=values["obstacle_radius"],
+        safe_distance=values["safe_distance"],
+        threshold=values["threshold"],
+        activation=values["activation"],
+        sharpness=values["sharpness"],
+        approach=values["approach"],
     )
     centroid = tasks.centroid(system, goal=values["goal"])
     offsets = start_offsets(n, values["spacing"])
     goal_symbol = centroid.params["centroid.goal"].symbol
     running, terminal, cost_params = goal_costs(centroid.h - goal_symbol, obstacle, values)
     centroid_ctrl = level_controller(
-        controller, ns.PD(values["goal_kp"], values["goal_kd"], values["derivative"]), values,
-        running_cost=running, terminal_cost=terminal, cost_params=cost_params,
+        controller,
+        ns.PD(values["goal_kp"], values["goal_kd"], values["derivative"]),
+        values,
+        running_cost=running,
+        terminal_cost=terminal,
+        cost_params=cost_params,
     )
     levels = [
         (obstacle, ns.PD(values["obstacle_kp"], values["obstacle_kd"], values["derivative"])),
@@ -140,14 +166,21 @@ def build(values: dict, controller: str) -> Setup:
             x1, y1 = offsets[0]
             formation = tasks.formation_offsets(system, [(x - x1, y - y1) for x, y in offsets[1:]], reference=names[0])
         levels.append((formation, ns.PD(values["formation_kp"], values["formation_kd"], values["derivative"])))
-    hierarchy = ns.Hierarchy(system, levels, projector=values["projector"], damping=values["damping"],
-                             name=f"platoon{n}")
+    hierarchy = ns.Hierarchy(
+        system, levels, projector=values["projector"], damping=values["damping"], name=f"platoon{n}"
+    )
     fx, fy = values["start_front"]
     x0 = np.concatenate([[fx + ox, fy + oy, values["start_speed"], 0.0] for ox, oy in offsets])
     return Setup(
-        hierarchy=hierarchy, x0=x0, T=values["T"], dt=values["dt"], tolerance=values["tolerance"],
-        goal_level="centroid", obstacles=[(tuple(values["obstacle_centre"]), values["obstacle_radius"])],
-        goal=tuple(values["goal"]), agent_positions=[system.group_index("position", a) for a in names],
+        hierarchy=hierarchy,
+        x0=x0,
+        T=values["T"],
+        dt=values["dt"],
+        tolerance=values["tolerance"],
+        goal_level="centroid",
+        obstacles=[(tuple(values["obstacle_centre"]), values["obstacle_radius"])],
+        goal=tuple(values["goal"]),
+        agent_positions=[system.group_index("position", a) for a in names],
         spacing_pairs=[(i, i + 1) for i in range(n - 1)],
     )
 
@@ -155,7 +188,7 @@ def build(values: dict, controller: str) -> Setup:
 SCENARIO = Scenario(
     name="platoon",
     description="N unicycles (default 8): per-agent obstacle avoidance (PD) above centroid-to-goal (PD, PI or iLQR) "
-                "above formation keeping (PD)",
+    "above formation keeping (PD)",
     parameters=PARAMETERS,
     build_fn=build,
 )

@@ -12,8 +12,17 @@ import numpy as np
 
 import nspi_sym as ns
 from nspi_sym import tasks
-from nspi_sym.campaigns.scenario import (Scenario, ScenarioParam, Setup, cost_parameters, goal_costs, hierarchy_parameters,
-                               level_controller, obstacle_parameters, sampling_parameters)
+from nspi_sym.campaigns.scenario import (
+    Scenario,
+    ScenarioParam,
+    Setup,
+    cost_parameters,
+    goal_costs,
+    hierarchy_parameters,
+    level_controller,
+    obstacle_parameters,
+    sampling_parameters,
+)
 
 PARAMETERS = {
     "start": ScenarioParam([0.0, 0.0, 1.0, 0.0], "initial state [p_x, p_y, s, θ]", "m, m, m/s, rad"),
@@ -33,8 +42,12 @@ PARAMETERS = {
 def build(values: dict, controller: str) -> Setup:
     system = ns.models.unicycle()
     obstacle = tasks.obstacle_distance(
-        system, centre=values["obstacle_centre"], radius=values["obstacle_radius"],
-        safe_distance=values["safe_distance"], threshold=values["threshold"], activation=values["activation"],
+        system,
+        centre=values["obstacle_centre"],
+        radius=values["obstacle_radius"],
+        safe_distance=values["safe_distance"],
+        threshold=values["threshold"],
+        activation=values["activation"],
         approach=values["approach"],
     )
     goal = tasks.position(system, goal=values["goal"])
@@ -42,18 +55,33 @@ def build(values: dict, controller: str) -> Setup:
     goal_symbol = goal.params["goal.goal"].symbol
     running, terminal, cost_params = goal_costs(p - goal_symbol, obstacle, values)
     goal_ctrl = level_controller(
-        controller, ns.PD(values["goal_kp"], values["goal_kd"], values["derivative"]), values,
-        running_cost=running, terminal_cost=terminal, cost_params=cost_params,
+        controller,
+        ns.PD(values["goal_kp"], values["goal_kd"], values["derivative"]),
+        values,
+        running_cost=running,
+        terminal_cost=terminal,
+        cost_params=cost_params,
     )
-    hierarchy = ns.Hierarchy(system, [
-        (obstacle, ns.PD(values["obstacle_kp"], values["obstacle_kd"], values["derivative"])),
-        (goal, goal_ctrl),
-    ], projector=values["projector"], damping=values["damping"], name="single_agent")
+    hierarchy = ns.Hierarchy(
+        system,
+        [
+            (obstacle, ns.PD(values["obstacle_kp"], values["obstacle_kd"], values["derivative"])),
+            (goal, goal_ctrl),
+        ],
+        projector=values["projector"],
+        damping=values["damping"],
+        name="single_agent",
+    )
     return Setup(
-        hierarchy=hierarchy, x0=np.array(values["start"]), T=values["T"], dt=values["dt"],
-        tolerance=values["tolerance"], goal_level="goal",
+        hierarchy=hierarchy,
+        x0=np.array(values["start"]),
+        T=values["T"],
+        dt=values["dt"],
+        tolerance=values["tolerance"],
+        goal_level="goal",
         obstacles=[(tuple(values["obstacle_centre"]), values["obstacle_radius"])],
-        goal=tuple(values["goal"]), agent_positions=[system.group_index("position")],
+        goal=tuple(values["goal"]),
+        agent_positions=[system.group_index("position")],
     )
 
 

@@ -14,12 +14,24 @@ import numpy as np
 
 import nspi_sym as ns
 from nspi_sym import tasks
-from nspi_sym.campaigns.scenario import (Scenario, ScenarioParam, Setup, cost_parameters, goal_costs, hierarchy_parameters,
-                               level_controller, obstacle_parameters, sampling_parameters)
+from nspi_sym.campaigns.scenario import (
+    Scenario,
+    ScenarioParam,
+    Setup,
+    cost_parameters,
+    goal_costs,
+    hierarchy_parameters,
+    level_controller,
+    obstacle_parameters,
+    sampling_parameters,
+)
 
 PARAMETERS = {
-    "start": ScenarioParam([0.0, -7.0, 1.0, 0.0, 0.0, -3.0, 1.0, 0.0],
-                           "initial state [x⁽¹⁾; x⁽²⁾], each [p_x, p_y, s, θ]", "m, m, m/s, rad"),
+    "start": ScenarioParam(
+        [0.0, -7.0, 1.0, 0.0, 0.0, -3.0, 1.0, 0.0],
+        "initial state [x⁽¹⁾; x⁽²⁾], each [p_x, p_y, s, θ]",
+        "m, m, m/s, rad",
+    ),
     "goal": ScenarioParam([40.0, -5.0], "goal of the centroid p_g", "m"),
     **obstacle_parameters(),
     **hierarchy_parameters(),
@@ -39,8 +51,12 @@ PARAMETERS = {
 def build(values: dict, controller: str) -> Setup:
     system = ns.compose([ns.models.unicycle(), ns.models.unicycle()], names=["agent1", "agent2"])
     obstacle = tasks.obstacle_distance(
-        system, centre=values["obstacle_centre"], radius=values["obstacle_radius"],
-        safe_distance=values["safe_distance"], threshold=values["threshold"], activation=values["activation"],
+        system,
+        centre=values["obstacle_centre"],
+        radius=values["obstacle_radius"],
+        safe_distance=values["safe_distance"],
+        threshold=values["threshold"],
+        activation=values["activation"],
         approach=values["approach"],
     )
     centroid = tasks.centroid(system, goal=values["goal"])
@@ -48,17 +64,31 @@ def build(values: dict, controller: str) -> Setup:
     goal_symbol = centroid.params["centroid.goal"].symbol
     running, terminal, cost_params = goal_costs(centroid.h - goal_symbol, obstacle, values)
     centroid_ctrl = level_controller(
-        controller, ns.PD(values["goal_kp"], values["goal_kd"], values["derivative"]), values,
-        running_cost=running, terminal_cost=terminal, cost_params=cost_params,
+        controller,
+        ns.PD(values["goal_kp"], values["goal_kd"], values["derivative"]),
+        values,
+        running_cost=running,
+        terminal_cost=terminal,
+        cost_params=cost_params,
     )
-    hierarchy = ns.Hierarchy(system, [
-        (obstacle, ns.PD(values["obstacle_kp"], values["obstacle_kd"], values["derivative"])),
-        (centroid, centroid_ctrl),
-        (spacing, ns.PD(values["spacing_kp"], values["spacing_kd"], values["derivative"])),
-    ], projector=values["projector"], damping=values["damping"], name="two_agents")
+    hierarchy = ns.Hierarchy(
+        system,
+        [
+            (obstacle, ns.PD(values["obstacle_kp"], values["obstacle_kd"], values["derivative"])),
+            (centroid, centroid_ctrl),
+            (spacing, ns.PD(values["spacing_kp"], values["spacing_kd"], values["derivative"])),
+        ],
+        projector=values["projector"],
+        damping=values["damping"],
+        name="two_agents",
+    )
     return Setup(
-        hierarchy=hierarchy, x0=np.array(values["start"]), T=values["T"], dt=values["dt"],
-        tolerance=values["tolerance"], goal_level="centroid",
+        hierarchy=hierarchy,
+        x0=np.array(values["start"]),
+        T=values["T"],
+        dt=values["dt"],
+        tolerance=values["tolerance"],
+        goal_level="centroid",
         obstacles=[(tuple(values["obstacle_centre"]), values["obstacle_radius"])],
         goal=tuple(values["goal"]),
         agent_positions=[system.group_index("position", a) for a in ("agent1", "agent2")],

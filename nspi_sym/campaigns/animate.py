@@ -24,8 +24,11 @@ def _heading_indices(setup) -> list[int | None]:
     out = []
     for a in range(len(setup.agent_positions)):
         try:
-            out.append(system.group_index("heading", system.agents[a].name)[0] if len(system.agents) > 1
-                       else system.group_index("heading")[0])
+            out.append(
+                system.group_index("heading", system.agents[a].name)[0]
+                if len(system.agents) > 1
+                else system.group_index("heading")[0]
+            )
         except Exception:  # a model without a heading state (e.g. a point mass)
             out.append(None)
     return out
@@ -70,7 +73,9 @@ def animate_trial(setup, arrays: dict, path, title: str = "", fps: int = 20, max
             trails.append(ax.plot([], [], color=c, lw=1.0, alpha=0.7)[0])
             bodies.append(ax.plot([], [], "o", color=c, ms=7, markeredgecolor="k")[0])
             noses.append(ax.plot([], [], color="k", lw=1.5)[0])
-        centroid_line = ax.plot([], [], color="k", ls="--", lw=1, alpha=0.6, label="centroid")[0] if len(xy) > 1 else None
+        centroid_line = (
+            ax.plot([], [], color="k", ls="--", lw=1, alpha=0.6, label="centroid")[0] if len(xy) > 1 else None
+        )
         artists = trails + bodies + noses + ([centroid_line] if centroid_line else [])
     stamp = ax.set_title("")
     ax.legend(loc="upper right", fontsize=7)
@@ -86,7 +91,9 @@ def animate_trial(setup, arrays: dict, path, title: str = "", fps: int = 20, max
                 hi = headings[a]
                 if hi is not None:
                     th = X[k, hi]
-                    noses[a].set_data([p[k, 0], p[k, 0] + arrow_len * np.cos(th)], [p[k, 1], p[k, 1] + arrow_len * np.sin(th)])
+                    noses[a].set_data(
+                        [p[k, 0], p[k, 0] + arrow_len * np.cos(th)], [p[k, 1], p[k, 1] + arrow_len * np.sin(th)]
+                    )
             if centroid_line is not None:
                 c = np.mean(np.stack(xy), axis=0)
                 centroid_line.set_data(c[: k + 1, 0], c[: k + 1, 1])
@@ -101,6 +108,7 @@ def animate_trial(setup, arrays: dict, path, title: str = "", fps: int = 20, max
     fig.canvas.draw()
     fig.set_layout_engine("none")
     background = fig.canvas.copy_from_bbox(fig.bbox)
+
     def render(k) -> Image.Image:
         fig.canvas.restore_region(background)
         for a in draw(k):
@@ -114,13 +122,16 @@ def animate_trial(setup, arrays: dict, path, title: str = "", fps: int = 20, max
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
-    images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:], duration=max(20, int(1000 / fps)), loop=0)
+    images[0].save(
+        tmp, format="GIF", save_all=True, append_images=images[1:], duration=max(20, int(1000 / fps)), loop=0
+    )
     tmp.replace(path)
     return path
 
 
-def animate_campaign(root, trial: int, controller: str | None = None, out=None, fps: int = 20,
-                     max_frames: int = 150) -> Path:
+def animate_campaign(
+    root, trial: int, controller: str | None = None, out=None, fps: int = 20, max_frames: int = 150
+) -> Path:
     """GIF of trial ``trial`` of ``controller`` (default: the campaign's first) in campaign ``root``."""
     root = Path(root)
     spec, _ = load_campaign(root)
@@ -129,11 +140,16 @@ def animate_campaign(root, trial: int, controller: str | None = None, out=None, 
     elif controller not in spec.controllers:
         raise ConfigError(f"{root} has no trials of controller {controller!r}; it holds {spec.controllers}")
     if isinstance(trial, bool) or not isinstance(trial, int) or not 0 <= trial < spec.trials:
-        raise ConfigError(f"--trial {trial!r} must be an integer from 0 to {spec.trials - 1} (the campaign has {spec.trials})")
+        raise ConfigError(
+            f"--trial {trial!r} must be an integer from 0 to {spec.trials - 1} (the campaign has {spec.trials})"
+        )
     arrays = TrialStore(root).load(spec, controller, trial)
     if is_failed(arrays):
-        raise ConfigError(f"trial {trial} of {controller!r} diverged ({arrays['error']}); it has no trajectory to animate")
+        raise ConfigError(
+            f"trial {trial} of {controller!r} diverged ({arrays['error']}); it has no trajectory to animate"
+        )
     setup = build_setup(spec.scenario, "pd", spec.overrides)
     path = Path(out) if out else root / "animations" / f"{controller}-trial-{trial:05d}.gif"
-    return animate_trial(setup, arrays, path, title=f"{spec.scenario}, {controller}, trial {trial}", fps=fps,
-                         max_frames=max_frames)
+    return animate_trial(
+        setup, arrays, path, title=f"{spec.scenario}, {controller}, trial {trial}", fps=fps, max_frames=max_frames
+    )

@@ -21,12 +21,22 @@ from .executors import connect, execute_dask, execute_inline, execute_pool
 from .json_output import clean_json, dumps
 from .progress import Progress
 from .provenance import machine, versions
-from .spec import FORMAT, CampaignSpec, describe_difference, trial_seed
-from .storage import (CAMPAIGN_FILE, LOCK_FILE, OUTPUT_NAMES, SUMMARY_FILE, TrialStore, atomic_write, directory_lock,
-                      read_record, remove_outputs)
 from .report import write_report
+from .spec import FORMAT, CampaignSpec, describe_difference, trial_seed
+from .storage import (
+    CAMPAIGN_FILE,
+    LOCK_FILE,
+    OUTPUT_NAMES,
+    SUMMARY_FILE,
+    TrialStore,
+    atomic_write,
+    directory_lock,
+    read_record,
+    remove_outputs,
+)
 from .summary import SUMMARY_FORMAT, summarize
 from .trial import build_setup
+
 
 def prepare_directory(root: Path, spec: CampaignSpec, resume: bool, force: bool) -> str:
     """Check ``root`` against ``spec``; returns "new", "resume" or "force". Raises before touching anything."""
@@ -39,7 +49,11 @@ def prepare_directory(root: Path, spec: CampaignSpec, resume: bool, force: bool)
         entries = [p.name for p in root.iterdir() if p.name != LOCK_FILE] if root.exists() else []
         if entries and not force:
             ours = [e for e in entries if e in OUTPUT_NAMES]
-            what = f"nspi output files {ours} without a {CAMPAIGN_FILE}" if ours else f"other files ({', '.join(sorted(entries)[:5])})"
+            what = (
+                f"nspi output files {ours} without a {CAMPAIGN_FILE}"
+                if ours
+                else f"other files ({', '.join(sorted(entries)[:5])})"
+            )
             raise ConfigError(
                 f"--out {root} is not empty: it holds {what}; choose an empty or new directory, or pass --force "
                 f"(which deletes only nspi's own files there: {', '.join(OUTPUT_NAMES)})"
@@ -72,8 +86,15 @@ def _tasks(spec: CampaignSpec, todo: list[tuple[str, int]], threads: int | None)
         overrides = dict(spec.overrides)
         if threads is not None and "threads" in spec.values and "threads" not in spec.overrides:
             overrides["threads"] = threads
-        tasks.append({"scenario": spec.scenario, "controller": c, "overrides": overrides, "index": i,
-                      "trial_seed": trial_seed(spec.seed, i)})
+        tasks.append(
+            {
+                "scenario": spec.scenario,
+                "controller": c,
+                "overrides": overrides,
+                "index": i,
+                "trial_seed": trial_seed(spec.seed, i),
+            }
+        )
     return tasks
 
 
@@ -98,9 +119,19 @@ def _cpu_count() -> int:
         return os.cpu_count() or 1
 
 
-def run_campaign(spec: CampaignSpec, out, *, workers: int | None = None, scheduler: str | None = None,
-                 resume: bool = False, force: bool = False, quiet: bool = False, outputs: bool = True,
-                 connect_timeout: float = 10.0, on_trial=None) -> CampaignOutcome:
+def run_campaign(
+    spec: CampaignSpec,
+    out,
+    *,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    resume: bool = False,
+    force: bool = False,
+    quiet: bool = False,
+    outputs: bool = True,
+    connect_timeout: float = 10.0,
+    on_trial=None,
+) -> CampaignOutcome:
     """Compute every missing trial of ``spec`` into ``out``, then its summary (and report).
 
     ``workers``: local worker processes (default: the CPUs available; 1 = this process).
@@ -156,12 +187,16 @@ def _run(spec, root, mode, client, scheduler, workers, quiet, outputs, on_trial)
             where = "this process" if n_workers <= 1 else f"{n_workers} local worker processes"
         if todo:
             per = {c: sum(1 for cc, _ in todo if cc == c) for c in spec.controllers}
-            log.write(f"{spec.scenario}: computing {len(todo)} trial(s) ({', '.join(f'{c}: {n}' for c, n in per.items())}) "
-                      f"in {where}" + (f"; reusing {reused} stored" if reused else ""))
+            log.write(
+                f"{spec.scenario}: computing {len(todo)} trial(s) ({', '.join(f'{c}: {n}' for c, n in per.items())}) "
+                f"in {where}" + (f"; reusing {reused} stored" if reused else "")
+            )
         elif reused:
             log.write(f"{spec.scenario}: all {reused} trial(s) already stored in {root}; summarising")
-        executor_info = {"mode": "dask" if scheduler else ("inline" if not todo or n_workers <= 1 else "processes"),
-                         "where": where}
+        executor_info = {
+            "mode": "dask" if scheduler else ("inline" if not todo or n_workers <= 1 else "processes"),
+            "where": where,
+        }
         progress = Progress(len(todo), desc=f"{spec.scenario} trials", quiet=quiet)
         computed = 0
 
@@ -186,14 +221,19 @@ def _run(spec, root, mode, client, scheduler, workers, quiet, outputs, on_trial)
         except KeyboardInterrupt:
             progress.close()
             _note_interrupted(root, record, computed + reused, spec)
-            print(f"interrupted: {computed + reused} of {spec.trials * len(spec.controllers)} trials are saved in {root}; "
-                  f"run the same command with --resume to compute the rest", flush=True)
+            print(
+                f"interrupted: {computed + reused} of {spec.trials * len(spec.controllers)} trials are saved in {root}; "
+                f"run the same command with --resume to compute the rest",
+                flush=True,
+            )
             raise
         except CampaignError as exc:
             progress.close()
             _note_interrupted(root, record, computed + reused, spec)
-            raise CampaignError(f"{exc}. {computed + reused} of {spec.trials * len(spec.controllers)} trials are saved "
-                                f"in {root}; run the same command with --resume to compute the rest") from None
+            raise CampaignError(
+                f"{exc}. {computed + reused} of {spec.trials * len(spec.controllers)} trials are saved "
+                f"in {root}; run the same command with --resume to compute the rest"
+            ) from None
         finally:
             progress.close()
         summaries, trials = {}, {}
@@ -205,14 +245,28 @@ def _run(spec, root, mode, client, scheduler, workers, quiet, outputs, on_trial)
         if spec.kind == "run":
             summary = summaries[spec.controllers[0]]
         else:
-            summary = clean_json({
-                "format": SUMMARY_FORMAT, "scenario": spec.scenario, "trials": spec.trials, "seed": spec.seed,
-                "controllers": summaries,
-            })
+            summary = clean_json(
+                {
+                    "format": SUMMARY_FORMAT,
+                    "scenario": spec.scenario,
+                    "trials": spec.trials,
+                    "seed": spec.seed,
+                    "controllers": summaries,
+                }
+            )
         atomic_write(root / SUMMARY_FILE, dumps(summary).encode())
-        record.update({"status": "complete", "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-                       "elapsed_s": round(time.time() - started, 3), "computed": computed, "reused": reused,
-                       "executor": executor_info, "versions": versions(), "machine": machine()})
+        record.update(
+            {
+                "status": "complete",
+                "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                "elapsed_s": round(time.time() - started, 3),
+                "computed": computed,
+                "reused": reused,
+                "executor": executor_info,
+                "versions": versions(),
+                "machine": machine(),
+            }
+        )
         atomic_write(root / CAMPAIGN_FILE, dumps(record).encode())
         files = [root / SUMMARY_FILE]
         if outputs:

@@ -22,6 +22,7 @@ from concurrent.futures.process import BrokenProcessPool
 from ..errors import CampaignError, ConfigError, NspiError
 from .trial import run_trial
 
+
 def ignore_sigint() -> None:
     # Workers leave Ctrl-C to the coordinating process, which stops them and keeps what is done.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -107,7 +108,9 @@ def connect(address: str, timeout: float = 10.0):
         client.wait_for_workers(1, timeout=timeout)
     except (TimeoutError, OSError) as exc:
         client.close()
-        raise ConfigError(f"the Dask scheduler at {address!r} has no workers ({exc}); start some with `dask worker {address}`") from None
+        raise ConfigError(
+            f"the Dask scheduler at {address!r} has no workers ({exc}); start some with `dask worker {address}`"
+        ) from None
     try:
         info = client.run(worker_probe)
     except Exception as exc:
@@ -120,7 +123,9 @@ def connect(address: str, timeout: float = 10.0):
     other = sorted({v["nspi_sym"] for v in info.values()} - {__version__})
     if other:
         client.close()
-        raise ConfigError(f"Dask workers run nspi_sym {other}, this process {__version__}; install the same version everywhere")
+        raise ConfigError(
+            f"Dask workers run nspi_sym {other}, this process {__version__}; install the same version everywhere"
+        )
     return client
 
 

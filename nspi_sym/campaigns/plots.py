@@ -27,8 +27,18 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
 COLORS = {"pd": "tab:red", "pi": "tab:blue", "ilqr": "tab:green", "ilqr-whole": "tab:purple"}
-AGENT_COLORS = ["tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink", "tab:olive",
-                "tab:cyan", "tab:gray"]
+AGENT_COLORS = [
+    "tab:blue",
+    "tab:orange",
+    "tab:green",
+    "tab:red",
+    "tab:purple",
+    "tab:brown",
+    "tab:pink",
+    "tab:olive",
+    "tab:cyan",
+    "tab:gray",
+]
 DPI = 110
 
 
@@ -102,11 +112,28 @@ def scene_bounds(setup, states: list[np.ndarray], pad: float = 0.06, coverage: f
 
 def _draw_scene(ax, setup) -> None:
     for k, (centre, radius) in enumerate(setup.obstacles):
-        ax.add_patch(Circle(centre, radius, facecolor="0.55", edgecolor="0.25", alpha=0.7, zorder=1,
-                            label="obstacle" if k == 0 else None))
+        ax.add_patch(
+            Circle(
+                centre,
+                radius,
+                facecolor="0.55",
+                edgecolor="0.25",
+                alpha=0.7,
+                zorder=1,
+                label="obstacle" if k == 0 else None,
+            )
+        )
     if setup.goal is not None:
-        ax.plot(*setup.goal, marker="*", markersize=16, color="gold", markeredgecolor="k", zorder=5, linestyle="none",
-                label="goal")
+        ax.plot(
+            *setup.goal,
+            marker="*",
+            markersize=16,
+            color="gold",
+            markeredgecolor="k",
+            zorder=5,
+            linestyle="none",
+            label="goal",
+        )
 
 
 def paths(setup, trials: dict[str, list[dict]], path, title: str = "") -> Path:
@@ -124,17 +151,30 @@ def paths(setup, trials: dict[str, list[dict]], path, title: str = "") -> Path:
             chain = chain_points(setup, X)
             if chain is not None:
                 ee = chain[:, -1, :]
-                ax.plot(ee[:, 0], ee[:, 1], color=color(name), alpha=0.45, lw=1.0,
-                        label="end effector" if t_i == 0 else None)
+                ax.plot(
+                    ee[:, 0],
+                    ee[:, 1],
+                    color=color(name),
+                    alpha=0.45,
+                    lw=1.0,
+                    label="end effector" if t_i == 0 else None,
+                )
                 if t_i == 0:
                     for pose, shade, lab in ((chain[0], "0.4", "first pose"), (chain[-1], color(name), "last pose")):
                         ax.plot(pose[:, 0], pose[:, 1], "-o", color=shade, lw=2.5, ms=4, label=lab, zorder=4)
                 continue
             xy = agent_xy(setup, X)
             for a, p in enumerate(xy):
-                ax.plot(p[:, 0], p[:, 1], color=AGENT_COLORS[a % len(AGENT_COLORS)] if multi else color(name),
-                        alpha=0.5, lw=0.9, label=(f"agent {a + 1}" if multi and a < 4 else ("path" if not multi else None))
-                        if t_i == 0 else None)
+                ax.plot(
+                    p[:, 0],
+                    p[:, 1],
+                    color=AGENT_COLORS[a % len(AGENT_COLORS)] if multi else color(name),
+                    alpha=0.5,
+                    lw=0.9,
+                    label=(f"agent {a + 1}" if multi and a < 4 else ("path" if not multi else None))
+                    if t_i == 0
+                    else None,
+                )
                 if t_i == 0:
                     ax.plot(*p[0], marker="o", color="k", ms=4, zorder=4)
             if multi:
@@ -158,8 +198,9 @@ def paths(setup, trials: dict[str, list[dict]], path, title: str = "") -> Path:
     return _save(fig, path)
 
 
-def goal_distance(trials: dict[str, list[dict]], path, tolerance: float | None = None, goal_level: str = "goal",
-                  title: str = "") -> Path:
+def goal_distance(
+    trials: dict[str, list[dict]], path, tolerance: float | None = None, goal_level: str = "goal", title: str = ""
+) -> Path:
     """Mean goal-task error over time, ±1 std band, one line per controller."""
     fig = _figure()
     ax = fig.subplots()
@@ -275,24 +316,51 @@ def task_errors(trials: dict[str, list[dict]], path, title: str = "") -> Path:
     return _save(fig, path)
 
 
-def figure_set(setup, trials: dict[str, list[dict]], directory, summaries: dict | None = None,
-               desired_spacing: float | None = None, scenario: str = "") -> list[tuple[str, Path, str]]:
+def figure_set(
+    setup,
+    trials: dict[str, list[dict]],
+    directory,
+    summaries: dict | None = None,
+    desired_spacing: float | None = None,
+    scenario: str = "",
+) -> list[tuple[str, Path, str]]:
     """Write every figure that applies; returns ``(name, path, caption)`` tuples."""
     directory = Path(directory)
     first = next(iter(summaries.values())) if summaries else {}
     tol = first.get("tolerance")
     goal_level = first.get("goal_level") or "goal"
     out = [
-        ("paths", paths(setup, trials, directory / "paths.png", title=scenario),
-         "Paths of all trials with the obstacle(s) and the goal."),
-        ("goal_distance", goal_distance(trials, directory / "goal_distance.png", tol, goal_level),
-         "Mean distance to the goal over time, ±1 standard deviation over trials, per controller."),
+        (
+            "paths",
+            paths(setup, trials, directory / "paths.png", title=scenario),
+            "Paths of all trials with the obstacle(s) and the goal.",
+        ),
+        (
+            "goal_distance",
+            goal_distance(trials, directory / "goal_distance.png", tol, goal_level),
+            "Mean distance to the goal over time, ±1 standard deviation over trials, per controller.",
+        ),
     ]
     if setup.spacing_pairs and len(setup.agent_positions) > 1:
-        out.append(("agent_distance", agent_distance(setup, trials, directory / "agent_distance.png", desired_spacing),
-                    "Distance between agents over time, ±1 standard deviation over trials."))
-    out.append(("activation", activation(trials, directory / "activation.png"),
-                "Fraction of trials in which each set-based task is active, over time."))
-    out.append(("task_errors", task_errors(trials, directory / "task_errors.png"),
-                "Task error of every level over time, mean ±1 standard deviation per controller."))
+        out.append(
+            (
+                "agent_distance",
+                agent_distance(setup, trials, directory / "agent_distance.png", desired_spacing),
+                "Distance between agents over time, ±1 standard deviation over trials.",
+            )
+        )
+    out.append(
+        (
+            "activation",
+            activation(trials, directory / "activation.png"),
+            "Fraction of trials in which each set-based task is active, over time.",
+        )
+    )
+    out.append(
+        (
+            "task_errors",
+            task_errors(trials, directory / "task_errors.png"),
+            "Task error of every level over time, mean ±1 standard deviation per controller.",
+        )
+    )
     return out

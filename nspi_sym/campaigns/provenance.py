@@ -16,8 +16,13 @@ def versions() -> dict:
 
     from .. import __version__
 
-    out = {"python": platform.python_version(), "numpy": np.__version__, "casadi": casadi.__version__,
-           "matplotlib": matplotlib.__version__, "nspi_sym": __version__}
+    out = {
+        "python": platform.python_version(),
+        "numpy": np.__version__,
+        "casadi": casadi.__version__,
+        "matplotlib": matplotlib.__version__,
+        "nspi_sym": __version__,
+    }
     try:
         import scipy
 
@@ -38,5 +43,11 @@ def machine() -> dict:
                     break
     except OSError:
         pass
-    return {"platform": platform.platform(), "machine": platform.machine(), "cpu": cpu, "cpu_count": os.cpu_count(),
-            "python_implementation": platform.python_implementation(), "executable": sys.executable}
+    return {
+        "platform": platform.platform(),
+        "machine": platform.machine(),
+        "cpu": cpu,
+        "cpu_count": os.cpu_count(),
+        "python_implementation": platform.python_implementation(),
+        "executable": sys.executable,
+    }

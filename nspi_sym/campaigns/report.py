@@ -51,17 +51,27 @@ def blocks(spec, summaries: dict, figures: list, record: dict) -> list[tuple]:
     first = next(iter(summaries.values()))
     out = [("h1", f"{spec.scenario}: {', '.join(spec.controllers)}")]
     out.append(("p", scen.description))
-    out.append(("p", f"{spec.trials} trial(s) per controller, campaign seed {spec.seed}. A trial succeeds when the error "
-                     f"of the goal task '{first['goal_level']}' at T = {first['T']:g} s is at most the tolerance "
-                     f"{first['tolerance']:g} and it never entered an obstacle (minimum clearance ≥ 0)."))
+    out.append(
+        (
+            "p",
+            f"{spec.trials} trial(s) per controller, campaign seed {spec.seed}. A trial succeeds when the error "
+            f"of the goal task '{first['goal_level']}' at T = {first['T']:g} s is at most the tolerance "
+            f"{first['tolerance']:g} and it never entered an obstacle (minimum clearance ≥ 0).",
+        )
+    )
     out.append(("h2", "Results"))
     header, rows = summary_rows(summaries)
     out.append(("table", header, rows))
-    out.append(("p", "Final error: the goal task's ‖σ_d − σ‖ at T. Time to tolerance: median first time the goal "
-                     "error is within the tolerance, over the trials that reach it. Minimum clearance: the smallest "
-                     "distance to an obstacle surface over all trials and times (negative = collision). Control "
-                     "effort: ∫‖u‖² dt, mean over trials. ms/step: controller wall time per control step, pooled over "
-                     "all steps of all trials."))
+    out.append(
+        (
+            "p",
+            "Final error: the goal task's ‖σ_d − σ‖ at T. Time to tolerance: median first time the goal "
+            "error is within the tolerance, over the trials that reach it. Minimum clearance: the smallest "
+            "distance to an obstacle surface over all trials and times (negative = collision). Control "
+            "effort: ∫‖u‖² dt, mean over trials. ms/step: controller wall time per control step, pooled over "
+            "all steps of all trials.",
+        )
+    )
     stats_rows = []
     for name, s in summaries.items():
         for key, st in s.get("controller_stats", {}).items():
@@ -71,8 +81,7 @@ def blocks(spec, summaries: dict, figures: list, record: dict) -> list[tuple]:
         out.append(("table", ["controller", "statistic", "mean", "median", "p95", "max"], stats_rows))
     for name, s in summaries.items():
         for d in s.get("diverged_trials", []):
-            out.append(("p", f"{name}, trial {d['trial']}: diverged ({d['error']}); counted as a failure, "
-                             f"not drawn."))
+            out.append(("p", f"{name}, trial {d['trial']}: diverged ({d['error']}); counted as a failure, not drawn."))
     out.append(("h2", "Figures"))
     for _name, path, caption in figures:
         out.append(("img", path, caption))
@@ -80,11 +89,24 @@ def blocks(spec, summaries: dict, figures: list, record: dict) -> list[tuple]:
     trial_rows = []
     for name, s in summaries.items():
         for i in range(s["trials"]):
-            trial_rows.append([name, str(i), str(s["trial_seeds"][i]), format_number(s["final_errors"][i], ".4g"),
-                               format_number(s["min_clearances"][i], ".4g"), format_number(s["times_to_tolerance"][i], ".4g"),
-                               format_number(s["control_efforts"][i], ".4g")])
-    out.append(("table", ["controller", "trial", "seed", "final error", "min clearance", "time to tol. (s)", "effort"],
-                trial_rows))
+            trial_rows.append(
+                [
+                    name,
+                    str(i),
+                    str(s["trial_seeds"][i]),
+                    format_number(s["final_errors"][i], ".4g"),
+                    format_number(s["min_clearances"][i], ".4g"),
+                    format_number(s["times_to_tolerance"][i], ".4g"),
+                    format_number(s["control_efforts"][i], ".4g"),
+                ]
+            )
+    out.append(
+        (
+            "table",
+            ["controller", "trial", "seed", "final error", "min clearance", "time to tol. (s)", "effort"],
+            trial_rows,
+        )
+    )
     out.append(("h2", "Parameters"))
     desc = scen.describe()["parameters"]
     prow = []
@@ -95,17 +117,25 @@ def blocks(spec, summaries: dict, figures: list, record: dict) -> list[tuple]:
     out.append(("table", ["name", "value", "unit", "meaning"], prow))
     out.append(("h2", "Reproduce"))
     out.append(("code", reproduce_command(spec)))
-    out.append(("p", f"Trial i's seed is SeedSequence({spec.seed}, spawn_key=(i,)) drawn as a 64-bit integer "
-                     f"(nspi_sym.campaigns.spec.trial_seed), independent of the number of workers and their order."))
+    out.append(
+        (
+            "p",
+            f"Trial i's seed is SeedSequence({spec.seed}, spawn_key=(i,)) drawn as a 64-bit integer "
+            f"(nspi_sym.campaigns.spec.trial_seed), independent of the number of workers and their order.",
+        )
+    )
     out.append(("h2", "Software and machine"))
     ver = record.get("versions") or versions()
     mach = record.get("machine") or machine()
     ex = record.get("executor", {})
     items = [f"{k} {v}" for k, v in ver.items()]
-    items += [f"platform: {mach.get('platform')}", f"CPU: {mach.get('cpu')} ({mach.get('cpu_count')} logical CPUs)",
-              f"trials ran in: {ex.get('where', 'n/a')}",
-              f"this invocation: {record.get('computed', 0)} trial(s) computed, {record.get('reused', 0)} reused, "
-              f"{record.get('elapsed_s', 0):.1f} s wall time; finished {record.get('finished', '')}"]
+    items += [
+        f"platform: {mach.get('platform')}",
+        f"CPU: {mach.get('cpu')} ({mach.get('cpu_count')} logical CPUs)",
+        f"trials ran in: {ex.get('where', 'n/a')}",
+        f"this invocation: {record.get('computed', 0)} trial(s) computed, {record.get('reused', 0)} reused, "
+        f"{record.get('elapsed_s', 0):.1f} s wall time; finished {record.get('finished', '')}",
+    ]
     out.append(("list", items))
     return out
 
@@ -161,10 +191,14 @@ def render_html(content: list[tuple], title: str) -> str:
             body.append(f"<table><thead><tr>{head}</tr></thead><tbody>{rows}</tbody></table>")
         elif kind == "img":
             data = base64.b64encode(Path(block[1]).read_bytes()).decode("ascii")
-            body.append(f'<figure><img alt="{e(block[2])}" src="data:image/png;base64,{data}">'
-                        f"<figcaption>{e(block[2])}</figcaption></figure>")
-    return (f"<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{e(title)}</title>"
-            f"<style>{CSS}</style></head><body>\n" + "\n".join(body) + "\n</body></html>\n")
+            body.append(
+                f'<figure><img alt="{e(block[2])}" src="data:image/png;base64,{data}">'
+                f"<figcaption>{e(block[2])}</figcaption></figure>"
+            )
+    return (
+        f'<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8"><title>{e(title)}</title>'
+        f"<style>{CSS}</style></head><body>\n" + "\n".join(body) + "\n</body></html>\n"
+    )
 
 
 def write_report(root, spec, summaries: dict, trials: dict, record: dict) -> list[Path]:
@@ -177,8 +211,9 @@ def write_report(root, spec, summaries: dict, trials: dict, record: dict) -> lis
     drawable = {c: arrays for c, arrays in drawable.items() if arrays}  # diverged trials have no trajectory
     figures = []
     if drawable:
-        figures = plots.figure_set(setup, drawable, root / "figures", summaries, desired_spacing=desired,
-                                   scenario=spec.scenario)
+        figures = plots.figure_set(
+            setup, drawable, root / "figures", summaries, desired_spacing=desired, scenario=spec.scenario
+        )
     content = blocks(spec, summaries, figures, record)
     title = f"nspi {spec.kind} {spec.scenario}"
     atomic_write(root / "report.md", render_markdown(content, root).encode("utf-8"))

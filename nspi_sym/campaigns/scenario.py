@@ -59,7 +59,9 @@ class ScenarioParam:
             raise ConfigError(f"parameter {name!r} must be a string, got {value!r}")
         if isinstance(d, (list, tuple)):
             if not isinstance(value, (list, tuple)) or len(value) != len(d):
-                raise ConfigError(f"parameter {name!r} must be a list of {len(d)} numbers like {list(d)}, got {value!r}")
+                raise ConfigError(
+                    f"parameter {name!r} must be a list of {len(d)} numbers like {list(d)}, got {value!r}"
+                )
             try:
                 out = [float(v) for v in value]
             except (TypeError, ValueError):
@@ -108,7 +110,10 @@ class Scenario:
             raise ConfigError(
                 f"scenario {self.name!r} has no parameter(s) {unknown}; valid names: {sorted(self.parameters)}"
             )
-        out = {k: (list(p.default) if isinstance(p.default, (list, tuple)) else p.default) for k, p in self.parameters.items()}
+        out = {
+            k: (list(p.default) if isinstance(p.default, (list, tuple)) else p.default)
+            for k, p in self.parameters.items()
+        }
         for k, v in overrides.items():
             out[k] = self.parameters[k].check(k, v)
         return out
@@ -123,7 +128,11 @@ class Scenario:
             "name": self.name,
             "description": self.description,
             "parameters": {
-                k: {"value": p.default if not isinstance(p.default, tuple) else list(p.default), "unit": p.unit, "doc": p.doc}
+                k: {
+                    "value": p.default if not isinstance(p.default, tuple) else list(p.default),
+                    "unit": p.unit,
+                    "doc": p.doc,
+                }
                 for k, p in self.parameters.items()
             },
         }
@@ -151,8 +160,7 @@ def parse_assignment(text: str) -> tuple[str, object]:
     return name, value
 
 
-def level_controller(kind: str, pd: PD, values: dict, running_cost: ca.SX, terminal_cost: ca.SX | None,
-                     cost_params=()):
+def level_controller(kind: str, pd: PD, values: dict, running_cost: ca.SX, terminal_cost: ca.SX | None, cost_params=()):
     """The controller of a scenario's optimised level for ``kind``.
 
     ``pd`` is its PD controller; the path-integral and iLQR controllers minimise the scenario's
@@ -162,7 +170,6 @@ def level_controller(kind: str, pd: PD, values: dict, running_cost: ca.SX, termi
     if kind == "pd":
         return pd
     if kind == "pi":
-
         return PathIntegral(
             samples=values["samples"],
             noise_variance=values["noise_variance"],
@@ -176,7 +183,6 @@ def level_controller(kind: str, pd: PD, values: dict, running_cost: ca.SX, termi
             threads=values.get("threads") or None,
         )
     if kind == "ilqr":
-
         return ILQR(
             horizon=values["ilqr_horizon"],
             alpha=values["alpha"],
@@ -208,9 +214,15 @@ def goal_costs(error: ca.SX, obstacle, values: dict):
     return running, terminal, [w, w_T, w_c]
 
 
-def obstacle_parameters(centre=(20.0, 0.0), radius: float = 8.0, safe_distance: float = 12.0,
-                        threshold: float = 10.0, approach: str = "heading", kp: float = 3.0,
-                        kd: float = 0.0) -> dict[str, ScenarioParam]:
+def obstacle_parameters(
+    centre=(20.0, 0.0),
+    radius: float = 8.0,
+    safe_distance: float = 12.0,
+    threshold: float = 10.0,
+    approach: str = "heading",
+    kp: float = 3.0,
+    kd: float = 0.0,
+) -> dict[str, ScenarioParam]:
     """The obstacle task's parameters (defaults: the paper's scenarios)."""
     return {
         "obstacle_centre": ScenarioParam(list(centre), "obstacle centre c", "m"),
@@ -218,8 +230,11 @@ def obstacle_parameters(centre=(20.0, 0.0), radius: float = 8.0, safe_distance: 
         "safe_distance": ScenarioParam(safe_distance, "desired distance σ₁,d from the centre", "m"),
         "threshold": ScenarioParam(threshold, "obstacle task active within this distance (and moving toward it)", "m"),
         "activation": ScenarioParam("hard", "obstacle task activation", choices=("hard", "smooth")),
-        "approach": ScenarioParam(approach, "'moving toward the obstacle' tested on the heading (reference code) "
-                                  "or the velocity (safe when reversing)", choices=("heading", "velocity")),
+        "approach": ScenarioParam(
+            approach,
+            "'moving toward the obstacle' tested on the heading (reference code) or the velocity (safe when reversing)",
+            choices=("heading", "velocity"),
+        ),
         "obstacle_kp": ScenarioParam(kp, "obstacle task K_p", "1/s²"),
         "obstacle_kd": ScenarioParam(kd, "obstacle task K_d", "1/s"),
     }
@@ -238,23 +253,32 @@ def cost_parameters(weight: float, error: str = "e") -> dict[str, ScenarioParam]
     """The goal level's cost weights used by :func:`goal_costs` (defaults: the paper's φ = L(x_T))."""
     return {
         "cost_weight": ScenarioParam(weight, f"running cost L = w‖{error}‖²", "1/(m² s)"),
-        "terminal_weight": ScenarioParam(weight, "terminal cost φ = w_T‖e‖² (w_T = cost_weight: the paper's φ = L(x_T))", "1/m²"),
-        "clearance_weight": ScenarioParam(0.0, "running cost + w_c Σ max(0, threshold − d_i)²: rollouts entering the "
-                                          "obstacle zone", "1/(m² s)"),
+        "terminal_weight": ScenarioParam(
+            weight, "terminal cost φ = w_T‖e‖² (w_T = cost_weight: the paper's φ = L(x_T))", "1/m²"
+        ),
+        "clearance_weight": ScenarioParam(
+            0.0, "running cost + w_c Σ max(0, threshold − d_i)²: rollouts entering the obstacle zone", "1/(m² s)"
+        ),
     }
 
 
-def sampling_parameters(samples: int = 10_000, noise_variance: float = 0.1, alpha: float = 10.0,
-                        horizon: int = 0, task_space: bool = False) -> dict[str, ScenarioParam]:
+def sampling_parameters(
+    samples: int = 10_000, noise_variance: float = 0.1, alpha: float = 10.0, horizon: int = 0, task_space: bool = False
+) -> dict[str, ScenarioParam]:
     """The parameters every scenario with a path-integral / iLQR level shares."""
     return {
         "samples": ScenarioParam(samples, "path integral: Monte Carlo samples M per control step"),
         "noise_variance": ScenarioParam(noise_variance, "path integral: noise variance ŝ² (ŝ = diffusion coefficient)"),
         "alpha": ScenarioParam(alpha, "control cost weight α of (α/2)‖ũ‖²; λ = α ŝ²"),
-        "horizon": ScenarioParam(horizon, "path integral: rollout steps H; 0 = shrinking horizon to T (the paper's)", "steps"),
+        "horizon": ScenarioParam(
+            horizon, "path integral: rollout steps H; 0 = shrinking horizon to T (the paper's)", "steps"
+        ),
         "importance_sampling": ScenarioParam(False, "path integral: sample around the warm-started nominal input"),
-        "task_space": ScenarioParam(task_space, "path integral: act only in the row space of the level's task "
-                                    "(u_k = Λ⁺Λ v), leaving the rest to the levels below"),
+        "task_space": ScenarioParam(
+            task_space,
+            "path integral: act only in the row space of the level's task "
+            "(u_k = Λ⁺Λ v), leaving the rest to the levels below",
+        ),
         "threads": ScenarioParam(0, "path integral: sampler threads (0 = all cores)"),
         "ilqr_horizon": ScenarioParam(100, "iLQR: receding horizon H", "steps"),
         "ilqr_max_iterations": ScenarioParam(20, "iLQR: iterations per control step"),

@@ -37,13 +37,25 @@ class CampaignSpec:
     key: str = ""
 
     def identity(self) -> dict:
-        return {"kind": self.kind, "scenario": self.scenario, "seed": self.seed,
-                "values": {k: v for k, v in self.values.items() if k not in RESULT_NEUTRAL}}
+        return {
+            "kind": self.kind,
+            "scenario": self.scenario,
+            "seed": self.seed,
+            "values": {k: v for k, v in self.values.items() if k not in RESULT_NEUTRAL},
+        }
 
     def to_json(self) -> dict:
-        return {"format": FORMAT, "kind": self.kind, "scenario": self.scenario, "controllers": self.controllers,
-                "trials": self.trials, "seed": self.seed, "overrides": self.overrides, "values": self.values,
-                "key": self.key}
+        return {
+            "format": FORMAT,
+            "kind": self.kind,
+            "scenario": self.scenario,
+            "controllers": self.controllers,
+            "trials": self.trials,
+            "seed": self.seed,
+            "overrides": self.overrides,
+            "values": self.values,
+            "key": self.key,
+        }
 
 
 def make_spec(kind: str, scenario: str, controllers, trials, seed, overrides: dict | None = None) -> CampaignSpec:

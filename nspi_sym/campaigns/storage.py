@@ -76,14 +76,24 @@ class TrialStore:
         c, i = result["controller"], result["index"]
         directory = self.trial_dir(c)
         directory.mkdir(parents=True, exist_ok=True)
-        meta = {"key": spec.key, "scenario": spec.scenario, "controller": c, "index": i,
-                "trial_seed": result["trial_seed"]}
+        meta = {
+            "key": spec.key,
+            "scenario": spec.scenario,
+            "controller": c,
+            "index": i,
+            "trial_seed": result["trial_seed"],
+        }
         buf = io.BytesIO()
         np.savez_compressed(buf, meta=np.asarray(json.dumps(meta)), **result["arrays"])
         data = buf.getvalue()
         atomic_write(self.npz_path(c, i), data)
-        manifest = dict(meta, file=self.npz_path(c, i).name, bytes=len(data), sha256=hashlib.sha256(data).hexdigest(),
-                        worker=result.get("worker", {}))
+        manifest = dict(
+            meta,
+            file=self.npz_path(c, i).name,
+            bytes=len(data),
+            sha256=hashlib.sha256(data).hexdigest(),
+            worker=result.get("worker", {}),
+        )
         atomic_write(self.manifest_path(c, i), (json.dumps(manifest, indent=1) + "\n").encode())
 
     def check(self, spec: CampaignSpec, controller: str, index: int) -> str | None:
@@ -113,7 +123,9 @@ class TrialStore:
         """The arrays of a stored trial, verified; :class:`CampaignError` if it is not intact."""
         why = self.check(spec, controller, index)
         if why is not None:
-            raise CampaignError(f"trial {index} of {controller!r} in {self.root}: {why}; run again with --resume to recompute it")
+            raise CampaignError(
+                f"trial {index} of {controller!r} in {self.root}: {why}; run again with --resume to recompute it"
+            )
         with np.load(self.npz_path(controller, index), allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files if k != "meta"}
         return arrays
@@ -145,7 +157,9 @@ def directory_lock(root: Path):
         try:
             fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
-            raise ConfigError(f"{root} is in use by another nspi process; wait for it or choose another --out") from None
+            raise ConfigError(
+                f"{root} is in use by another nspi process; wait for it or choose another --out"
+            ) from None
         yield
     finally:
         fh.close()
@@ -175,7 +189,17 @@ def load_campaign(root) -> tuple[CampaignSpec, dict]:
     root = Path(root)
     old = read_record(root) if root.is_dir() else None
     if old is None:
-        raise ConfigError(f"{root} holds no campaign ({CAMPAIGN_FILE} is missing); give the --out of an nspi run or compare")
-    spec = CampaignSpec(old["kind"], old["scenario"], list(old["controllers"]), int(old["trials"]), int(old["seed"]),
-                        dict(old.get("overrides") or {}), dict(old.get("values") or {}), old.get("key", ""))
+        raise ConfigError(
+            f"{root} holds no campaign ({CAMPAIGN_FILE} is missing); give the --out of an nspi run or compare"
+        )
+    spec = CampaignSpec(
+        old["kind"],
+        old["scenario"],
+        list(old["controllers"]),
+        int(old["trials"]),
+        int(old["seed"]),
+        dict(old.get("overrides") or {}),
+        dict(old.get("values") or {}),
+        old.get("key", ""),
+    )
     return spec, old

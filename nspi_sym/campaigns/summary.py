@@ -33,8 +33,15 @@ SUMMARY_FORMAT = 1
 def trial_metrics(arrays: dict) -> dict:
     """Metrics of one trial from its stored arrays (see the module docstring)."""
     if is_failed(arrays):
-        return {"final_error": None, "min_clearance": None, "collided": False, "success": False,
-                "time_to_tolerance": None, "control_effort": None, "diverged": True}
+        return {
+            "final_error": None,
+            "min_clearance": None,
+            "collided": False,
+            "success": False,
+            "time_to_tolerance": None,
+            "control_effort": None,
+            "diverged": True,
+        }
     errors = np.asarray(arrays["errors"], dtype=float)
     t = np.asarray(arrays["t"], dtype=float)
     u = np.asarray(arrays["u"], dtype=float)
@@ -64,7 +71,12 @@ def _stats(values) -> dict:
     arr = np.asarray([v for v in values if v is not None], dtype=float)
     if arr.size == 0:
         return {"mean": None, "std": None, "min": None, "max": None}
-    return {"mean": float(np.mean(arr)), "std": float(np.std(arr)), "min": float(np.min(arr)), "max": float(np.max(arr))}
+    return {
+        "mean": float(np.mean(arr)),
+        "std": float(np.std(arr)),
+        "min": float(np.min(arr)),
+        "max": float(np.max(arr)),
+    }
 
 
 def _pooled(arr) -> dict:
@@ -72,8 +84,12 @@ def _pooled(arr) -> dict:
     arr = arr[np.isfinite(arr)]
     if arr.size == 0:
         return {"mean": None, "median": None, "p95": None, "max": None}
-    return {"mean": float(np.mean(arr)), "median": float(np.median(arr)), "p95": float(np.percentile(arr, 95)),
-            "max": float(np.max(arr))}
+    return {
+        "mean": float(np.mean(arr)),
+        "median": float(np.median(arr)),
+        "p95": float(np.percentile(arr, 95)),
+        "max": float(np.max(arr)),
+    }
 
 
 def is_timing_key(name: str) -> bool:
@@ -96,7 +112,7 @@ def summarize(info: dict, controller: str, trials: list[dict]) -> dict:
     controller_stats = {}
     for key in stats_keys:
         pooled = [np.asarray(a[key], dtype=float).ravel() for a in ran if key in a]
-        controller_stats[key[len("stats_"):]] = _pooled(np.concatenate(pooled) if pooled else [])
+        controller_stats[key[len("stats_") :]] = _pooled(np.concatenate(pooled) if pooled else [])
     first = trials[0] if trials else {}
     level_names = [str(s) for s in first.get("level_names", [])]
     ttt = [m["time_to_tolerance"] for m in metrics]
@@ -173,22 +189,34 @@ def format_number(v, spec=".3g", none="–"):
 
 def summary_rows(summaries: dict[str, dict]) -> tuple[list[str], list[list[str]]]:
     """Header and rows of the metrics table (one row per controller)."""
-    header = ["controller", "trials", "success", "final error (m) mean ± std", "time to tol. (s)",
-              "min clearance (m)", "control effort", "ms/step median (p95)"]
+    header = [
+        "controller",
+        "trials",
+        "success",
+        "final error (m) mean ± std",
+        "time to tol. (s)",
+        "min clearance (m)",
+        "control effort",
+        "ms/step median (p95)",
+    ]
     rows = []
     for name, s in summaries.items():
         fe = s["final_error"]
         tt = s["time_to_tolerance"]
         ms = s["ms_per_step"]
-        rows.append([
-            name, str(s["trials"]), f"{s['successes']}/{s['trials']} ({100 * s['success_rate']:.0f}%)"
-            + (f", {s['diverged']} diverged" if s.get("diverged") else ""),
-            f"{format_number(fe['mean'])} ± {format_number(fe['std'])}",
-            f"{format_number(tt['median'])} ({tt['reached']}/{s['trials']} reached)",
-            format_number(s["min_clearance"]) + (f" ({s['collisions']} collided)" if s["collisions"] else ""),
-            format_number(s["control_effort"]["mean"]),
-            f"{format_number(ms.get('median'))} ({format_number(ms.get('p95'))})",
-        ])
+        rows.append(
+            [
+                name,
+                str(s["trials"]),
+                f"{s['successes']}/{s['trials']} ({100 * s['success_rate']:.0f}%)"
+                + (f", {s['diverged']} diverged" if s.get("diverged") else ""),
+                f"{format_number(fe['mean'])} ± {format_number(fe['std'])}",
+                f"{format_number(tt['median'])} ({tt['reached']}/{s['trials']} reached)",
+                format_number(s["min_clearance"]) + (f" ({s['collisions']} collided)" if s["collisions"] else ""),
+                format_number(s["control_effort"]["mean"]),
+                f"{format_number(ms.get('median'))} ({format_number(ms.get('p95'))})",
+            ]
+        )
     return header, rows
 
 

@@ -23,6 +23,7 @@ from ..controllers.whole_problem import simulate_whole_problem
 from ..errors import ConfigError
 from ..simulate import simulate
 
+
 @dataclass(frozen=True)
 class ControllerKind:
     """A controller the CLI can run: how to build the scenario and how to simulate it."""
@@ -36,10 +37,22 @@ class ControllerKind:
 
 CONTROLLERS: dict[str, ControllerKind] = {
     "pd": ControllerKind("pd", "pd", None, "PD on every level (the paper's baseline)"),
-    "pi": ControllerKind("pi", "pi", "nspi_sym.controllers.path_integral", "path integral on the goal level, PD elsewhere (the paper's method)"),
-    "ilqr": ControllerKind("ilqr", "ilqr", "nspi_sym.controllers.ilqr", "receding-horizon iLQR on the goal level, PD elsewhere"),
-    "ilqr-whole": ControllerKind("ilqr-whole", "ilqr", "nspi_sym.controllers.whole_problem",
-                                 "iLQR on the whole problem, no hierarchy (nspi_sym.controllers.whole_problem.simulate_whole_problem)", whole=True),
+    "pi": ControllerKind(
+        "pi",
+        "pi",
+        "nspi_sym.controllers.path_integral",
+        "path integral on the goal level, PD elsewhere (the paper's method)",
+    ),
+    "ilqr": ControllerKind(
+        "ilqr", "ilqr", "nspi_sym.controllers.ilqr", "receding-horizon iLQR on the goal level, PD elsewhere"
+    ),
+    "ilqr-whole": ControllerKind(
+        "ilqr-whole",
+        "ilqr",
+        "nspi_sym.controllers.whole_problem",
+        "iLQR on the whole problem, no hierarchy (nspi_sym.controllers.whole_problem.simulate_whole_problem)",
+        whole=True,
+    ),
 }
 
 

@@ -65,7 +65,7 @@ def find_compiler() -> str | None:
     return None
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def toolchain_identity(compiler: str | None) -> str:
     """What a compiled library depends on besides its source: the compiler's path and version
     and, because code is built with ``-march=native``, the CPU's instruction-set flags (a cache
@@ -196,7 +196,9 @@ class BufferedCall:
         if out is not None:
             for i, arr in enumerate(out):
                 if arr.dtype != np.float64 or not arr.flags.c_contiguous or arr.size != self.out_sizes[i]:
-                    raise ConfigError(f"{self.fn.name()}: out[{i}] must be a contiguous float64 array of {self.out_sizes[i]}")
+                    raise ConfigError(
+                        f"{self.fn.name()}: out[{i}] must be a contiguous float64 array of {self.out_sizes[i]}"
+                    )
                 buf.set_res(i, memoryview(arr.reshape(-1)))
             trigger()
             for i, arr in enumerate(outs):
@@ -207,7 +209,11 @@ class BufferedCall:
 
 
 def _flat(a, size: int, fn: ca.Function, i: int) -> np.ndarray:
-    arr = a if isinstance(a, np.ndarray) and a.dtype == np.float64 and a.flags.c_contiguous else np.ascontiguousarray(a, dtype=np.float64)
+    arr = (
+        a
+        if isinstance(a, np.ndarray) and a.dtype == np.float64 and a.flags.c_contiguous
+        else np.ascontiguousarray(a, dtype=np.float64)
+    )
     arr = arr.reshape(-1)
     if arr.size != size:
         raise ConfigError(
@@ -236,8 +242,15 @@ class BatchEvaluator:
     function (benchmarks/bench_task_terms.py).
     """
 
-    def __init__(self, fn: ca.Function, n: int, mapped_inputs=None, threads: int | None = None,
-                 chunk: int | None = None, compile: bool = True):
+    def __init__(
+        self,
+        fn: ca.Function,
+        n: int,
+        mapped_inputs=None,
+        threads: int | None = None,
+        chunk: int | None = None,
+        compile: bool = True,
+    ):
         if n < 1:
             raise ConfigError(f"BatchEvaluator: n={n} must be >= 1")
         if chunk is not None and chunk < 1:
@@ -278,7 +291,9 @@ class BatchEvaluator:
         outs_flat = [o.reshape(-1) for o in out]
         for i, o in enumerate(outs_flat):
             if o.dtype != np.float64 or o.size != self.n * self.out_sizes[i] or not np.shares_memory(o, out[i]):
-                raise ConfigError(f"{fn.name()}: out[{i}] must be a contiguous float64 array of shape ({self.n}, {self.out_sizes[i]})")
+                raise ConfigError(
+                    f"{fn.name()}: out[{i}] must be a contiguous float64 array of shape ({self.n}, {self.out_sizes[i]})"
+                )
         with self._call_lock:
             job = _Job(self.n_chunks, flat, outs_flat)
             pool = self._pool
@@ -292,7 +307,7 @@ class BatchEvaluator:
                 raise job.error
         return out
 
-    def _work(self, worker: int, job: "_Job") -> None:
+    def _work(self, worker: int, job: _Job) -> None:
         buf, trigger = self._buffers[worker]
         c = self.chunk
         flat, outs_flat = job.flat, job.outs_flat

@@ -30,36 +30,68 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .compile import cache_dir, find_compiler, toolchain_identity
 from ..errors import ConfigError
+from .compile import cache_dir, find_compiler, toolchain_identity
 
 _SIMD_MATH = ("sin", "cos", "tan", "exp", "log", "pow", "atan", "atan2", "tanh", "sinh", "cosh", "asin", "acos", "erf")
 # -fno-builtin-*: GCC would otherwise treat these as its own builtins (and fuse sin and cos into a
 # scalar sincos) instead of calling libmvec's vector variants declared in the generated header.
-LANE_FLAGS = ("-O3", "-march=native", "-fno-math-errno", "-fno-trapping-math", "-fopenmp-simd",
-              "-fno-builtin-sincos", *(f"-fno-builtin-{f}" for f in _SIMD_MATH))
+LANE_FLAGS = (
+    "-O3",
+    "-march=native",
+    "-fno-math-errno",
+    "-fno-trapping-math",
+    "-fopenmp-simd",
+    "-fno-builtin-sincos",
+    *(f"-fno-builtin-{f}" for f in _SIMD_MATH),
+)
 
 # Branch-free forms: a conditional expression inside the lane loop stops GCC from vectorising
 # it, so comparisons convert booleans to 0.0/1.0 and selections blend bit patterns
 # (nspi_blend), keeping C's semantics: the unselected operand never leaks, NaN included.
 _BINARY = {
-    ca.OP_ADD: "{0} + {1}", ca.OP_SUB: "{0} - {1}", ca.OP_MUL: "{0} * {1}", ca.OP_DIV: "{0} / {1}",
-    ca.OP_LT: "(double)({0} < {1})", ca.OP_LE: "(double)({0} <= {1})",
-    ca.OP_EQ: "(double)({0} == {1})", ca.OP_NE: "(double)({0} != {1})",
-    ca.OP_AND: "(double)(({0} != 0) & ({1} != 0))", ca.OP_OR: "(double)(({0} != 0) | ({1} != 0))",
+    ca.OP_ADD: "{0} + {1}",
+    ca.OP_SUB: "{0} - {1}",
+    ca.OP_MUL: "{0} * {1}",
+    ca.OP_DIV: "{0} / {1}",
+    ca.OP_LT: "(double)({0} < {1})",
+    ca.OP_LE: "(double)({0} <= {1})",
+    ca.OP_EQ: "(double)({0} == {1})",
+    ca.OP_NE: "(double)({0} != {1})",
+    ca.OP_AND: "(double)(({0} != 0) & ({1} != 0))",
+    ca.OP_OR: "(double)(({0} != 0) | ({1} != 0))",
     ca.OP_IF_ELSE_ZERO: "nspi_blend({0} != 0, {1}, 0.0)",
     ca.OP_FMIN: "nspi_blend(({0} < {1}) | ({1} != {1}), {0}, {1})",
     ca.OP_FMAX: "nspi_blend(({0} > {1}) | ({1} != {1}), {0}, {1})",
-    ca.OP_POW: "pow({0}, {1})", ca.OP_CONSTPOW: "pow({0}, {1})", ca.OP_ATAN2: "atan2({0}, {1})",
-    ca.OP_COPYSIGN: "copysign({0}, {1})", ca.OP_FMOD: "fmod({0}, {1})",
+    ca.OP_POW: "pow({0}, {1})",
+    ca.OP_CONSTPOW: "pow({0}, {1})",
+    ca.OP_ATAN2: "atan2({0}, {1})",
+    ca.OP_COPYSIGN: "copysign({0}, {1})",
+    ca.OP_FMOD: "fmod({0}, {1})",
 }
 _UNARY = {
-    ca.OP_ASSIGN: "{0}", ca.OP_NEG: "-{0}", ca.OP_SQ: "{0} * {0}", ca.OP_TWICE: "2.0 * {0}",
-    ca.OP_SQRT: "sqrt({0})", ca.OP_INV: "1.0 / {0}", ca.OP_FABS: "fabs({0})",
-    ca.OP_SIN: "sin({0})", ca.OP_COS: "cos({0})", ca.OP_TAN: "tan({0})", ca.OP_EXP: "exp({0})",
-    ca.OP_LOG: "log({0})", ca.OP_ATAN: "atan({0})", ca.OP_ASIN: "asin({0})", ca.OP_ACOS: "acos({0})",
-    ca.OP_TANH: "tanh({0})", ca.OP_SINH: "sinh({0})", ca.OP_COSH: "cosh({0})", ca.OP_ERF: "erf({0})",
-    ca.OP_NOT: "(double)({0} == 0)", ca.OP_FLOOR: "floor({0})", ca.OP_CEIL: "ceil({0})",
+    ca.OP_ASSIGN: "{0}",
+    ca.OP_NEG: "-{0}",
+    ca.OP_SQ: "{0} * {0}",
+    ca.OP_TWICE: "2.0 * {0}",
+    ca.OP_SQRT: "sqrt({0})",
+    ca.OP_INV: "1.0 / {0}",
+    ca.OP_FABS: "fabs({0})",
+    ca.OP_SIN: "sin({0})",
+    ca.OP_COS: "cos({0})",
+    ca.OP_TAN: "tan({0})",
+    ca.OP_EXP: "exp({0})",
+    ca.OP_LOG: "log({0})",
+    ca.OP_ATAN: "atan({0})",
+    ca.OP_ASIN: "asin({0})",
+    ca.OP_ACOS: "acos({0})",
+    ca.OP_TANH: "tanh({0})",
+    ca.OP_SINH: "sinh({0})",
+    ca.OP_COSH: "cosh({0})",
+    ca.OP_ERF: "erf({0})",
+    ca.OP_NOT: "(double)({0} == 0)",
+    ca.OP_FLOOR: "floor({0})",
+    ca.OP_CEIL: "ceil({0})",
     ca.OP_SIGN: "nspi_blend({0} == {0}, (double)({0} > 0) - (double)({0} < 0), {0})",
 }
 _EMITTER_VERSION = 7  # part of the cache key: bump when the emitted code changes
@@ -120,22 +152,28 @@ def _segments(prefix: str, lines: list[str], L: int, real: str, e_arg: str = "e"
     defs, calls = [], []
     for i in range(0, len(lines), SEGMENT):
         name = f"{prefix}_{i // SEGMENT}"
-        body = "\n  ".join(lines[i:i + SEGMENT])
+        body = "\n  ".join(lines[i : i + SEGMENT])
         defs.append(
             f"static __attribute__((noinline)) void {name}(double (*restrict w)[{L}], const double (*restrict zi)[{L}], "
             f"double (*restrict zo)[{L}], {real}* restrict e, double* restrict r, const double** arg, long t) {{\n"
-            f"  int j;\n  {body}\n}}")
+            f"  int j;\n  {body}\n}}"
+        )
         calls.append(f"{name}(w, (const double (*)[{L}])zi, zo, {e_arg}, r, arg, t);")
     return "\n".join(defs), calls
 
 
 def _header() -> str:
     """Declarations: libmvec's SIMD variants (declared const so the lane loop stays vectorisable)."""
-    simd = "\n".join(f'__attribute__((simd("notinbranch"), const)) double {f}(double);' for f in _SIMD_MATH
-                     if f not in ("pow", "atan2"))
+    simd = "\n".join(
+        f'__attribute__((simd("notinbranch"), const)) double {f}(double);'
+        for f in _SIMD_MATH
+        if f not in ("pow", "atan2")
+    )
     simd += '\n__attribute__((simd("notinbranch"), const)) double pow(double, double);'
     simd += '\n__attribute__((simd("notinbranch"), const)) double atan2(double, double);'
-    return simd + """
+    return (
+        simd
+        + """
 double sqrt(double); double fabs(double); double copysign(double, double); double fmod(double, double);
 double floor(double); double ceil(double);
 static inline double nspi_blend(int c, double a, double b) {
@@ -146,6 +184,7 @@ static inline double nspi_blend(int c, double a, double b) {
   return a;
 }
 """
+    )
 
 
 def emit_fold_c(step: ca.Function, final: ca.Function, lanes: int, symbol: str, box_muller: bool = False) -> str:
@@ -201,10 +240,12 @@ def emit_fold_c(step: ca.Function, final: ca.Function, lanes: int, symbol: str, 
             pairs.append(
                 f'_Pragma("omp simd") for (j = 0; j < {L}; ++j) {{ double rr = sqrt(-2.0 * log(1.0 - (double)e[{a} + j]));'
                 f" double th = 6.283185307179586 * (double)e[{b} + j]; e[{a} + j] = (float)(rr * cos(th));"
-                f" e[{b} + j] = (float)(rr * sin(th)); }}")
+                f" e[{b} + j] = (float)(rr * sin(th)); }}"
+            )
         transform = "\n      ".join(pairs)
-    final_defs, final_calls = _segments(f"{symbol}_final", _body(final, final_src, lambda o, k: f"r[{k * L} + j]", L), L,
-                                        real, e_arg=f"({real}*)0")
+    final_defs, final_calls = _segments(
+        f"{symbol}_final", _body(final, final_src, lambda o, k: f"r[{k * L} + j]", L), L, real, e_arg=f"({real}*)0"
+    )
     final_body = "\n    ".join(final_calls)
     nw = max(1, step.sz_w(), final.sz_w())
     return f"""/* generated by nspi_sym.codegen.lanes: fold of {step.name()} then {final.name()} */
@@ -245,8 +286,12 @@ class LaneKernel:
         self.lanes = lanes
         self._call = getattr(lib, symbol)
         self._call.restype = None
-        self._call.argtypes = [ctypes.POINTER(ctypes.c_void_p), ctypes.POINTER(ctypes.c_void_p), ctypes.c_long,
-                               ctypes.c_long]
+        self._call.argtypes = [
+            ctypes.POINTER(ctypes.c_void_p),
+            ctypes.POINTER(ctypes.c_void_p),
+            ctypes.c_long,
+            ctypes.c_long,
+        ]
 
     def pointers(self, arrays) -> ctypes.Array:
         """A reusable pointer table for ``arrays`` (keep the arrays alive while it is used)."""
@@ -261,7 +306,9 @@ class LaneKernel:
         self._call(arg_table, res_table, groups, steps)
 
 
-def lane_fold_kernel(step: ca.Function, final: ca.Function, lanes: int = 8, box_muller: bool = False) -> LaneKernel | None:
+def lane_fold_kernel(
+    step: ca.Function, final: ca.Function, lanes: int = 8, box_muller: bool = False
+) -> LaneKernel | None:
     """Compile (or load from the cache) the lane-parallel fold of ``step`` then ``final``.
 
     Returns None (after one warning) when lane code cannot be built here; see :func:`emit_fold_c`.
@@ -276,7 +323,11 @@ def lane_fold_kernel(step: ca.Function, final: ca.Function, lanes: int = 8, box_
     h = hashlib.sha256()
     h.update(step.serialize().encode())
     h.update(final.serialize().encode())
-    h.update(repr((_EMITTER_VERSION, SEGMENT, lanes, box_muller, LANE_FLAGS, ca.__version__, toolchain_identity(compiler))).encode())
+    h.update(
+        repr(
+            (_EMITTER_VERSION, SEGMENT, lanes, box_muller, LANE_FLAGS, ca.__version__, toolchain_identity(compiler))
+        ).encode()
+    )
     key = h.hexdigest()[:24]
     symbol = f"nspi_fold_{key}"
     with _lock:

@@ -6,8 +6,14 @@ from nspi_sym.campaigns.scenario import parse_assignment
 
 
 def add_set_option(parser) -> None:
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="NAME=VALUE",
-                        help="override a scenario parameter (a literal: number, list, True/False, word); repeatable")
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="override a scenario parameter (a literal: number, list, True/False, word); repeatable",
+    )
 
 
 def overrides(args) -> dict:

@@ -36,11 +36,19 @@ def register(sub) -> None:
 def main(args) -> int:
     state = None if args.state is None else [float(v) for v in args.state.split(",")]
     if args.kind == "pi-step":
-        result = bench_pi_step(args.scenario, samples=args.samples, horizon=args.horizon, repeat=args.repeat,
-                               state=state, threads=args.threads or None, overrides=overrides(args))
+        result = bench_pi_step(
+            args.scenario,
+            samples=args.samples,
+            horizon=args.horizon,
+            repeat=args.repeat,
+            state=state,
+            threads=args.threads or None,
+            overrides=overrides(args),
+        )
     else:
-        result = bench_ilqr_iter(args.scenario, horizon=args.horizon, repeat=args.repeat, state=state,
-                                 overrides=overrides(args))
+        result = bench_ilqr_iter(
+            args.scenario, horizon=args.horizon, repeat=args.repeat, state=state, overrides=overrides(args)
+        )
     print(json.dumps(result, indent=None if args.json else 2))
     return 0
 
@@ -71,20 +79,30 @@ def prepare_pi_step(scenario: str, samples=None, horizon: int = 100, state=None,
     def step() -> None:
         policy.command(0, 0.0, x0, mem)
 
-    info = {"samples": level.controller.samples, "horizon": horizon, "threads": policy.threads,
-            "scenario": scenario, "backend": policy.backend}
+    info = {
+        "samples": level.controller.samples,
+        "horizon": horizon,
+        "threads": policy.threads,
+        "scenario": scenario,
+        "backend": policy.backend,
+    }
     return step, info
 
 
 def timing_summary(times_ms, info: dict) -> dict:
     """Median, 95th percentile and sample-steps per second of one PI step's times (ms)."""
     med = float(np.median(times_ms))
-    return {"median_ms": med, "p95_ms": float(np.percentile(times_ms, 95)),
-            "sample_steps_per_s": info["samples"] * info["horizon"] / (med / 1e3), **info}
+    return {
+        "median_ms": med,
+        "p95_ms": float(np.percentile(times_ms, 95)),
+        "sample_steps_per_s": info["samples"] * info["horizon"] / (med / 1e3),
+        **info,
+    }
 
 
-def bench_pi_step(scenario: str, samples=None, horizon: int = 100, repeat: int = 20, state=None,
-                  threads=None, overrides=None) -> dict:
+def bench_pi_step(
+    scenario: str, samples=None, horizon: int = 100, repeat: int = 20, state=None, threads=None, overrides=None
+) -> dict:
     """Time one full PI control step (noise, rollouts, weights, input) of ``scenario``."""
     if repeat < 1:
         raise ConfigError(f"repeat={repeat} must be >= 1")
@@ -122,8 +140,17 @@ def bind_setup(setup, state=None, method: str | None = None) -> tuple[ILQRPolicy
     p = h.parameter_vector(values)
     mem = h.initial_memory(x0, p)
     policy = h.levels[index].controller.bind(h, index)
-    policy.reset(x0=x0, mem=mem, t0=0.0, T=setup.T, dt=setup.dt, p=p, rng=np.random.default_rng(0),
-                 method=method or setup.method, input_limits=None)
+    policy.reset(
+        x0=x0,
+        mem=mem,
+        t0=0.0,
+        T=setup.T,
+        dt=setup.dt,
+        p=p,
+        rng=np.random.default_rng(0),
+        method=method or setup.method,
+        input_limits=None,
+    )
     return policy, x0
 
 

@@ -65,8 +65,10 @@ def main(args) -> int:
     for c in CONTROLLERS:
         ok, why = controller_available(c)
         (ran.append(c) if ok else skipped.__setitem__(c, why))
-    print(f"nspi demo: controllers {', '.join(ran)}" + (
-        "; skipped " + "; ".join(f"{c} ({why})" for c, why in skipped.items()) if skipped else ""))
+    print(
+        f"nspi demo: controllers {', '.join(ran)}"
+        + ("; skipped " + "; ".join(f"{c} ({why})" for c, why in skipped.items()) if skipped else "")
+    )
     out = Path(args.out)
     reports = []
     t0 = time.time()

@@ -18,8 +18,10 @@ def main(args) -> int:
     setup = scenarios.get(args.scenario).build("pd", overrides(args))
     h = setup.hierarchy
     print(h.describe())
-    print(f"state x = {h.system.state_names}, input u = {h.system.input_names}, configuration q = "
-          f"{[str(h.system.q[i]) for i in range(h.system.nq)]}")
+    print(
+        f"state x = {h.system.state_names}, input u = {h.system.input_names}, configuration q = "
+        f"{[str(h.system.q[i]) for i in range(h.system.nq)]}"
+    )
     for e in h.levels:
         print(f"\n=== level {e.index + 1}: {e.task.name} ===")
         print(e.terms.describe())

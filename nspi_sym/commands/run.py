@@ -8,9 +8,9 @@ scheduler, resume, force, quiet) are shared with ``nspi compare``; see :mod:`nsp
 from __future__ import annotations
 
 from nspi_sym import scenarios
-from nspi_sym.errors import ConfigError
 from nspi_sym.campaigns.summary import format_table
 from nspi_sym.campaigns.trial import CONTROLLERS
+from nspi_sym.errors import ConfigError
 
 from ._common import add_set_option, overrides
 
@@ -22,16 +22,33 @@ def add_campaign_options(p) -> None:
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created; see --resume/--force)")
     add_set_option(p)
     p.add_argument("--samples", type=int, default=None, metavar="M", help="path integral: samples (= --set samples=M)")
-    p.add_argument("--horizon", type=int, default=None, metavar="H",
-                   help="path integral: rollout steps, 0 = shrinking to T (= --set horizon=H)")
-    p.add_argument("--workers", type=int, default=None, metavar="W",
-                   help="local worker processes (default: all CPUs; 1 = run in this process)")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="run the trials on an existing Dask cluster, e.g. tcp://10.0.0.5:8786")
+    p.add_argument(
+        "--horizon",
+        type=int,
+        default=None,
+        metavar="H",
+        help="path integral: rollout steps, 0 = shrinking to T (= --set horizon=H)",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        metavar="W",
+        help="local worker processes (default: all CPUs; 1 = run in this process)",
+    )
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="run the trials on an existing Dask cluster, e.g. tcp://10.0.0.5:8786",
+    )
     p.add_argument("--timeout", type=float, default=10.0, metavar="S", help="seconds to wait for the Dask scheduler")
     group = p.add_mutually_exclusive_group()
-    group.add_argument("--resume", action="store_true",
-                       help="reuse the finished trials in DIR (same campaign); compute only missing or damaged ones")
+    group.add_argument(
+        "--resume",
+        action="store_true",
+        help="reuse the finished trials in DIR (same campaign); compute only missing or damaged ones",
+    )
     group.add_argument("--force", action="store_true", help="delete nspi's files in DIR first and recompute everything")
     p.add_argument("--no-report", action="store_true", help="write summary.json and trials only (no figures/report)")
     p.add_argument("--quiet", action="store_true", help="no progress bar or progress messages")
@@ -55,8 +72,17 @@ def run_campaign_from_args(args, kind: str, controllers):
     from nspi_sym.campaigns.spec import make_spec
 
     spec = make_spec(kind, args.scenario, controllers, args.trials, args.seed, campaign_overrides(args))
-    return run_campaign(spec, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume,
-                        force=args.force, quiet=args.quiet, outputs=not args.no_report, connect_timeout=args.timeout)
+    return run_campaign(
+        spec,
+        args.out,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        resume=args.resume,
+        force=args.force,
+        quiet=args.quiet,
+        outputs=not args.no_report,
+        connect_timeout=args.timeout,
+    )
 
 
 def print_outcome(outcome) -> None:

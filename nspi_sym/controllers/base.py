@@ -28,7 +28,7 @@ class ExternalController:
 
     external = True
 
-    def bind(self, hierarchy, level_index: int) -> "Policy":  # pragma: no cover - interface
+    def bind(self, hierarchy, level_index: int) -> Policy:  # pragma: no cover - interface
         raise NotImplementedError
 
 
@@ -37,8 +37,19 @@ class Policy:
 
     stats: dict
 
-    def reset(self, *, x0: np.ndarray, mem: np.ndarray, t0: float, T: float, dt: float, p: np.ndarray,
-              rng: np.random.Generator, method: str = "euler", input_limits=None) -> None:  # pragma: no cover
+    def reset(
+        self,
+        *,
+        x0: np.ndarray,
+        mem: np.ndarray,
+        t0: float,
+        T: float,
+        dt: float,
+        p: np.ndarray,
+        rng: np.random.Generator,
+        method: str = "euler",
+        input_limits=None,
+    ) -> None:  # pragma: no cover
         raise NotImplementedError
 
     def command(self, step: int, t: float, x: np.ndarray, mem: np.ndarray) -> np.ndarray:  # pragma: no cover

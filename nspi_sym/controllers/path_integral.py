@@ -47,9 +47,9 @@ import numpy as np
 
 from ..codegen.compile import compile_function
 from ..codegen.lanes import lane_fold_kernel
-from .base import ExternalController, Policy, scalar_cost
 from ..errors import ConfigError, ModelError
 from ..params import ParameterSet
+from .base import ExternalController, Policy, scalar_cost
 
 
 class PathIntegral(ExternalController):
@@ -83,16 +83,33 @@ class PathIntegral(ExternalController):
         the noise out differently, so the same seed gives different draws on each.
     """
 
-    def __init__(self, samples: int = 10_000, noise: float | None = None, noise_variance: float | None = None,
-                 alpha: float | None = None, lam: float | None = None, running_cost=None, terminal_cost=None,
-                 horizon: int | None = None, importance_sampling: bool = False, params=(),
-                 threads: int | None = None, block: int = 20, chunk: int = 256, keep_noise: bool = False,
-                 backend: str = "auto", lanes: int = 8, task_space: bool = False):
+    def __init__(
+        self,
+        samples: int = 10_000,
+        noise: float | None = None,
+        noise_variance: float | None = None,
+        alpha: float | None = None,
+        lam: float | None = None,
+        running_cost=None,
+        terminal_cost=None,
+        horizon: int | None = None,
+        importance_sampling: bool = False,
+        params=(),
+        threads: int | None = None,
+        block: int = 20,
+        chunk: int = 256,
+        keep_noise: bool = False,
+        backend: str = "auto",
+        lanes: int = 8,
+        task_space: bool = False,
+    ):
         if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 1:
             raise ConfigError(f"samples={samples!r} must be an integer >= 1 (M, the number of rollouts)")
         if noise is not None and noise_variance is not None:
             if not math.isclose(noise**2, noise_variance, rel_tol=1e-12):
-                raise ConfigError(f"noise={noise} and noise_variance={noise_variance} disagree (ŝ² must equal the variance)")
+                raise ConfigError(
+                    f"noise={noise} and noise_variance={noise_variance} disagree (ŝ² must equal the variance)"
+                )
         if noise_variance is not None:
             if not (np.isfinite(noise_variance) and noise_variance > 0):
                 raise ConfigError(f"noise_variance={noise_variance!r} must be > 0 (ŝ²)")
@@ -110,8 +127,12 @@ class PathIntegral(ExternalController):
         elif lam is None:
             lam = alpha * noise**2
         elif not math.isclose(lam, alpha * noise**2, rel_tol=1e-9):
-            raise ConfigError(f"lam={lam} must equal alpha·noise² = {alpha * noise**2} (λ = α ŝ²); give only two of them")
-        if horizon is not None and (not isinstance(horizon, (int, np.integer)) or isinstance(horizon, bool) or horizon < 1):
+            raise ConfigError(
+                f"lam={lam} must equal alpha·noise² = {alpha * noise**2} (λ = α ŝ²); give only two of them"
+            )
+        if horizon is not None and (
+            not isinstance(horizon, (int, np.integer)) or isinstance(horizon, bool) or horizon < 1
+        ):
             raise ConfigError(f"horizon={horizon!r} must be None (shrinking to T) or an integer >= 1 (steps)")
         if not isinstance(block, int) or block < 1:
             raise ConfigError(f"block={block!r} must be an integer >= 1")
@@ -148,11 +169,13 @@ class PathIntegral(ExternalController):
 
     def __repr__(self) -> str:
         hz = "shrinking" if self.horizon is None else self.horizon
-        return (f"PathIntegral(M={self.samples}, ŝ²={self.noise_variance:g}, α={self.alpha:g}, λ={self.lam:g}, "
-                f"horizon={hz}, importance_sampling={self.importance_sampling}"
-                + (", task_space=True)" if self.task_space else ")"))
+        return (
+            f"PathIntegral(M={self.samples}, ŝ²={self.noise_variance:g}, α={self.alpha:g}, λ={self.lam:g}, "
+            f"horizon={hz}, importance_sampling={self.importance_sampling}"
+            + (", task_space=True)" if self.task_space else ")")
+        )
 
-    def bind(self, hierarchy, level_index: int) -> "PathIntegralPolicy":
+    def bind(self, hierarchy, level_index: int) -> PathIntegralPolicy:
         return PathIntegralPolicy(self, hierarchy, level_index)
 
 
@@ -242,8 +265,7 @@ class PathIntegralPolicy(Policy):
         z_next = ca.cse(ca.vertcat(x_next, m_next, S_next))
         step = ca.Function("pi_step", [z, eps, ubar, mask, mem, v, p, consts, term], [z_next])
         phi = ca.substitute(ctrl.terminal_cost, x, xs)
-        final = ca.Function("pi_final", [z, mem, v, p, consts, term],
-                            [ca.vertcat(z[: self.nz - 1], S + term * phi)])
+        final = ca.Function("pi_final", [z, mem, v, p, consts, term], [ca.vertcat(z[: self.nz - 1], S + term * phi)])
         return step, final
 
     def _casadi_block(self, step: ca.Function, final: ca.Function) -> ca.Function:
@@ -255,8 +277,13 @@ class PathIntegralPolicy(Policy):
         E = ca.MX.sym("E", nu, B)
         Ub = ca.MX.sym("Ubar", nu, B)
         Mk = ca.MX.sym("mask", 1, B)
-        consts = [ca.MX.sym("mem", self.n_mem), ca.MX.sym("v", h.n_v), ca.MX.sym("p", h.params.size),
-                  ca.MX.sym("consts", 4), ca.MX.sym("terminal")]
+        consts = [
+            ca.MX.sym("mem", self.n_mem),
+            ca.MX.sym("v", h.n_v),
+            ca.MX.sym("p", h.params.size),
+            ca.MX.sym("consts", 4),
+            ca.MX.sym("terminal"),
+        ]
         traj = acc(Z0, E, Ub, Mk, *(ca.repmat(c, 1, B) for c in consts))
         z_out = final(traj[:, B - 1], *consts)
         blk = ca.Function("pi_block", [Z0, E, Ub, Mk, *consts], [z_out])
@@ -270,7 +297,9 @@ class PathIntegralPolicy(Policy):
     # ---------------------------------------------------------------- run time
     def reset(self, *, x0, mem, t0, T, dt, p, rng, method="euler", input_limits=None) -> None:
         if method != "euler":
-            raise ConfigError(f"PathIntegral rollouts use explicit Euler like the paper; simulate with method='euler', not {method!r}")
+            raise ConfigError(
+                f"PathIntegral rollouts use explicit Euler like the paper; simulate with method='euler', not {method!r}"
+            )
         ctrl = self.ctrl
         self.dt = float(dt)
         self.n_total = int(round((T - t0) / dt))
@@ -292,11 +321,16 @@ class PathIntegralPolicy(Policy):
         self.eps0 = np.zeros((self.M_pad // L, self.nu, L), dtype=self.noise_dtype)
         self.S = np.zeros(self.M_pad)
         keep = ctrl.importance_sampling or ctrl.keep_noise
-        self.noise_all = np.zeros((self.M_pad // L, self.n_blocks_max * B, self.nu, L), dtype=self.noise_dtype) if keep else None
+        self.noise_all = (
+            np.zeros((self.M_pad // L, self.n_blocks_max * B, self.nu, L), dtype=self.noise_dtype) if keep else None
+        )
         self._scratch = []
         for _ in range(self.threads):
-            bufs = {"noise": np.zeros((G, B, self.n_draw, L), dtype=self.noise_dtype), "z_a": np.zeros((G, self.nz, L)),
-                    "z_b": np.zeros((G, self.nz, L))}
+            bufs = {
+                "noise": np.zeros((G, B, self.n_draw, L), dtype=self.noise_dtype),
+                "z_a": np.zeros((G, self.nz, L)),
+                "z_b": np.zeros((G, self.nz, L)),
+            }
             if self._lanes is None:
                 bufs["casadi"] = self._kernel.buffer()
             self._scratch.append(bufs)

@@ -31,10 +31,18 @@ import numpy as np
 
 from ..codegen.compile import BufferedCall, compile_function
 from ..errors import ConfigError
-from .ilqr import (STAT_KEYS, ILQR, ILQRSolver, LineSearch, OptimalControlProblem, Regularisation, check_bounds,
-                   record_stats)
 from ..params import ParameterSet
 from ..simulate import SimulationResult, explicit_step
+from .ilqr import (
+    ILQR,
+    STAT_KEYS,
+    ILQRSolver,
+    LineSearch,
+    OptimalControlProblem,
+    Regularisation,
+    check_bounds,
+    record_stats,
+)
 
 DEFAULT_GOAL_WEIGHT = 0.07  # 1/(m² s): the single-agent scenario's L = 0.07‖p − p_g‖²
 DEFAULT_OBSTACLE_WEIGHT = 10.0  # 1/(m² s)
@@ -48,8 +56,13 @@ def _positive(value, name: str, allow_zero: bool = True) -> float:
     return float(value)
 
 
-def whole_problem_costs(setup, *, goal_weight: float | None = None, obstacle_weight: float = DEFAULT_OBSTACLE_WEIGHT,
-                        task_weight: float = DEFAULT_TASK_WEIGHT):
+def whole_problem_costs(
+    setup,
+    *,
+    goal_weight: float | None = None,
+    obstacle_weight: float = DEFAULT_OBSTACLE_WEIGHT,
+    task_weight: float = DEFAULT_TASK_WEIGHT,
+):
     """(L(x), φ(x), extra parameters) of the folded cost, before the input term; see the module docstring."""
     h = setup.hierarchy
     obstacle_weight = _positive(obstacle_weight, "obstacle_weight")
@@ -102,8 +115,9 @@ def whole_problem(setup, *, alpha: float | None = None, method: str | None = Non
     method = method or setup.method
     x_next = explicit_step(rhs, x, dt, method)
     running = (L + 0.5 * alpha * ca.sumsqr(u)) * dt
-    problem = OptimalControlProblem(x, u, x_next, running, phi, p=ca.vertcat(dt, h.p, cost_params.symbol),
-                                    name=f"{h.name}_whole")
+    problem = OptimalControlProblem(
+        x, u, x_next, running, phi, p=ca.vertcat(dt, h.p, cost_params.symbol), name=f"{h.name}_whole"
+    )
     return problem, cost_params
 
 
@@ -157,11 +171,20 @@ def simulate_whole_problem(
         initial_noise = ctrl.initial_noise if isinstance(ctrl, ILQR) else 0.0
     initial_noise = _positive(initial_noise, "initial_noise")
     bounds = check_bounds(input_limits, sys.nu, "input_limits")
-    problem, cost_params = whole_problem(setup, alpha=alpha, goal_weight=goal_weight,
-                                         obstacle_weight=obstacle_weight, task_weight=task_weight)
-    solver = ILQRSolver(problem, horizon, max_iterations=max_iterations, regularisation=regularisation,
-                        line_search=line_search, cost_tolerance=cost_tolerance,
-                        gradient_tolerance=gradient_tolerance, bounds=bounds, bounds_mode=bounds_mode)
+    problem, cost_params = whole_problem(
+        setup, alpha=alpha, goal_weight=goal_weight, obstacle_weight=obstacle_weight, task_weight=task_weight
+    )
+    solver = ILQRSolver(
+        problem,
+        horizon,
+        max_iterations=max_iterations,
+        regularisation=regularisation,
+        line_search=line_search,
+        cost_tolerance=cost_tolerance,
+        gradient_tolerance=gradient_tolerance,
+        bounds=bounds,
+        bounds_mode=bounds_mode,
+    )
     values = dict(setup.params or {})
     for e in h.levels:
         name = f"{e.task.name}.fd_dt"
@@ -213,7 +236,14 @@ def simulate_whole_problem(
     params = h.params.unpack(p_h)
     params.update({k: np.asarray(v_) for k, v_ in cost_params.unpack(cost_params.vector()).items()})
     return SimulationResult(
-        t=np.arange(n_steps + 1) * dt, x=X, u=U, errors=E, activation=A, clearance=C, controller_ms=ms,
-        level_names=[e.task.name for e in h.levels], params=params,
+        t=np.arange(n_steps + 1) * dt,
+        x=X,
+        u=U,
+        errors=E,
+        activation=A,
+        clearance=C,
+        controller_ms=ms,
+        level_names=[e.task.name for e in h.levels],
+        params=params,
         stats={f"whole.{k}": np.asarray(v_) for k, v_ in stats.items()},
     )

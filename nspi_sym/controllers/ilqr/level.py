@@ -14,8 +14,18 @@ from ...hierarchy import Hierarchy
 from ...params import Parameter, ParameterSet
 from ...simulate import explicit_step
 from ..base import ExternalController, Policy, scalar_cost
-from .problem import BOUNDS_MODES, LineSearch, OptimalControlProblem, Regularisation, check_bounds, check_count, check_tolerance, flat_symbols
+from .problem import (
+    BOUNDS_MODES,
+    LineSearch,
+    OptimalControlProblem,
+    Regularisation,
+    check_bounds,
+    check_count,
+    check_tolerance,
+    flat_symbols,
+)
 from .solver import STAT_KEYS, ILQRResult, ILQRSolver, record_stats
+
 
 def _parameter_list(params) -> list[Parameter]:
     if params is None:
@@ -53,7 +63,7 @@ def hierarchy_model(hierarchy, level_index: int, method: str = "euler"):
     lo = ca.SX.sym("u_min", nu)
     hi = ca.SX.sym("u_max", nu)
     dt = ca.SX.sym("dt")
-    v_full = ca.vertcat(v[:sl.start], ut, v[sl.stop:])
+    v_full = ca.vertcat(v[: sl.start], ut, v[sl.stop :])
     control = h.control_function()
     fG = ca.Function("fG", [sys.x, h.p], [sys.f, sys.G])
 
@@ -99,15 +109,33 @@ class ILQR(ExternalController):
     compile : compile the generated code (True) or use CasADi's virtual machine.
     """
 
-    def __init__(self, horizon: int = 100, alpha: float = 10.0, running_cost=None, terminal_cost=None,
-                 max_iterations: int = 20, params=(), *, regularisation: Regularisation | None = None,
-                 line_search: LineSearch | None = None, cost_tolerance: float = 1e-9,
-                 gradient_tolerance: float = 1e-6, bounds=None, bounds_mode: str = "box",
-                 warm_start: bool = True, initial_noise: float = 0.0, compile: bool = True):
+    def __init__(
+        self,
+        horizon: int = 100,
+        alpha: float = 10.0,
+        running_cost=None,
+        terminal_cost=None,
+        max_iterations: int = 20,
+        params=(),
+        *,
+        regularisation: Regularisation | None = None,
+        line_search: LineSearch | None = None,
+        cost_tolerance: float = 1e-9,
+        gradient_tolerance: float = 1e-6,
+        bounds=None,
+        bounds_mode: str = "box",
+        warm_start: bool = True,
+        initial_noise: float = 0.0,
+        compile: bool = True,
+    ):
         self.horizon = check_count(horizon, "horizon")
         self.max_iterations = check_count(max_iterations, "max_iterations")
-        if isinstance(alpha, bool) or not isinstance(alpha, (int, float, np.number)) or not (alpha > 0) \
-                or not math.isfinite(alpha):
+        if (
+            isinstance(alpha, bool)
+            or not isinstance(alpha, (int, float, np.number))
+            or not (alpha > 0)
+            or not math.isfinite(alpha)
+        ):
             raise ConfigError(f"alpha={alpha!r} must be a finite number > 0 (weight of α/2‖ũ‖²)")
         self.alpha = float(alpha)
         if running_cost is None:
@@ -138,12 +166,14 @@ class ILQR(ExternalController):
         self.initial_noise = check_tolerance(initial_noise, "initial_noise")
         self.compile = bool(compile)
 
-    def bind(self, hierarchy, level_index: int) -> "ILQRPolicy":
+    def bind(self, hierarchy, level_index: int) -> ILQRPolicy:
         return ILQRPolicy(self, hierarchy, level_index)
 
     def __repr__(self) -> str:
-        return (f"ILQR(horizon={self.horizon}, alpha={self.alpha}, max_iterations={self.max_iterations}, "
-                f"bounds_mode={self.bounds_mode!r})")
+        return (
+            f"ILQR(horizon={self.horizon}, alpha={self.alpha}, max_iterations={self.max_iterations}, "
+            f"bounds_mode={self.bounds_mode!r})"
+        )
 
 
 class ILQRPolicy(Policy):
@@ -159,10 +189,14 @@ class ILQRPolicy(Policy):
         if not isinstance(hierarchy, Hierarchy):
             raise ConfigError(f"ILQR.bind needs a Hierarchy, got {type(hierarchy).__name__}")
         if not 0 <= level_index < len(hierarchy.levels):
-            raise ConfigError(f"level_index={level_index} out of range; the hierarchy has {len(hierarchy.levels)} levels")
+            raise ConfigError(
+                f"level_index={level_index} out of range; the hierarchy has {len(hierarchy.levels)} levels"
+            )
         entry = hierarchy.levels[level_index]
         if entry.external_slice is None:
-            raise ConfigError(f"level {level_index + 1} ({entry.task.name}) is not external; its controller is {entry.controller!r}")
+            raise ConfigError(
+                f"level {level_index + 1} ({entry.task.name}) is not external; its controller is {entry.controller!r}"
+            )
         self.controller = controller
         self.hierarchy = hierarchy
         self.level_index = level_index
@@ -191,17 +225,28 @@ class ILQRPolicy(Policy):
         dt = q[q.numel() - 1]
         running = (c.running_cost + 0.5 * c.alpha * ca.sumsqr(ut)) * dt
         return OptimalControlProblem(
-            h.system.x, ut, x_next, running, c.terminal_cost,
-            p=ca.vertcat(q, h.p, self.cost_params.symbol), name=f"{h.name}_{self.entry.task.name}_ilqr",
+            h.system.x,
+            ut,
+            x_next,
+            running,
+            c.terminal_cost,
+            p=ca.vertcat(q, h.p, self.cost_params.symbol),
+            name=f"{h.name}_{self.entry.task.name}_ilqr",
         )
 
     def _solver(self, method: str) -> ILQRSolver:
         if method not in self._solvers:
             c = self.controller
             self._solvers[method] = ILQRSolver(
-                self.problem(method), c.horizon, max_iterations=c.max_iterations,
-                regularisation=c.regularisation, line_search=c.line_search, cost_tolerance=c.cost_tolerance,
-                gradient_tolerance=c.gradient_tolerance, bounds=self.bounds, bounds_mode=c.bounds_mode,
+                self.problem(method),
+                c.horizon,
+                max_iterations=c.max_iterations,
+                regularisation=c.regularisation,
+                line_search=c.line_search,
+                cost_tolerance=c.cost_tolerance,
+                gradient_tolerance=c.gradient_tolerance,
+                bounds=self.bounds,
+                bounds_mode=c.bounds_mode,
                 compile=c.compile,
             )
         return self._solvers[method]

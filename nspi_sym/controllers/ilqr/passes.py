@@ -11,6 +11,7 @@ from .problem import OptimalControlProblem, check_count
 
 _BOX_ITERATIONS = 3  # active-set iterations of the per-step box QP (unrolled in the generated code)
 
+
 def _cholesky_solve(M: ca.SX, B: ca.SX) -> tuple[ca.SX, ca.SX]:
     """X = M⁻¹B by an unrolled Cholesky factorisation, and ok = 1 if every pivot is positive.
 
@@ -139,15 +140,27 @@ def backward_function(prob: OptimalControlProblem, H: int, box: bool) -> ca.Func
     shared = ca.SX.sym("shared", n_p + 1 + 2 * nu)
     sub_from = ca.vertcat(p, mu, lo, hi)
     xu = ca.SX.sym("xu", nx + nu)
-    outs = [Vx_new, ca.reshape(Vxx_new, nx * nx, 1), lam_new, k, ca.reshape(K, nu * nx, 1), grad, pgrad, dv, 1 - ok,
-            curvature]
+    outs = [
+        Vx_new,
+        ca.reshape(Vxx_new, nx * nx, 1),
+        lam_new,
+        k,
+        ca.reshape(K, nu * nx, 1),
+        grad,
+        pgrad,
+        dv,
+        1 - ok,
+        curvature,
+    ]
     outs = ca.substitute(outs, [ca.vertcat(x, u), sub_from], [xu, shared])
     step = ca.Function(f"{prob.name}_bwd_step", [Vx, Vxx_flat, lam, xu, shared], [ca.densify(o) for o in outs])
 
     phi = prob.terminal_cost
     phi_x = ca.gradient(phi, x)
     phi_xx, _ = ca.hessian(phi, x)
-    term = ca.Function(f"{prob.name}_phi_derivs", [x, p], [ca.densify(phi_x), ca.densify(ca.reshape(phi_xx, nx * nx, 1))])
+    term = ca.Function(
+        f"{prob.name}_phi_derivs", [x, p], [ca.densify(phi_x), ca.densify(ca.reshape(phi_xx, nx * nx, 1))]
+    )
 
     Xm = ca.MX.sym("X", nx, H + 1)
     Um = ca.MX.sym("U", nu, H)
@@ -183,12 +196,12 @@ def forward_function(prob: OptimalControlProblem, H: int) -> ca.Function:
     xs = ca.SX.sym("x", nx)
     ref = ca.SX.sym("ref", nx + nu + nu + nu * nx)
     shared = ca.SX.sym("shared", 1 + n_p + 2 * nu)
-    x_ref, u_ref = ref[:nx], ref[nx:nx + nu]
-    k = ref[nx + nu:nx + 2 * nu]
-    K = ca.reshape(ref[nx + 2 * nu:], nu, nx)
+    x_ref, u_ref = ref[:nx], ref[nx : nx + nu]
+    k = ref[nx + nu : nx + 2 * nu]
+    K = ca.reshape(ref[nx + 2 * nu :], nu, nx)
     a = shared[0]
-    ps = shared[1:1 + n_p]
-    lo, hi = shared[1 + n_p:1 + n_p + nu], shared[1 + n_p + nu:]
+    ps = shared[1 : 1 + n_p]
+    lo, hi = shared[1 + n_p : 1 + n_p + nu], shared[1 + n_p + nu :]
     u_new = ca.fmin(ca.fmax(u_ref + a * k + ca.mtimes(K, xs - x_ref), lo), hi)
     F = ca.substitute(prob.x_next, ca.vertcat(x, u, p), ca.vertcat(xs, u_new, ps))
     l = ca.substitute(prob.running_cost, ca.vertcat(x, u, p), ca.vertcat(xs, u_new, ps))
@@ -230,13 +243,17 @@ def objective_function(problem: OptimalControlProblem, horizon: int) -> ca.Funct
     H = check_count(horizon, "horizon")
     nx, nu, n_p = problem.nx, problem.nu, problem.n_p
     x, u, p = problem.x, problem.u, problem.p
-    step = ca.Function(f"{problem.name}_obj_step", [x, ca.vertcat(u, p)],
-                       [ca.densify(problem.x_next), ca.densify(problem.running_cost)])
+    step = ca.Function(
+        f"{problem.name}_obj_step",
+        [x, ca.vertcat(u, p)],
+        [ca.densify(problem.x_next), ca.densify(problem.running_cost)],
+    )
     phi = ca.Function(f"{problem.name}_obj_phi", [x, p], [ca.densify(problem.terminal_cost)])
     x0 = ca.MX.sym("x0", nx)
     Um = ca.MX.sym("U", nu, H)
     pm = ca.MX.sym("p", n_p)
     Xn, ln = step.mapaccum(f"{problem.name}_obj_scan", H, 1, {})(x0, ca.vertcat(Um, ca.repmat(pm, 1, H)))
     J = ca.sum2(ln) + phi(Xn[:, H - 1], pm)
-    return ca.Function(f"{problem.name}_objective_H{H}", [x0, Um, pm], [J, ca.gradient(J, Um)],
-                       ["x0", "U", "p"], ["J", "dJ_dU"])
+    return ca.Function(
+        f"{problem.name}_objective_H{H}", [x0, Um, pm], [J, ca.gradient(J, Um)], ["x0", "U", "p"], ["J", "dJ_dU"]
+    )

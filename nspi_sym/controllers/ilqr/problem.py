@@ -67,7 +67,7 @@ class Regularisation:
 
 
 def _default_steps() -> tuple:
-    return tuple(2.0 ** -n for n in range(10))
+    return tuple(2.0**-n for n in range(10))
 
 
 @dataclass(frozen=True)
@@ -119,7 +119,12 @@ def check_count(value, name: str, minimum: int = 1) -> int:
 
 
 def check_tolerance(value, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.number)) or not (value >= 0) or not math.isfinite(value):
+    if (
+        isinstance(value, bool)
+        or not isinstance(value, (int, float, np.number))
+        or not (value >= 0)
+        or not math.isfinite(value)
+    ):
         raise ConfigError(f"{name}={value!r} must be a finite number >= 0")
     return float(value)
 
@@ -203,8 +208,10 @@ class OptimalControlProblem:
 
     def cost_functions(self) -> tuple[ca.Function, ca.Function]:
         """(l(x, u, p), φ(x, p)) as casadi.Functions."""
-        return (ca.Function(f"{self.name}_l", [self.x, self.u, self.p], [self.running_cost]),
-                ca.Function(f"{self.name}_phi", [self.x, self.p], [self.terminal_cost]))
+        return (
+            ca.Function(f"{self.name}_l", [self.x, self.u, self.p], [self.running_cost]),
+            ca.Function(f"{self.name}_phi", [self.x, self.p], [self.terminal_cost]),
+        )
 
 
 # ---------------------------------------------------------------------------------------- generated code

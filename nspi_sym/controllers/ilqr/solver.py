@@ -16,8 +16,17 @@ import numpy as np
 from ...codegen.compile import compile_function
 from ...errors import ConfigError
 from .passes import backward_function, forward_function
-from .problem import (BOUNDS_MODES, STOP_REASONS, LineSearch, OptimalControlProblem, Regularisation, check_bounds,
-                      check_count, check_tolerance)
+from .problem import (
+    BOUNDS_MODES,
+    STOP_REASONS,
+    LineSearch,
+    OptimalControlProblem,
+    Regularisation,
+    check_bounds,
+    check_count,
+    check_tolerance,
+)
+
 
 class _Bound:
     """A compiled function whose inputs and outputs are bound once to fixed NumPy arrays.
@@ -94,10 +103,20 @@ class ILQRSolver:
     thread at a time; results are copies.
     """
 
-    def __init__(self, problem: OptimalControlProblem, horizon: int, *, max_iterations: int = 100,
-                 regularisation: Regularisation | None = None, line_search: LineSearch | None = None,
-                 cost_tolerance: float = 1e-9, gradient_tolerance: float = 1e-6, bounds=None,
-                 bounds_mode: str = "box", compile: bool = True):
+    def __init__(
+        self,
+        problem: OptimalControlProblem,
+        horizon: int,
+        *,
+        max_iterations: int = 100,
+        regularisation: Regularisation | None = None,
+        line_search: LineSearch | None = None,
+        cost_tolerance: float = 1e-9,
+        gradient_tolerance: float = 1e-6,
+        bounds=None,
+        bounds_mode: str = "box",
+        compile: bool = True,
+    ):
         if not isinstance(problem, OptimalControlProblem):
             raise ConfigError(f"problem must be an OptimalControlProblem, got {type(problem).__name__}")
         self.problem = problem
@@ -143,13 +162,21 @@ class ILQRSolver:
         self._zero_K = np.zeros((H, nu * nx))
         self._zero_a = np.zeros(1)
         self._U_init = np.zeros((H, nu))
-        self._backward = _Bound(self._bwd_fn, [self.X, self.U, self.p, self._mu, self.lo, self.hi],
-                                [self.k, self.K, self.grad, self.pgrad, self._dv, self._status])
-        self._forward = _Bound(self._fwd_fn, [self.x0, self.X, self.U, self.k, self.K, self._a, self.p, self.lo, self.hi],
-                               [self._X_try, self._U_try, self._cost_try])
-        self._rollout = _Bound(self._fwd_fn, [self.x0, self.X, self._U_init, self._zero_k, self._zero_K, self._zero_a,
-                                              self.p, self.lo, self.hi],
-                               [self._X_try, self._U_try, self._cost_try])
+        self._backward = _Bound(
+            self._bwd_fn,
+            [self.X, self.U, self.p, self._mu, self.lo, self.hi],
+            [self.k, self.K, self.grad, self.pgrad, self._dv, self._status],
+        )
+        self._forward = _Bound(
+            self._fwd_fn,
+            [self.x0, self.X, self.U, self.k, self.K, self._a, self.p, self.lo, self.hi],
+            [self._X_try, self._U_try, self._cost_try],
+        )
+        self._rollout = _Bound(
+            self._fwd_fn,
+            [self.x0, self.X, self._U_init, self._zero_k, self._zero_K, self._zero_a, self.p, self.lo, self.hi],
+            [self._X_try, self._U_try, self._cost_try],
+        )
         self.cost = math.nan
         self.mu = self.regularisation.initial
         self.gradient_norm = math.inf
@@ -249,7 +276,7 @@ class ILQRSolver:
         return None, 0.0, True
 
     def _small_decrease(self) -> str:
-        """"cost" when the decrease is small by itself, "stalled" when μ made it small."""
+        """ "cost" when the decrease is small by itself, "stalled" when μ made it small."""
         return "stalled" if self.mu > self._status[3] else "cost"
 
     # ------------------------------------------------------------------ public
@@ -280,11 +307,19 @@ class ILQRSolver:
     def _result(self, costs, iterations, reason, steps, elapsed) -> ILQRResult:
         H, nu, nx = self.horizon, self.problem.nu, self.problem.nx
         return ILQRResult(
-            X=self.X.copy(), U=self.U.copy(), k=self.k.copy(),
+            X=self.X.copy(),
+            U=self.U.copy(),
+            k=self.k.copy(),
             K=self.K.reshape(H, nx, nu).transpose(0, 2, 1).copy(),
-            cost=self.cost, costs=costs, iterations=iterations, reason=reason,
-            converged=reason in ("gradient", "cost"), time_s=elapsed,
-            gradient_norm=self.gradient_norm, regularisation=self.mu, steps=steps,
+            cost=self.cost,
+            costs=costs,
+            iterations=iterations,
+            reason=reason,
+            converged=reason in ("gradient", "cost"),
+            time_s=elapsed,
+            gradient_norm=self.gradient_norm,
+            regularisation=self.mu,
+            steps=steps,
         )
 
     def rollout(self, x0, U, p=None) -> tuple[np.ndarray, float]:
