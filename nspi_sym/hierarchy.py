@@ -48,6 +48,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -64,8 +65,8 @@ from .task import Task, stack
 class Level:
     """One level of a hierarchy: a task (or several of equal rank, stacked) and its controller."""
 
-    task: Task | Sequence[Task]
-    controller: object
+    task: Task  # or a sequence of Tasks, stacked into one by __post_init__
+    controller: Any
 
     def __post_init__(self):
         if not isinstance(self.task, Task):
@@ -96,17 +97,17 @@ class LevelTerms:
 
     index: int
     task: Task
-    controller: object
+    controller: Any
     terms: TaskTerms
     activation: ca.SX  # m × 1, entries in [0, 1]
     Lambda: ca.SX  # m × n_u, rows scaled by activation (hard) or raw (smooth)
     delta: ca.SX  # m × 1
     sigma: ca.SX  # m × 1
     error: ca.SX  # m × 1, σ_d − σ
-    u: ca.SX = field(default=None)  # n_u × 1, the level's own input (before projection)
-    N: ca.SX = field(default=None)  # n_u × n_u, projector applied to u
-    factor: ca.SX = field(default=None)  # I − Λ⁺Λ (activated), used for the levels below
-    apply_factor: object = field(default=None, repr=False)  # w -> factor @ w without forming the matrix
+    u: Any = None  # SX n_u × 1, the level's own input (before projection)
+    N: Any = None  # SX n_u × n_u, projector applied to u
+    factor: Any = None  # SX, I − Λ⁺Λ (activated), used for the levels below
+    apply_factor: Any = field(default=None, repr=False)  # w -> factor @ w without forming the matrix
     external_slice: slice | None = None  # where its v_k sits in v
 
 
@@ -165,7 +166,9 @@ class Hierarchy:
         system = self.system
         nu = system.nu
         I = ca.SX.eye(nu)
-        mem_parts, mem_next_parts, v_parts = [], [], []
+        mem_parts: list[ca.SX] = []
+        mem_next_parts: list[ca.SX] = []
+        v_parts: list[ca.SX] = []
         gains = []
         n_ext = 0
         for k, lv in enumerate(levels):
@@ -231,7 +234,7 @@ class Hierarchy:
         # projectors
         N = I
         stacked = []
-        self._stacked_inverses = [None]  # augmented: Λ̄_{k−1}⁺ for each level k ≥ 2
+        self._stacked_inverses: list[PseudoInverse | None] = [None]  # augmented: Λ̄_{k−1}⁺ for each level k ≥ 2
         for k, entry in enumerate(self.levels):
             if k == 0:
                 entry.N = I
@@ -244,13 +247,13 @@ class Hierarchy:
                 inv = self._pinv(Lbar)
                 self._stacked_inverses.append(inv)
                 entry.N = I - ca.mtimes(inv.matrix, Lbar)
-        self.mem = ca.vertcat(*mem_parts) if mem_parts else ca.SX(0, 1)
-        self.mem_next = ca.vertcat(*mem_next_parts) if mem_next_parts else ca.SX(0, 1)
-        self.v = ca.vertcat(*v_parts) if v_parts else ca.SX(0, 1)
+        self.mem: ca.SX = ca.vertcat(*mem_parts) if mem_parts else ca.SX(0, 1)
+        self.mem_next: ca.SX = ca.vertcat(*mem_next_parts) if mem_next_parts else ca.SX(0, 1)
+        self.v: ca.SX = ca.vertcat(*v_parts) if v_parts else ca.SX(0, 1)
         self.u = self._compose_input()
         self.p = self.params.symbol
         self.xdot = system.f + ca.mtimes(system.G, self.u)
-        self._functions = {}
+        self._functions: dict[str, ca.Function] = {}
 
     def _compose_input(self) -> ca.SX:
         """u = Σ_k N_k u_k, evaluated with matrix-vector products only.
@@ -272,7 +275,9 @@ class Hierarchy:
         for k in range(1, len(levels)):
             stacked.append(levels[k - 1].Lambda)
             Lbar = ca.vertcat(*stacked)
-            u = u + levels[k].u - self._stacked_inverses[k].apply(ca.mtimes(Lbar, levels[k].u))
+            inverse = self._stacked_inverses[k]
+            assert inverse is not None  # one per level k ≥ 2
+            u = u + levels[k].u - inverse.apply(ca.mtimes(Lbar, levels[k].u))
         return u
 
     # ------------------------------------------------------------------ sizes

@@ -16,6 +16,8 @@ Both branches of SX ``if_else`` are evaluated, so every division is guarded insi
 
 from __future__ import annotations
 
+from typing import Any
+
 import casadi as ca
 
 _TINY = 1e-24  # squared row norms below this count as zero rows
@@ -26,15 +28,13 @@ def pinv_rank_revealing(A: ca.SX, rank_tol: float = 1e-9) -> ca.SX:
     m, n = A.shape
     if m == 0:
         return ca.SX(n, 0)
-    rows_pinv = None  # P_k = pinv(A[:k, :]) of shape (n × k)
-    for k in range(m):
-        a = A[k, :].T  # column n × 1
+    a = A[0, :].T  # column n × 1
+    aa = ca.dot(a, a)
+    indep = aa > _TINY
+    rows_pinv = ca.if_else(indep, a / ca.if_else(indep, aa, 1), ca.SX.zeros(n, 1))  # P_k = pinv(A[:k, :]), n × k
+    for k in range(1, m):
+        a = A[k, :].T
         aa = ca.dot(a, a)
-        if rows_pinv is None:
-            indep = aa > _TINY
-            safe = ca.if_else(indep, aa, 1)
-            rows_pinv = ca.if_else(indep, a / safe, ca.SX.zeros(n, 1))
-            continue
         Ak = A[:k, :]  # k × n; pinv(Ak) = rows_pinv (n × k)
         d = ca.mtimes(rows_pinv.T, a)  # k × 1: coefficients of a on the previous rows
         c = a - ca.mtimes(Ak.T, d)  # component of a orthogonal to the row space so far
@@ -71,8 +71,8 @@ class PseudoInverse:
     def __init__(self, A: ca.SX, damping: float = 0.0, rank_tol: float = 1e-9):
         self.A = A
         self.damping = float(damping)
-        self._matrix = None
-        self._factor = None
+        self._matrix: ca.SX | None = None
+        self._factor: list[list[Any]] | None = None
         if self.damping > 0:
             m = A.size1()
             self._factor = _cholesky(ca.mtimes(A, A.T) + self.damping**2 * ca.SX.eye(m), self.damping**2)
@@ -82,6 +82,7 @@ class PseudoInverse:
     def apply(self, b: ca.SX) -> ca.SX:
         """A⁺ b for an m × c ``b``."""
         if self._factor is None:
+            assert self._matrix is not None  # exact form: the matrix is built in __init__
             return ca.mtimes(self._matrix, b)
         if self.A.size1() == 0:
             return ca.SX(self.A.size2(), b.size2())
@@ -94,6 +95,7 @@ class PseudoInverse:
             if self.A.size1() == 0:
                 self._matrix = ca.SX(self.A.size2(), 0)
             else:
+                assert self._factor is not None  # damped form: the factor is built in __init__
                 self._matrix = _cholesky_solve(self._factor, self.A).T
         return self._matrix
 
@@ -107,7 +109,7 @@ def _cholesky(M: ca.SX, floor: float) -> list[list]:
     arithmetic, so clamping it at ``floor`` only guards against round-off.
     """
     m = M.size1()
-    L = [[None] * (i + 1) for i in range(m)]
+    L: list[list[Any]] = [[None] * (i + 1) for i in range(m)]
     for j in range(m):
         d = M[j, j] - sum((L[j][k] * L[j][k] for k in range(j)), ca.SX(0))
         L[j][j] = ca.sqrt(ca.fmax(d, floor))
@@ -119,10 +121,10 @@ def _cholesky(M: ca.SX, floor: float) -> list[list]:
 def _cholesky_solve(L: list[list], B: ca.SX) -> ca.SX:
     """M⁻¹ B = L⁻ᵀ L⁻¹ B by forward then backward substitution, row by row of B."""
     m = len(L)
-    Y = [None] * m  # L Y = B
+    Y: list[Any] = [None] * m  # L Y = B
     for i in range(m):
         Y[i] = (B[i, :] - sum((L[i][k] * Y[k] for k in range(i)), ca.SX.zeros(1, B.size2()))) / L[i][i]
-    X = [None] * m  # Lᵀ X = Y
+    X: list[Any] = [None] * m  # Lᵀ X = Y
     for i in reversed(range(m)):
         X[i] = (Y[i] - sum((L[k][i] * X[k] for k in range(i + 1, m)), ca.SX.zeros(1, B.size2()))) / L[i][i]
     return ca.vertcat(*X)

@@ -88,7 +88,7 @@ class ParameterSet:
 
     def symbols(self) -> list[ca.SX]:
         """The scalar SX symbols of every parameter, in vector order."""
-        out = []
+        out: list[ca.SX] = []
         for par in self._items.values():
             out.extend(par.symbol[i] for i in range(par.size))
         return out

@@ -52,7 +52,7 @@ def _check_symbols(vec, what: str) -> ca.SX:
             raise ModelError(f"{what}[{i}] = {vec[i]} is an expression, not a symbol; use plain SX.sym symbols")
     hashes = [vec[i].element_hash() for i in range(vec.numel())]
     if len(set(hashes)) != len(hashes):
-        seen = {}
+        seen: dict[int, int] = {}
         for i, h in enumerate(hashes):
             if h in seen:
                 raise ModelError(
@@ -79,7 +79,12 @@ class ControlAffineSystem:
     params : parameters that ``f`` or ``G`` may use (a :class:`ParameterSet` or list).
     groups : named index lists into x, e.g. ``{"position": [0, 1]}``.
     agents : for composed systems, the agents' slices (see :func:`compose`).
+
+    Models may attach facts that tasks need: ``link_lengths`` (m) on a planar arm
+    (:func:`nspi_sym.models.planar_arm`), ``None`` elsewhere.
     """
+
+    link_lengths: list[float] | None = None
 
     def __init__(
         self,
@@ -254,7 +259,13 @@ def compose(
         raise ModelError(f"compose(): {len(systems)} systems but {len(names)} names")
     if len(set(names)) != len(names):
         raise ModelError(f"compose(): agent names must be unique, got {names}")
-    xs, us, fs, Gs, qs, agents, groups = [], [], [], [], [], [], {}
+    xs: list[ca.SX] = []
+    us: list[ca.SX] = []
+    fs: list[ca.SX] = []
+    Gs: list[ca.SX] = []
+    qs: list[ca.SX] = []
+    agents: list[Agent] = []
+    groups: dict[str, list[int]] = {}
     params = ParameterSet()
     x0 = u0 = 0
     for sysm, aname in zip(systems, names):

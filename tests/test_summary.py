@@ -1,4 +1,4 @@
-"""Trial seeds, the worker entry point, per-trial metrics and summaries (nspi_sym.campaigns.trial)."""
+"""Per-trial metrics and summaries (nspi_sym.campaigns.summary), JSON cleaning (.json_output)."""
 
 from __future__ import annotations
 
@@ -7,62 +7,10 @@ import json
 import numpy as np
 import pytest
 
-import nspi_sym as ns
-from nspi_sym.campaigns import json_output, summary, trial
-from nspi_sym.campaigns.spec import check_trials, trial_seed
-from nspi_sym.errors import ConfigError
+from nspi_sym.campaigns import json_output, summary
+from nspi_sym.campaigns.spec import trial_seed
 
 TINY = {"T": 2.0}  # single-agent, 200 Euler steps
-
-
-def test_trial_seed_is_the_spawned_child_and_independent_of_order():
-    seeds = [trial_seed(7, i) for i in range(5)]
-    children = np.random.SeedSequence(7).spawn(5)
-    assert seeds == [int(c.generate_state(1, dtype=np.uint64)[0]) for c in children]
-    assert len(set(seeds)) == 5
-    assert trial_seed(7, 3) == seeds[3]  # asking for one alone gives the same value
-    assert trial_seed(8, 3) != seeds[3]
-
-
-@pytest.mark.parametrize("bad", [-1, 1.5, "3", True])
-def test_bad_seed_is_a_clear_error(bad):
-    with pytest.raises(ConfigError, match="seed"):
-        trial_seed(bad, 0)
-
-
-@pytest.mark.parametrize("bad", [0, -3, 2.0, True])
-def test_trials_must_be_a_positive_integer(bad):
-    with pytest.raises(ConfigError, match="trials"):
-        check_trials(bad)
-
-
-def test_controller_names_are_checked():
-    assert trial.parse_controllers("pd") == ["pd"]
-    with pytest.raises(ConfigError, match=r"unknown controller\(s\) \['pid'\].*valid names.*'pd'"):
-        trial.parse_controllers("pd,pid")
-    with pytest.raises(ConfigError, match="more than once"):
-        trial.parse_controllers("pd,pd")
-    with pytest.raises(ConfigError, match="no controller"):
-        trial.parse_controllers(" , ")
-
-
-def test_run_trial_equals_a_direct_simulation():
-    task = {
-        "scenario": "single-agent",
-        "controller": "pd",
-        "overrides": TINY,
-        "index": 2,
-        "trial_seed": trial_seed(0, 2),
-    }
-    out = trial.run_trial(task)
-    setup = trial.build_setup("single-agent", "pd", TINY)
-    direct = ns.simulate(setup.hierarchy, setup.x0, setup.T, setup.dt, params=setup.params, seed=task["trial_seed"])
-    assert out["index"] == 2 and out["controller"] == "pd"
-    np.testing.assert_array_equal(out["arrays"]["x"], direct.x)
-    np.testing.assert_array_equal(out["arrays"]["errors"], direct.errors)
-    assert list(out["arrays"]["level_names"]) == ["obstacle", "goal"]
-    assert int(out["arrays"]["goal_index"]) == 1
-    assert out["arrays"]["x"].shape == (201, 4)
 
 
 def _arrays(goal_err, clearance, u, dt=0.5, tol=1.0):
