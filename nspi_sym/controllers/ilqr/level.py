@@ -15,12 +15,12 @@ from ...params import Parameter, ParameterSet
 from ...simulate import explicit_step
 from ..base import ExternalController, Policy, scalar_cost
 from .problem import (
-    BOUNDS_MODES,
     LineSearch,
     OptimalControlProblem,
     Regularisation,
     check_bounds,
     check_count,
+    check_solver_options,
     check_tolerance,
     flat_symbols,
 )
@@ -143,16 +143,9 @@ class ILQR(ExternalController):
         self.running_cost = scalar_cost(running_cost, "running_cost")
         self.terminal_cost = ca.SX(0) if terminal_cost is None else scalar_cost(terminal_cost, "terminal_cost")
         self.params = ParameterSet(_parameter_list(params))
-        if regularisation is not None and not isinstance(regularisation, Regularisation):
-            raise ConfigError(f"regularisation must be a Regularisation, got {type(regularisation).__name__}")
-        if line_search is not None and not isinstance(line_search, LineSearch):
-            raise ConfigError(f"line_search must be a LineSearch, got {type(line_search).__name__}")
-        self.regularisation = regularisation or Regularisation()
-        self.line_search = line_search or LineSearch()
-        self.cost_tolerance = check_tolerance(cost_tolerance, "cost_tolerance")
-        self.gradient_tolerance = check_tolerance(gradient_tolerance, "gradient_tolerance")
-        if bounds_mode not in BOUNDS_MODES:
-            raise ConfigError(f"bounds_mode={bounds_mode!r} must be one of {list(BOUNDS_MODES)}")
+        self.regularisation, self.line_search, self.cost_tolerance, self.gradient_tolerance = check_solver_options(
+            regularisation, line_search, cost_tolerance, gradient_tolerance, bounds_mode
+        )
         if bounds is not None:
             # order and NaN are checked now, the length against n_u when the level is bound
             try:

@@ -112,6 +112,25 @@ def check_bounds(bounds, nu: int, what: str = "bounds") -> tuple[np.ndarray, np.
     return lo, hi
 
 
+def check_solver_options(
+    regularisation, line_search, cost_tolerance, gradient_tolerance, bounds_mode
+) -> tuple[Regularisation, LineSearch, float, float]:
+    """The solver options shared by :class:`ILQRSolver` and the ``ILQR`` level, checked; defaults
+    for ``None``. Returns (regularisation, line_search, cost_tolerance, gradient_tolerance)."""
+    if regularisation is not None and not isinstance(regularisation, Regularisation):
+        raise ConfigError(f"regularisation must be a Regularisation, got {type(regularisation).__name__}")
+    if line_search is not None and not isinstance(line_search, LineSearch):
+        raise ConfigError(f"line_search must be a LineSearch, got {type(line_search).__name__}")
+    if bounds_mode not in BOUNDS_MODES:
+        raise ConfigError(f"bounds_mode={bounds_mode!r} must be one of {list(BOUNDS_MODES)}")
+    return (
+        regularisation or Regularisation(),
+        line_search or LineSearch(),
+        check_tolerance(cost_tolerance, "cost_tolerance"),
+        check_tolerance(gradient_tolerance, "gradient_tolerance"),
+    )
+
+
 def check_count(value, name: str, minimum: int = 1) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         raise ConfigError(f"{name}={value!r} must be an integer >= {minimum}")

@@ -17,14 +17,13 @@ from ...codegen.compile import compile_function
 from ...errors import ConfigError
 from .passes import backward_function, forward_function
 from .problem import (
-    BOUNDS_MODES,
     STOP_REASONS,
     LineSearch,
     OptimalControlProblem,
     Regularisation,
     check_bounds,
     check_count,
-    check_tolerance,
+    check_solver_options,
 )
 
 
@@ -122,16 +121,9 @@ class ILQRSolver:
         self.problem = problem
         self.horizon = H = check_count(horizon, "horizon")
         self.max_iterations = check_count(max_iterations, "max_iterations")
-        if regularisation is not None and not isinstance(regularisation, Regularisation):
-            raise ConfigError(f"regularisation must be a Regularisation, got {type(regularisation).__name__}")
-        if line_search is not None and not isinstance(line_search, LineSearch):
-            raise ConfigError(f"line_search must be a LineSearch, got {type(line_search).__name__}")
-        self.regularisation = regularisation or Regularisation()
-        self.line_search = line_search or LineSearch()
-        self.cost_tolerance = check_tolerance(cost_tolerance, "cost_tolerance")
-        self.gradient_tolerance = check_tolerance(gradient_tolerance, "gradient_tolerance")
-        if bounds_mode not in BOUNDS_MODES:
-            raise ConfigError(f"bounds_mode={bounds_mode!r} must be one of {list(BOUNDS_MODES)}")
+        self.regularisation, self.line_search, self.cost_tolerance, self.gradient_tolerance = check_solver_options(
+            regularisation, line_search, cost_tolerance, gradient_tolerance, bounds_mode
+        )
         nx, nu, n_p = problem.nx, problem.nu, problem.n_p
         checked = check_bounds(bounds, nu)
         self.bounds = checked
