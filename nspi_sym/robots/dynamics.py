@@ -1,0 +1,246 @@
+"""Symbolic rigid-body dynamics of a fixed-base kinematic tree: CRBA, RNEA and an LᵀDL solve.
+
+Bodies. Every movable joint k carries one rigid body: its child link plus every link attached
+to it through fixed joints (merged, their inertials summed). The root link and the links fixed
+to it are the fixed base. Body k has parent body λ(k) (−1 for the base), a constant placement
+``tree`` of its joint frame in the parent body's frame, and a spatial inertia given by its mass
+m (kg), first moment h = m c (kg·m, c the centre of mass in the body frame) and rotational
+inertia Ī about the body frame's origin (kg·m²).
+
+Spatial vectors are in body coordinates, motion (ω, v) and force (n, f), Featherstone's
+conventions: I (ω, v) = (Ī ω + h × v, m v − h × ω); a joint's motion subspace is S = (a, 0)
+(revolute) or (0, a) (prismatic). With (R, p) body k's placement in its parent:
+motion parent→child ω' = Rᵀ ω, v' = Rᵀ (v + ω × p); force child→parent f' = R f,
+n' = R n + p × R f.
+
+* :func:`rnea`: τ = M(q) q̈ + C(q, q̇) q̇ + g(q), recursive Newton–Euler with the base
+  accelerating at −g (gravity g in m/s², world = base frame), so b(q, v) = rnea(q, v, 0).
+* :func:`crba`: M(q) by the composite-rigid-body algorithm.
+* :func:`ltdl` / :func:`ltdl_solve`: M = Lᵀ D L with the tree's parent array (Featherstone's
+  sparse factorisation: no fill-in when parents precede children), and M⁻¹ B by two
+  triangular solves; M⁻¹ itself is never formed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from nspi_sym.errors import ModelError
+
+from .kinematics import compose, joint_motion, skew
+from .urdf import Joint, Origin, RobotDescription
+
+_PD_TOL = 1e-12
+
+
+@dataclass
+class Body:
+    """One rigid body of the dynamic model (see the module docstring)."""
+
+    joint: Joint
+    parent: int
+    tree: Origin
+    mass: float
+    h: np.ndarray
+    inertia: np.ndarray  # Ī, about the body frame's origin
+
+    @property
+    def s_ang(self) -> np.ndarray:
+        return self.joint.axis if self.joint.type != "prismatic" else np.zeros(3)
+
+    @property
+    def s_lin(self) -> np.ndarray:
+        return self.joint.axis if self.joint.type == "prismatic" else np.zeros(3)
+
+
+def _check_inertial(link: str, inertial) -> None:
+    """A link's inertial must have m > 0 and a positive definite inertia, or be all zero (a massless frame)."""
+    if inertial.mass == 0 and not np.any(inertial.inertia):
+        return
+    if inertial.mass <= 0:
+        raise ModelError(
+            f"link {link!r} has mass {inertial.mass} kg; dynamics need a positive <mass value=...> "
+            f"(or remove the <inertial> of a massless link)"
+        )
+    eig = np.linalg.eigvalsh(0.5 * (inertial.inertia + inertial.inertia.T))
+    if eig.min() <= _PD_TOL * max(1.0, eig.max()):
+        raise ModelError(
+            f"link {link!r}: the inertia matrix (ixx ... izz) is not positive definite (eigenvalues "
+            f"{np.round(eig, 12).tolist()} kg·m²); fix the <inertia> of this link"
+        )
+
+
+def build_bodies(description: RobotDescription, check: bool = True) -> list[Body]:
+    """Bodies in the description's joint order (parents first), fixed joints merged.
+
+    ``check``: raise :class:`ModelError` for a link with a non-positive mass or an inertia that
+    is not positive definite, and for a movable joint that moves no mass at all.
+    """
+    where: dict[str, tuple[int, Origin]] = {description.root: (-1, Origin.identity())}
+    bodies: list[Body] = []
+    for joint in description.joints:
+        body, in_body = where[joint.parent]
+        if joint.movable:
+            bodies.append(Body(joint, body, in_body.compose(joint.origin), 0.0, np.zeros(3), np.zeros((3, 3))))
+            where[joint.child] = (len(bodies) - 1, Origin.identity())
+        else:
+            where[joint.child] = (body, in_body.compose(joint.origin))
+    for name, link in description.links.items():
+        body, T = where[name]
+        if link.inertial is None or body < 0:
+            continue
+        if check:
+            _check_inertial(name, link.inertial)
+        m = link.inertial.mass
+        c = T.R @ link.inertial.com + T.p
+        Ic = T.R @ link.inertial.inertia @ T.R.T
+        b = bodies[body]
+        b.mass += m
+        b.h = b.h + m * c
+        b.inertia = b.inertia + Ic + m * (float(c @ c) * np.eye(3) - np.outer(c, c))
+    if check:
+        subtree = [b.mass for b in bodies]
+        for k in reversed(range(len(bodies))):
+            if bodies[k].parent >= 0:
+                subtree[bodies[k].parent] += subtree[k]
+        for k, b in enumerate(bodies):
+            if subtree[k] <= 0:
+                raise ModelError(
+                    f"joint {b.joint.name!r} moves no mass (link {b.joint.child!r} and the links after it have no "
+                    f"<inertial>), so M(q) is singular; give them inertials or lock the joint"
+                )
+    return bodies
+
+
+def placements(bodies: list[Body], q: list) -> list[tuple[ca.SX, ca.SX]]:
+    """(R, p) of each body's frame in its parent body's frame at coordinates ``q`` (one per body)."""
+    return [compose((b.tree.R, b.tree.p), joint_motion(b.joint, qk)) for b, qk in zip(bodies, q)]
+
+
+def _v(a) -> ca.SX:
+    return ca.SX(np.asarray(a, dtype=float).reshape(3, 1)) if isinstance(a, np.ndarray) else a
+
+
+def rnea(bodies: list[Body], X: list, v: list, a: list, gravity) -> list[ca.SX]:
+    """Joint forces τ_k (N·m or N) for joint velocities ``v`` and accelerations ``a`` (one each per body).
+
+    ``X``: :func:`placements`; ``gravity``: (3,) numbers or a 3×1 SX (m/s², world frame).
+    """
+    n = len(bodies)
+    omega, vel, alpha, acc, nf, ff = [None] * n, [None] * n, [None] * n, [None] * n, [None] * n, [None] * n
+    g = ca.SX(np.asarray(gravity, dtype=float).reshape(3, 1)) if not isinstance(gravity, ca.SX) else gravity
+    for k, b in enumerate(bodies):
+        R, p = X[k]
+        Rt = R.T
+        sa, sl = _v(b.s_ang), _v(b.s_lin)
+        if b.parent < 0:
+            w_p, v_p, al_p, ac_p = ca.SX.zeros(3, 1), ca.SX.zeros(3, 1), ca.SX.zeros(3, 1), -g
+        else:
+            w_p, v_p, al_p, ac_p = omega[b.parent], vel[b.parent], alpha[b.parent], acc[b.parent]
+        w = ca.mtimes(Rt, w_p) + sa * v[k]
+        vl = ca.mtimes(Rt, v_p + ca.cross(w_p, p)) + sl * v[k]
+        # a = X a_parent + S q̈ + v × S q̇
+        al = ca.mtimes(Rt, al_p) + sa * a[k] + ca.cross(w, sa) * v[k]
+        ac = ca.mtimes(Rt, ac_p + ca.cross(al_p, p)) + sl * a[k] + (ca.cross(w, sl) + ca.cross(vl, sa)) * v[k]
+        h, m, Ib = _v(b.h), b.mass, ca.SX(b.inertia)
+        n_v = ca.mtimes(Ib, w) + ca.cross(h, vl)
+        f_v = m * vl - ca.cross(h, w)
+        nf[k] = ca.mtimes(Ib, al) + ca.cross(h, ac) + ca.cross(w, n_v) + ca.cross(vl, f_v)
+        ff[k] = m * ac - ca.cross(h, al) + ca.cross(w, f_v)
+        omega[k], vel[k], alpha[k], acc[k] = w, vl, al, ac
+    tau = [None] * n
+    for k in reversed(range(n)):
+        b = bodies[k]
+        tau[k] = ca.dot(_v(b.s_ang), nf[k]) + ca.dot(_v(b.s_lin), ff[k])
+        if b.parent >= 0:
+            R, p = X[k]
+            Rf = ca.mtimes(R, ff[k])
+            nf[b.parent] = nf[b.parent] + ca.mtimes(R, nf[k]) + ca.cross(p, Rf)
+            ff[b.parent] = ff[b.parent] + Rf
+    return tau
+
+
+def _skew_sx(a: ca.SX) -> ca.SX:
+    return ca.vertcat(ca.horzcat(0, -a[2], a[1]), ca.horzcat(a[2], 0, -a[0]), ca.horzcat(-a[1], a[0], 0))
+
+
+def crba(bodies: list[Body], X: list) -> ca.SX:
+    """M(q) (n × n, kg·m² / kg) by the composite-rigid-body algorithm."""
+    n = len(bodies)
+    m = [ca.SX(b.mass) for b in bodies]
+    h = [_v(b.h) for b in bodies]
+    Ib = [ca.SX(b.inertia) for b in bodies]
+    for k in reversed(range(n)):  # composite inertias, child into parent
+        par = bodies[k].parent
+        if par < 0:
+            continue
+        R, p = X[k]
+        Rh = ca.mtimes(R, h[k])
+        P, H = _skew_sx(p), _skew_sx(Rh)
+        m[par] = m[par] + m[k]
+        h[par] = h[par] + Rh + m[k] * p
+        Ib[par] = (
+            Ib[par] + ca.mtimes(ca.mtimes(R, Ib[k]), R.T) - ca.mtimes(H, P) - ca.mtimes(P, H) - m[k] * ca.mtimes(P, P)
+        )
+    M = ca.SX.zeros(n, n)
+    for k in range(n):
+        sa, sl = _v(bodies[k].s_ang), _v(bodies[k].s_lin)
+        nF = ca.mtimes(Ib[k], sa) + ca.cross(h[k], sl)
+        fF = m[k] * sl - ca.cross(h[k], sa)
+        M[k, k] = ca.dot(sa, nF) + ca.dot(sl, fF)
+        j = k
+        while bodies[j].parent >= 0:
+            R, p = X[j]
+            fF = ca.mtimes(R, fF)
+            nF = ca.mtimes(R, nF) + ca.cross(p, fF)
+            j = bodies[j].parent
+            Mjk = ca.dot(_v(bodies[j].s_ang), nF) + ca.dot(_v(bodies[j].s_lin), fF)
+            M[k, j] = Mjk
+            M[j, k] = Mjk
+    return M
+
+
+def ltdl(M: ca.SX, parents: list[int]) -> tuple[ca.SX, ca.SX]:
+    """M = Lᵀ D L for symmetric positive definite M whose entry (i, j) ≠ 0 only if i, j are on one
+    branch of the tree ``parents`` (parents[k] < k, −1 for the root). Returns (L unit lower
+    triangular, d = diag D as a column). A chain ``parents = [-1, 0, 1, ...]`` covers any dense M."""
+    n = M.size1()
+    H = [[M[i, j] for j in range(n)] for i in range(n)]
+    for k in reversed(range(n)):
+        i = parents[k]
+        while i >= 0:
+            a = H[k][i] / H[k][k]
+            j = i
+            while j >= 0:
+                H[i][j] = H[i][j] - a * H[k][j]
+                j = parents[j]
+            H[k][i] = a
+            i = parents[i]
+    L = ca.SX.eye(n)
+    for k in range(n):
+        i = parents[k]
+        while i >= 0:
+            L[k, i] = H[k][i]
+            i = parents[i]
+    return L, ca.vertcat(*(H[k][k] for k in range(n)))
+
+
+def ltdl_solve(L: ca.SX, d: ca.SX, parents: list[int], B: ca.SX) -> ca.SX:
+    """X = M⁻¹ B with M = Lᵀ D L from :func:`ltdl` (B: n × r)."""
+    n = L.size1()
+    Y = [B[k, :] for k in range(n)]
+    for k in reversed(range(n)):  # Lᵀ y = b
+        i = parents[k]
+        while i >= 0:
+            Y[i] = Y[i] - L[k, i] * Y[k]
+            i = parents[i]
+    Z = [Y[k] / d[k] for k in range(n)]
+    for k in range(n):  # L x = z
+        i = parents[k]
+        while i >= 0:
+            Z[k] = Z[k] - L[k, i] * Z[i]
+            i = parents[i]
+    return ca.vertcat(*Z)

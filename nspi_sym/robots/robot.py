@@ -1,0 +1,337 @@
+"""A URDF robot as symbolic kinematics and dynamics, and as a :class:`ControlAffineSystem`.
+
+``Robot.from_urdf(path_or_xml)`` parses the file once (no meshes, no network). Its movable
+joints (revolute, continuous, prismatic; one coordinate each, rad or m) form q in depth-first
+tree order; v = q̇. Every quantity is an SX expression of q (and v):
+
+* ``frame_position(link)``, ``frame_rotation(link)``: world placement of any link's frame;
+* ``frame_jacobian(link)``: 6 × n, rows (ṗ; ω) in world axes (Pinocchio's LOCAL_WORLD_ALIGNED);
+* ``frame_acceleration_bias(link)``: J̇ v, the frame's classical acceleration (p̈; ω̇) at q̈ = 0;
+* ``mass_matrix()``: M(q), ``bias_forces()``: b(q, v) = C(q, v) v + g(q), ``forward_dynamics(τ)``:
+  q̈ = M⁻¹(τ − b) through an LᵀDL factorisation of M, never a symbolic inverse.
+
+``system(control)`` is the robot as ẋ = f(x) + G(x) u:
+
+* ``"velocity"``: x = q, u = q̇;                f = 0,             G = I;
+* ``"acceleration"``: x = (q, v), u = q̈;        f = (v, 0),        G = (0; I);
+* ``"torque"``: x = (q, v), u = τ (N·m or N);   f = (v, −M⁻¹ b),   G = (0; M⁻¹).
+
+Mimic joints: by default (``mimic="independent"``, as Pinocchio) a mimic joint is a joint of
+its own with its own coordinate. With ``mimic="follow"`` it has no coordinate:
+q_j = multiplier · q_leader + offset, and the dynamics are reduced to the leaders' coordinates,
+M = Sᵀ M_full S, b = Sᵀ b_full with S = ∂q_full/∂q.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from collections.abc import Mapping
+
+import casadi as ca
+import numpy as np
+
+from nspi_sym.errors import ModelError
+from nspi_sym.params import Parameter, ParameterSet
+from nspi_sym.system import ControlAffineSystem
+
+from . import dynamics
+from .kinematics import joint_motion_numeric, world_placements
+from .urdf import Joint, Limits, RobotDescription, parse_urdf
+
+CONTROL_LEVELS = ("velocity", "acceleration", "torque")
+DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
+
+
+def _lock(description: RobotDescription, locked: Mapping[str, float]) -> RobotDescription:
+    """A copy of ``description`` whose joints in ``locked`` are fixed at the given values."""
+    movable = {j.name: j for j in description.joints if j.movable}
+    known = {j.name for j in description.joints}
+    joints = []
+    for name, value in locked.items():
+        if name not in known:
+            raise ModelError(f"locked_joints: {name!r} is not a joint of the robot; movable joints are {list(movable)}")
+        if name not in movable:
+            raise ModelError(
+                f"locked_joints: joint {name!r} is already fixed; lock only movable joints {list(movable)}"
+            )
+        try:
+            value = float(value)
+        except (TypeError, ValueError):
+            raise ModelError(f"locked_joints[{name!r}] = {value!r} must be a number (rad or m)") from None
+        lim = movable[name].limits
+        if not np.isfinite(value) or not lim.lower <= value <= lim.upper:
+            raise ModelError(
+                f"locked_joints[{name!r}] = {value} is outside the joint's limits [{lim.lower}, {lim.upper}]"
+            )
+    for j in description.joints:
+        if j.name in locked:
+            origin = j.origin.compose(joint_motion_numeric(j, float(locked[j.name])))
+            j = dataclasses.replace(j, type="fixed", origin=origin, limits=Limits(), mimic=None)
+        joints.append(j)
+    return dataclasses.replace(description, joints=joints)
+
+
+def _identifier(name: str) -> str:
+    out = re.sub(r"\W", "_", name)
+    return out if out.isidentifier() else f"robot_{out}"
+
+
+class Robot:
+    """Symbolic model of a fixed-base URDF robot (see the module docstring).
+
+    Build it with :meth:`from_urdf`. ``gravity``: (3,) m/s² in the world (root link) frame, or a
+    :class:`nspi_sym.Parameter` of size 3 to change it without re-deriving.
+    """
+
+    def __init__(self, description: RobotDescription, gravity=DEFAULT_GRAVITY, mimic: str = "independent"):
+        if mimic not in ("independent", "follow"):
+            raise ModelError(f"mimic={mimic!r} must be 'independent' (as Pinocchio) or 'follow'")
+        self.description = description
+        self.name = _identifier(description.name)
+        self.mimic = mimic
+        self.params = ParameterSet()
+        if isinstance(gravity, Parameter):
+            if gravity.size != 3:
+                raise ModelError(f"gravity parameter {gravity.name!r} has {gravity.size} entries; it needs 3 (m/s²)")
+            self.params.add(gravity)
+            self.gravity = gravity.symbol
+        else:
+            g = np.asarray(gravity, dtype=float).ravel()
+            if g.size != 3 or not np.all(np.isfinite(g)):
+                raise ModelError(f"gravity={gravity!r} must be 3 finite numbers (m/s², world frame)")
+            self.gravity = g
+        movable = [j for j in description.joints if j.movable]
+        followers = {j.name: j.mimic for j in movable if j.mimic is not None} if mimic == "follow" else {}
+        self._joints: list[Joint] = [j for j in movable if j.name not in followers]
+        if not self._joints:
+            raise ModelError(f"robot {description.name!r} has no movable joint (all fixed or locked)")
+        self.q = ca.vertcat(*(ca.SX.sym(f"q_{j.name}") for j in self._joints))
+        self.v = ca.vertcat(*(ca.SX.sym(f"v_{j.name}") for j in self._joints))
+        index = {j.name: i for i, j in enumerate(self._joints)}
+        # every movable joint's coordinate as an affine function of q: q_j = S[j] q + c[j]
+        self._S = np.zeros((len(movable), self.nq))
+        self._c = np.zeros(len(movable))
+        rows = {j.name: r for r, j in enumerate(movable)}
+        for j in movable:
+            name, mult, off = j.name, 1.0, 0.0
+            seen = set()
+            while name in followers:
+                if name in seen:
+                    raise ModelError(f"mimic joints {sorted(seen)} follow each other in a cycle")
+                seen.add(name)
+                mult, off = mult * followers[name].multiplier, off * followers[name].multiplier + followers[name].offset
+                name = followers[name].joint
+            if name not in index:
+                raise ModelError(f"joint {j.name!r} mimics {name!r}, which is not movable (locked or fixed)")
+            self._S[rows[j.name], index[name]] = mult
+            self._c[rows[j.name]] = off
+        self._movable = movable
+        self._q_full = [ca.mtimes(ca.SX(self._S[r : r + 1, :]), self.q) + self._c[r] for r in range(len(movable))]
+        self._v_full = [ca.mtimes(ca.SX(self._S[r : r + 1, :]), self.v) for r in range(len(movable))]
+        self._frames = None
+        self._bodies = None
+        self._cache: dict = {}
+
+    @classmethod
+    def from_urdf(
+        cls,
+        source,
+        *,
+        locked_joints: Mapping[str, float] | None = None,
+        gravity=DEFAULT_GRAVITY,
+        mimic: str = "independent",
+    ) -> "Robot":
+        """Parse ``source`` (a .urdf path or the XML text); lock ``locked_joints`` {name: value (rad or m)}."""
+        description = parse_urdf(source)
+        if locked_joints:
+            description = _lock(description, dict(locked_joints))
+        return cls(description, gravity=gravity, mimic=mimic)
+
+    # ------------------------------------------------------------------ joints
+    @property
+    def nq(self) -> int:
+        return int(self.q.numel())
+
+    @property
+    def nv(self) -> int:
+        return self.nq
+
+    @property
+    def joint_names(self) -> list[str]:
+        """The movable joints, in the order of q and v."""
+        return [j.name for j in self._joints]
+
+    @property
+    def joints(self) -> list[Joint]:
+        return list(self._joints)
+
+    @property
+    def links(self) -> list[str]:
+        """Every link (a frame), in the file's order."""
+        return list(self.description.links)
+
+    @property
+    def lower_limits(self) -> np.ndarray:
+        """Lower position limits (rad or m), −inf for continuous joints."""
+        return np.array([j.limits.lower for j in self._joints])
+
+    @property
+    def upper_limits(self) -> np.ndarray:
+        return np.array([j.limits.upper for j in self._joints])
+
+    @property
+    def velocity_limits(self) -> np.ndarray:
+        """|q̇| limits (rad/s or m/s), inf when the URDF gives none."""
+        return np.array([j.limits.velocity for j in self._joints])
+
+    @property
+    def effort_limits(self) -> np.ndarray:
+        """|τ| limits (N·m or N), inf when the URDF gives none."""
+        return np.array([j.limits.effort for j in self._joints])
+
+    def neutral(self) -> np.ndarray:
+        """q inside the limits: 0 where 0 is allowed, else the middle of the range."""
+        lo, hi = self.lower_limits, self.upper_limits
+        q0 = np.zeros(self.nq)
+        outside = (lo > 0) | (hi < 0)
+        q0[outside] = 0.5 * (lo[outside] + hi[outside])
+        return q0
+
+    # ------------------------------------------------------------------ kinematics
+    def _placements(self) -> dict:
+        if self._frames is None:
+            coords = {j.name: qj for j, qj in zip(self._movable, self._q_full)}
+            self._frames = world_placements(self.description, coords)
+        return self._frames
+
+    def _link(self, link: str) -> tuple[ca.SX, ca.SX]:
+        frames = self._placements()
+        if link not in frames:
+            raise ModelError(f"robot {self.description.name!r} has no link {link!r}; links are {self.links}")
+        return frames[link]
+
+    def frame_position(self, link: str) -> ca.SX:
+        """World position (m, 3 × 1) of the origin of ``link``'s frame."""
+        return self._link(link)[1]
+
+    def frame_rotation(self, link: str) -> ca.SX:
+        """World orientation (3 × 3, link to world coordinates) of ``link``'s frame."""
+        return self._link(link)[0]
+
+    def frame_jacobian(self, link: str) -> ca.SX:
+        """6 × n: rows 0–2 ∂p/∂q (ṗ = J v), rows 3–5 the world angular velocity ω = J v."""
+        key = ("J", link)
+        if key not in self._cache:
+            R, p = self._link(link)
+            Jlin = ca.jacobian(p, self.q)
+            cols = []
+            for k in range(self.nq):
+                W = ca.mtimes(ca.jacobian(ca.vec(R), self.q[k]).reshape((3, 3)), R.T)  # [ω_k]× = ∂R/∂q_k Rᵀ
+                cols.append(ca.vertcat(W[2, 1], W[0, 2], W[1, 0]))
+            self._cache[key] = ca.vertcat(Jlin, ca.horzcat(*cols))
+        return self._cache[key]
+
+    def frame_acceleration_bias(self, link: str) -> ca.SX:
+        """J̇ v (6 × 1): the frame's classical acceleration (p̈; ω̇) in world axes when q̈ = 0."""
+        Jv = ca.mtimes(self.frame_jacobian(link), self.v)
+        return ca.mtimes(ca.jacobian(Jv, self.q), self.v)
+
+    # ------------------------------------------------------------------ dynamics
+    def _dynamic_bodies(self) -> list:
+        if self._bodies is None:
+            self._bodies = dynamics.build_bodies(self.description, check=True)
+            self._X = dynamics.placements(self._bodies, self._q_full)
+        return self._bodies
+
+    def _reduce(self, full: ca.SX, both_sides: bool) -> ca.SX:
+        S = ca.SX(self._S)
+        if self.mimic == "independent":
+            return full
+        return ca.mtimes(ca.mtimes(S.T, full), S) if both_sides else ca.mtimes(S.T, full)
+
+    def mass_matrix(self) -> ca.SX:
+        """M(q), n × n, symmetric positive definite (kg·m², kg·m, kg by joint types)."""
+        if "M" not in self._cache:
+            bodies = self._dynamic_bodies()
+            self._cache["M"] = self._reduce(dynamics.crba(bodies, self._X), both_sides=True)
+        return self._cache["M"]
+
+    def inverse_dynamics(self, a: ca.SX) -> ca.SX:
+        """τ = M(q) a + b(q, v) (n × 1) for joint accelerations ``a`` (SX or numbers)."""
+        bodies = self._dynamic_bodies()
+        a = ca.SX(a)
+        a_full = [ca.mtimes(ca.SX(self._S[r : r + 1, :]), a) for r in range(len(self._movable))]
+        tau = dynamics.rnea(bodies, self._X, self._v_full, a_full, self.gravity)
+        return self._reduce(ca.vertcat(*tau), both_sides=False)
+
+    def bias_forces(self) -> ca.SX:
+        """b(q, v) = C(q, v) v + g(q), n × 1 (N·m or N): inverse dynamics at q̈ = 0."""
+        if "b" not in self._cache:
+            self._cache["b"] = self.inverse_dynamics(ca.SX.zeros(self.nq, 1))
+        return self._cache["b"]
+
+    def _factor(self):
+        if "ltdl" not in self._cache:
+            parents = [b.parent for b in self._dynamic_bodies()] if self.mimic == "independent" else None
+            if parents is None:
+                parents = list(range(-1, self.nq - 1))  # a chain covers the dense reduced M
+            L, d = dynamics.ltdl(self.mass_matrix(), parents)
+            self._cache["ltdl"] = (L, d, parents)
+        return self._cache["ltdl"]
+
+    def solve_mass_matrix(self, B) -> ca.SX:
+        """M(q)⁻¹ B by the LᵀDL factorisation of M (B: n × r, SX or numbers)."""
+        L, d, parents = self._factor()
+        return dynamics.ltdl_solve(L, d, parents, ca.SX(B))
+
+    def forward_dynamics(self, tau) -> ca.SX:
+        """q̈ = M⁻¹ (τ − b) (n × 1)."""
+        return self.solve_mass_matrix(ca.SX(tau) - self.bias_forces())
+
+    # ------------------------------------------------------------------ as a system
+    def system(self, control: str = "torque", name: str | None = None) -> ControlAffineSystem:
+        """The robot as a :class:`ControlAffineSystem` at the given control level (see the module docstring).
+
+        The system's ``q`` is :attr:`q`; groups ``"joints"`` (q) and, for the second-order
+        levels, ``"joint_rates"`` (v). ``system.robot`` is this robot (the frame tasks use it).
+        """
+        if control not in CONTROL_LEVELS:
+            raise ModelError(f"control={control!r} must be one of {CONTROL_LEVELS}")
+        n = self.nq
+        name = name or f"{self.name}_{control}"
+        if control == "velocity":
+            system = ControlAffineSystem(
+                x=self.q,
+                u=self.v,
+                f=ca.SX.zeros(n, 1),
+                G=ca.SX.eye(n),
+                q=self.q,
+                name=name,
+                params=self.params,
+                groups={"joints": list(range(n))},
+            )
+        else:
+            if control == "acceleration":
+                u = ca.vertcat(*(ca.SX.sym(f"a_{j}") for j in self.joint_names))
+                lower_f, lower_G = ca.SX.zeros(n, 1), ca.SX.eye(n)
+            else:
+                u = ca.vertcat(*(ca.SX.sym(f"tau_{j}") for j in self.joint_names))
+                sol = self.solve_mass_matrix(ca.horzcat(self.bias_forces(), ca.SX.eye(n)))
+                lower_f, lower_G = -sol[:, 0], sol[:, 1:]
+            system = ControlAffineSystem(
+                x=ca.vertcat(self.q, self.v),
+                u=u,
+                f=ca.vertcat(self.v, lower_f),
+                G=ca.vertcat(ca.SX.zeros(n, n), lower_G),
+                q=self.q,
+                name=name,
+                params=self.params,
+                groups={"joints": list(range(n)), "joint_rates": list(range(n, 2 * n))},
+            )
+        system.robot = self
+        system.control = control
+        return system
+
+    def __repr__(self) -> str:
+        return f"Robot({self.description.name!r}, n_q={self.nq}, joints={self.joint_names})"
