@@ -30,7 +30,7 @@ import numpy as np
 
 from nspi_sym.errors import ModelError
 
-from .kinematics import compose, joint_motion, skew
+from .kinematics import compose, joint_motion
 from .urdf import Joint, Origin, RobotDescription
 
 _PD_TOL = 1e-12

@@ -141,7 +141,7 @@ class Robot:
         locked_joints: Mapping[str, float] | None = None,
         gravity=DEFAULT_GRAVITY,
         mimic: str = "independent",
-    ) -> "Robot":
+    ) -> Robot:
         """Parse ``source`` (a .urdf path or the XML text); lock ``locked_joints`` {name: value (rad or m)}."""
         description = parse_urdf(source)
         if locked_joints:

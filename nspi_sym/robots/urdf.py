@@ -46,10 +46,10 @@ class Origin:
     p: np.ndarray
 
     @staticmethod
-    def identity() -> "Origin":
+    def identity() -> Origin:
         return Origin(np.eye(3), np.zeros(3))
 
-    def compose(self, other: "Origin") -> "Origin":
+    def compose(self, other: Origin) -> Origin:
         """self ∘ other: the placement of ``other``'s frame given in ``self``'s child frame."""
         return Origin(self.R @ other.R, self.R @ other.p + self.p)
 
