@@ -56,28 +56,45 @@ class Body:
         return self.joint.axis if self.joint.type == "prismatic" else np.zeros(3)
 
 
-def _check_inertial(link: str, inertial) -> None:
-    """A link's inertial must have m > 0 and a positive definite inertia, or be all zero (a massless frame)."""
-    if inertial.mass == 0 and not np.any(inertial.inertia):
-        return
-    if inertial.mass <= 0:
-        raise ModelError(
-            f"link {link!r} has mass {inertial.mass} kg; dynamics need a positive <mass value=...> "
-            f"(or remove the <inertial> of a massless link)"
-        )
+def _check_link(link: str, inertial) -> None:
+    """A link's own inertial may be zero (a frame) or a point mass, but never negative or indefinite."""
+    if inertial.mass < 0:
+        raise ModelError(f"link {link!r} has a negative mass {inertial.mass} kg; fix its <mass value=...>")
     eig = np.linalg.eigvalsh(0.5 * (inertial.inertia + inertial.inertia.T))
-    if eig.min() <= _PD_TOL * max(1.0, eig.max()):
+    if eig.min() < -_PD_TOL * max(1.0, abs(eig.max())):
         raise ModelError(
-            f"link {link!r}: the inertia matrix (ixx ... izz) is not positive definite (eigenvalues "
-            f"{np.round(eig, 12).tolist()} kg·m²); fix the <inertia> of this link"
+            f"link {link!r}: the inertia matrix (ixx ... izz) has a negative eigenvalue ({eig.tolist()} kg·m²), "
+            f"which no rigid body has; fix the <inertia> of this link"
+        )
+
+
+def _check_body(body: Body, links: list[str]) -> None:
+    """A body (a moving link and the links fixed to it) is massless (all zero), or has m > 0 and a
+    rotational inertia about its centre of mass that is positive definite."""
+    if body.mass == 0 and not np.any(body.inertia):
+        return
+    what = f"the body moved by joint {body.joint.name!r} (links {links})"
+    if body.mass <= 0:
+        raise ModelError(
+            f"{what} has mass {body.mass} kg but a non-zero inertia; dynamics need a positive <mass value=...> "
+            f"in one of these links (or all-zero inertials for a massless body)"
+        )
+    c = body.h / body.mass
+    about_com = body.inertia - body.mass * (float(c @ c) * np.eye(3) - np.outer(c, c))
+    eig = np.linalg.eigvalsh(0.5 * (about_com + about_com.T))
+    if eig.min() <= _PD_TOL * max(1.0, abs(eig.max())):
+        raise ModelError(
+            f"{what}: its inertia about the centre of mass is not positive definite (eigenvalues "
+            f"{eig.tolist()} kg·m²); fix the <inertia> of these links"
         )
 
 
 def build_bodies(description: RobotDescription, check: bool = True) -> list[Body]:
     """Bodies in the description's joint order (parents first), fixed joints merged.
 
-    ``check``: raise :class:`ModelError` for a link with a non-positive mass or an inertia that
-    is not positive definite, and for a movable joint that moves no mass at all.
+    ``check``: raise :class:`ModelError` for a link with a negative mass or an indefinite inertia,
+    for a body (links merged) with a non-positive mass or an inertia about its centre of mass that
+    is not positive definite (unless it is entirely massless), and for a joint that moves no mass.
     """
     where: dict[str, tuple[int, Origin]] = {description.root: (-1, Origin.identity())}
     bodies: list[Body] = []
@@ -93,7 +110,7 @@ def build_bodies(description: RobotDescription, check: bool = True) -> list[Body
         if link.inertial is None or body < 0:
             continue
         if check:
-            _check_inertial(name, link.inertial)
+            _check_link(name, link.inertial)
         m = link.inertial.mass
         c = T.R @ link.inertial.com + T.p
         Ic = T.R @ link.inertial.inertia @ T.R.T
@@ -102,6 +119,11 @@ def build_bodies(description: RobotDescription, check: bool = True) -> list[Body
         b.h = b.h + m * c
         b.inertia = b.inertia + Ic + m * (float(c @ c) * np.eye(3) - np.outer(c, c))
     if check:
+        members: dict[int, list[str]] = {}
+        for name, (body, _) in where.items():
+            members.setdefault(body, []).append(name)
+        for k, b in enumerate(bodies):
+            _check_body(b, members[k])
         subtree = [b.mass for b in bodies]
         for k in reversed(range(len(bodies))):
             if bodies[k].parent >= 0:

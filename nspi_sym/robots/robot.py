@@ -37,6 +37,7 @@ from nspi_sym.system import ControlAffineSystem
 
 from . import dynamics
 from .kinematics import joint_motion_numeric, world_placements
+from .spheres import link_spheres
 from .urdf import Joint, Limits, RobotDescription, parse_urdf
 
 CONTROL_LEVELS = ("velocity", "acceleration", "torque")
@@ -120,10 +121,13 @@ class Robot:
                 if name in seen:
                     raise ModelError(f"mimic joints {sorted(seen)} follow each other in a cycle")
                 seen.add(name)
-                mult, off = mult * followers[name].multiplier, off * followers[name].multiplier + followers[name].offset
+                mult, off = mult * followers[name].multiplier, off + mult * followers[name].offset
                 name = followers[name].joint
             if name not in index:
-                raise ModelError(f"joint {j.name!r} mimics {name!r}, which is not movable (locked or fixed)")
+                raise ModelError(
+                    f"joint {j.name!r} mimics {name!r}, which is not a movable joint of the robot (unknown, fixed "
+                    f"or locked); use mimic='independent' or lock the mimic joint too"
+                )
             self._S[rows[j.name], index[name]] = mult
             self._c[rows[j.name]] = off
         self._movable = movable
@@ -236,6 +240,10 @@ class Robot:
         """J̇ v (6 × 1): the frame's classical acceleration (p̈; ω̇) in world axes when q̈ = 0."""
         Jv = ca.mtimes(self.frame_jacobian(link), self.v)
         return ca.mtimes(ca.jacobian(Jv, self.q), self.v)
+
+    def collision_spheres(self, link: str) -> list[tuple[np.ndarray, float]]:
+        """Spheres (centre in ``link``'s frame (m), radius (m)) covering its URDF collision geometry."""
+        return link_spheres(self.description, link)
 
     # ------------------------------------------------------------------ dynamics
     def _dynamic_bodies(self) -> list:

@@ -306,8 +306,8 @@ def parse_urdf(source) -> RobotDescription:
 
     Raises :class:`ModelError` naming the element for: XML that does not parse, a root that is
     not ``<robot>``, duplicate names, a joint whose parent or child link is missing, a link with
-    two parent joints, a cycle, several root links, an unsupported joint type or an unknown
-    mimic leader.
+    two parent joints, a cycle, several root links or an unsupported joint type. Mimic leaders
+    are checked by :class:`~nspi_sym.robots.Robot` when mimic joints follow them.
     """
     root, origin = _read(source)
     if root.tag != "robot":
@@ -355,13 +355,6 @@ def parse_urdf(source) -> RobotDescription:
                 f"(e.g. joint {parent_of[cyclic[0]].name!r}); a URDF must be a tree"
             )
         raise ModelError(f"{origin}: the robot has several root links {roots}; join them with joints into one tree")
-    names = {j.name for j in ordered}
-    for j in ordered:
-        if j.mimic is not None:
-            if j.mimic.joint not in names:
-                raise ModelError(f"joint {j.name!r} mimics {j.mimic.joint!r}, which is not a joint of the robot")
-            if j.mimic.joint == j.name:
-                raise ModelError(f"joint {j.name!r} mimics itself")
     return RobotDescription(root.get("name", "robot"), roots[0], links, ordered, origin)
 
 

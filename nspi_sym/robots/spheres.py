@@ -1,0 +1,73 @@
+"""Collision spheres that cover a link's URDF collision geometry.
+
+Each primitive is covered (every point of it lies inside some sphere), so a distance computed
+from the spheres never overestimates the clearance:
+
+* sphere of radius r: itself;
+* cylinder (radius r, length L, axis z): n = ⌈L / (2r)⌉ spheres centred on the axis at spacing
+  s = L / n, radius √(r² + (s/2)²) (each covers a slab of thickness s);
+* capsule: the same, n + 1 spheres from −L/2 to L/2, radius max(r, √(r² + (s/2)²));
+* box (full lengths a ≥ b ≥ c, sorted): spheres along the longest axis, cross-section half-
+  diagonal ρ = ½√(b² + c²), n = ⌈a / (2ρ)⌉, s = a / n, radius √(ρ² + (s/2)²).
+
+Meshes are not read: give spheres for such links explicitly.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from nspi_sym.errors import ModelError
+
+from .urdf import Geometry, RobotDescription
+
+Sphere = tuple[np.ndarray, float]  # centre (m, link frame), radius (m)
+
+
+def _along(axis_dir: np.ndarray, length: float, cross_radius: float, ends: bool) -> list[tuple[np.ndarray, float]]:
+    n = max(1, math.ceil(length / (2 * cross_radius))) if cross_radius > 0 else 1
+    s = length / n
+    radius = math.sqrt(cross_radius**2 + (s / 2) ** 2)
+    if ends:
+        offsets = np.linspace(-length / 2, length / 2, n + 1)
+    else:
+        offsets = -length / 2 + s / 2 + s * np.arange(n)
+    return [(axis_dir * t, radius) for t in offsets]
+
+
+def fit_spheres(geometry: Geometry) -> list[Sphere]:
+    """Spheres (centre in the link frame, radius) covering one collision ``geometry``."""
+    local: list[tuple[np.ndarray, float]]
+    if geometry.kind == "sphere":
+        local = [(np.zeros(3), float(geometry.size[0]))]
+    elif geometry.kind in ("cylinder", "capsule"):
+        r, length = (float(v) for v in geometry.size)
+        local = _along(np.array([0.0, 0.0, 1.0]), length, r, ends=geometry.kind == "capsule")
+    elif geometry.kind == "box":
+        dims = np.asarray(geometry.size, dtype=float)
+        order = np.argsort(dims)[::-1]
+        axis = np.eye(3)[order[0]]
+        rho = 0.5 * math.hypot(dims[order[1]], dims[order[2]])
+        local = _along(axis, float(dims[order[0]]), rho, ends=False)
+    else:
+        raise ModelError(
+            f"cannot fit spheres to a {geometry.kind} ({geometry.filename or 'no file'}); meshes are not read: "
+            f"give the link's spheres explicitly (spheres={{link: [((x, y, z), radius), ...]}})"
+        )
+    R, p = geometry.origin.R, geometry.origin.p
+    return [(R @ c + p, r) for c, r in local]
+
+
+def link_spheres(description: RobotDescription, link: str) -> list[Sphere]:
+    """Spheres covering every collision element of ``link`` (empty if it has none)."""
+    if link not in description.links:
+        raise ModelError(f"robot {description.name!r} has no link {link!r}; links are {list(description.links)}")
+    out: list[Sphere] = []
+    for geometry in description.links[link].collisions:
+        try:
+            out.extend(fit_spheres(geometry))
+        except ModelError as exc:
+            raise ModelError(f"link {link!r}: {exc}") from None
+    return out
