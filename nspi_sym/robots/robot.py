@@ -224,22 +224,81 @@ class Robot:
         return self._link(link)[0]
 
     def frame_jacobian(self, link: str) -> ca.SX:
-        """6 × n: rows 0–2 ∂p/∂q (ṗ = J v), rows 3–5 the world angular velocity ω = J v."""
+        """6 × n: rows 0–2 ∂p/∂q (ṗ = J v), rows 3–5 the world angular velocity ω = J v.
+
+        The geometric Jacobian: for each movable joint j between the root and ``link``, with world
+        axis a_j = R_j a (R_j its child link's rotation) through the point p_j, column j is
+        (a_j × (p − p_j); a_j) for a revolute joint and (a_j; 0) for a prismatic one (then mapped
+        to the coordinates, J = J_joints S, for mimic joints that follow their leader).
+        """
         key = ("J", link)
         if key not in self._cache:
-            R, p = self._link(link)
-            Jlin = ca.jacobian(p, self.q)
-            cols = []
-            for k in range(self.nq):
-                W = ca.mtimes(ca.jacobian(ca.vec(R), self.q[k]).reshape((3, 3)), R.T)  # [ω_k]× = ∂R/∂q_k Rᵀ
-                cols.append(ca.vertcat(W[2, 1], W[0, 2], W[1, 0]))
-            self._cache[key] = ca.vertcat(Jlin, ca.horzcat(*cols))
+            _, p = self._link(link)
+            frames = self._placements()
+            rows = {j.name: r for r, j in enumerate(self._movable)}
+            cols = [ca.SX.zeros(6, 1) for _ in self._movable]
+            joint = self.description.parent_joint(link)
+            while joint is not None:
+                if joint.movable:
+                    Rj, pj = frames[joint.child]
+                    a = ca.mtimes(Rj, ca.SX(joint.axis.reshape(3, 1)))
+                    if joint.type == "prismatic":
+                        cols[rows[joint.name]] = ca.vertcat(a, ca.SX.zeros(3, 1))
+                    else:
+                        cols[rows[joint.name]] = ca.vertcat(ca.cross(a, p - pj), a)
+                joint = self.description.parent_joint(joint.parent)
+            J = ca.horzcat(*cols)
+            self._cache[key] = J if self.mimic == "independent" else ca.mtimes(J, ca.SX(self._S))
         return self._cache[key]
 
+    def _velocities(self) -> dict:
+        """World angular velocity ω and origin velocity ṗ of every link frame (tree recursion)."""
+        if "vel" not in self._cache:
+            frames = self._placements()
+            speeds = {j.name: vj for j, vj in zip(self._movable, self._v_full)}
+            out = {self.description.root: (ca.SX.zeros(3, 1), ca.SX.zeros(3, 1))}
+            for joint in self.description.joints:
+                w, pd = out[joint.parent]
+                pd = pd + ca.cross(w, frames[joint.child][1] - frames[joint.parent][1])
+                if joint.movable:
+                    a = ca.mtimes(frames[joint.child][0], ca.SX(joint.axis.reshape(3, 1))) * speeds[joint.name]
+                    if joint.type == "prismatic":
+                        pd = pd + a
+                    else:
+                        w = w + a
+                out[joint.child] = (w, pd)
+            self._cache["vel"] = out
+        return self._cache["vel"]
+
     def frame_acceleration_bias(self, link: str) -> ca.SX:
-        """J̇ v (6 × 1): the frame's classical acceleration (p̈; ω̇) in world axes when q̈ = 0."""
-        Jv = ca.mtimes(self.frame_jacobian(link), self.v)
-        return ca.mtimes(ca.jacobian(Jv, self.q), self.v)
+        """J̇ v (6 × 1): the frame's classical acceleration (p̈; ω̇) in world axes when q̈ = 0.
+
+        With ȧ_j = ω_j × a_j (ω_j, ṗ_j: angular and origin velocity of joint j's child frame, ṗ of
+        ``link``): Σ over revolute j of ((ȧ_j × (p − p_j) + a_j × (ṗ − ṗ_j)) v_j; ȧ_j v_j) plus Σ over
+        prismatic j of (ȧ_j v_j; 0).
+        """
+        key = ("Jdot_v", link)
+        if key not in self._cache:
+            _, p = self._link(link)
+            frames, vel = self._placements(), self._velocities()
+            speeds = {j.name: vj for j, vj in zip(self._movable, self._v_full)}
+            pdot = vel[link][1]
+            lin, ang = ca.SX.zeros(3, 1), ca.SX.zeros(3, 1)
+            joint = self.description.parent_joint(link)
+            while joint is not None:
+                if joint.movable:
+                    Rj, pj = frames[joint.child]
+                    wj, pdj = vel[joint.child]
+                    a = ca.mtimes(Rj, ca.SX(joint.axis.reshape(3, 1)))
+                    adot = ca.cross(wj, a)
+                    if joint.type == "prismatic":
+                        lin = lin + adot * speeds[joint.name]
+                    else:
+                        lin = lin + (ca.cross(adot, p - pj) + ca.cross(a, pdot - pdj)) * speeds[joint.name]
+                        ang = ang + adot * speeds[joint.name]
+                joint = self.description.parent_joint(joint.parent)
+            self._cache[key] = ca.vertcat(lin, ang)
+        return self._cache[key]
 
     def collision_spheres(self, link: str) -> list[tuple[np.ndarray, float]]:
         """Spheres (centre in ``link``'s frame (m), radius (m)) covering its URDF collision geometry."""

@@ -137,12 +137,12 @@ class RobotDescription:
                 return j
         raise ModelError(f"robot {self.name!r} has no joint {name!r}; joints are {[j.name for j in self.joints]}")
 
+    def __post_init__(self):
+        self._parent_of = {j.child: j for j in self.joints}
+
     def parent_joint(self, link: str) -> Joint | None:
         """The joint whose child is ``link`` (None for the root)."""
-        for j in self.joints:
-            if j.child == link:
-                return j
-        return None
+        return self._parent_of.get(link)
 
 
 # ----------------------------------------------------------------------------- parsing helpers
