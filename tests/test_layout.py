@@ -7,7 +7,7 @@ Layers, lowest first (a module may import its own layer and the layers below it)
 1. ``nspi_sym.codegen`` (compiled evaluation, its cache, the lane emitter)
 2. the core: ``system``, ``params``, ``derive``, ``linalg``, ``task``, ``hierarchy``,
    ``models``, ``simulate``
-3. the task library ``nspi_sym.tasks`` (``tasks/``)
+3. the task library ``nspi_sym.tasks`` (``tasks/``) and the robot models ``nspi_sym.robots`` (URDF)
 4. ``nspi_sym.controllers``
 5. the package itself (``nspi_sym/__init__.py``, the public API that re-exports 0-4)
 6. ``nspi_sym.campaigns`` and the scenario registry ``nspi_sym.scenarios`` (``examples/scenarios/``)
@@ -37,7 +37,7 @@ LAYERS = [
     ("errors", ["nspi_sym.errors"]),
     ("codegen", ["nspi_sym.codegen"]),
     ("core", [f"nspi_sym.{m}" for m in CORE]),
-    ("tasks", ["nspi_sym.tasks"]),
+    ("library", ["nspi_sym.tasks", "nspi_sym.robots"]),
     ("controllers", ["nspi_sym.controllers"]),
     ("api", ["nspi_sym"]),
     ("campaigns", ["nspi_sym.campaigns", "nspi_sym.scenarios"]),
