@@ -14,6 +14,7 @@ task accelerations. ``hdot`` = L_f h, which is σ̇ itself for relative degree 2
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -56,13 +57,65 @@ def _rows_identically_zero(expr: ca.SX, inputs: list[ca.SX], samples: list[list[
     return rows
 
 
+class SingularTermsWarning(RuntimeWarning):
+    """A task's derived terms are undefined (NaN or ±inf) at a finite state: a singular point."""
+
+
+class TermFunction:
+    """One derived term as a callable ``term(x[, p])``: the ``casadi.Function`` with its inputs checked.
+
+    Arguments of the wrong size raise a :class:`ModelError` naming the expected size, not CasADi's
+    shape error. At a state where the term is undefined (a distance's gradient at its centre,
+    say) the value is NaN, as CasADi computes it, and a :class:`SingularTermsWarning` names the
+    term and the state; the convention the hierarchy follows there is in :mod:`nspi_sym.hierarchy`.
+    Every other attribute (``call``, ``n_instructions``, ``serialize``...) is the Function's.
+    """
+
+    def __init__(self, function: ca.Function, system: ControlAffineSystem, params: ParameterSet):
+        self.function = function
+        self._system = system
+        self._params = params
+
+    def __getattr__(self, name):
+        return getattr(self.function, name)
+
+    def __repr__(self) -> str:
+        return f"TermFunction({self.function.name()})"
+
+    def __call__(self, *args):
+        fn, nx, n_p = self.function, self._system.nx, self._params.size
+        wanted = [("x", nx)] + ([("p", n_p)] if n_p else [])
+        if len(args) != len(wanted):
+            hint = f"(x, p) with p = terms.params.vector() ({self._params.names})" if n_p else "(x)"
+            raise ModelError(f"{fn.name()} takes {hint}, got {len(args)} argument(s)")
+        flat = []
+        for arg, (what, size) in zip(args, wanted):
+            try:
+                arr = np.asarray(arg.full() if isinstance(arg, ca.DM) else arg, dtype=float)
+            except (TypeError, ValueError):
+                raise ModelError(f"{fn.name()}: {what}={arg!r} must be {size} numbers") from None
+            if arr.size != size or (arr.ndim > 1 and 1 not in arr.shape):
+                names = self._system.state_names if what == "x" else self._params.names
+                raise ModelError(f"{fn.name()}: {what} has shape {arr.shape}; it needs {size} numbers {names}")
+            flat.append(arr.reshape(-1))
+        out = fn(*flat)
+        if not np.all(np.isfinite(out.full())) and all(np.all(np.isfinite(a)) for a in flat):
+            warnings.warn(
+                f"{fn.name()} is undefined (non-finite) at x = {flat[0].tolist()}: the task map is not "
+                f"differentiable there (a singular point, e.g. a distance at its centre)",
+                SingularTermsWarning,
+                stacklevel=2,
+            )
+        return out
+
+
 @dataclass
 class TaskTerms:
     """The derived terms of one task map on one system.
 
-    ``J``, ``Jdot``, ``Lambda``, ``delta``, ``h``, ``hdot`` are ``casadi.Function`` objects taking
-    the state ``x`` (and the parameter vector ``p`` when the task or system has parameters)
-    and returning dense matrices: h, hdot, delta (m × 1), J, Jdot (m × n_q), Lambda (m × n_u).
+    ``J``, ``Jdot``, ``Lambda``, ``delta``, ``h``, ``hdot`` are :class:`TermFunction` objects
+    (checked wrappers of ``casadi.Function``) taking the state ``x`` (and the parameter vector
+    ``p`` when the task or system has parameters) and returning dense matrices: h, hdot, delta (m × 1), J, Jdot (m × n_q), Lambda (m × n_u).
     The same quantities as SX expressions are in ``expr``.
     """
 
@@ -70,12 +123,12 @@ class TaskTerms:
     relative_degree: int
     params: ParameterSet
     expr: dict[str, ca.SX]
-    J: ca.Function = field(repr=False)
-    Jdot: ca.Function = field(repr=False)
-    Lambda: ca.Function = field(repr=False)
-    delta: ca.Function = field(repr=False)
-    h: ca.Function = field(repr=False)
-    hdot: ca.Function = field(repr=False)
+    J: TermFunction = field(repr=False)
+    Jdot: TermFunction = field(repr=False)
+    Lambda: TermFunction = field(repr=False)
+    delta: TermFunction = field(repr=False)
+    h: TermFunction = field(repr=False)
+    hdot: TermFunction = field(repr=False)
 
     @property
     def dim(self) -> int:
@@ -181,5 +234,8 @@ def derive(system: ControlAffineSystem, h, params: ParameterSet | None = None, n
         "delta": ca.densify(delta),
     }
     names_in = ["x"] + (["p"] if all_params.size else [])
-    funcs = {key: ca.Function(f"{name}_{key}", inputs, [value], names_in, [key]) for key, value in expr.items()}
+    funcs = {
+        key: TermFunction(ca.Function(f"{name}_{key}", inputs, [value], names_in, [key]), system, all_params)
+        for key, value in expr.items()
+    }
     return TaskTerms(system=system, relative_degree=degree, params=all_params, expr=expr, **funcs)

@@ -75,6 +75,36 @@ class Level:
             self.task = stack(tasks)
 
 
+def _as_level(value, index: int) -> Level:
+    """A :class:`Level` from a Level or a ``(task, controller)`` pair, or a clear error."""
+    if isinstance(value, Level):
+        return value
+    if not isinstance(value, (tuple, list)) or len(value) != 2:
+        got = (
+            f"{len(value)} elements ({', '.join(type(v).__name__ for v in value)})"
+            if isinstance(value, (tuple, list))
+            else type(value).__name__
+        )
+        raise ConfigError(
+            f"level {index + 1} must be a Level or a (task, controller) pair, got {got}; "
+            f"give each level as (task, controller), e.g. (tasks.position(system, goal=[1, 0]), PD(1.0, 2.0))"
+        )
+    return Level(*value)
+
+
+def _check_external_controllers_distinct(levels: list[Level]) -> None:
+    """One external controller (path integral, iLQR) instance per level: each keeps its own sampler state."""
+    seen: dict[int, int] = {}
+    for k, lv in enumerate(levels):
+        if getattr(lv.controller, "external", False):
+            first = seen.setdefault(id(lv.controller), k)
+            if first != k:
+                raise ConfigError(
+                    f"levels {first + 1} and {k + 1} share one {type(lv.controller).__name__} instance "
+                    f"({lv.controller!r}); an external controller plans for one level, so create one per level"
+                )
+
+
 @dataclass
 class LevelLaw:
     """A level input written as part of the hierarchy's SX expression (a PD law, say).
@@ -139,9 +169,10 @@ class Hierarchy:
             raise ConfigError(f"damping={damping!r} must be a finite number >= 0")
         if not (0 < rank_tol < 1):
             raise ConfigError(f"rank_tol={rank_tol!r} must be in (0, 1)")
-        levels = [lv if isinstance(lv, Level) else Level(*lv) for lv in levels]
+        levels = [_as_level(lv, i) for i, lv in enumerate(levels)]
         if not levels:
             raise ConfigError("a hierarchy needs at least one level")
+        _check_external_controllers_distinct(levels)
         self.system = system
         self.name = name
         self.projector = projector

@@ -37,6 +37,10 @@ def parameter(name: str, default) -> Parameter:
     return Parameter(name, ca.SX.sym(name, value.size), value)
 
 
+def _count(size: int) -> str:
+    return "a number" if size == 1 else f"{size} numbers"
+
+
 class ParameterSet:
     """An ordered collection of parameters, packed into one flat vector ``p`` for compiled functions."""
 
@@ -101,7 +105,13 @@ class ParameterSet:
             raise ConfigError(f"unknown parameter(s) {unknown}; valid names: {self.names}")
         parts = []
         for name, par in self._items.items():
-            value = np.atleast_1d(np.asarray(values.get(name, par.default), dtype=float)).ravel()
+            raw = values.get(name, par.default)
+            try:
+                value = np.atleast_1d(np.asarray(raw, dtype=float)).ravel()
+            except (TypeError, ValueError):
+                raise ConfigError(
+                    f"parameter {name!r} = {raw!r} must be {_count(par.size)} (default {par.default.tolist()})"
+                ) from None
             if value.size != par.size:
                 raise ConfigError(f"parameter {name!r} needs {par.size} value(s), got {value.size} ({values[name]!r})")
             if not np.all(np.isfinite(value)):

@@ -18,13 +18,15 @@ T must be a whole number of steps Δt (T = N·Δt); the result has N + 1 states.
 from __future__ import annotations
 
 import inspect
+import os
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 
-from .codegen.compile import BufferedCall, compile_function
+from .codegen.compile import BufferedCall, cache_dir, compile_function
 from .errors import ConfigError
 from .hierarchy import Hierarchy
 
@@ -66,6 +68,15 @@ def _number(value, what: str) -> float:
         return float(value)
     except (TypeError, ValueError):
         raise ConfigError(f"{what}={value!r} must be a number (s)") from None
+
+
+def _seed(value):
+    """``seed`` as simulate() accepts it: None (fresh entropy) or an integer >= 0."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+        raise ConfigError(f"seed={value!r} must be None or an integer >= 0 (it seeds every stochastic controller)")
+    return int(value)
 
 
 def _limit_vector(value, nu: int, what: str, names: list[str]) -> np.ndarray:
@@ -115,7 +126,23 @@ def _step_function(h: Hierarchy, method: str) -> ca.Function:
     )
 
 
-def simulate(
+@dataclass
+class RunPlan:
+    """A simulation's arguments, checked: what :func:`simulate` runs (see :func:`check_run`)."""
+
+    hierarchy: Hierarchy
+    x0: np.ndarray
+    dt: float
+    n_steps: int
+    p: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    seed: int | None
+    memory_bytes: float  # estimate: trajectory arrays and every sampler's buffers
+    seconds: float  # rough estimate of the run's wall time on this machine
+
+
+def check_run(
     hierarchy: Hierarchy,
     x0,
     T: float,
@@ -124,18 +151,19 @@ def simulate(
     params: dict | None = None,
     seed: int | None = 0,
     input_limits=None,
-    progress=None,
-) -> SimulationResult:
-    """Simulate ``hierarchy`` from ``x0`` for ``T`` seconds with step ``dt`` (s).
+) -> RunPlan:
+    """Check every argument of :func:`simulate` without running it; raise a :class:`ConfigError`
+    (or :class:`ModelError` for the state) naming the offending one.
 
-    ``params`` overrides parameter values by name (see ``hierarchy.params.names``).
-    ``seed`` seeds every stochastic controller (each external level gets its own stream).
-    ``input_limits`` is ``(u_min, u_max)`` (each a number or an n_u vector) or None.
-    ``progress`` is an optional callable ``progress(step, n_steps)``.
+    Also estimates the memory and time of the run (:func:`resource_estimate`): a run that
+    cannot fit in this machine's memory is refused, one that needs more than half of it or
+    more than ``WARN_SECONDS`` draws a :class:`ResourceUsageWarning` with the estimate.
     """
     h = hierarchy
     if not isinstance(h, Hierarchy):
         raise ConfigError(f"simulate() needs a Hierarchy, got {type(h).__name__}")
+    if method not in ("euler", "rk4"):
+        raise ConfigError(f"method={method!r} must be 'euler' or 'rk4'")
     T, dt = _number(T, "T"), _number(dt, "dt")
     if not (np.isfinite(T) and T > 0):
         raise ConfigError(f"T={T!r} must be a finite number > 0 (s)")
@@ -143,6 +171,15 @@ def simulate(
         raise ConfigError(f"dt={dt!r} must be a finite number > 0 (s)")
     if dt > T:
         raise ConfigError(f"dt={dt} is larger than T={T}; choose dt <= T")
+    steps = T / dt
+    if steps > MAX_STEPS:
+        raise ConfigError(
+            f"T={T:g} s with dt={dt:g} s is {steps:.3g} steps, more than {MAX_STEPS:.0e}; shorten T or enlarge dt"
+        )
+    n_steps = int(round(steps))
+    if abs(n_steps * dt - T) > 1e-9 * T:
+        raise ConfigError(f"T={T!r} is not a whole number of steps dt={dt!r} ({steps:.4g} steps); choose T = N·dt")
+    seed = _seed(seed)
     x = h.system.check_state(x0, "x0")
     nu = h.system.nu
     if input_limits is None:
@@ -162,9 +199,140 @@ def simulate(
         if name in h.params and name not in values:
             values[name] = dt
     p = h.parameter_vector(values)
-    n_steps = int(round(T / dt))
-    if abs(n_steps * dt - T) > 1e-9 * T:
-        raise ConfigError(f"T={T!r} is not a whole number of steps dt={dt!r} ({T / dt:.4g} steps); choose T = N·dt")
+    _check_cache()
+    memory, seconds = resource_estimate(h, n_steps)
+    _check_resources(memory, seconds, f"simulating {h.name!r} for {n_steps} steps")
+    return RunPlan(h, x, dt, n_steps, p, lo, hi, seed, memory, seconds)
+
+
+class ResourceUsageWarning(UserWarning):
+    """A run will need a large share of this machine's memory, or a long time (the message estimates both)."""
+
+
+MAX_STEPS = 1e8  # a trajectory longer than this (≥ 8 GB per state) is a typo, not an experiment
+WARN_SECONDS = 3600.0
+SECONDS_PER_INSTRUCTION = 1e-9  # order of magnitude of one compiled SX instruction per sample on one core
+
+
+def resource_estimate(h: Hierarchy, n_steps: int) -> tuple[float, float]:
+    """(bytes, seconds): a rough estimate of what simulating ``h`` for ``n_steps`` steps needs.
+
+    Memory: the recorded arrays, (N + 1)(n_x + 2K + n_c + n_u + 1) float64, plus, for each
+    sampling controller (one with ``samples`` M), its per-sample buffers: costs and first-step
+    noise, M (8 + 4 n_u) bytes, and the whole noise sequence M·H·n_u·4 bytes when it keeps it
+    (importance sampling, ``keep_noise``). Time: every rollout step costs about one evaluation
+    of the hierarchy's input, n_instr · ``SECONDS_PER_INSTRUCTION``, shared by the cores; a
+    controller runs M rollouts of H̄ steps at each of the N steps (H̄ = N/2 for the shrinking
+    horizon). Deliberately coarse: it exists to catch orders of magnitude, not to schedule.
+    """
+    system = h.system
+    K, nx, nu = len(h.levels), system.nx, system.nu
+    n_c = sum(int(e.task.clearance.numel()) for e in h.levels if e.task.clearance is not None)
+    memory = (n_steps + 1.0) * (nx + 2 * K + n_c + nu + 1) * 8
+    n_instr = float(h.control_function().n_instructions())
+    seconds = n_steps * n_instr * SECONDS_PER_INSTRUCTION
+    cores = _cores()
+    for e in h.external_levels:
+        M = getattr(e.controller, "samples", None)
+        if not isinstance(M, (int, np.integer)):
+            continue
+        horizon = getattr(e.controller, "horizon", None)
+        H_max = float(n_steps if horizon is None else horizon)
+        H_mean = n_steps / 2.0 if horizon is None else float(horizon)
+        memory += float(M) * (8 + 4 * nu)
+        if getattr(e.controller, "importance_sampling", False) or getattr(e.controller, "keep_noise", False):
+            memory += float(M) * H_max * nu * 4
+        threads = min(getattr(e.controller, "threads", None) or cores, cores)
+        seconds += n_steps * float(M) * H_mean * n_instr * SECONDS_PER_INSTRUCTION / threads
+    return memory, seconds
+
+
+def _check_cache() -> None:
+    """The compile cache must be a directory this process can create (``$NSPI_SYM_CACHE``)."""
+    if os.environ.get("NSPI_SYM_NO_COMPILE") == "1":
+        return
+    try:
+        cache_dir()
+    except OSError as exc:
+        where = os.environ.get("NSPI_SYM_CACHE") or "~/.cache/nspi_sym"
+        raise ConfigError(
+            f"the compile cache {where} is not a usable directory ({exc.strerror or exc}); point NSPI_SYM_CACHE "
+            f"at a writable directory (or unset it for ~/.cache/nspi_sym)"
+        ) from None
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def physical_memory() -> float:
+    """Bytes of physical memory of this machine (inf if unknown)."""
+    try:
+        return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
+        return float("inf")
+
+
+def _check_resources(memory: float, seconds: float, what: str) -> None:
+    ram = physical_memory()
+    estimate = f"about {memory / 2**30:.3g} GiB of memory and {_duration(seconds)} on {_cores()} core(s)"
+    if memory > ram:
+        raise ConfigError(
+            f"{what} needs {estimate}; this machine has {ram / 2**30:.3g} GiB. Reduce the samples, the horizon "
+            f"or the number of steps (T/dt)"
+        )
+    if memory > 0.5 * ram or seconds > WARN_SECONDS:
+        warnings.warn(
+            f"{what} needs {estimate} (machine: {ram / 2**30:.3g} GiB); reduce the samples, the horizon or T/dt "
+            f"if that is not intended",
+            ResourceUsageWarning,
+            stacklevel=3,
+        )
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.2g} s"
+    if seconds < 3 * 3600:
+        return f"{seconds / 60:.3g} min"
+    if seconds < 3 * 86400:
+        return f"{seconds / 3600:.3g} h"
+    return f"{seconds / 86400:.3g} days"
+
+
+def simulate(
+    hierarchy: Hierarchy,
+    x0,
+    T: float,
+    dt: float,
+    method: str = "euler",
+    params: dict | None = None,
+    seed: int | None = 0,
+    input_limits=None,
+    progress=None,
+) -> SimulationResult:
+    """Simulate ``hierarchy`` from ``x0`` for ``T`` seconds with step ``dt`` (s).
+
+    ``params`` overrides parameter values by name (see ``hierarchy.params.names``).
+    ``seed`` seeds every stochastic controller (each external level gets its own stream).
+    ``input_limits`` is ``(u_min, u_max)`` (each a number or an n_u vector) or None.
+    ``progress`` is an optional callable ``progress(step, n_steps)``.
+    """
+    plan = check_run(hierarchy, x0, T, dt, method, params, seed, input_limits)
+    h, x, p, lo, hi, seed, n_steps, dt = (
+        plan.hierarchy,
+        plan.x0,
+        plan.p,
+        plan.lo,
+        plan.hi,
+        plan.seed,
+        plan.n_steps,
+        plan.dt,
+    )
+    nu = h.system.nu
     step = BufferedCall(compile_function(_step_function(h, method)))
     diag = BufferedCall(compile_function(h.diagnostics_function()))
     mem = h.initial_memory(x, p)

@@ -206,7 +206,16 @@ class ControlAffineSystem:
 
     def check_state(self, x0, what: str = "x0") -> np.ndarray:
         """Return ``x0`` as a float vector of length n_x, or raise a clear error."""
-        arr = np.asarray(x0, dtype=float).ravel()
+        try:
+            arr = np.asarray(x0, dtype=float)
+        except (TypeError, ValueError):
+            raise ModelError(f"{what}={x0!r} must be {self.nx} numbers, one per state {self.state_names}") from None
+        if arr.ndim > 1 and arr.shape not in ((self.nx, 1), (1, self.nx)):
+            raise ModelError(
+                f"{what} has shape {arr.shape}; give a vector of n_x = {self.nx} states {self.state_names} "
+                f"(one state, not a trajectory or a matrix)"
+            )
+        arr = arr.ravel()
         if arr.size != self.nx:
             raise ModelError(
                 f"{what} has {arr.size} entries; system {self.name!r} has n_x = {self.nx} states {self.state_names}"

@@ -9,6 +9,7 @@ import nspi_sym as ns
 from nspi_sym import scenarios, tasks
 from nspi_sym.controllers.base import ExternalController, Policy
 from nspi_sym.errors import ConfigError, ModelError
+from nspi_sym.simulate import ResourceUsageWarning, check_run
 
 
 def arm_hierarchy():
@@ -213,6 +214,15 @@ def test_seed_makes_stochastic_runs_reproducible():
         ({"input_limits": (-1.0, [np.nan, 1.0])}, ConfigError, r"u_max=\[nan, 1\.0\] contains NaN"),
         ({"input_limits": 1.0}, ConfigError, r"input_limits must be a pair \(u_min, u_max\)"),
         ({"params": {"goal.kp": [1.0, 2.0, 3.0]}}, ConfigError, r"parameter 'goal\.kp' needs 1 value\(s\), got 3"),
+        ({"seed": -1}, ConfigError, r"seed=-1 must be None or an integer >= 0"),
+        ({"seed": "abc"}, ConfigError, r"seed='abc' must be None or an integer >= 0"),
+        ({"seed": 1.5}, ConfigError, r"seed=1\.5 must be None or an integer"),
+        ({"x0": [0.0, 0.0, "a", 0.0]}, ModelError, r"x0=\[0\.0, 0\.0, 'a', 0\.0\] must be 4 numbers, one per state"),
+        ({"x0": [[0.0, 0.0], [1.0, 0.0]]}, ModelError, r"x0 has shape \(2, 2\); give a vector of n_x = 4 states"),
+        ({"params": {"goal.goal": "x"}}, ConfigError, r"parameter 'goal\.goal' = 'x' must be 2 numbers"),
+        ({"params": {"goal.kp": "x"}}, ConfigError, r"parameter 'goal\.kp' = 'x' must be a number \(default"),
+        ({"T": 1e308}, ConfigError, r"T=1e\+308 s with dt=0\.01 s is inf steps, more than 1e\+08"),
+        ({"T": 1e7}, ConfigError, r"is 1e\+09 steps, more than 1e\+08; shorten T or enlarge dt"),
         (
             {"params": {"goal.speed": 1.0}},
             ConfigError,
@@ -251,3 +261,44 @@ def test_diverging_state_is_reported():
     h = ns.Hierarchy(uni, [(tasks.position(uni), ns.PD(1e6, 0.0))], name="diverge")
     with pytest.raises(FloatingPointError, match=r"state became non-finite at step \d+"):
         ns.simulate(h, [0.0, 0.0, 1.0, 0.0], 200.0, 0.5)
+
+
+def test_a_column_state_is_accepted_like_a_vector():
+    s = single_agent()
+    column = ns.simulate(s.hierarchy, np.asarray(s.x0).reshape(-1, 1), 0.05, 0.01)
+    flat = ns.simulate(s.hierarchy, s.x0, 0.05, 0.01)
+    np.testing.assert_array_equal(column.x, flat.x)
+
+
+def test_check_run_checks_without_running_and_estimates_resources():
+    s = single_agent()
+    plan = check_run(s.hierarchy, s.x0, 10.0, 0.01)
+    assert plan.n_steps == 1000 and plan.seed == 0
+    # the recorded arrays: 1001 rows of (4 states + 2·2 levels + 1 clearance + 2 inputs + 1 time) float64
+    assert plan.memory_bytes == pytest.approx(1001 * (4 + 4 + 1 + 2 + 1) * 8)
+    assert 0 < plan.seconds < 1.0
+
+
+def test_a_sampler_that_cannot_fit_in_memory_is_refused_before_it_starts(monkeypatch):
+    """M = 10¹² rollouts need ≥ 8 TB for their costs alone: refused with the estimate, before any
+    compilation or allocation; a run needing more than half the memory or > 1 h is warned about."""
+    s = scenarios.get("single-agent").build("pi", {"samples": 10})
+    goal = s.hierarchy.level("goal").controller
+    monkeypatch.setattr(goal, "samples", 10**12)
+    with pytest.raises(ConfigError, match=r"needs about [\d.]+e\+04 GiB of memory .*this machine has .* GiB"):
+        ns.simulate(s.hierarchy, s.x0, 10.0, 0.01)
+    monkeypatch.setattr(goal, "samples", 10**6)  # fits (≈ 0.02 GiB) but ~days of rollouts
+    with pytest.warns(ResourceUsageWarning, match=r"needs about .* GiB of memory and [\d.]+ (h|days) on \d core"):
+        plan = check_run(s.hierarchy, s.x0, 10.0, 0.01)
+    assert plan.seconds > 3600
+
+
+def test_compile_cache_that_is_a_file_is_a_config_error(tmp_path, monkeypatch):
+    blocker = tmp_path / "cache"
+    blocker.write_text("not a directory")
+    s = single_agent()
+    monkeypatch.setenv("NSPI_SYM_CACHE", str(blocker))
+    with pytest.raises(ConfigError, match=r"compile cache .*cache is not a usable directory.*NSPI_SYM_CACHE"):
+        ns.simulate(s.hierarchy, s.x0, 0.05, 0.01)
+    with pytest.raises(ConfigError, match=r"compile cache .* is not a usable directory"):
+        scenarios.get("single-agent").build("pd")  # a campaign builds every set-up before its first trial

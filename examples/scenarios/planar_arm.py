@@ -41,7 +41,14 @@ import numpy as np
 
 import nspi_sym as ns
 from nspi_sym import tasks
-from nspi_sym.campaigns.scenario import Scenario, ScenarioParam, Setup, level_controller, sampling_parameters
+from nspi_sym.campaigns.scenario import (
+    MAX_WEIGHT,
+    Scenario,
+    ScenarioParam,
+    Setup,
+    level_controller,
+    sampling_parameters,
+)
 from nspi_sym.errors import ConfigError
 from nspi_sym.tasks.arm import link_point
 
@@ -51,29 +58,43 @@ PARAMETERS = {
     "target": ScenarioParam([0.5, 2.2], "end-effector target", "m"),
     "obstacle_a": ScenarioParam([1.72, 1.535], "centre of the first disc of the wall", "m"),
     "obstacle_b": ScenarioParam([1.48, 1.215], "centre of the second disc of the wall", "m"),
-    "obstacle_radius": ScenarioParam(0.15, "radius of each disc", "m"),
-    "safe_distance": ScenarioParam(0.5, "desired distance of a protected point from a disc's centre", "m"),
-    "threshold": ScenarioParam(0.45, "a row is active within this distance (and moving toward the disc)", "m"),
-    "activation": ScenarioParam("hard", "obstacle task activation", choices=("hard", "smooth")),
-    "sharpness": ScenarioParam(50.0, "smooth activation: sigmoid sharpness", "1/m"),
-    "obstacle_kp": ScenarioParam(10.0, "obstacle task K_p", "1/s²"),
-    "obstacle_kd": ScenarioParam(5.0, "obstacle task K_d", "1/s"),
-    "goal_kp": ScenarioParam(1.0, "end-effector task K_p (PD)", "1/s²"),
-    "goal_kd": ScenarioParam(2.0, "end-effector task K_d (PD)", "1/s"),
-    "centering": ScenarioParam([0.0, 0.0, 0.0], "joint centering target", "rad"),
-    "centering_kp": ScenarioParam(1.0, "joint centering K_p", "1/s²"),
-    "centering_kd": ScenarioParam(2.0, "joint centering K_d", "1/s"),
-    "derivative": ScenarioParam("analytic", "PD error rate", choices=("analytic", "finite_difference")),
-    "damping": ScenarioParam(0.01, "pseudo-inverse damping μ (0 = exact rank-revealing)"),
-    "projector": ScenarioParam("successive", "null-space projector", choices=("successive", "augmented")),
-    "cost_weight": ScenarioParam(10.0, "running cost L = w‖p_ee − p_target‖²", "1/(m² s)"),
-    "terminal_weight": ScenarioParam(100.0, "terminal cost φ = w_T‖p_ee − p_target‖² at T", "1/m²"),
-    "clearance_weight": ScenarioParam(
-        0.0, "running cost + w_c Σ max(0, threshold − d)²: rollouts entering an obstacle zone", "1/(m² s)"
+    "obstacle_radius": ScenarioParam(0.15, "radius of each disc", "m", positive=True),
+    "safe_distance": ScenarioParam(
+        0.5, "desired distance of a protected point from a disc's centre", "m", positive=True
     ),
-    "T": ScenarioParam(10.0, "duration", "s"),
-    "dt": ScenarioParam(0.02, "time step Δt (explicit Euler)", "s"),
-    "tolerance": ScenarioParam(0.1, "success: end-effector distance to the target at T within this", "m"),
+    "threshold": ScenarioParam(
+        0.45, "a row is active within this distance (and moving toward the disc)", "m", positive=True
+    ),
+    "activation": ScenarioParam("hard", "obstacle task activation", choices=("hard", "smooth")),
+    "sharpness": ScenarioParam(50.0, "smooth activation: sigmoid sharpness", "1/m", positive=True),
+    "obstacle_kp": ScenarioParam(10.0, "obstacle task K_p", "1/s²", minimum=0.0),
+    "obstacle_kd": ScenarioParam(5.0, "obstacle task K_d", "1/s", minimum=0.0),
+    "goal_kp": ScenarioParam(1.0, "end-effector task K_p (PD)", "1/s²", minimum=0.0),
+    "goal_kd": ScenarioParam(2.0, "end-effector task K_d (PD)", "1/s", minimum=0.0),
+    "centering": ScenarioParam([0.0, 0.0, 0.0], "joint centering target", "rad"),
+    "centering_kp": ScenarioParam(1.0, "joint centering K_p", "1/s²", minimum=0.0),
+    "centering_kd": ScenarioParam(2.0, "joint centering K_d", "1/s", minimum=0.0),
+    "derivative": ScenarioParam("analytic", "PD error rate", choices=("analytic", "finite_difference")),
+    "damping": ScenarioParam(0.01, "pseudo-inverse damping μ (0 = exact rank-revealing)", minimum=0.0),
+    "projector": ScenarioParam("successive", "null-space projector", choices=("successive", "augmented")),
+    "cost_weight": ScenarioParam(
+        10.0, "running cost L = w‖p_ee − p_target‖²", "1/(m² s)", minimum=0.0, maximum=MAX_WEIGHT
+    ),
+    "terminal_weight": ScenarioParam(
+        100.0, "terminal cost φ = w_T‖p_ee − p_target‖² at T", "1/m²", minimum=0.0, maximum=MAX_WEIGHT
+    ),
+    "clearance_weight": ScenarioParam(
+        0.0,
+        "running cost + w_c Σ max(0, threshold − d)²: rollouts entering an obstacle zone",
+        "1/(m² s)",
+        minimum=0.0,
+        maximum=MAX_WEIGHT,
+    ),
+    "T": ScenarioParam(10.0, "duration", "s", positive=True),
+    "dt": ScenarioParam(0.02, "time step Δt (explicit Euler)", "s", positive=True),
+    "tolerance": ScenarioParam(
+        0.1, "success: end-effector distance to the target at T within this", "m", positive=True
+    ),
     **sampling_parameters(samples=1000, horizon=0),
 }
 

@@ -57,12 +57,14 @@ Compiling this hierarchy takes a few seconds per new N (cached afterwards).
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 
 import nspi_sym as ns
 from nspi_sym import tasks
 from nspi_sym.campaigns.scenario import (
+    MAX_WEIGHT,
     Scenario,
     ScenarioParam,
     Setup,
@@ -71,48 +73,64 @@ from nspi_sym.campaigns.scenario import (
     sampling_parameters,
 )
 from nspi_sym.errors import ConfigError
+from nspi_sym.simulate import ResourceUsageWarning
+
+# Building the hierarchy symbolically took 0.32 s for 8 agents, 2.7 s for 32 and 159 s for 128
+# (PD, this machine, 2026-12): about 159 s · (N/128)³.
+MAX_AGENTS = 2_000  # ≈ 8 days of symbolic build
+WARN_AGENTS = 100  # above this, build() warns with its time estimate
 
 PARAMETERS = {
-    "agents": ScenarioParam(8, "number of unicycles N (>= 2)"),
-    "spacing": ScenarioParam(3.0, "distance l between neighbours in the start formation (kept by level 3)", "m"),
+    "agents": ScenarioParam(8, "number of unicycles N (>= 2)", maximum=MAX_AGENTS),
+    "spacing": ScenarioParam(
+        3.0, "distance l between neighbours in the start formation (kept by level 3)", "m", positive=True
+    ),
     "start_front": ScenarioParam([0.0, 0.0], "position of agent 1 (the front of the strip); the others trail it", "m"),
     "start_speed": ScenarioParam(1.0, "initial speed s of every agent (heading east, θ = 0)", "m/s"),
     "goal": ScenarioParam([40.0, 0.0], "goal of the centroid p_g", "m"),
     "obstacle_centre": ScenarioParam([20.0, 0.0], "obstacle centre c", "m"),
-    "obstacle_radius": ScenarioParam(8.0, "obstacle radius r", "m"),
-    "safe_distance": ScenarioParam(12.0, "desired distance σ₁,d from the centre", "m"),
-    "threshold": ScenarioParam(11.0, "obstacle task active within this distance (and moving toward it)", "m"),
+    "obstacle_radius": ScenarioParam(8.0, "obstacle radius r", "m", positive=True),
+    "safe_distance": ScenarioParam(12.0, "desired distance σ₁,d from the centre", "m", positive=True),
+    "threshold": ScenarioParam(
+        11.0, "obstacle task active within this distance (and moving toward it)", "m", positive=True
+    ),
     "activation": ScenarioParam("hard", "obstacle task activation", choices=("hard", "smooth")),
-    "sharpness": ScenarioParam(5.0, "smooth activation: sigmoid sharpness", "1/m"),
+    "sharpness": ScenarioParam(5.0, "smooth activation: sigmoid sharpness", "1/m", positive=True),
     "approach": ScenarioParam(
         "velocity",
         "'moving toward the obstacle' judged by the velocity (safe when reversing) "
         "or by the heading (the authors' reference code)",
         choices=("velocity", "heading"),
     ),
-    "obstacle_kp": ScenarioParam(3.0, "obstacle task K_p", "1/s²"),
-    "obstacle_kd": ScenarioParam(1.0, "obstacle task K_d", "1/s"),
-    "goal_kp": ScenarioParam(0.04, "centroid task K_p (PD)", "1/s²"),
-    "goal_kd": ScenarioParam(0.3, "centroid task K_d (PD)", "1/s"),
+    "obstacle_kp": ScenarioParam(3.0, "obstacle task K_p", "1/s²", minimum=0.0),
+    "obstacle_kd": ScenarioParam(1.0, "obstacle task K_d", "1/s", minimum=0.0),
+    "goal_kp": ScenarioParam(0.04, "centroid task K_p (PD)", "1/s²", minimum=0.0),
+    "goal_kd": ScenarioParam(0.3, "centroid task K_d (PD)", "1/s", minimum=0.0),
     "formation": ScenarioParam(
         "chain",
         "level 3 keeps each agent's start offset from its predecessor (chain, "
         "O(N) per step) or from agent 1 (reference, O(N³))",
         choices=("chain", "reference"),
     ),
-    "formation_kp": ScenarioParam(0.5, "formation task K_p", "1/s²"),
-    "formation_kd": ScenarioParam(1.0, "formation task K_d", "1/s"),
+    "formation_kp": ScenarioParam(0.5, "formation task K_p", "1/s²", minimum=0.0),
+    "formation_kd": ScenarioParam(1.0, "formation task K_d", "1/s", minimum=0.0),
     "derivative": ScenarioParam("analytic", "PD error rate", choices=("analytic", "finite_difference")),
-    "damping": ScenarioParam(0.1, "pseudo-inverse damping μ (0 = exact rank-revealing)"),
+    "damping": ScenarioParam(0.1, "pseudo-inverse damping μ (0 = exact rank-revealing)", minimum=0.0),
     "projector": ScenarioParam("successive", "null-space projector", choices=("successive", "augmented")),
-    "cost_weight": ScenarioParam(0.04, "running cost L = w‖σ₂ − p_g‖²", "1/(m² s)"),
-    "terminal_weight": ScenarioParam(1.0, "terminal cost φ = w_T‖σ₂ − p_g‖² at T", "1/m²"),
-    "clearance_weight": ScenarioParam(
-        0.0, "running cost + w_c Σ max(0, threshold − d_i)²: rollouts entering the obstacle zone", "1/(m² s)"
+    "cost_weight": ScenarioParam(0.04, "running cost L = w‖σ₂ − p_g‖²", "1/(m² s)", minimum=0.0, maximum=MAX_WEIGHT),
+    "terminal_weight": ScenarioParam(
+        1.0, "terminal cost φ = w_T‖σ₂ − p_g‖² at T", "1/m²", minimum=0.0, maximum=MAX_WEIGHT
     ),
-    "T": ScenarioParam(30.0, "duration", "s"),
-    "dt": ScenarioParam(0.1, "time step Δt (explicit Euler)", "s"),
-    "tolerance": ScenarioParam(5.0, "success: centroid distance to goal at T within this", "m"),
+    "clearance_weight": ScenarioParam(
+        0.0,
+        "running cost + w_c Σ max(0, threshold − d_i)²: rollouts entering the obstacle zone",
+        "1/(m² s)",
+        minimum=0.0,
+        maximum=MAX_WEIGHT,
+    ),
+    "T": ScenarioParam(30.0, "duration", "s", positive=True),
+    "dt": ScenarioParam(0.1, "time step Δt (explicit Euler)", "s", positive=True),
+    "tolerance": ScenarioParam(5.0, "success: centroid distance to goal at T within this", "m", positive=True),
     **sampling_parameters(samples=2000, noise_variance=1.0, horizon=0, task_space=True),
 }
 
@@ -128,6 +146,13 @@ def build(values: dict, controller: str) -> Setup:
     n = values["agents"]
     if n < 1:
         raise ConfigError(f"platoon: agents={n} must be >= 1")
+    if n > WARN_AGENTS:
+        warnings.warn(
+            f"platoon: building the hierarchy of {n} agents symbolically takes about "
+            f"{159 * (n / 128) ** 3 / 60:.3g} min (≈ N³ growth) before any step is simulated",
+            ResourceUsageWarning,
+            stacklevel=2,
+        )
     if values["spacing"] <= 0:
         raise ConfigError(f"platoon: spacing={values['spacing']} must be > 0 (m)")
     names = [f"agent{i + 1}" for i in range(n)]

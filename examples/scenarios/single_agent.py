@@ -30,11 +30,11 @@ PARAMETERS = {
     **obstacle_parameters(),
     **hierarchy_parameters(),
     **cost_parameters(0.07, "p − p_g"),
-    "goal_kp": ScenarioParam(0.04, "goal task K_p (PD)", "1/s²"),
-    "goal_kd": ScenarioParam(0.05, "goal task K_d (PD)", "1/s"),
-    "T": ScenarioParam(10.0, "duration", "s"),
-    "dt": ScenarioParam(0.01, "time step Δt (explicit Euler)", "s"),
-    "tolerance": ScenarioParam(5.0, "success: distance to goal at T within this", "m"),
+    "goal_kp": ScenarioParam(0.04, "goal task K_p (PD)", "1/s²", minimum=0.0),
+    "goal_kd": ScenarioParam(0.05, "goal task K_d (PD)", "1/s", minimum=0.0),
+    "T": ScenarioParam(10.0, "duration", "s", positive=True),
+    "dt": ScenarioParam(0.01, "time step Δt (explicit Euler)", "s", positive=True),
+    "tolerance": ScenarioParam(5.0, "success: distance to goal at T within this", "m", positive=True),
     **sampling_parameters(),
 }
 

@@ -19,6 +19,7 @@ from pathlib import Path
 from ..errors import CampaignError, ConfigError
 from .executors import connect, execute_dask, execute_inline, execute_pool
 from .json_output import clean_json, dumps
+from .outdir import check_out_directory
 from .progress import Progress
 from .provenance import machine, versions
 from .report import write_report
@@ -42,6 +43,7 @@ def prepare_directory(root: Path, spec: CampaignSpec, resume: bool, force: bool)
     """Check ``root`` against ``spec``; returns "new", "resume" or "force". Raises before touching anything."""
     if resume and force:
         raise ConfigError("--resume and --force exclude each other: resume keeps finished trials, force deletes them")
+    check_out_directory(root)
     if root.exists() and not root.is_dir():
         raise ConfigError(f"--out {root} exists and is not a directory")
     old = read_record(root) if root.exists() else None

@@ -21,21 +21,50 @@ from ..controllers.pd import PD
 from ..errors import ConfigError
 from ..hierarchy import Hierarchy
 from ..params import parameter
+from ..simulate import check_run
 
 CONTROLLERS = ("pd", "pi", "ilqr")
+MAX_WEIGHT = 1e12  # cost weights above this overflow the rollouts' costs (‖e‖² ~ 1e3, summed over 1e5 steps)
+MAX_SAMPLES = 10**9  # 10⁹ rollouts need ≥ 12 GB for their costs and first-step noise alone
+MAX_STEPS = 10**7  # rollout horizons, in steps
 
 
 @dataclass(frozen=True)
 class ScenarioParam:
-    """One scenario parameter: its default (which fixes its type), unit and meaning."""
+    """One scenario parameter: its default (which fixes its type), unit and meaning.
+
+    ``minimum``/``maximum`` bound a number (or every entry of a list) inclusively; ``positive``
+    requires it to be > 0. They are checked with the type, before anything is built.
+    """
 
     default: object
     doc: str
     unit: str = ""
     choices: tuple | None = None
+    minimum: float | None = None
+    maximum: float | None = None
+    positive: bool = False
 
     def check(self, name: str, value):
-        """``value`` converted to this parameter's type, or a clear :class:`ConfigError`."""
+        """``value`` converted to this parameter's type and checked against its range, or a clear :class:`ConfigError`."""
+        out = self._typed(name, value)
+        numbers = out if isinstance(out, list) else [out] if isinstance(out, (int, float)) else []
+        unit = f" {self.unit}" if self.unit else ""
+        for v in numbers:
+            if isinstance(v, bool):
+                continue
+            if self.positive and not v > 0:
+                raise ConfigError(f"parameter {name!r} = {value!r} must be > 0{unit} ({self.doc})")
+            if self.minimum is not None and v < self.minimum:
+                raise ConfigError(f"parameter {name!r} = {value!r} must be >= {self.minimum:g}{unit} ({self.doc})")
+            if self.maximum is not None and v > self.maximum:
+                raise ConfigError(
+                    f"parameter {name!r} = {value!r} is above its limit {self.maximum:g}{unit} ({self.doc}); "
+                    f"larger values overflow or cannot run on one machine"
+                )
+        return out
+
+    def _typed(self, name: str, value):
         d = self.default
         if self.choices is not None and value not in self.choices:
             raise ConfigError(f"parameter {name!r} = {value!r} must be one of {list(self.choices)}")
@@ -121,7 +150,10 @@ class Scenario:
     def build(self, controller: str = "pd", overrides: Mapping[str, object] | None = None) -> Setup:
         if controller not in CONTROLLERS:
             raise ConfigError(f"controller {controller!r} is not one of {list(CONTROLLERS)}")
-        return self.build_fn(self.values(overrides), controller)
+        setup = self.build_fn(self.values(overrides), controller)
+        # everything a trial needs, checked now: a bad value fails before the first trial starts
+        check_run(setup.hierarchy, setup.x0, setup.T, setup.dt, setup.method, setup.params)
+        return setup
 
     def describe(self) -> dict:
         return {
@@ -226,17 +258,19 @@ def obstacle_parameters(
     """The obstacle task's parameters (defaults: the paper's scenarios)."""
     return {
         "obstacle_centre": ScenarioParam(list(centre), "obstacle centre c", "m"),
-        "obstacle_radius": ScenarioParam(radius, "obstacle radius r", "m"),
-        "safe_distance": ScenarioParam(safe_distance, "desired distance σ₁,d from the centre", "m"),
-        "threshold": ScenarioParam(threshold, "obstacle task active within this distance (and moving toward it)", "m"),
+        "obstacle_radius": ScenarioParam(radius, "obstacle radius r", "m", positive=True),
+        "safe_distance": ScenarioParam(safe_distance, "desired distance σ₁,d from the centre", "m", positive=True),
+        "threshold": ScenarioParam(
+            threshold, "obstacle task active within this distance (and moving toward it)", "m", positive=True
+        ),
         "activation": ScenarioParam("hard", "obstacle task activation", choices=("hard", "smooth")),
         "approach": ScenarioParam(
             approach,
             "'moving toward the obstacle' tested on the heading (reference code) or the velocity (safe when reversing)",
             choices=("heading", "velocity"),
         ),
-        "obstacle_kp": ScenarioParam(kp, "obstacle task K_p", "1/s²"),
-        "obstacle_kd": ScenarioParam(kd, "obstacle task K_d", "1/s"),
+        "obstacle_kp": ScenarioParam(kp, "obstacle task K_p", "1/s²", minimum=0.0),
+        "obstacle_kd": ScenarioParam(kd, "obstacle task K_d", "1/s", minimum=0.0),
     }
 
 
@@ -244,7 +278,9 @@ def hierarchy_parameters(damping: float = 0.0) -> dict[str, ScenarioParam]:
     """How the hierarchy is built: PD error rate, pseudo-inverse damping, projector."""
     return {
         "derivative": ScenarioParam("analytic", "PD error rate", choices=("analytic", "finite_difference")),
-        "damping": ScenarioParam(damping, "pseudo-inverse damping μ (0 = exact rank-revealing, the paper's)"),
+        "damping": ScenarioParam(
+            damping, "pseudo-inverse damping μ (0 = exact rank-revealing, the paper's)", minimum=0.0, maximum=1e6
+        ),
         "projector": ScenarioParam("successive", "null-space projector", choices=("successive", "augmented")),
     }
 
@@ -252,12 +288,22 @@ def hierarchy_parameters(damping: float = 0.0) -> dict[str, ScenarioParam]:
 def cost_parameters(weight: float, error: str = "e") -> dict[str, ScenarioParam]:
     """The goal level's cost weights used by :func:`goal_costs` (defaults: the paper's φ = L(x_T))."""
     return {
-        "cost_weight": ScenarioParam(weight, f"running cost L = w‖{error}‖²", "1/(m² s)"),
+        "cost_weight": ScenarioParam(
+            weight, f"running cost L = w‖{error}‖²", "1/(m² s)", minimum=0.0, maximum=MAX_WEIGHT
+        ),
         "terminal_weight": ScenarioParam(
-            weight, "terminal cost φ = w_T‖e‖² (w_T = cost_weight: the paper's φ = L(x_T))", "1/m²"
+            weight,
+            "terminal cost φ = w_T‖e‖² (w_T = cost_weight: the paper's φ = L(x_T))",
+            "1/m²",
+            minimum=0.0,
+            maximum=MAX_WEIGHT,
         ),
         "clearance_weight": ScenarioParam(
-            0.0, "running cost + w_c Σ max(0, threshold − d_i)²: rollouts entering the obstacle zone", "1/(m² s)"
+            0.0,
+            "running cost + w_c Σ max(0, threshold − d_i)²: rollouts entering the obstacle zone",
+            "1/(m² s)",
+            minimum=0.0,
+            maximum=MAX_WEIGHT,
         ),
     }
 
@@ -267,11 +313,21 @@ def sampling_parameters(
 ) -> dict[str, ScenarioParam]:
     """The parameters every scenario with a path-integral / iLQR level shares."""
     return {
-        "samples": ScenarioParam(samples, "path integral: Monte Carlo samples M per control step"),
-        "noise_variance": ScenarioParam(noise_variance, "path integral: noise variance ŝ² (ŝ = diffusion coefficient)"),
-        "alpha": ScenarioParam(alpha, "control cost weight α of (α/2)‖ũ‖²; λ = α ŝ²"),
+        "samples": ScenarioParam(
+            samples, "path integral: Monte Carlo samples M per control step", minimum=1, maximum=MAX_SAMPLES
+        ),
+        "noise_variance": ScenarioParam(
+            noise_variance, "path integral: noise variance ŝ² (ŝ = diffusion coefficient)", positive=True, maximum=1e6
+        ),
+        "alpha": ScenarioParam(
+            alpha, "control cost weight α of (α/2)‖ũ‖²; λ = α ŝ²", positive=True, maximum=MAX_WEIGHT
+        ),
         "horizon": ScenarioParam(
-            horizon, "path integral: rollout steps H; 0 = shrinking horizon to T (the paper's)", "steps"
+            horizon,
+            "path integral: rollout steps H; 0 = shrinking horizon to T (the paper's)",
+            "steps",
+            minimum=0,
+            maximum=MAX_STEPS,
         ),
         "importance_sampling": ScenarioParam(False, "path integral: sample around the warm-started nominal input"),
         "task_space": ScenarioParam(
@@ -279,8 +335,10 @@ def sampling_parameters(
             "path integral: act only in the row space of the level's task "
             "(u_k = Λ⁺Λ v), leaving the rest to the levels below",
         ),
-        "threads": ScenarioParam(0, "path integral: sampler threads (0 = all cores)"),
-        "ilqr_horizon": ScenarioParam(100, "iLQR: receding horizon H", "steps"),
-        "ilqr_max_iterations": ScenarioParam(20, "iLQR: iterations per control step"),
-        "ilqr_initial_noise": ScenarioParam(0.0, "iLQR: std of the noise in the first initial guess (0 = zeros)"),
+        "threads": ScenarioParam(0, "path integral: sampler threads (0 = all cores)", minimum=0, maximum=4096),
+        "ilqr_horizon": ScenarioParam(100, "iLQR: receding horizon H", "steps", minimum=1, maximum=MAX_STEPS),
+        "ilqr_max_iterations": ScenarioParam(20, "iLQR: iterations per control step", minimum=1, maximum=100_000),
+        "ilqr_initial_noise": ScenarioParam(
+            0.0, "iLQR: std of the noise in the first initial guess (0 = zeros)", minimum=0.0, maximum=1e6
+        ),
     }

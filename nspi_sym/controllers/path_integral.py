@@ -51,6 +51,8 @@ from ..errors import ConfigError, ModelError
 from ..params import ParameterSet
 from .base import ExternalController, Policy, scalar_cost
 
+MAX_NOISE_VARIANCE = 1e100  # beyond this, squared rollout states overflow float64
+
 
 class PathIntegral(ExternalController):
     """Path-integral controller for one hierarchy level.
@@ -117,6 +119,11 @@ class PathIntegral(ExternalController):
         for name, value in (("noise", noise), ("alpha", alpha), ("lam", lam)):
             if value is not None and not (np.isfinite(value) and value > 0):
                 raise ConfigError(f"{name}={value!r} must be a finite number > 0")
+        if noise is not None and noise**2 > MAX_NOISE_VARIANCE:
+            raise ConfigError(
+                f"noise variance ŝ² = {noise**2:.3g} is above {MAX_NOISE_VARIANCE:.0e}: the rollouts' squared states "
+                f"and costs would overflow to inf; ŝ is in input units per √s, choose a noise of the inputs' scale"
+            )
         given = sum(v is not None for v in (noise, alpha, lam))
         if given < 2:
             raise ConfigError("give two of noise (ŝ) or noise_variance (ŝ²), alpha (α), lam (λ); λ = α ŝ²")

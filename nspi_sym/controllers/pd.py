@@ -86,6 +86,18 @@ def _gain_value(value, what: str) -> np.ndarray:
         raise ConfigError(f"{what} has shape {arr.shape}; give a number, a vector or a square matrix")
     if not np.all(np.isfinite(arr)):
         raise ConfigError(f"{what}={arr.tolist()} must be finite")
+    if arr.ndim < 2 and np.any(arr < 0):
+        raise ConfigError(
+            f"{what}={arr.tolist()} must be >= 0: a negative gain drives the task away from its target "
+            f"(units: 1/s² for K_p, 1/s for K_d of a second-order task)"
+        )
+    if arr.ndim == 2 and arr.shape[0] == arr.shape[1]:
+        lowest = float(np.min(np.linalg.eigvalsh((arr + arr.T) / 2)))
+        if lowest < -1e-12 * max(1.0, float(np.max(np.abs(arr)))):
+            raise ConfigError(
+                f"{what} matrix has a symmetric part with eigenvalue {lowest:.3g} < 0; a gain matrix must be "
+                f"positive semidefinite (it would drive the task away from its target along that direction)"
+            )
     return arr
 
 
