@@ -557,3 +557,24 @@ def test_formation_offsets_parameter():
     h, target = fn(x, task.params.vector({"formation.offsets": [5, 6, 7, 8]}))
     np.testing.assert_array_equal(np.asarray(target).ravel(), [5, 6, 7, 8])
     np.testing.assert_array_equal(np.asarray(h).ravel(), [4, 4, 8, 8])
+
+
+def test_term_functions_check_their_arguments():
+    uni = models.unicycle()
+    obstacle = tasks.obstacle_distance(uni)
+    terms = derive(uni, obstacle.h, obstacle.params, name="obstacle")
+    p = terms.params.vector()
+    with pytest.raises(
+        ModelError, match=r"obstacle_Lambda: x has shape \(2,\); it needs 4 numbers \['px', 'py', 's', 'theta'\]"
+    ):
+        terms.Lambda([1.0, 2.0], p)
+    with pytest.raises(ModelError, match=r"obstacle_delta takes \(x, p\) with p = terms\.params\.vector\(\)"):
+        terms.delta([1.0, 2.0, 1.0, 0.0])
+    with pytest.raises(ModelError, match=r"obstacle_J: p has shape \(1,\); it needs \d+ numbers"):
+        terms.J([1.0, 2.0, 1.0, 0.0], [1.0])
+    with pytest.raises(ModelError, match=r"obstacle_h: x=.* must be 4 numbers"):
+        terms.h(["a", 2.0, 1.0, 0.0], p)
+    # a CasADi DM and a column are accepted; the Function's own methods are reachable
+    x = ca.DM([1.0, 2.0, 1.0, 0.0])
+    np.testing.assert_array_equal(np.asarray(terms.Lambda(x, p)), np.asarray(terms.Lambda(np.array(x), p)))
+    assert terms.Lambda.n_instructions() > 0 and terms.Lambda.name() == "obstacle_Lambda"

@@ -666,3 +666,24 @@ def test_one_compiled_call_evaluates_a_batch():
     )
     for i, x in enumerate(states):
         np.testing.assert_allclose(U[:, i], np.asarray(fn(x, [], [], p)[0]).ravel(), atol=1e-13)
+
+
+def test_a_level_must_be_a_pair():
+    uni = ns.models.unicycle()
+    with pytest.raises(ConfigError, match=r"level 1 must be a Level or a \(task, controller\) pair, got 3 elements"):
+        ns.Hierarchy(uni, [(tasks.position(uni), ns.PD(1.0, 1.0), 3)])
+    with pytest.raises(ConfigError, match=r"level 2 must be a Level or a \(task, controller\) pair, got Task"):
+        ns.Hierarchy(uni, [(tasks.position(uni), ns.PD(1.0, 1.0)), tasks.obstacle_distance(uni)])
+
+
+def test_one_external_controller_instance_on_two_levels_is_refused():
+    import casadi as ca
+
+    from nspi_sym.controllers.path_integral import PathIntegral
+
+    uni = ns.models.unicycle()
+    pi = PathIntegral(samples=4, noise_variance=0.1, alpha=1.0, running_cost=ca.SX(0.0))
+    with pytest.raises(ConfigError, match=r"levels 1 and 2 share one PathIntegral instance"):
+        ns.Hierarchy(uni, [(tasks.position(uni), pi), (tasks.obstacle_distance(uni), pi)])
+    shared_pd = ns.PD(1.0, 1.0)  # an inline controller holds no state: sharing it is fine
+    ns.Hierarchy(uni, [(tasks.obstacle_distance(uni), shared_pd), (tasks.position(uni), shared_pd)])

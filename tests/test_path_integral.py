@@ -319,6 +319,9 @@ def test_several_pi_levels_in_one_hierarchy():
         (dict(noise_variance=None, alpha=None), "two of"),
         (dict(running_cost=ca.SX.sym("x", 2)), "scalar"),
         (dict(running_cost=ca.MX.sym("m")), "MX"),
+        (dict(noise_variance=1e300), r"noise variance ŝ² = 1e\+300 is above 1e\+100"),
+        (dict(noise_variance=None, noise=1e60), r"noise variance ŝ² = 1e\+120 is above"),
+        (dict(samples=1e12), r"samples=1000000000000\.0 must be an integer >= 1"),
     ],
 )
 def test_bad_input_is_rejected(kwargs, match):

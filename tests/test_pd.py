@@ -240,3 +240,20 @@ def test_wrong_shape_gain_is_clear_error(kp, kd, pattern):
 def test_bad_pd_arguments(kwargs, pattern):
     with pytest.raises(ConfigError, match=pattern):
         ns.PD(**kwargs)
+
+
+@pytest.mark.parametrize(
+    "kp, kd, pattern",
+    [
+        (-1.0, 0.0, r"kp=-1\.0 must be >= 0: a negative gain drives the task away"),
+        (1.0, [0.5, -0.5], r"kd=\[0\.5, -0\.5\] must be >= 0"),
+        ([[1.0, 0.0], [0.0, -2.0]], 0.0, r"kp matrix has a symmetric part with eigenvalue -2 < 0"),
+    ],
+)
+def test_negative_gains_are_refused(kp, kd, pattern):
+    with pytest.raises(ConfigError, match=pattern):
+        ns.PD(kp, kd)
+
+
+def test_a_positive_semidefinite_gain_matrix_is_accepted():
+    ns.PD([[2.0, 1.0], [-1.0, 2.0]], 0.0)  # skew part allowed: symmetric part 2 I

@@ -149,6 +149,16 @@ def test_smooth_activation_override_builds_a_smooth_level():
         ({"importance_sampling": 2}, r"parameter 'importance_sampling' must be True or False"),
         ({"activation": "medium"}, r"parameter 'activation' = 'medium' must be one of \['hard', 'smooth'\]"),
         ({"derivative": 1}, r"parameter 'derivative' = 1 must be one of \['analytic', 'finite_difference'\]"),
+        ({"goal_kp": -1}, r"parameter 'goal_kp' = -1 must be >= 0 1/s²"),
+        ({"tolerance": -1}, r"parameter 'tolerance' = -1 must be > 0 m"),
+        ({"samples": 1e308}, r"parameter 'samples' = 1e\+308 is above its limit 1e\+09"),
+        ({"samples": 0}, r"parameter 'samples' = 0 must be >= 1"),
+        ({"horizon": 1e20}, r"parameter 'horizon' = 1e\+20 is above its limit 1e\+07 steps"),
+        ({"noise_variance": 1e300}, r"parameter 'noise_variance' = 1e\+300 is above its limit"),
+        ({"noise_variance": 0.0}, r"parameter 'noise_variance' = 0\.0 must be > 0"),
+        ({"cost_weight": 1e308}, r"parameter 'cost_weight' = 1e\+308 is above its limit 1e\+12"),
+        ({"obstacle_radius": -8.0}, r"parameter 'obstacle_radius' = -8\.0 must be > 0 m"),
+        ({"damping": -0.1}, r"parameter 'damping' = -0\.1 must be >= 0"),
     ],
 )
 def test_bad_overrides_are_clear_errors(overrides, pattern):
@@ -220,3 +230,41 @@ def test_parsed_assignment_is_type_checked_by_the_scenario():
     name, value = parse_assignment("spacing=[2, 3]")
     with pytest.raises(ConfigError, match=r"parameter 'spacing' must be a finite number, got \[2, 3\]"):
         sc.values({name: value})
+
+
+@pytest.mark.parametrize(
+    "name, overrides, pattern",
+    [
+        ("single-agent", {"T": 1e308}, r"T=1e\+308 s with dt=0\.01 s is inf steps"),
+        ("planar-arm", {"sharpness": -5.0}, r"parameter 'sharpness' = -5\.0 must be > 0 1/m"),
+        ("platoon", {"sharpness": -5.0}, r"parameter 'sharpness' = -5\.0 must be > 0 1/m"),
+        ("platoon", {"agents": 100_000}, r"parameter 'agents' = 100000 is above its limit 2000"),
+        ("two-agents", {"spacing_kd": -1.0}, r"parameter 'spacing_kd' = -1\.0 must be >= 0"),
+        ("planar-arm", {"terminal_weight": 1e300}, r"parameter 'terminal_weight' = 1e\+300 is above its limit"),
+    ],
+)
+def test_every_scenario_checks_its_ranges(name, overrides, pattern):
+    with pytest.raises(ConfigError, match=pattern):
+        scenarios.get(name).build("pd", overrides)
+
+
+def test_a_large_platoon_is_warned_about_with_a_time_estimate(monkeypatch):
+    """Building N agents costs ≈ N³; above WARN_AGENTS the estimate is printed before the build."""
+    from nspi_sym.scenarios import platoon
+    from nspi_sym.simulate import ResourceUsageWarning
+
+    monkeypatch.setattr(platoon, "WARN_AGENTS", 2)
+    with pytest.warns(ResourceUsageWarning, match=r"building the hierarchy of 3 agents symbolically takes about"):
+        scenarios.get("platoon").build("pd", {"agents": 3, "T": 1.0})
+
+
+def test_a_parameter_error_is_a_config_error_not_a_diverged_trial(tmp_path):
+    """cost_weight = 1e308 used to overflow every rollout cost inside the first trial, which was
+    stored as 'diverged'; now the campaign refuses it before it writes anything."""
+    from nspi_sym.campaigns.engine import run_campaign
+    from nspi_sym.campaigns.spec import make_spec
+
+    out = tmp_path / "c"
+    with pytest.raises(ConfigError, match=r"parameter 'cost_weight' = 1e\+308 is above its limit"):
+        run_campaign(make_spec("run", "single-agent", ["pi"], 1, 0, {"cost_weight": 1e308}), out, quiet=True)
+    assert not out.exists()
