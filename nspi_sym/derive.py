@@ -24,7 +24,7 @@ from .errors import DerivationError, ModelError
 from .params import ParameterSet
 from .system import ControlAffineSystem
 
-_ZERO_TOL = 1e-12
+_REL_TOL = 1e-9  # an input term cancelled to this fraction of its parts counts as zero
 
 
 def _free_symbols_check(system: ControlAffineSystem, expr: ca.SX, params: ParameterSet, what: str) -> None:
@@ -44,17 +44,61 @@ def _free_symbols_check(system: ControlAffineSystem, expr: ca.SX, params: Parame
         )
 
 
-def _rows_identically_zero(expr: ca.SX, inputs: list[ca.SX], samples: list[list[np.ndarray]]) -> list[bool]:
-    """For each row of ``expr``: True if it is zero structurally or at every sampled point."""
-    expr = ca.simplify(expr)
+def _rows_identically_zero(A: ca.SX, G: ca.SX, inputs: list[ca.SX], samples: list[list[np.ndarray]]) -> list[bool]:
+    """For each row i of L = A G (A = ∂φ/∂x of some φ, so L = L_G φ): True if it is identically zero.
+
+    Structure first: an entry that CasADi's simplification leaves structurally zero is zero.
+    A structurally nonzero entry L_ik = Σ_j A_ij G_jk is zero only if at every sample it is
+    below ``_REL_TOL`` times the size of its own terms, Σ_j |A_ij| |G_jk|: that is cancellation
+    (sin²θ + cos²θ − 1, terms that cancel across the sum), whatever the scale of the map, so
+    h = 10⁻¹³ x₁ or exp(−‖p − c‖²/8) far from c (values ~1e-22) keep their input terms. An
+    entry whose terms are all exactly 0 at every sample (underflow) is taken as structure says:
+    nonzero. Samples: states in [−2, 2] and at magnitudes 10⁻³..10³, parameters around their
+    defaults (see :func:`_samples`).
+    """
+    L = ca.simplify(ca.mtimes(A, G))
+    m, nu = L.size1(), L.size2()
+    structural = [[L[i, k].is_zero() for k in range(nu)] for i in range(m)]
+    fun = ca.Function("zero_probe", inputs, [L, A, G])
+    cancelled = np.ones((m, nu), dtype=bool)
+    seen_scale = np.zeros((m, nu), dtype=bool)
+    for point in samples:
+        Lv, Av, Gv = (np.asarray(o.full(), dtype=float) for o in fun(*point))
+        scale = np.abs(Av) @ np.abs(Gv)
+        with np.errstate(invalid="ignore"):
+            small = np.abs(Lv) <= _REL_TOL * scale
+        seen_scale |= scale > 0
+        cancelled &= small | ~np.isfinite(Lv)
     rows = []
-    fun = ca.Function("zero_probe", inputs, [expr])
-    values = [np.abs(fun(*point).full()) for point in samples]
-    for i in range(expr.size1()):
-        structural = all(expr[i, j].is_zero() for j in range(expr.size2()))
-        numeric = all(float(np.max(v[i, :])) <= _ZERO_TOL for v in values) if expr.size2() else True
-        rows.append(structural or numeric)
+    for i in range(m):
+        zero = True
+        for k in range(nu):
+            if structural[i][k]:
+                continue
+            if not (seen_scale[i, k] and cancelled[i, k]):
+                zero = False
+        rows.append(zero)
     return rows
+
+
+def _samples(system: ControlAffineSystem, params: ParameterSet, count: int = 16) -> list[list[np.ndarray]]:
+    """Probe points for :func:`_rows_identically_zero`: ``count`` states uniform in [−2, 2], as
+    many with random signs and magnitudes log-uniform in [10⁻³, 10³]; parameters around their
+    defaults (±0.5, then ±50 %)."""
+    rng = np.random.default_rng(20240517)
+    out = []
+    for k in range(2 * count):
+        if k < count:
+            x = rng.uniform(-2.0, 2.0, system.nx)
+        else:
+            x = rng.choice([-1.0, 1.0], system.nx) * 10.0 ** rng.uniform(-3.0, 3.0, system.nx)
+        point = [x]
+        if params.size:
+            base = params.vector()
+            delta = rng.uniform(-0.5, 0.5, params.size) if k < count else base * rng.uniform(-0.5, 0.5, params.size)
+            point.append(base + delta)
+        out.append(point)
+    return out
 
 
 class SingularTermsWarning(RuntimeWarning):
@@ -182,23 +226,18 @@ def derive(system: ControlAffineSystem, h, params: ParameterSet | None = None, n
     all_params.merge(params)
     x, f, G = system.x, system.f, system.G
     inputs = [x] + ([all_params.symbol] if all_params.size else [])
-    rng = np.random.default_rng(20240517)
-    samples = []
-    for _ in range(16):
-        point = [rng.uniform(-2.0, 2.0, system.nx)]
-        if all_params.size:
-            point.append(all_params.vector() + rng.uniform(-0.5, 0.5, all_params.size))
-        samples.append(point)
+    samples = _samples(system, all_params)
 
     dh = ca.jacobian(h, x)
     Lg_h = ca.mtimes(dh, G)
-    zero1 = _rows_identically_zero(Lg_h, inputs, samples)
+    zero1 = _rows_identically_zero(dh, G, inputs, samples)
     Lf_h = ca.mtimes(dh, f)
     if not any(zero1):
         degree, delta, Lam = 1, Lf_h, Lg_h
     elif all(zero1):
-        Lg_Lf_h = ca.mtimes(ca.jacobian(Lf_h, x), G)
-        zero2 = _rows_identically_zero(Lg_Lf_h, inputs, samples)
+        dLf_h = ca.jacobian(Lf_h, x)
+        Lg_Lf_h = ca.mtimes(dLf_h, G)
+        zero2 = _rows_identically_zero(dLf_h, G, inputs, samples)
         if any(zero2):
             bad = [i for i, z in enumerate(zero2) if z]
             raise DerivationError(
@@ -210,8 +249,8 @@ def derive(system: ControlAffineSystem, h, params: ParameterSet | None = None, n
     else:
         first = [i for i, z in enumerate(zero1) if not z]
         rest = [i for i, z in enumerate(zero1) if z]
-        Lg_Lf_rest = ca.mtimes(ca.jacobian(Lf_h[rest], x), G)
-        unreached = [i for i, z in zip(rest, _rows_identically_zero(Lg_Lf_rest, inputs, samples)) if z]
+        zero_rest = _rows_identically_zero(ca.jacobian(Lf_h[rest], x), G, inputs, samples)
+        unreached = [i for i, z in zip(rest, zero_rest) if z]
         if unreached:
             raise DerivationError(
                 f"task map {name!r}: rows {unreached} have L_G h ≡ 0 and L_G L_f h ≡ 0 on system "

@@ -578,3 +578,42 @@ def test_term_functions_check_their_arguments():
     x = ca.DM([1.0, 2.0, 1.0, 0.0])
     np.testing.assert_array_equal(np.asarray(terms.Lambda(x, p)), np.asarray(terms.Lambda(np.array(x), p)))
     assert terms.Lambda.n_instructions() > 0 and terms.Lambda.name() == "obstacle_Lambda"
+
+
+# ----------------------------------------------------------------------------- relative degree: scale-free decision
+def _chain_with_bump():
+    """ẋ1 = x2 + exp(−(x1 − 20)²) u, ẋ2 = u: L_G x1 = exp(−(x1 − 20)²) ≠ 0 (≈ 1e-210 where the old
+    probe sampled, x1 ∈ [−2, 2], so it was classed as relative degree 2)."""
+    x, u = ca.SX.sym("x", 2), ca.SX.sym("u")
+    G = ca.vertcat(ca.exp(-((x[0] - 20) ** 2)), 1)
+    return nspi_sym.ControlAffineSystem(x, u, ca.vertcat(x[1], 0), G, name="bump")
+
+
+def test_relative_degree_one_however_small_the_input_term():
+    system = _chain_with_bump()
+    terms = derive(system, system.x[0])
+    assert terms.relative_degree == 1
+    np.testing.assert_allclose(float(terms.Lambda([20.0, 0.0])), 1.0)
+
+
+@pytest.mark.parametrize("scale", [1.0, 1e-13, 1e-200])
+def test_relative_degree_does_not_depend_on_the_scale_of_the_map(scale):
+    """h = s·exp(−‖p − c‖²/8), c = (20, 0), on the unicycle: ≈ 1e-22·s at the probe states."""
+    uni = models.unicycle()
+    p = uni.select("position")
+    h = scale * ca.exp(-ca.sumsqr(p - ca.DM([20.0, 0.0])) / 8)
+    assert derive(uni, h).relative_degree == 2
+    assert derive(uni, scale * p[0]).relative_degree == 2
+
+
+def test_cancelled_input_terms_still_count_as_zero():
+    """L_G h = ((x₁ + 1)² − x₁² − 2x₁) − 1: zero, though not structurally (CasADi does not expand
+    the square); the rounding residue (up to ~1e-10 at |x₁| = 10³) is far below the relative
+    tolerance times the size of its terms, so h has relative degree 2."""
+    x, u = ca.SX.sym("x", 2), ca.SX.sym("u")
+    G = ca.vertcat((x[0] + 1) ** 2 - x[0] ** 2 - 2 * x[0], 1)
+    system = nspi_sym.ControlAffineSystem(x, u, ca.vertcat(x[1], 0), G, name="hidden_zero")
+    terms = derive(system, x[0] - x[1])
+    assert terms.relative_degree == 2
+    L_G_h = ca.simplify(ca.mtimes(ca.jacobian(x[0] - x[1], x), G))
+    assert not L_G_h.is_zero()  # so the decision was numerical, relative to the size of the terms
