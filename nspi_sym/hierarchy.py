@@ -30,6 +30,13 @@ controllers), but only a projector where every a_i ∈ {0, 1} (and Λ has full r
 transition band strict priority is approximate. The augmented projector cannot blend (I − Λ̄⁺Λ̄
 does not change when a row is scaled), so a smooth level above the last is refused there.
 
+Singular points: where a level's derived terms are undefined (Λ_k, δ_k, L_f h_k or its
+activation not finite, e.g. a distance task at its centre, where ∂‖p − c‖/∂p = (p − c)/‖p − c‖
+is 0/0) the level is inactive: it contributes no input and no projection there (its Λ_k, δ_k
+and activation are taken as 0), whatever the pseudo-inverse; :func:`nspi_sym.simulate` warns
+(:class:`~nspi_sym.derive.SingularTermsWarning`) once per level and simulation, with the time
+and the state. ``Hierarchy.defined`` is the K × 1 indicator.
+
 Everything is one SX expression, so the whole hierarchy evaluates as one compiled call.
 A level's controller takes part in one of two ways (the protocol of
 :mod:`nspi_sym.controllers.base`; the hierarchy imports no controller):
@@ -73,6 +80,17 @@ class Level:
             if not all(isinstance(t, Task) for t in tasks):
                 raise ConfigError("Level.task must be a Task or a list of Tasks")
             self.task = stack(tasks)
+
+
+def _all_finite(parts: list[ca.SX]) -> ca.SX:
+    """1 where every entry of ``parts`` is finite, else 0 (SX; NaN and ±inf fail |v| < inf)."""
+    ok = ca.SX(1)
+    for part in parts:
+        for i in range(part.numel()):
+            entry = part[i]
+            if not entry.is_constant():
+                ok = ca.logic_and(ok, ca.fabs(entry) < np.inf)
+    return ok
 
 
 def _as_level(value, index: int) -> Level:
@@ -196,7 +214,7 @@ class Hierarchy:
         system = self.system
         nu = system.nu
         I = ca.SX.eye(nu)
-        mem_parts, mem_next_parts, v_parts = [], [], []
+        mem_parts, mem_next_parts, v_parts, defined_parts = [], [], [], []
         gains = []
         n_ext = 0
         for k, lv in enumerate(levels):
@@ -215,8 +233,12 @@ class Hierarchy:
             a = task.activation if task.activation is not None else ca.SX.ones(m, 1)
             sigma = terms.expr["h"]
             err = task.target - sigma
-            Lam = terms.expr["Lambda"]
-            delta = terms.expr["delta"]
+            # where the level's terms are undefined (a singular point of h) the level is inactive
+            defined = _all_finite([terms.expr["Lambda"], terms.expr["delta"], terms.expr["hdot"], a])
+            defined_parts.append(defined)
+            Lam = ca.if_else(defined, terms.expr["Lambda"], ca.SX.zeros(m, nu))
+            delta = ca.if_else(defined, terms.expr["delta"], ca.SX.zeros(m, 1))
+            a = ca.if_else(defined, a, ca.SX.zeros(m, 1))
             Lam_used = ca.mtimes(ca.diag(a), Lam)
             # hard: Λ_a⁺ of the activated rows; smooth: Λ⁺ with the rows blended by a
             inv = self._pinv(Lam if task.smooth else Lam_used)
@@ -237,7 +259,7 @@ class Hierarchy:
                 gains += law.parameters
                 mem_parts += law.memory
                 mem_next_parts += law.memory_next
-                entry.u = law.u
+                entry.u = ca.if_else(defined, law.u, ca.SX.zeros(nu, 1))
             else:
                 raise ConfigError(
                     f"level {k + 1} ({task.name}): controller {ctrl!r} is not a PD, PathIntegral or ILQR controller "
@@ -275,6 +297,7 @@ class Hierarchy:
                 inv = self._pinv(Lbar)
                 self._stacked_inverses.append(inv)
                 entry.N = I - ca.mtimes(inv.matrix, Lbar)
+        self.defined = ca.vertcat(*defined_parts)  # K × 1: 1 where level k's terms are finite
         self.mem = ca.vertcat(*mem_parts) if mem_parts else ca.SX(0, 1)
         self.mem_next = ca.vertcat(*mem_next_parts) if mem_next_parts else ca.SX(0, 1)
         self.v = ca.vertcat(*v_parts) if v_parts else ca.SX(0, 1)

@@ -27,6 +27,7 @@ import casadi as ca
 import numpy as np
 
 from .codegen.compile import BufferedCall, cache_dir, compile_function
+from .derive import SingularTermsWarning
 from .errors import ConfigError
 from .hierarchy import Hierarchy
 
@@ -120,9 +121,9 @@ def _step_function(h: Hierarchy, method: str) -> ca.Function:
     return ca.Function(
         f"{h.name}_step_{method}",
         [x, mem, v, p, dt, lo, hi],
-        [x_next, u, h.mem_next],
+        [x_next, u, h.mem_next, h.defined],
         ["x", "mem", "v", "p", "dt", "u_min", "u_max"],
-        ["x_next", "u", "mem_next"],
+        ["x_next", "u", "mem_next", "defined"],
     )
 
 
@@ -303,6 +304,23 @@ def _duration(seconds: float) -> str:
     return f"{seconds / 86400:.3g} days"
 
 
+def _warn_singular(h: Hierarchy, defined: np.ndarray, warned: set[int], t: float, x: np.ndarray) -> None:
+    """One :class:`SingularTermsWarning` per level and simulation where its terms are undefined."""
+    for k in np.flatnonzero(defined == 0):
+        if k in warned:
+            continue
+        warned.add(int(k))
+        names = h.system.state_names
+        state = ", ".join(f"{n}={v:.6g}" for n, v in zip(names, x))
+        warnings.warn(
+            f"level {k + 1} (task {h.levels[k].task.name!r}) is undefined at t = {t:g} s, state [{state}]: its Λ or "
+            f"δ is not finite there (a singular point of its task map, e.g. a distance at its centre); the level "
+            f"is inactive at such states (no input, no projection). Warned once per simulation",
+            SingularTermsWarning,
+            stacklevel=3,
+        )
+
+
 def simulate(
     hierarchy: Hierarchy,
     x0,
@@ -365,6 +383,7 @@ def simulate(
     ms = np.empty(n_steps)
     X[0] = x
     dt_arr = np.array([dt])
+    warned: set[int] = set()
     try:
         for i in range(n_steps + 1):
             err, act, clear = diag(X[i], mem, v, p)
@@ -377,8 +396,10 @@ def simulate(
                     v[e.external_slice] = pol.command(i, i * dt, X[i], mem, v=v)
                 else:
                     v[e.external_slice] = pol.command(i, i * dt, X[i], mem)
-            x_next, u, mem_next = step(X[i], mem, v, p, dt_arr, lo, hi)
+            x_next, u, mem_next, defined = step(X[i], mem, v, p, dt_arr, lo, hi)
             ms[i] = (time.perf_counter() - t0) * 1e3
+            if not defined.all():
+                _warn_singular(h, defined, warned, i * dt, X[i])
             U[i] = u
             if not np.all(np.isfinite(x_next)):
                 raise FloatingPointError(

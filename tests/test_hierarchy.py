@@ -687,3 +687,51 @@ def test_one_external_controller_instance_on_two_levels_is_refused():
         ns.Hierarchy(uni, [(tasks.position(uni), pi), (tasks.obstacle_distance(uni), pi)])
     shared_pd = ns.PD(1.0, 1.0)  # an inline controller holds no state: sharing it is fine
     ns.Hierarchy(uni, [(tasks.obstacle_distance(uni), shared_pd), (tasks.position(uni), shared_pd)])
+
+
+# ----------------------------------------------------------------------------- singular points
+@pytest.mark.parametrize("damping", [0.0, 0.1])
+@pytest.mark.parametrize("projector", ["successive", "augmented"])
+def test_a_level_is_inactive_where_its_terms_are_undefined(projector, damping):
+    """At the obstacle centre ∂‖p − c‖/∂p = 0/0: the level contributes nothing, so u is the goal
+    level's alone (the damped inverse used to turn the NaN into a NaN input)."""
+    import casadi as ca
+
+    uni = ns.models.unicycle()
+    p = uni.select("position")
+    distance = ns.Task("dist", h=ca.norm_2(p - ca.DM(C)), target=[12.0])
+    goal = tasks.position(uni, goal=[40.0, 0.0])
+    h = ns.Hierarchy(uni, [(distance, ns.PD(3.0, 1.0)), (goal, ns.PD(0.04, 0.05))], projector, damping)
+    alone = ns.Hierarchy(uni, [(tasks.position(uni, goal=[40.0, 0.0]), ns.PD(0.04, 0.05))], damping=damping)
+    centre = np.array([C[0], C[1], 1.0, 0.3])
+    args = (np.zeros(h.n_mem), np.zeros(h.n_v), h.parameter_vector())
+    u = np.asarray(h.control_function()(centre, *args)[0]).ravel()
+    u_alone = np.asarray(alone.control_function()(centre, np.zeros(0), np.zeros(0), alone.parameter_vector())[0])
+    np.testing.assert_allclose(u, u_alone.ravel(), rtol=1e-12, atol=1e-15)
+    defined = ca.Function("d", h.inputs, [h.defined])
+    np.testing.assert_array_equal(np.asarray(defined(centre, *args)).ravel(), [0.0, 1.0])
+    np.testing.assert_array_equal(np.asarray(defined(centre + [1.0, 0, 0, 0], *args)).ravel(), [1.0, 1.0])
+
+
+def test_simulate_warns_once_per_level_with_the_state():
+    from nspi_sym.derive import SingularTermsWarning
+
+    setup = scenarios.get("single-agent").build("pd", {"T": 0.05})
+    start = np.array([20.0, 0.0, 0.0, 0.0])  # at the centre, at rest: stays there for a few steps
+    with pytest.warns(SingularTermsWarning) as record:
+        r = ns.simulate(setup.hierarchy, start, 0.05, 0.01)
+    ours = [w for w in record if issubclass(w.category, SingularTermsWarning)]
+    assert len(ours) == 1
+    message = str(ours[0].message)
+    assert "level 1 (task 'obstacle') is undefined at t = 0 s, state [px=20, py=0, s=0, theta=0]" in message
+    assert np.all(np.isfinite(r.x)) and np.all(np.isfinite(r.u))
+
+
+def test_term_functions_warn_at_a_singular_point():
+    from nspi_sym.derive import SingularTermsWarning
+
+    setup = scenarios.get("single-agent").build("pd")
+    terms = setup.hierarchy.levels[0].terms
+    with pytest.warns(SingularTermsWarning, match=r"obstacle_Lambda is undefined \(non-finite\) at x = \[20\.0, 0\.0"):
+        value = terms.Lambda([20.0, 0.0, 1.0, 0.0], terms.params.vector())
+    assert np.all(np.isnan(np.asarray(value)))  # the value itself stays NaN: no number is made up
