@@ -25,9 +25,11 @@ active rows of δ_j + Λ_j u by at most (μ/2) Σ_{k>j} ‖Δu_k‖.
 Activation (set-based tasks): with a hard 0/1 activation a = diag(a_i), a level uses Λ_a =
 diag(a)Λ, u_k = Λ_a⁺ diag(a)(…) and I − Λ_a⁺Λ_a, so an inactive row contributes no input and
 no projection, exactly. With a smooth activation (``Task.smooth``) the level blends instead:
-u_k = Λ⁺ diag(a)(…) and factor I − Λ⁺ diag(a) Λ: continuous in the state (for gradient-based
-controllers), but only a projector where every a_i ∈ {0, 1} (and Λ has full row rank); in the
-transition band strict priority is approximate. The augmented projector cannot blend (I − Λ̄⁺Λ̄
+u_k = Λ⁺ diag(a)(…) and factor I − P_a with P_a the layer-cake blend of the projectors onto the
+rows of Λ (:func:`nspi_sym.linalg.blended_projection`): symmetric, 0 ≼ P_a ≼ I, so the factor
+never amplifies the lower levels (‖I − P_a‖ ≤ 1), continuous in the state (for gradient-based
+controllers), and a projector where every a_i ∈ {0, 1}; for rows that share no input it is
+I − Λ⁺ diag(a) Λ. In the transition band strict priority is approximate. The augmented projector cannot blend (I − Λ̄⁺Λ̄
 does not change when a row is scaled), so a smooth level above the last is refused there.
 
 Singular points: where a level's derived terms are undefined (Λ_k, δ_k, L_f h_k or its
@@ -61,7 +63,7 @@ import numpy as np
 
 from .derive import TaskTerms, derive
 from .errors import ConfigError, DerivationError, ModelError
-from .linalg import PseudoInverse
+from .linalg import PseudoInverse, blended_projection
 from .params import ParameterSet
 from .system import ControlAffineSystem
 from .task import Task, stack
@@ -242,8 +244,16 @@ class Hierarchy:
             Lam_used = ca.mtimes(ca.diag(a), Lam)
             # hard: Λ_a⁺ of the activated rows; smooth: Λ⁺ with the rows blended by a
             inv = self._pinv(Lam if task.smooth else Lam_used)
-            factor = I - ca.mtimes(inv.matrix, Lam_used)
-            apply = (lambda P, Ls: lambda w: w - P.apply(ca.mtimes(Ls, w)))(inv, Lam_used)
+            if task.smooth:  # I − P_a, the layer-cake blend: symmetric, a contraction for every a
+                try:
+                    blend, blend_apply = blended_projection(Lam, a, self._pinv, terms.expr["Lambda"])
+                except ConfigError as exc:
+                    raise ConfigError(f"level {k + 1} (task {task.name!r}): {exc}") from None
+                factor = I - blend
+                apply = (lambda B: lambda w: w - B(w))(blend_apply)
+            else:
+                factor = I - ca.mtimes(inv.matrix, Lam_used)
+                apply = (lambda P, Ls: lambda w: w - P.apply(ca.mtimes(Ls, w)))(inv, Lam_used)
             entry = LevelTerms(k, task, ctrl, terms, a, Lam_used, delta, sigma, err)
             if getattr(ctrl, "external", False):
                 self.params.merge(getattr(ctrl, "params", ParameterSet()))

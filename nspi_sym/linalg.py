@@ -16,7 +16,11 @@ Both branches of SX ``if_else`` are evaluated, so every division is guarded insi
 
 from __future__ import annotations
 
+import itertools
+
 import casadi as ca
+
+from .errors import ConfigError
 
 _TINY = 1e-24  # squared row norms below this count as zero rows
 
@@ -131,3 +135,87 @@ def _cholesky_solve(L: list[list], B: ca.SX) -> ca.SX:
 def pinv(A: ca.SX, damping: float = 0.0, rank_tol: float = 1e-9) -> ca.SX:
     """Robust pseudo-inverse matrix: damped when ``damping`` > 0, exact rank-revealing otherwise."""
     return PseudoInverse(A, damping, rank_tol).matrix
+
+
+MAX_COUPLED_ROWS = 6  # a blend over c coupled rows sums 2^c − 1 projectors
+
+
+def blended_projection(A: ca.SX, a: ca.SX, inverse, structure: ca.SX | None = None):
+    """P_a, the activation-blended projection onto the rows of ``A`` (m × n) with weights
+    ``a`` ∈ [0, 1]^m, as ``(matrix, apply)`` with ``apply(w)`` = P_a w.
+
+    Layer-cake form: with the activations sorted, a_(1) ≥ … ≥ a_(m), and P_k the orthogonal
+    projector onto the rows of the k most active,
+
+        P_a = Σ_k (a_(k) − a_(k+1)) P_k   (a_(m+1) = 0),
+
+    written without sorting as Σ_S w_S P_S over the nonempty row sets S with
+    w_S = max(0, min_{i∈S} a_i − max_{j∉S} a_j). A convex combination (Σ w_S = max a ≤ 1) of
+    orthogonal projectors, so P_a is symmetric with eigenvalues in [0, 1] and I − P_a is a
+    contraction (‖I − P_a‖ ≤ 1) for every a; P_a is continuous in a and is the projector onto
+    the active rows where every a_i ∈ {0, 1}. (The plain blend A⁺ diag(a) A is neither
+    symmetric nor bounded: norm ≈ 500 for rows [1, 0], [1, 10⁻³] at a = (1, 0.5).) Rows whose
+    entries share no column of ``structure`` (default ``A``) are orthogonal, so the sum splits
+    over the groups of coupled rows; a group of one row gives a_i A_i⁺ A_i. ``inverse(B)``
+    returns the :class:`PseudoInverse` of a row subset B (damped or exact); with damping
+    μ > 0 each P_S = B⁺_μ B still has eigenvalues in [0, 1).
+    """
+    m, n = A.shape
+    structure = A if structure is None else structure
+    groups = _coupled_row_groups(structure)
+    big = [g for g in groups if len(g) > MAX_COUPLED_ROWS]
+    if big:
+        raise ConfigError(
+            f"rows {big[0]} of a smoothly activated task are coupled (they share inputs); blending more than "
+            f"{MAX_COUPLED_ROWS} coupled rows needs 2^{len(big[0])} − 1 projectors: split the task or use a hard activation"
+        )
+    terms = []  # (weight, rows, pseudo-inverse)
+    for group in groups:
+        for size in range(1, len(group) + 1):
+            for subset in itertools.combinations(group, size):
+                rest = [j for j in group if j not in subset]
+                low = a[subset[0]]
+                for i in subset[1:]:
+                    low = ca.fmin(low, a[i])
+                high = ca.SX(0)
+                for j in rest:
+                    high = ca.fmax(high, a[j])
+                weight = ca.fmax(0, low - high)
+                rows = list(subset)
+                terms.append((weight, rows, inverse(A[rows, :])))
+
+    def apply(w: ca.SX) -> ca.SX:
+        out = ca.SX.zeros(n, w.size2())
+        for weight, rows, inv in terms:
+            out += weight * inv.apply(ca.mtimes(A[rows, :], w))
+        return out
+
+    matrix = ca.SX.zeros(n, n)
+    for weight, rows, inv in terms:
+        matrix += weight * ca.mtimes(inv.matrix, A[rows, :])
+    return matrix, apply
+
+
+def _coupled_row_groups(A: ca.SX) -> list[list[int]]:
+    """The rows of A grouped so that rows of different groups share no structurally nonzero column."""
+    m, n = A.shape
+    parent = list(range(m))
+
+    def find(i):
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    owner: dict[int, int] = {}
+    for i in range(m):
+        for k in range(n):
+            if not A[i, k].is_zero():
+                if k in owner:
+                    parent[find(i)] = find(owner[k])
+                else:
+                    owner[k] = i
+    groups: dict[int, list[int]] = {}
+    for i in range(m):
+        groups.setdefault(find(i), []).append(i)
+    return list(groups.values())

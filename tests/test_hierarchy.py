@@ -735,3 +735,63 @@ def test_term_functions_warn_at_a_singular_point():
     with pytest.warns(SingularTermsWarning, match=r"obstacle_Lambda is undefined \(non-finite\) at x = \[20\.0, 0\.0"):
         value = terms.Lambda([20.0, 0.0, 1.0, 0.0], terms.params.vector())
     assert np.all(np.isnan(np.asarray(value)))  # the value itself stays NaN: no number is made up
+
+
+# ----------------------------------------------------------------------------- smooth blend is a contraction
+def _blend_factor(a_values, damping=0.0):
+    """Factor of a smooth level with rows [1, 0], [1, 1e-3] (ẋ = u in the plane) at activations a."""
+    import casadi as ca
+
+    x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 2)
+    plane = ns.ControlAffineSystem(x, u, ca.SX.zeros(2, 1), ca.SX.eye(2), name="plane")
+    a = ns.parameter("a", [0.0, 0.0])
+    task = ns.Task("pair", h=ca.vertcat(x[0], x[0] + 1e-3 * x[1]), target=[0.0, 0.0], activation=a, smooth=True)
+    task.params.add(a)
+    rest = ns.Task("rest", h=x, target=[0.0, 0.0])
+    h = ns.Hierarchy(plane, [(task, ns.PD(1.0)), (rest, ns.PD(1.0))], damping=damping)
+    F = ca.Function("F", h.inputs, [h.levels[0].factor])
+    values = h.parameter_vector({"a": a_values})
+    return np.asarray(F(np.zeros(2), np.zeros(h.n_mem), np.zeros(h.n_v), values))
+
+
+@pytest.mark.parametrize("damping", [0.0, 1e-3])
+def test_smooth_factor_is_a_symmetric_contraction(damping):
+    """The plain blend I − Λ⁺ diag(a) Λ has norm ≈ 500 here; the layer-cake blend is symmetric with
+    eigenvalues in [0, 1], so it never amplifies the lower levels' inputs."""
+    Lam = np.array([[1.0, 0.0], [1.0, 1e-3]])
+    plain = np.eye(2) - np.linalg.pinv(Lam) @ np.diag([1.0, 0.5]) @ Lam
+    assert np.linalg.norm(plain, 2) > 400  # the bug this replaces
+    rng = np.random.default_rng(14)
+    for a in [(1.0, 0.5), (0.5, 1.0), (0.3, 0.3), *rng.uniform(0, 1, (20, 2))]:
+        F = _blend_factor(list(a), damping)
+        np.testing.assert_allclose(F, F.T, atol=1e-12)
+        eig = np.linalg.eigvalsh((F + F.T) / 2)
+        assert eig.min() >= -1e-12 and eig.max() <= 1 + 1e-12, (a, eig)
+
+
+def test_smooth_factor_is_the_projector_at_hard_activations_and_continuous():
+    lam1 = np.array([[1.0, 0.0]])
+    np.testing.assert_allclose(_blend_factor([1.0, 0.0]), np.eye(2) - np.linalg.pinv(lam1) @ lam1, atol=1e-12)
+    lam2 = np.array([[1.0, 1e-3]])
+    np.testing.assert_allclose(_blend_factor([0.0, 1.0]), np.eye(2) - np.linalg.pinv(lam2) @ lam2, atol=1e-9)
+    np.testing.assert_allclose(_blend_factor([1.0, 1.0]), np.zeros((2, 2)), atol=1e-9)
+    np.testing.assert_allclose(_blend_factor([0.0, 0.0]), np.eye(2), atol=1e-15)
+    # continuous where the two activations cross (the order of the layers swaps there)
+    below, above = _blend_factor([0.5 - 1e-9, 0.5]), _blend_factor([0.5 + 1e-9, 0.5])
+    np.testing.assert_allclose(below, above, atol=1e-8)
+
+
+def test_smooth_rows_without_shared_inputs_keep_the_plain_blend():
+    """Two agents' obstacle rows share no input: the blend is I − Λ⁺ diag(a) Λ, as before."""
+    import casadi as ca
+
+    h = rebuild(scenarios.get("two-agents").build("pd", {"activation": "smooth"}).hierarchy)
+    e = h.levels[0]
+    Lam, a = e.terms.expr["Lambda"], e.activation
+    plain = ca.SX.eye(h.system.nu) - ca.mtimes([ns.linalg.pinv(Lam), ca.diag(a), Lam])
+    f = ca.Function("f", h.inputs, [e.factor, plain])
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        x = two_agent_state(rng)
+        new, old = f(x, np.zeros(h.n_mem), np.zeros(h.n_v), h.parameter_vector())
+        np.testing.assert_allclose(np.asarray(new), np.asarray(old), atol=1e-12)
