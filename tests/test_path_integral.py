@@ -342,3 +342,85 @@ def test_cost_of_foreign_symbols_or_input_is_rejected():
     h = ns.Hierarchy(system, [(goal, uses_u)])
     with pytest.raises(ModelError, match="input u"):
         uses_u.bind(h, 0)
+
+
+# ----------------------------------------------------------------------------- importance sampling, exactly
+def brute_force_importance_sampling(h, x0, noise, nominal, dt, pi, p, level, task_space):
+    """One importance-sampled PI step in NumPy: corrected costs S̃_j, the updated nominal of every
+    step of the horizon and the applied (projected) input.
+
+    S̃_j = Σ_t [L(x_{t+1}) Δt + α ŝ ū_t·ε_{j,t} √Δt + (α/2)‖ū_t‖² Δt] + φ(x_H), rollouts driven by
+    v_t = ū_t + ŝ ε_{j,t}/√Δt; ū_t ← ū_t + (ŝ/√Δt) Σ_j w_j ε_{j,t}."""
+    control = h.control_function()
+    system = h.system
+    xdot = ca.Function("xdot", [system.x, system.u], [system.f + ca.mtimes(system.G, system.u)])
+    L = ca.Function("L", [system.x, h.p], [pi.running_cost])
+    phi = ca.Function("phi", [system.x, h.p], [pi.terminal_cost])
+    M, H, _ = noise.shape
+    s_hat, alpha = pi.noise, pi.alpha
+    S = np.zeros(M)
+    for j in range(M):
+        x = np.array(x0, dtype=float)
+        for t in range(H):
+            v = nominal[t] + s_hat * noise[j, t] / math.sqrt(dt)
+            u, _ = control(x, np.zeros(0), v, p)
+            x = x + dt * xdot(x, u).full().ravel()
+            S[j] += float(L(x, p)) * dt
+            S[j] += alpha * s_hat * float(nominal[t] @ noise[j, t]) * math.sqrt(dt)
+            S[j] += 0.5 * alpha * float(nominal[t] @ nominal[t]) * dt
+        S[j] += float(phi(x, p))
+    w = np.exp(-(S - S.min()) / pi.lam)
+    w /= w.sum()
+    updated = nominal[:H] + s_hat / math.sqrt(dt) * np.einsum("j,jti->ti", w, noise)
+    entry = h.levels[level]
+    G_N, Lam = (
+        f.full()
+        for f in ca.Function("G2", h.inputs, [ca.mtimes(system.G, entry.N), entry.Lambda])(
+            x0, np.zeros(h.n_mem), np.zeros(h.n_v), p
+        )
+    )
+    G_tilde = G_N @ (np.linalg.pinv(Lam, rcond=1e-10) @ Lam if task_space else np.eye(system.nu))
+    G2 = G_tilde[system.actuated_rows(), :]
+    return S, updated, np.linalg.pinv(G2, rcond=1e-10) @ (G2 @ updated[0])
+
+
+@pytest.mark.parametrize("backend", ["lanes", "casadi"])
+@pytest.mark.parametrize("task_space", [False, True], ids=["paper", "task-space"])
+def test_importance_sampling_matches_brute_force_at_every_step(task_space, backend):
+    """Fixed noise (the sampler's own draws, read back) and a nonzero nominal: the corrected costs,
+    the update of every step of the nominal, its shift by one step and the applied input agree
+    with NumPy, for two consecutive control steps (the second runs on the shifted nominal)."""
+    if task_space:
+        h, pi, _ = _two_agents(True, importance_sampling=True, backend=backend)
+        x0, level, T, dt = TWO_ACTIVE, 1, 0.5, 0.1
+    else:
+        h, pi, _ = _single_agent(importance_sampling=True, backend=backend)
+        x0, level, T, dt = ACTIVE, 1, 0.07, 0.01
+    policy, p, mem = _bound(h, x0, T=T, dt=dt)
+    H = int(round(T / dt))
+    rng = np.random.default_rng(13)
+    policy.nominal[:H] = rng.normal(0.0, 0.3, (H, h.system.nu))
+    policy.nominal[H:] = 0.0
+    rtol = 1e-12 if backend == "casadi" else 1e-8  # libmvec's sin/cos, ≤ 4 ulp, in the lane kernel
+    x = np.array(x0, dtype=float)
+    for step in range(2):
+        nominal = policy.nominal.copy()
+        u = policy.command(step, step * dt, x, mem)
+        horizon = H - step
+        S_ref, updated, u_ref = brute_force_importance_sampling(
+            h, x, policy.noise[:, :horizon], nominal, dt, pi, p, level, task_space
+        )
+        np.testing.assert_allclose(policy.S[: pi.samples], S_ref, rtol=rtol)
+        np.testing.assert_allclose(u, u_ref, rtol=1e-6, atol=1e-10)
+        # the nominal, updated at every step of the horizon, then shifted by one step
+        np.testing.assert_allclose(policy.nominal[: horizon - 1], updated[1:], rtol=1e-6, atol=1e-10)
+        np.testing.assert_array_equal(policy.nominal[-1], 0.0)
+        x = (
+            x
+            + dt
+            * np.asarray(
+                ca.Function("f", [h.system.x, h.system.u], [h.system.f + ca.mtimes(h.system.G, h.system.u)])(
+                    x, h.control_function()(x, np.zeros(h.n_mem), np.zeros(h.n_v), p)[0]
+                )
+            ).ravel()
+        )
