@@ -108,7 +108,9 @@ def explicit_step(rhs, x, dt, method: str):
     raise ConfigError(f"method={method!r} must be 'euler' or 'rk4'")
 
 
-def _step_function(h: Hierarchy, method: str) -> ca.Function:
+def _step_function(h: Hierarchy, method: str, with_defined: bool = False) -> ca.Function:
+    """(x, mem, v, p, dt, u_min, u_max) -> (x_next, u, mem_next[, defined]): one closed-loop step;
+    ``defined`` (K numbers, see ``Hierarchy.defined``) flags the levels whose terms are finite."""
     x, mem, v, p = h.inputs
     dt = ca.SX.sym("dt")
     lo = ca.SX.sym("u_min", h.system.nu)
@@ -119,11 +121,11 @@ def _step_function(h: Hierarchy, method: str) -> ca.Function:
     x_next = explicit_step(lambda xx: F(xx, mem, v, p, lo, hi), x, dt, method)
     u = clipped  # the input applied over the step: the one at its start state
     return ca.Function(
-        f"{h.name}_step_{method}",
+        f"{h.name}_step_{method}" + ("_checked" if with_defined else ""),
         [x, mem, v, p, dt, lo, hi],
-        [x_next, u, h.mem_next, h.defined],
+        [x_next, u, h.mem_next] + ([h.defined] if with_defined else []),
         ["x", "mem", "v", "p", "dt", "u_min", "u_max"],
-        ["x_next", "u", "mem_next", "defined"],
+        ["x_next", "u", "mem_next"] + (["defined"] if with_defined else []),
     )
 
 
@@ -351,7 +353,7 @@ def simulate(
         plan.dt,
     )
     nu = h.system.nu
-    step = BufferedCall(compile_function(_step_function(h, method)))
+    step = BufferedCall(compile_function(_step_function(h, method, with_defined=True)))
     diag = BufferedCall(compile_function(h.diagnostics_function()))
     mem = h.initial_memory(x, p)
     v = np.zeros(h.n_v)

@@ -424,3 +424,18 @@ def test_importance_sampling_matches_brute_force_at_every_step(task_space, backe
                 )
             ).ravel()
         )
+
+
+def test_closed_loop_pi_gets_past_the_obstacle_in_seconds():
+    """The paper's single-agent scenario with a small sampler (M = 100, receding H = 100 steps of
+    0.02 s): where PD stays stuck 34.6 m from the goal in front of the obstacle, the PI level
+    steers around it (x beyond the obstacle's far side, 20 + 8 m) without touching it."""
+    from nspi_sym import scenarios
+
+    s = scenarios.get("single-agent").build("pi", {"samples": 100, "horizon": 100, "dt": 0.02})
+    r = ns.simulate(s.hierarchy, s.x0, s.T, s.dt, seed=0)
+    assert r.x[-1, 0] > 28.0
+    assert r.min_clearance > 0.0
+    assert r.final_errors[1] < 10.0
+    again = ns.simulate(s.hierarchy, s.x0, s.T, s.dt, seed=0)
+    np.testing.assert_array_equal(r.x, again.x)

@@ -1,9 +1,11 @@
 """The paper's two scenarios with PD on every task (its negative result), and scenario parameters.
 
 Numbers pinned below come from the closed loop with the numbers of shared/reference/scenarios.md
-(explicit Euler, analytic PD rates); ranges are loose but would catch a change of behaviour:
-single agent: min clearance 0.43 m, final goal error 34.6 m, x never beyond 11.6 m;
-two agents: final centroid error 15.4 m, never below 13.7 m, min clearance 0.34 m.
+(explicit Euler; analytic / finite-difference PD rates). The runs are deterministic, so their
+results are pinned to rel 1e-6 (values of 2026-12, compiled code; rounding-level changes of the
+generated code move them by ~1e-12): single agent: final goal error 34.5990 m / 34.6212 m, min
+clearance 0.43390 / 0.43035 m, x never beyond 11.566 m; two agents: final centroid error
+15.3785 / 15.4420 m, never below 13.693 m, min clearance 0.33970 / 0.30670 m.
 """
 
 from __future__ import annotations
@@ -25,15 +27,28 @@ def run(name, overrides=None):
 
 
 # ----------------------------------------------------------------------------- single agent
+PIN = 1e-6
+SINGLE = {  # derivative: (final goal error, min clearance, max x), m
+    "analytic": (34.59895165383441, 0.43389719929961323, 11.566102800700387),
+    "finite_difference": (34.62122210878415, 0.430347191054576, 11.569652808945424),
+}
+TWO = {  # derivative: (final centroid error, min clearance, min centroid error), m
+    "analytic": (15.378549186822543, 0.3396949808526344, 13.69315159379515),
+    "finite_difference": (15.44204468209835, 0.3066957254427596, 13.70249288861938),
+}
+
+
 @pytest.mark.parametrize("derivative", ["analytic", "finite_difference"])
 def test_single_agent_pd_stuck_in_front_of_obstacle(derivative):
     s, r = run("single-agent", {"derivative": derivative})
     k = r.level_names.index(s.goal_level)
     assert s.tolerance == 5.0
+    final, clearance, reach = SINGLE[derivative]
     # never enters the obstacle ...
-    assert 0.1 < r.min_clearance < 2.0
+    assert r.min_clearance == pytest.approx(clearance, rel=PIN)
     # ... and ends far from the goal: stuck (the course is 40 m long)
-    assert 25.0 < r.final_errors[k] < 40.0
+    assert r.final_errors[k] == pytest.approx(final, rel=PIN)
+    assert r.x[:, 0].max() == pytest.approx(reach, rel=PIN)
     assert r.errors[:, k].min() > 20.0  # not at any time near the goal either
     assert r.x[:, 0].max() < 20.0 - 8.0  # never gets past the obstacle's near side
     assert np.abs(r.x[:, 1]).max() < 1e-9  # head-on: the hierarchy has no way around (the local minimum)
@@ -48,10 +63,11 @@ def test_single_agent_pd_keeps_oscillating():
     s, r = run("single-agent", {"T": 60.0})
     act = r.activation[:, 0]
     assert np.sum(np.diff(act) > 0) >= 5  # repeated activation episodes
-    assert r.x[:, 0].max() < 12.0 and r.min_clearance > 0.1
+    assert r.x[:, 0].max() == pytest.approx(SINGLE["analytic"][2], rel=PIN)
+    assert r.min_clearance == pytest.approx(SINGLE["analytic"][1], rel=PIN)
     last = r.x[-2000:, 0]  # the last 20 s
     assert last.max() - last.min() > 3.0
-    assert r.final_errors[1] > 25.0
+    assert r.final_errors[1] == pytest.approx(32.41581431652335, rel=PIN)
 
 
 # ----------------------------------------------------------------------------- two agents
@@ -60,9 +76,10 @@ def test_two_agents_pd_centroid_does_not_reach_goal(derivative):
     s, r = run("two-agents", {"derivative": derivative})
     k = r.level_names.index(s.goal_level)
     assert r.level_names == ["obstacle", "centroid", "spacing"] and s.tolerance == 5.0
-    assert 0.1 < r.min_clearance < 2.0  # neither agent enters the obstacle
-    assert 10.0 < r.final_errors[k] < 22.0  # the centroid ends well outside the 5 m tolerance
-    assert r.errors[:, k].min() > 10.0  # and is never within it
+    final, clearance, closest = TWO[derivative]
+    assert r.min_clearance == pytest.approx(clearance, rel=PIN)  # neither agent enters the obstacle
+    assert r.final_errors[k] == pytest.approx(final, rel=PIN)  # well outside the 5 m tolerance
+    assert r.errors[:, k].min() == pytest.approx(closest, rel=PIN)  # and never within it
     # how it fails with these numbers: deflected below the obstacle, the lightly damped centroid
     # PD (K_p = 0.04, K_d = 0.05) carries it past the goal's x, 14–15 m south of the goal
     centroid = (r.x[:, 0:2] + r.x[:, 4:6]) / 2
@@ -80,7 +97,8 @@ def test_two_agents_pd_same_with_augmented_projector():
         name="two_agents_augmented",
     )
     r = ns.simulate(h, s.x0, s.T, s.dt)
-    assert r.min_clearance > 0.1 and 10.0 < r.final_errors[1] < 22.0
+    assert r.min_clearance == pytest.approx(0.34007556750230883, rel=PIN)
+    assert r.final_errors[1] == pytest.approx(15.192919895522682, rel=PIN)
 
 
 # ----------------------------------------------------------------------------- scenario parameters
