@@ -107,3 +107,93 @@ def test_disabled_lanes_fall_back(monkeypatch):
     monkeypatch.setenv("NSPI_SYM_NO_LANES", "1")
     step, final = _functions()
     assert lane_fold_kernel(step, final) is None
+
+
+# ----------------------------------------------------------------------------- every supported operation
+def _every_operation():
+    """A step function using every operation the emitter translates, on operands a, b, c (z[0..2])."""
+    n = 40
+    z = ca.SX.sym("z", n)
+    e = ca.SX.sym("e", 1)
+    c = ca.SX.sym("c", 1)
+    a, b, w = z[0], z[1], z[2]
+    pos = 1 + b**2  # > 0 (NaN stays NaN)
+    unit = ca.tanh(w)  # in (−1, 1) for asin/acos
+    ops = [
+        a + b,
+        a - b,
+        a * b,
+        a / pos,
+        a < b,
+        a <= b,
+        ca.eq(a, b),
+        ca.ne(a, b),
+        ca.logic_and(a > 0, b > 0),
+        ca.logic_or(a > 0, b > 0),
+        ca.logic_not(a > 0),
+        ca.if_else(a > 0, ca.log(a), b),  # the unselected log of a negative (NaN) must not leak
+        ca.if_else(a > 0, b, ca.sqrt(a)),
+        ca.fmin(a, b),
+        ca.fmax(a, b),
+        ca.power(pos, a),  # pow with a symbolic exponent
+        pos**2.5,  # constpow
+        ca.atan2(a, b),
+        ca.copysign(pos, a),
+        ca.fmod(a, pos),
+        -a,
+        a**2,  # sq
+        a + a,  # twice
+        ca.sqrt(pos),
+        1 / pos,  # inv
+        ca.fabs(a),
+        ca.sin(a) + ca.cos(b),
+        ca.tan(unit),
+        ca.exp(unit),
+        ca.log(pos),
+        ca.atan(a),
+        ca.asin(unit),
+        ca.acos(unit),
+        ca.tanh(a),
+        ca.sinh(unit) + ca.cosh(unit),
+        ca.erf(a),
+        ca.floor(a * 3.7),
+        ca.ceil(a * 3.7),
+        ca.sign(a),
+        c[0] * e[0] + a,
+    ]
+    assert len(ops) == n
+    step = ca.Function("every_op", [z, e, c], [ca.vertcat(*ops)])
+    final = ca.Function("final_id", [z, c], [z])
+    return step, final
+
+
+def test_every_supported_operation_matches_casadi_including_nan_and_signed_zero():
+    step, final = _every_operation()
+    used = {step.instruction_id(k) for k in range(step.n_instructions())}
+    emitted = (set(lanes._BINARY) | set(lanes._UNARY)) - {ca.OP_ASSIGN}  # SX functions carry no assignments
+    assert emitted <= used, f"operations not exercised: {sorted(emitted - used)}"
+    kern = lane_fold_kernel(step, final, lanes=L)
+    assert kern is not None
+    n = step.nnz_in(0)
+    # lanes: ordinary values of both signs, exact zeros (sign, floor, comparisons), ±0 and NaN
+    # operands (NaN must flow through arithmetic and stay out of unselected blends)
+    a = np.array([0.7, -1.3, 0.0, -0.0, 2.5, np.nan, -2.5, 1e-3] * 2)
+    b = np.array([0.2, 0.4, 0.0, -0.5, 2.5, 1.0, np.nan, -3.0] * 2)
+    w = np.array([0.3, -0.9, 1.5, 0.0, -4.0, 0.1, 2.0, np.nan] * 2)
+    G = a.size // L
+    z0 = np.zeros((G * L, n))
+    z0[:, 0], z0[:, 1], z0[:, 2] = a, b, w
+    E = np.linspace(-1, 1, G * L).reshape(G * L, 1, 1)
+    C = np.array([0.6])
+    z0_l = np.ascontiguousarray(z0.reshape(G, L, n).transpose(0, 2, 1))
+    E_l = np.ascontiguousarray(E.reshape(G, L, 1, 1).transpose(0, 2, 3, 1))
+    out = np.zeros((G, n, L))
+    kern(kern.pointers((z0_l, E_l, C)), kern.pointers((out,)), G, 1)
+    got = out.transpose(0, 2, 1).reshape(G * L, n)
+    ref = np.array([step(z0[j], E[j, 0], C).full().ravel() for j in range(G * L)])
+    # libmvec's transcendental functions are within 4 ulp of libm's
+    np.testing.assert_allclose(got, ref, rtol=1e-14, atol=1e-15, equal_nan=True)
+    assert np.array_equal(np.isnan(got), np.isnan(ref))
+    assert np.array_equal(np.signbit(got[:, 20]), np.signbit(ref[:, 20]))  # −a keeps the sign of zero
+    nan_lane = 5  # a = NaN: if_else(a > 0, log a, b) selects b, and sign(NaN) is NaN
+    assert got[nan_lane, 11] == b[nan_lane] and np.isnan(got[nan_lane, 38])
