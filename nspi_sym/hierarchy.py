@@ -221,6 +221,7 @@ class Hierarchy:
         n_ext = 0
         for k, lv in enumerate(levels):
             task, ctrl = lv.task, lv.controller
+            assert isinstance(task, Task)  # Level.__post_init__ stacks a list of tasks into one
             try:
                 terms = derive(system, task.h, task.params, name=task.name)
             except DerivationError as exc:
