@@ -25,10 +25,19 @@ active rows of δ_j + Λ_j u by at most (μ/2) Σ_{k>j} ‖Δu_k‖.
 Activation (set-based tasks): with a hard 0/1 activation a = diag(a_i), a level uses Λ_a =
 diag(a)Λ, u_k = Λ_a⁺ diag(a)(…) and I − Λ_a⁺Λ_a, so an inactive row contributes no input and
 no projection, exactly. With a smooth activation (``Task.smooth``) the level blends instead:
-u_k = Λ⁺ diag(a)(…) and factor I − Λ⁺ diag(a) Λ: continuous in the state (for gradient-based
-controllers), but only a projector where every a_i ∈ {0, 1} (and Λ has full row rank); in the
-transition band strict priority is approximate. The augmented projector cannot blend (I − Λ̄⁺Λ̄
+u_k = Λ⁺ diag(a)(…) and factor I − P_a with P_a the layer-cake blend of the projectors onto the
+rows of Λ (:func:`nspi_sym.linalg.blended_projection`): symmetric, 0 ≼ P_a ≼ I, so the factor
+never amplifies the lower levels (‖I − P_a‖ ≤ 1), continuous in the state (for gradient-based
+controllers), and a projector where every a_i ∈ {0, 1}; for rows that share no input it is
+I − Λ⁺ diag(a) Λ. In the transition band strict priority is approximate. The augmented projector cannot blend (I − Λ̄⁺Λ̄
 does not change when a row is scaled), so a smooth level above the last is refused there.
+
+Singular points: where a level's derived terms are undefined (Λ_k, δ_k, L_f h_k or its
+activation not finite, e.g. a distance task at its centre, where ∂‖p − c‖/∂p = (p − c)/‖p − c‖
+is 0/0) the level is inactive: it contributes no input and no projection there (its Λ_k, δ_k
+and activation are taken as 0), whatever the pseudo-inverse; :func:`nspi_sym.simulate` warns
+(:class:`~nspi_sym.derive.SingularTermsWarning`) once per level and simulation, with the time
+and the state. ``Hierarchy.defined`` is the K × 1 indicator.
 
 Everything is one SX expression, so the whole hierarchy evaluates as one compiled call.
 A level's controller takes part in one of two ways (the protocol of
@@ -55,7 +64,7 @@ import numpy as np
 
 from .derive import TaskTerms, derive
 from .errors import ConfigError, DerivationError, ModelError
-from .linalg import PseudoInverse
+from .linalg import PseudoInverse, blended_projection
 from .params import ParameterSet
 from .system import ControlAffineSystem
 from .task import Task, stack
@@ -74,6 +83,47 @@ class Level:
             if not all(isinstance(t, Task) for t in tasks):
                 raise ConfigError("Level.task must be a Task or a list of Tasks")
             self.task = stack(tasks)
+
+
+def _all_finite(parts: list[ca.SX]) -> ca.SX:
+    """1 where every entry of ``parts`` is finite, else 0 (SX; NaN and ±inf fail |v| < inf)."""
+    ok = ca.SX(1)
+    for part in parts:
+        for i in range(part.numel()):
+            entry = part[i]
+            if not entry.is_constant():
+                ok = ca.logic_and(ok, ca.fabs(entry) < np.inf)
+    return ok
+
+
+def _as_level(value, index: int) -> Level:
+    """A :class:`Level` from a Level or a ``(task, controller)`` pair, or a clear error."""
+    if isinstance(value, Level):
+        return value
+    if not isinstance(value, (tuple, list)) or len(value) != 2:
+        got = (
+            f"{len(value)} elements ({', '.join(type(v).__name__ for v in value)})"
+            if isinstance(value, (tuple, list))
+            else type(value).__name__
+        )
+        raise ConfigError(
+            f"level {index + 1} must be a Level or a (task, controller) pair, got {got}; "
+            f"give each level as (task, controller), e.g. (tasks.position(system, goal=[1, 0]), PD(1.0, 2.0))"
+        )
+    return Level(*value)
+
+
+def _check_external_controllers_distinct(levels: list[Level]) -> None:
+    """One external controller (path integral, iLQR) instance per level: each keeps its own sampler state."""
+    seen: dict[int, int] = {}
+    for k, lv in enumerate(levels):
+        if getattr(lv.controller, "external", False):
+            first = seen.setdefault(id(lv.controller), k)
+            if first != k:
+                raise ConfigError(
+                    f"levels {first + 1} and {k + 1} share one {type(lv.controller).__name__} instance "
+                    f"({lv.controller!r}); an external controller plans for one level, so create one per level"
+                )
 
 
 @dataclass
@@ -140,9 +190,10 @@ class Hierarchy:
             raise ConfigError(f"damping={damping!r} must be a finite number >= 0")
         if not (0 < rank_tol < 1):
             raise ConfigError(f"rank_tol={rank_tol!r} must be in (0, 1)")
-        levels = [lv if isinstance(lv, Level) else Level(*lv) for lv in levels]
+        levels = [_as_level(lv, i) for i, lv in enumerate(levels)]
         if not levels:
             raise ConfigError("a hierarchy needs at least one level")
+        _check_external_controllers_distinct(levels)
         self.system = system
         self.name = name
         self.projector = projector
@@ -169,10 +220,12 @@ class Hierarchy:
         mem_parts: list[ca.SX] = []
         mem_next_parts: list[ca.SX] = []
         v_parts: list[ca.SX] = []
+        defined_parts: list[ca.SX] = []
         gains = []
         n_ext = 0
         for k, lv in enumerate(levels):
             task, ctrl = lv.task, lv.controller
+            assert isinstance(task, Task)  # Level.__post_init__ stacks a list of tasks into one
             try:
                 terms = derive(system, task.h, task.params, name=task.name)
             except DerivationError as exc:
@@ -187,13 +240,25 @@ class Hierarchy:
             a = task.activation if task.activation is not None else ca.SX.ones(m, 1)
             sigma = terms.expr["h"]
             err = task.target - sigma
-            Lam = terms.expr["Lambda"]
-            delta = terms.expr["delta"]
+            # where the level's terms are undefined (a singular point of h) the level is inactive
+            defined = _all_finite([terms.expr["Lambda"], terms.expr["delta"], terms.expr["hdot"], a])
+            defined_parts.append(defined)
+            Lam = ca.if_else(defined, terms.expr["Lambda"], ca.SX.zeros(m, nu))
+            delta = ca.if_else(defined, terms.expr["delta"], ca.SX.zeros(m, 1))
+            a = ca.if_else(defined, a, ca.SX.zeros(m, 1))
             Lam_used = ca.mtimes(ca.diag(a), Lam)
             # hard: Λ_a⁺ of the activated rows; smooth: Λ⁺ with the rows blended by a
             inv = self._pinv(Lam if task.smooth else Lam_used)
-            factor = I - ca.mtimes(inv.matrix, Lam_used)
-            apply = (lambda P, Ls: lambda w: w - P.apply(ca.mtimes(Ls, w)))(inv, Lam_used)
+            if task.smooth:  # I − P_a, the layer-cake blend: symmetric, a contraction for every a
+                try:
+                    blend, blend_apply = blended_projection(Lam, a, self._pinv, terms.expr["Lambda"])
+                except ConfigError as exc:
+                    raise ConfigError(f"level {k + 1} (task {task.name!r}): {exc}") from None
+                factor = I - blend
+                apply = (lambda B: lambda w: w - B(w))(blend_apply)
+            else:
+                factor = I - ca.mtimes(inv.matrix, Lam_used)
+                apply = (lambda P, Ls: lambda w: w - P.apply(ca.mtimes(Ls, w)))(inv, Lam_used)
             entry = LevelTerms(k, task, ctrl, terms, a, Lam_used, delta, sigma, err)
             if getattr(ctrl, "external", False):
                 self.params.merge(getattr(ctrl, "params", ParameterSet()))
@@ -209,7 +274,7 @@ class Hierarchy:
                 gains += law.parameters
                 mem_parts += law.memory
                 mem_next_parts += law.memory_next
-                entry.u = law.u
+                entry.u = ca.if_else(defined, law.u, ca.SX.zeros(nu, 1))
             else:
                 raise ConfigError(
                     f"level {k + 1} ({task.name}): controller {ctrl!r} is not a PD, PathIntegral or ILQR controller "
@@ -247,6 +312,7 @@ class Hierarchy:
                 inv = self._pinv(Lbar)
                 self._stacked_inverses.append(inv)
                 entry.N = I - ca.mtimes(inv.matrix, Lbar)
+        self.defined: ca.SX = ca.vertcat(*defined_parts)  # K × 1: 1 where level k's terms are finite
         self.mem: ca.SX = ca.vertcat(*mem_parts) if mem_parts else ca.SX(0, 1)
         self.mem_next: ca.SX = ca.vertcat(*mem_next_parts) if mem_next_parts else ca.SX(0, 1)
         self.v: ca.SX = ca.vertcat(*v_parts) if v_parts else ca.SX(0, 1)

@@ -258,7 +258,7 @@ def test_a_diverging_trial_is_a_stored_failure_not_an_endless_crash(tmp_path):
     out = run_campaign(diverging, tmp_path / "div", workers=1, quiet=True)
     s = out.summaries["pd"]
     assert (s["success_rate"], s["diverged"], s["final_errors"]) == (0.0, 2, [None, None])
-    assert "non-finite" in s["diverged_trials"][0]["error"]
+    assert "state became larger than 1e+100" in s["diverged_trials"][0]["error"]
     assert "diverged (FloatingPointError" in (tmp_path / "div/report.md").read_text()
     again = run_campaign(diverging, tmp_path / "div", workers=1, quiet=True, resume=True)
     assert again.computed == 0  # stored as done: resuming does not rerun a deterministic divergence
