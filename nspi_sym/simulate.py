@@ -31,7 +31,6 @@ from .derive import SingularTermsWarning
 from .errors import ConfigError
 from .hierarchy import Hierarchy
 
-
 # A state entry beyond this magnitude counts as diverged, like a non-finite one: products in
 # the task terms overflow there, the terms become undefined and their levels inactive, so the
 # state would otherwise stay finite while it grows without bound.
