@@ -197,6 +197,8 @@ def _run(spec, root, mode, client, scheduler, workers, quiet, outputs, on_trial)
             "mode": "dask" if scheduler else ("inline" if not todo or n_workers <= 1 else "processes"),
             "where": where,
         }
+        if todo and not scheduler:
+            executor_info["workers"] = n_workers  # trials that ran at once, sharing the cores
         progress = Progress(len(todo), desc=f"{spec.scenario} trials", quiet=quiet)
         computed = 0
 

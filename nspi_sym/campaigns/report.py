@@ -16,6 +16,7 @@ from . import plots
 from .provenance import machine, versions
 from .storage import atomic_write
 from .summary import format_number, summary_rows
+from .timing import timing_blocks
 from .trial import build_setup, is_failed
 
 CSS = """
@@ -72,6 +73,7 @@ def blocks(spec, summaries: dict, figures: list, record: dict) -> list[tuple]:
             "all steps of all trials.",
         )
     )
+    out += timing_blocks(summaries, record)
     stats_rows = []
     for name, s in summaries.items():
         for key, st in s.get("controller_stats", {}).items():

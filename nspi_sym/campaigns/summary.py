@@ -11,6 +11,8 @@ Metrics (per trial, then aggregated by :func:`summarize`):
 * ``control_effort``: ∫‖u‖² dt ≈ Σ_i ‖u_i‖² Δt over the run (input units² · s).
 * ``ms_per_step``: wall time the controller took per control step, pooled over all steps of
   all trials (median, 95th percentile): a measurement, so it differs from run to run.
+* ``realtime_factor``, ``deadline_misses``: does the controller keep up with Δt
+  (:mod:`nspi_sym.campaigns.timing`); measurements too.
 * ``controller_stats``: the per-step statistics the controller reports
   (:attr:`SimulationResult.stats`, e.g. the path integral's effective sample size), pooled.
 * ``diverged``: trials whose state became non-finite (``FloatingPointError`` from the
@@ -25,6 +27,7 @@ import numpy as np
 
 from .json_output import clean_json
 from .spec import trial_seed
+from .timing import TIMING_FIELDS, timing_summary
 from .trial import CONTROLLERS, is_failed
 
 SUMMARY_FORMAT = 1
@@ -154,6 +157,7 @@ def summarize(info: dict, controller: str, trials: list[dict]) -> dict:
         "control_effort": _stats(m["control_effort"] for m in metrics),
         "control_efforts": [m["control_effort"] for m in metrics],
         "ms_per_step": {k: v for k, v in _pooled(ms).items() if k in ("median", "p95", "mean", "max")},
+        **timing_summary(trials),  # realtime_factor, deadline_misses (nspi_sym.campaigns.timing)
         "controller_stats": controller_stats,
         "levels": level_names,
         "T": float(steps * dt) if trials else None,
@@ -167,7 +171,7 @@ def summarize(info: dict, controller: str, trials: list[dict]) -> dict:
 
 
 def deterministic_view(summary: dict) -> dict:
-    """``summary`` without its wall-time measurements (``ms_per_step`` and timing statistics).
+    """``summary`` without its wall-time measurements (``ms_per_step``, :data:`TIMING_FIELDS`, timing statistics).
 
     Everything left is a function of the scenario, the parameters and the seeds only, so it is
     identical between runs, worker counts, schedulers and interrupted-then-resumed campaigns.
@@ -176,7 +180,7 @@ def deterministic_view(summary: dict) -> dict:
         out = {k: v for k, v in summary.items() if k != "controllers"}
         out["controllers"] = {c: deterministic_view(s) for c, s in summary["controllers"].items()}
         return out
-    out = {k: v for k, v in summary.items() if k != "ms_per_step"}
+    out = {k: v for k, v in summary.items() if k not in ("ms_per_step", *TIMING_FIELDS)}
     if "controller_stats" in out:
         out["controller_stats"] = {k: v for k, v in out["controller_stats"].items() if not is_timing_key(k)}
     return out
