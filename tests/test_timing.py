@@ -12,7 +12,7 @@ from nspi_sym.campaigns.engine import run_campaign
 from nspi_sym.campaigns.spec import make_spec
 from nspi_sym.campaigns.storage import TrialStore
 from nspi_sym.campaigns.summary import deterministic_view, summarize
-from nspi_sym.campaigns.timing import concurrency_note, timing_summary, trial_timing
+from nspi_sym.campaigns.timing import concurrency_note, realtime_summary, trial_timing
 
 # Δt = 2 ms and a small path integral: some control steps take longer than Δt, some do not.
 TINY_PI = {"T": 0.1, "dt": 0.002, "samples": 64, "horizon": 10, "threads": 1}
@@ -70,7 +70,7 @@ def test_known_step_times_give_the_known_factor_and_misses():
     ta = trial_timing(a)
     assert ta["realtime_factor"] == pytest.approx(0.04 / 0.055) and ta["deadline_misses"] == 2
     assert trial_timing(diverged) is None
-    s = timing_summary([a, diverged, b])
+    s = realtime_summary([a, diverged, b])
     assert s["realtime_factor"]["median_trial"] == pytest.approx((0.04 / 0.055 + 1.0) / 2)
     assert s["realtime_factor"]["worst_trial"] == pytest.approx(0.04 / 0.055)
     assert s["realtime_factor"]["worst_trial_index"] == 0

@@ -27,7 +27,7 @@ import numpy as np
 
 from .json_output import clean_json
 from .spec import trial_seed
-from .timing import TIMING_FIELDS, timing_summary
+from .timing import TIMING_FIELDS, realtime_summary
 from .trial import CONTROLLERS, is_failed
 
 SUMMARY_FORMAT = 1
@@ -157,7 +157,7 @@ def summarize(info: dict, controller: str, trials: list[dict]) -> dict:
         "control_effort": _stats(m["control_effort"] for m in metrics),
         "control_efforts": [m["control_effort"] for m in metrics],
         "ms_per_step": {k: v for k, v in _pooled(ms).items() if k in ("median", "p95", "mean", "max")},
-        **timing_summary(trials),  # realtime_factor, deadline_misses (nspi_sym.campaigns.timing)
+        **realtime_summary(trials),  # realtime_factor, deadline_misses (nspi_sym.campaigns.timing)
         "controller_stats": controller_stats,
         "levels": level_names,
         "T": float(steps * dt) if trials else None,

@@ -43,7 +43,7 @@ def trial_timing(arrays: dict) -> dict | None:
     }
 
 
-def timing_summary(trials: list[dict]) -> dict:
+def realtime_summary(trials: list[dict]) -> dict:
     """The :data:`TIMING_FIELDS` of one controller's trials (``trials`` sorted by index)."""
     per = [(i, trial_timing(a)) for i, a in enumerate(trials)]
     per = [(i, t) for i, t in per if t is not None]
