@@ -12,7 +12,7 @@ import sys
 
 from .errors import NspiError
 
-COMMANDS = ("derive", "show", "run", "compare", "bench", "animate", "demo")
+COMMANDS = ("derive", "show", "run", "compare", "tune", "bench", "animate", "demo")
 
 
 def build_parser() -> argparse.ArgumentParser:
