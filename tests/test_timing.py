@@ -102,3 +102,16 @@ def test_report_shows_the_real_time_table_and_who_shared_the_cores(campaign):
     assert record["executor"]["workers"] == 1
     shared = concurrency_note({"executor": {"mode": "processes", "workers": 2}, "machine": {"cpu_count": 2}})
     assert shared.startswith("2 trials ran at once and shared the cores on 2 logical CPUs")
+
+
+def test_the_command_line_prints_the_real_time_line(tmp_path, capsys):
+    from nspi_sym import cli
+
+    argv = ["run", "single-agent", "--controller", "pi", "--trials", "2", "--workers", "1", "--quiet", "--no-report"]
+    argv += ["--out", str(tmp_path / "run")] + [f"--set={k}={v}" for k, v in TINY_PI.items()]
+    assert cli.main(argv) == 0
+    printed = capsys.readouterr().out
+    s = json.loads((tmp_path / "run" / "summary.json").read_text())
+    dm = s["deadline_misses"]
+    assert f"pi: real-time factor {s['realtime_factor']['median_trial']:.3g} (median trial)" in printed
+    assert f"{dm['count']} of 100 steps slower than Δt = 2 ms" in printed

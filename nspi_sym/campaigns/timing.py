@@ -89,6 +89,21 @@ def concurrency_note(record: dict) -> str:
     )
 
 
+def realtime_lines(summaries: dict) -> list[str]:
+    """One line per controller for the terminal: real-time factor and deadline misses."""
+    lines = []
+    for name, s in summaries.items():
+        rf, dm = s.get("realtime_factor") or {}, s.get("deadline_misses") or {}
+        frac = dm.get("fraction")
+        lines.append(
+            f"{name}: real-time factor {_number(rf.get('median_trial'))} (median trial), "
+            f"{_number(rf.get('worst_trial'))} (worst); {dm.get('count', 0)} of {dm.get('steps', 0)} steps "
+            f"slower than Δt = {_number(s.get('dt') and 1e3 * s['dt'])} ms"
+            + (f" ({100 * frac:.1f}%)" if frac is not None else "")
+        )
+    return lines
+
+
 def _number(v) -> str:
     return "–" if v is None else format(v, ".3g")
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from nspi_sym import scenarios
 from nspi_sym.campaigns.summary import format_table
+from nspi_sym.campaigns.timing import realtime_lines
 from nspi_sym.campaigns.trial import CONTROLLERS
 from nspi_sym.errors import ConfigError
 
@@ -87,6 +88,7 @@ def run_campaign_from_args(args, kind: str, controllers):
 
 def print_outcome(outcome) -> None:
     print(format_table(outcome.summaries))
+    print("\n".join(["", *realtime_lines(outcome.summaries)]))
     print(f"\n{outcome.computed} trial(s) computed, {outcome.reused} reused; results in {outcome.out}/")
     for path in outcome.files:
         if path.suffix in (".json", ".md", ".html"):
