@@ -15,6 +15,7 @@ from nspi_sym.campaigns.spec import make_spec
 from nspi_sym.campaigns.summary import deterministic_view
 from nspi_sym.campaigns.tuning import (
     PRESET_FILE,
+    default_workers,
     import_optuna,
     load_preset,
     make_tune_spec,
@@ -182,3 +183,9 @@ def test_a_bad_preset_is_a_clear_error(tmp_path):
     path.write_text(json.dumps({"scenario": "single-agent", "controller": "pi", "values": {"samples": "many"}}))
     with pytest.raises(ConfigError, match="parameter 'samples' must be an integer"):
         load_preset(path)
+
+
+def test_a_wall_time_objective_runs_one_trial_at_a_time_by_default():
+    timed = make_tune_spec("single-agent", "pi", 2, 2, "ms_per_step", 0, FIXED)
+    assert default_workers(timed) == 1
+    assert default_workers(tiny_spec()) is None  # final_error: every CPU

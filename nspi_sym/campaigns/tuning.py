@@ -245,6 +245,12 @@ def tune_command(spec: TuneSpec, out, workers=None, scheduler=None) -> str:
     return " ".join(shlex.quote(p) for p in parts)
 
 
+def default_workers(spec: TuneSpec) -> int | None:
+    """Workers when none are given: 1 for a wall-time objective (trials sharing the cores would
+    time each other's load), else every CPU (None)."""
+    return 1 if OBJECTIVES[spec.objective][1] else None
+
+
 def import_optuna():
     """Optuna, or a :class:`ConfigError` naming the extra that installs it."""
     try:
@@ -275,7 +281,10 @@ def _prepare(root: Path, spec: TuneSpec, resume: bool) -> None:
         raise ConfigError(f"--out {root} exists and is not a directory")
     path = root / TUNE_FILE
     if path.exists():
-        old = json.loads(path.read_text(encoding="utf-8"))
+        try:
+            old = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"{path} is unreadable ({exc}); choose another --out") from None
         stored = {k: old.get(k) for k in spec.identity()}
         if stored != clean_json(spec.identity()):
             diff = [

@@ -57,7 +57,11 @@ def register(sub) -> None:
     )
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (new, or see --resume)")
     p.add_argument(
-        "--workers", type=int, default=None, metavar="W", help="local worker processes per point (1 = this process)"
+        "--workers",
+        type=int,
+        default=None,
+        metavar="W",
+        help="local worker processes per point (default: 1 for a wall-time objective, else all CPUs)",
     )
     p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run the trials on this Dask cluster")
     p.add_argument("--resume", action="store_true", help="keep the finished points in DIR and continue to --budget")
@@ -67,7 +71,7 @@ def register(sub) -> None:
 
 
 def main(args) -> int:
-    from nspi_sym.campaigns.tuning import best_table, make_tune_spec, run_tuning
+    from nspi_sym.campaigns.tuning import best_table, default_workers, make_tune_spec, run_tuning
 
     ranges = dict(parse_range(t) for t in args.ranges)
     spec = make_tune_spec(
@@ -81,8 +85,9 @@ def main(args) -> int:
         ranges,
         args.startup_points,
     )
+    workers = args.workers if args.workers is not None else default_workers(spec)
     outcome = run_tuning(
-        spec, args.out, workers=args.workers, scheduler=args.scheduler, resume=args.resume, quiet=args.quiet
+        spec, args.out, workers=workers, scheduler=args.scheduler, resume=args.resume, quiet=args.quiet
     )
     print(best_table(spec, outcome.points, args.top))
     print(
