@@ -98,6 +98,10 @@ def test_report_shows_the_real_time_table_and_who_shared_the_cores(campaign):
     md = (out / "report.md").read_text()
     assert "## Real time" in md and "real-time factor: median trial (worst)" in md
     assert "Timed one trial at a time" in md
+    s = json.loads((out / "summary.json").read_text())
+    ms = s["ms_per_step"]
+    row = f"| pi | 2 | {ms['median']:.3g} / {ms['p95']:.3g} / {ms['max']:.3g} | {s['realtime_factor']['median_trial']:.3g} ("
+    assert row in md
     record = json.loads((out / "campaign.json").read_text())
     assert record["executor"]["workers"] == 1
     shared = concurrency_note({"executor": {"mode": "processes", "workers": 2}, "machine": {"cpu_count": 2}})

@@ -115,15 +115,23 @@ def timing_blocks(summaries: dict, record: dict) -> list[tuple]:
         rf = s.get("realtime_factor") or {}
         dm = s.get("deadline_misses") or {}
         frac = dm.get("fraction")
+        ms = s.get("ms_per_step") or {}
         rows.append(
             [
                 name,
                 _number(s.get("dt") and 1e3 * s["dt"]),
+                " / ".join(_number(ms.get(k)) for k in ("median", "p95", "max")),
                 f"{_number(rf.get('median_trial'))} ({_number(rf.get('worst_trial'))})",
                 f"{dm.get('count', 0)}/{dm.get('steps', 0)}" + (f" ({100 * frac:.1f}%)" if frac is not None else ""),
             ]
         )
-    header = ["controller", "Δt (ms)", "real-time factor: median trial (worst)", "deadline misses (steps > Δt)"]
+    header = [
+        "controller",
+        "Δt (ms)",
+        "step wall time (ms): median / p95 / max",
+        "real-time factor: median trial (worst)",
+        "deadline misses (steps > Δt)",
+    ]
     text = (
         "Real-time factor: simulated time over the controller's wall time, per trial (> 1 keeps up with the "
         "control period). Deadline misses: control steps whose controller wall time exceeded Δt. "
