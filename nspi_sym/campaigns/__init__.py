@@ -9,10 +9,12 @@ Along a campaign's data path, each module depending only on those listed before 
 * :mod:`.trial`: one trial (build, simulate, return its arrays): what a worker runs;
 * :mod:`.spec`: what a campaign computes, its key and its trial seeds;
 * :mod:`.storage`: the directory layout, atomic writes, trial files and manifests;
+* :mod:`.timing`: real-time factor and deadline misses of stored trials;
 * :mod:`.summary`: metrics of a trial, summaries of many, the table;
 * :mod:`.plots`, :mod:`.report`, :mod:`.animate`: figures, report.md/report.html, GIFs;
 * :mod:`.executors`: this process, local worker processes or a Dask cluster;
-* :mod:`.engine`: :func:`~.engine.run_campaign`, scheduling, resume, outputs.
+* :mod:`.engine`: :func:`~.engine.run_campaign`, scheduling, resume, outputs;
+* :mod:`.tuning`: :func:`~.tuning.run_tuning`, an Optuna search whose points are campaigns.
 
 May import the core, :mod:`nspi_sym.codegen`, :mod:`nspi_sym.controllers` and the scenario
 registry; never the CLI (:mod:`nspi_sym.commands`). Nothing is imported eagerly here, so a
