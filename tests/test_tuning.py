@@ -102,7 +102,12 @@ def test_interrupted_then_resumed_keeps_its_finished_points(reference, tmp_path)
 
     with pytest.raises(KeyboardInterrupt):
         run_tuning(tiny_spec(), out, workers=1, quiet=True, resume=True, on_trial=stop_inside_point_three)
+    optuna = import_optuna()  # a killed run leaves its point RUNNING in the study
+    study = optuna.load_study(study_name="nspi-tune", storage=f"sqlite:///{out / 'study.sqlite3'}")
+    study.ask()
     resumed = run_tuning(tiny_spec(), out, workers=1, quiet=True, resume=True)
+    states = [t.state.name for t in study.get_trials(deepcopy=False)]
+    assert states.count("RUNNING") == 0 and states.count("COMPLETE") == BUDGET
     assert resumed.reused == 3 and resumed.computed == BUDGET - 3
     assert comparable(resumed.points) == comparable(reference.points)
     point3 = next(p for p in resumed.points if p["point"] == 3)
