@@ -74,6 +74,7 @@ def test_known_step_times_give_the_known_factor_and_misses():
     assert s["realtime_factor"]["median_trial"] == pytest.approx((0.04 / 0.055 + 1.0) / 2)
     assert s["realtime_factor"]["worst_trial"] == pytest.approx(0.04 / 0.055)
     assert s["realtime_factor"]["worst_trial_index"] == 0
+    assert s["realtime_factor"]["per_trial"] == [pytest.approx(0.04 / 0.055), None, pytest.approx(1.0)]
     assert s["deadline_misses"] == {"count": 2, "steps": 6, "fraction": 2 / 6, "worst_trial_fraction": 0.5}
 
 

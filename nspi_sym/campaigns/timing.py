@@ -45,8 +45,8 @@ def trial_timing(arrays: dict) -> dict | None:
 
 def realtime_summary(trials: list[dict]) -> dict:
     """The :data:`TIMING_FIELDS` of one controller's trials (``trials`` sorted by index)."""
-    per = [(i, trial_timing(a)) for i, a in enumerate(trials)]
-    per = [(i, t) for i, t in per if t is not None]
+    every = [trial_timing(a) for a in trials]
+    per = [(i, t) for i, t in enumerate(every) if t is not None]
     factors = [(t["realtime_factor"], i) for i, t in per if t["realtime_factor"] is not None]
     steps = sum(t["steps"] for _, t in per)
     misses = sum(t["deadline_misses"] for _, t in per)
@@ -57,7 +57,7 @@ def realtime_summary(trials: list[dict]) -> dict:
             "median_trial": float(np.median([f for f, _ in factors])) if factors else None,
             "worst_trial": worst[0],
             "worst_trial_index": worst[1],
-            "per_trial": [t["realtime_factor"] for _, t in per],
+            "per_trial": [None if t is None else t["realtime_factor"] for t in every],  # None: diverged
         },
         "deadline_misses": {
             "count": int(misses),
