@@ -121,7 +121,10 @@ class TermFunction:
         self._params = params
 
     def __getattr__(self, name):
-        return getattr(self.function, name)
+        function = self.__dict__.get("function")
+        if function is None or name.startswith("__"):  # e.g. while unpickling, before __init__ ran
+            raise AttributeError(name)
+        return getattr(function, name)
 
     def __repr__(self) -> str:
         return f"TermFunction({self.function.name()})"

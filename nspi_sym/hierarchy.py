@@ -34,10 +34,14 @@ does not change when a row is scaled), so a smooth level above the last is refus
 
 Singular points: where a level's derived terms are undefined (Λ_k, δ_k, L_f h_k or its
 activation not finite, e.g. a distance task at its centre, where ∂‖p − c‖/∂p = (p − c)/‖p − c‖
-is 0/0) the level is inactive: it contributes no input and no projection there (its Λ_k, δ_k
-and activation are taken as 0), whatever the pseudo-inverse; :func:`nspi_sym.simulate` warns
+is 0/0), no number is made up for them. With the exact pseudo-inverse (``damping=0``) the
+level's NaN rows count as zero rows, so the level drops out there (no input, no projection);
+with the damped one its NaN reaches u, and :func:`nspi_sym.simulate` stops with a
+``FloatingPointError`` that names the level. Either way simulate warns
 (:class:`~nspi_sym.derive.SingularTermsWarning`) once per level and simulation, with the time
-and the state. ``Hierarchy.defined`` is the K × 1 indicator.
+and the state. (Terms are not silently zeroed: a diverging closed loop also makes them
+non-finite, and must still be reported as divergence.) ``Hierarchy.defined`` is the K × 1
+indicator, 1 where a level's terms are finite.
 
 Everything is one SX expression, so the whole hierarchy evaluates as one compiled call.
 A level's controller takes part in one of two ways (the protocol of
@@ -236,12 +240,10 @@ class Hierarchy:
             a = task.activation if task.activation is not None else ca.SX.ones(m, 1)
             sigma = terms.expr["h"]
             err = task.target - sigma
-            # where the level's terms are undefined (a singular point of h) the level is inactive
-            defined = _all_finite([terms.expr["Lambda"], terms.expr["delta"], terms.expr["hdot"], a])
-            defined_parts.append(defined)
-            Lam = ca.if_else(defined, terms.expr["Lambda"], ca.SX.zeros(m, nu))
-            delta = ca.if_else(defined, terms.expr["delta"], ca.SX.zeros(m, 1))
-            a = ca.if_else(defined, a, ca.SX.zeros(m, 1))
+            # 1 where the level's terms are finite (0 at a singular point of h, or after overflow)
+            defined_parts.append(_all_finite([terms.expr["Lambda"], terms.expr["delta"], terms.expr["hdot"], a]))
+            Lam = terms.expr["Lambda"]
+            delta = terms.expr["delta"]
             Lam_used = ca.mtimes(ca.diag(a), Lam)
             # hard: Λ_a⁺ of the activated rows; smooth: Λ⁺ with the rows blended by a
             inv = self._pinv(Lam if task.smooth else Lam_used)
@@ -270,7 +272,7 @@ class Hierarchy:
                 gains += law.parameters
                 mem_parts += law.memory
                 mem_next_parts += law.memory_next
-                entry.u = ca.if_else(defined, law.u, ca.SX.zeros(nu, 1))
+                entry.u = law.u
             else:
                 raise ConfigError(
                     f"level {k + 1} ({task.name}): controller {ctrl!r} is not a PD, PathIntegral or ILQR controller "

@@ -227,6 +227,9 @@ def resource_estimate(h: Hierarchy, n_steps: int) -> tuple[float, float]:
     of the hierarchy's input, n_instr · ``SECONDS_PER_INSTRUCTION``, shared by the cores; a
     controller runs M rollouts of H̄ steps at each of the N steps (H̄ = N/2 for the shrinking
     horizon). Deliberately coarse: it exists to catch orders of magnitude, not to schedule.
+    Checked on this 2-core machine: the paper's single-agent PI (M = 10⁴, shrinking horizon,
+    1000 steps) is estimated at 375 s and takes 72 s (README, lane kernels); with M = 100 and
+    H = 100 over 500 steps, 0.38 s estimated, 1.2–2.3 s measured (fixed costs per step dominate).
     """
     system = h.system
     K, nx, nu = len(h.levels), system.nx, system.nu
@@ -316,8 +319,9 @@ def _warn_singular(h: Hierarchy, defined: np.ndarray, warned: set[int], t: float
         state = ", ".join(f"{n}={v:.6g}" for n, v in zip(names, x))
         warnings.warn(
             f"level {k + 1} (task {h.levels[k].task.name!r}) is undefined at t = {t:g} s, state [{state}]: its Λ or "
-            f"δ is not finite there (a singular point of its task map, e.g. a distance at its centre); the level "
-            f"is inactive at such states (no input, no projection). Warned once per simulation",
+            f"δ is not finite there (a singular point of its task map, e.g. a distance at its centre, or overflow); "
+            f"with damping=0 the level drops out at such states, with damping its NaN reaches the input. Warned "
+            f"once per simulation",
             SingularTermsWarning,
             stacklevel=3,
         )
@@ -404,9 +408,16 @@ def simulate(
                 _warn_singular(h, defined, warned, i * dt, X[i])
             U[i] = u
             if not np.all(np.isfinite(x_next)):
+                singular = [f"level {k + 1} ({h.levels[k].task.name!r})" for k in sorted(warned)]
+                cause = (
+                    f"; {', '.join(singular)} had undefined terms on the way (see the SingularTermsWarning: a "
+                    f"singular point of its task map, which the damped pseudo-inverse cannot skip)"
+                    if singular
+                    else ""
+                )
                 raise FloatingPointError(
                     f"state became non-finite at step {i + 1} (t = {(i + 1) * dt:g} s): {x_next.tolist()}; "
-                    f"reduce dt or check the task gains"
+                    f"reduce dt or check the task gains{cause}"
                 )
             X[i + 1] = x_next
             mem = mem_next.copy()

@@ -690,19 +690,25 @@ def test_one_external_controller_instance_on_two_levels_is_refused():
 
 
 # ----------------------------------------------------------------------------- singular points
-@pytest.mark.parametrize("damping", [0.0, 0.1])
-@pytest.mark.parametrize("projector", ["successive", "augmented"])
-def test_a_level_is_inactive_where_its_terms_are_undefined(projector, damping):
-    """At the obstacle centre ∂‖p − c‖/∂p = 0/0: the level contributes nothing, so u is the goal
-    level's alone (the damped inverse used to turn the NaN into a NaN input)."""
+def _distance_above_goal(projector, damping):
     import casadi as ca
 
     uni = ns.models.unicycle()
     p = uni.select("position")
     distance = ns.Task("dist", h=ca.norm_2(p - ca.DM(C)), target=[12.0])
     goal = tasks.position(uni, goal=[40.0, 0.0])
-    h = ns.Hierarchy(uni, [(distance, ns.PD(3.0, 1.0)), (goal, ns.PD(0.04, 0.05))], projector, damping)
-    alone = ns.Hierarchy(uni, [(tasks.position(uni, goal=[40.0, 0.0]), ns.PD(0.04, 0.05))], damping=damping)
+    return ns.Hierarchy(uni, [(distance, ns.PD(3.0, 1.0)), (goal, ns.PD(0.04, 0.05))], projector, damping)
+
+
+@pytest.mark.parametrize("projector", ["successive", "augmented"])
+def test_with_the_exact_inverse_a_level_drops_out_where_its_terms_are_undefined(projector):
+    """At the obstacle centre ∂‖p − c‖/∂p = 0/0: the exact inverse counts the NaN row as a zero
+    row, so u is the goal level's alone; ``defined`` flags the level."""
+    import casadi as ca
+
+    h = _distance_above_goal(projector, 0.0)
+    uni = h.system
+    alone = ns.Hierarchy(uni, [(tasks.position(uni, goal=[40.0, 0.0]), ns.PD(0.04, 0.05))])
     centre = np.array([C[0], C[1], 1.0, 0.3])
     args = (np.zeros(h.n_mem), np.zeros(h.n_v), h.parameter_vector())
     u = np.asarray(h.control_function()(centre, *args)[0]).ravel()
@@ -711,6 +717,15 @@ def test_a_level_is_inactive_where_its_terms_are_undefined(projector, damping):
     defined = ca.Function("d", h.inputs, [h.defined])
     np.testing.assert_array_equal(np.asarray(defined(centre, *args)).ravel(), [0.0, 1.0])
     np.testing.assert_array_equal(np.asarray(defined(centre + [1.0, 0, 0, 0], *args)).ravel(), [1.0, 1.0])
+
+
+def test_with_damping_a_singular_point_stops_the_simulation_and_names_the_level():
+    from nspi_sym.derive import SingularTermsWarning
+
+    h = _distance_above_goal("successive", 0.1)
+    with pytest.warns(SingularTermsWarning, match=r"level 1 \(task 'dist'\) is undefined at t = 0 s"):
+        with pytest.raises(FloatingPointError, match=r"level 1 \('dist'\) had undefined terms on the way"):
+            ns.simulate(h, [C[0], C[1], 1.0, 0.3], 0.05, 0.01)
 
 
 def test_simulate_warns_once_per_level_with_the_state():
