@@ -21,7 +21,14 @@ def hard_activation(*margins: ca.SX) -> ca.SX:
 
 
 def smooth_activation(*margins: ca.SX, sharpness) -> ca.SX:
-    """Π σ(sharpness · margin): a differentiable stand-in for :func:`hard_activation`."""
+    """Π σ(sharpness · margin): a differentiable stand-in for :func:`hard_activation`.
+
+    ``sharpness`` k > 0 (a number or an SX expression); k ≤ 0 would turn the blend inside out
+    (active where the condition fails) or flat at 1/2."""
+    if isinstance(sharpness, (int, float)) and not (sharpness > 0 and sharpness < float("inf")):
+        from nspi_sym.errors import ModelError
+
+        raise ModelError(f"sharpness={sharpness!r} must be a finite number > 0 (1/[unit of the margin], e.g. 1/m)")
     out = 1
     for m in margins:
         out = out / (1 + ca.exp(-sharpness * m))

@@ -617,3 +617,10 @@ def test_cancelled_input_terms_still_count_as_zero():
     assert terms.relative_degree == 2
     L_G_h = ca.simplify(ca.mtimes(ca.jacobian(x[0] - x[1], x), G))
     assert not L_G_h.is_zero()  # so the decision was numerical, relative to the size of the terms
+
+
+@pytest.mark.parametrize("sharpness", [-5.0, 0.0, float("inf"), float("nan")])
+def test_smooth_activation_needs_a_positive_sharpness(sharpness):
+    uni = models.unicycle()
+    with pytest.raises(ModelError, match=r"sharpness=.* must be a finite number > 0"):
+        tasks.obstacle_distance(uni, activation="smooth", sharpness=sharpness)
