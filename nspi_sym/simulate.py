@@ -212,7 +212,7 @@ class ResourceUsageWarning(UserWarning):
     """A run will need a large share of this machine's memory, or a long time (the message estimates both)."""
 
 
-MAX_STEPS = 1e8  # a trajectory longer than this (≥ 8 GB per state) is a typo, not an experiment
+MAX_STEPS = 1e8  # longer trajectories (0.8 GB per recorded state variable) are typos, not experiments
 WARN_SECONDS = 3600.0
 SECONDS_PER_INSTRUCTION = 1e-9  # order of magnitude of one compiled SX instruction per sample on one core
 
@@ -344,18 +344,14 @@ def simulate(
     ``seed`` seeds every stochastic controller (each external level gets its own stream).
     ``input_limits`` is ``(u_min, u_max)`` (each a number or an n_u vector) or None.
     ``progress`` is an optional callable ``progress(step, n_steps)``.
+    Every argument is checked first (:func:`check_run`), before anything is compiled or
+    allocated; a level whose terms are undefined at a visited state (a singular point of its
+    task map) draws one :class:`~nspi_sym.derive.SingularTermsWarning` per simulation.
     """
     plan = check_run(hierarchy, x0, T, dt, method, params, seed, input_limits)
-    h, x, p, lo, hi, seed, n_steps, dt = (
-        plan.hierarchy,
-        plan.x0,
-        plan.p,
-        plan.lo,
-        plan.hi,
-        plan.seed,
-        plan.n_steps,
-        plan.dt,
-    )
+    h, x, p = plan.hierarchy, plan.x0, plan.p
+    lo, hi, seed = plan.lo, plan.hi, plan.seed
+    n_steps, dt = plan.n_steps, plan.dt
     nu = h.system.nu
     step = BufferedCall(compile_function(_step_function(h, method, with_defined=True)))
     diag = BufferedCall(compile_function(h.diagnostics_function()))
