@@ -81,7 +81,9 @@ MAX_AGENTS = 2_000  # ≈ 8 days of symbolic build
 WARN_AGENTS = 100  # above this, build() warns with its time estimate
 
 PARAMETERS = {
-    "agents": ScenarioParam(8, "number of unicycles N (>= 2)", maximum=MAX_AGENTS),
+    "agents": ScenarioParam(
+        8, "number of unicycles N (>= 2); the symbolic build takes ≈ 159 s·(N/128)³", maximum=MAX_AGENTS
+    ),
     "spacing": ScenarioParam(
         3.0, "distance l between neighbours in the start formation (kept by level 3)", "m", positive=True
     ),
