@@ -217,7 +217,7 @@ class ResourceUsageWarning(UserWarning):
     """A run will need a large share of this machine's memory, or a long time (the message estimates both)."""
 
 
-MAX_STEPS = 1e8  # a trajectory longer than this (≥ 8 GB per state) is a typo, not an experiment
+MAX_STEPS = 1e8  # longer trajectories (0.8 GB per recorded state variable) are typos, not experiments
 WARN_SECONDS = 3600.0
 SECONDS_PER_INSTRUCTION = 1e-9  # order of magnitude of one compiled SX instruction per sample on one core
 
@@ -232,6 +232,9 @@ def resource_estimate(h: Hierarchy, n_steps: int) -> tuple[float, float]:
     of the hierarchy's input, n_instr · ``SECONDS_PER_INSTRUCTION``, shared by the cores; a
     controller runs M rollouts of H̄ steps at each of the N steps (H̄ = N/2 for the shrinking
     horizon). Deliberately coarse: it exists to catch orders of magnitude, not to schedule.
+    Checked on this 2-core machine: the paper's single-agent PI (M = 10⁴, shrinking horizon,
+    1000 steps) is estimated at 375 s and takes 72 s (README, lane kernels); with M = 100 and
+    H = 100 over 500 steps, 0.38 s estimated, 1.2–2.3 s measured (fixed costs per step dominate).
     """
     system = h.system
     K, nx, nu = len(h.levels), system.nx, system.nu
@@ -321,8 +324,9 @@ def _warn_singular(h: Hierarchy, defined: np.ndarray, warned: set[int], t: float
         state = ", ".join(f"{n}={v:.6g}" for n, v in zip(names, x))
         warnings.warn(
             f"level {k + 1} (task {h.levels[k].task.name!r}) is undefined at t = {t:g} s, state [{state}]: its Λ or "
-            f"δ is not finite there (a singular point of its task map, e.g. a distance at its centre); the level "
-            f"is inactive at such states (no input, no projection). Warned once per simulation",
+            f"δ is not finite there (a singular point of its task map, e.g. a distance at its centre, or overflow); "
+            f"with damping=0 the level drops out at such states, with damping its NaN reaches the input. Warned "
+            f"once per simulation",
             SingularTermsWarning,
             stacklevel=3,
         )
@@ -345,18 +349,14 @@ def simulate(
     ``seed`` seeds every stochastic controller (each external level gets its own stream).
     ``input_limits`` is ``(u_min, u_max)`` (each a number or an n_u vector) or None.
     ``progress`` is an optional callable ``progress(step, n_steps)``.
+    Every argument is checked first (:func:`check_run`), before anything is compiled or
+    allocated; a level whose terms are undefined at a visited state (a singular point of its
+    task map) draws one :class:`~nspi_sym.derive.SingularTermsWarning` per simulation.
     """
     plan = check_run(hierarchy, x0, T, dt, method, params, seed, input_limits)
-    h, x, p, lo, hi, seed, n_steps, dt = (
-        plan.hierarchy,
-        plan.x0,
-        plan.p,
-        plan.lo,
-        plan.hi,
-        plan.seed,
-        plan.n_steps,
-        plan.dt,
-    )
+    h, x, p = plan.hierarchy, plan.x0, plan.p
+    lo, hi, seed = plan.lo, plan.hi, plan.seed
+    n_steps, dt = plan.n_steps, plan.dt
     nu = h.system.nu
     step = BufferedCall(compile_function(_step_function(h, method, with_defined=True)))
     diag = BufferedCall(compile_function(h.diagnostics_function()))
@@ -410,9 +410,16 @@ def simulate(
             U[i] = u
             if not np.all(np.abs(x_next) <= DIVERGED_STATE):
                 what = "non-finite" if not np.all(np.isfinite(x_next)) else f"larger than {DIVERGED_STATE:g}"
+                singular = [f"level {k + 1} ({h.levels[k].task.name!r})" for k in sorted(warned)]
+                cause = (
+                    f"; {', '.join(singular)} had undefined terms on the way (see the SingularTermsWarning: a "
+                    f"singular point of its task map, which the damped pseudo-inverse cannot skip)"
+                    if singular
+                    else ""
+                )
                 raise FloatingPointError(
                     f"state became {what} at step {i + 1} (t = {(i + 1) * dt:g} s): {x_next.tolist()}; "
-                    f"reduce dt or check the task gains"
+                    f"reduce dt or check the task gains{cause}"
                 )
             X[i + 1] = x_next
             mem = mem_next.copy()
