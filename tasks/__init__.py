@@ -7,22 +7,31 @@ goal, desired distance...) are named parameters, changeable without re-deriving.
 
 from .activation import hard_activation, smooth_activation
 from .arm import end_effector_position, joint_centering, link_point_obstacle
+from .collision import collision_distance
+from .frames import frame_orientation, frame_position, relative_position
 from .heading import heading
+from .joint_space import joint_limits, posture
 from .obstacle import obstacle_distance
 from .position import centroid, position
 from .spacing import formation_offsets, half_squared_distance, neighbour_offsets
 
 __all__ = [
     "centroid",
+    "collision_distance",
     "end_effector_position",
     "formation_offsets",
+    "frame_orientation",
+    "frame_position",
     "half_squared_distance",
     "hard_activation",
     "heading",
     "joint_centering",
+    "joint_limits",
     "link_point_obstacle",
     "neighbour_offsets",
     "obstacle_distance",
     "position",
+    "posture",
+    "relative_position",
     "smooth_activation",
 ]

@@ -1,0 +1,52 @@
+"""Helpers shared by the robot-frame tasks: the system's robot, default targets, approach test."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from nspi_sym.errors import ModelError
+
+
+def robot_of(system):
+    """The :class:`nspi_sym.robots.Robot` behind ``system`` (built by ``Robot.system(...)``)."""
+    robot = getattr(system, "robot", None)
+    if robot is None:
+        raise ModelError(
+            f"system {system.name!r} is not a robot model; build it with "
+            f"nspi_sym.robots.Robot.from_urdf(path).system(control=...)"
+        )
+    return robot
+
+
+def need_link(robot, link, what: str) -> str:
+    """``link`` checked to be a link of ``robot`` (a clear error if missing or unknown)."""
+    if link is None:
+        raise ModelError(f"{what}: give link=..., one of {robot.links}")
+    robot.frame_position(link)  # raises ModelError naming an unknown link
+    return link
+
+
+def at_neutral(robot, expr: ca.SX) -> np.ndarray:
+    """Value of an SX expression of q at the robot's neutral configuration (same shape as ``expr``)."""
+    return np.asarray(ca.Function("neutral", [robot.q], [expr])(robot.neutral()), dtype=float)
+
+
+def moves(robot, link: str) -> bool:
+    """True if some movable joint lies between the root and ``link``."""
+    joint = robot.description.parent_joint(link)
+    while joint is not None:
+        if joint.movable:
+            return True
+        joint = robot.description.parent_joint(joint.parent)
+    return False
+
+
+def has_rates(system) -> bool:
+    """True if the joint velocities are states (acceleration and torque levels), so ḣ = (∂h/∂x) f."""
+    return "joint_rates" in system.groups
+
+
+def rate(system, h: ca.SX) -> ca.SX:
+    """ḣ along the drift, (∂h/∂x) f: the rate of h at the current velocity when q̈ = 0."""
+    return ca.mtimes(ca.jacobian(h, system.x), system.f)
