@@ -38,6 +38,7 @@ from __future__ import annotations
 import inspect
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -46,6 +47,7 @@ import pytest
 import nspi_sym
 from nspi_sym import compose, derive, models, tasks
 from nspi_sym.errors import ModelError, NspiError
+from nspi_sym.robots import Robot
 
 N_STATES = 20
 N_ZERO_SPEED = 6  # states 0..2: every unicycle agent has s = 0; 3..5: only the first agent
@@ -57,6 +59,7 @@ RK4_STEPS_PER_TAU = 8
 # ----------------------------------------------------------------------------- models
 
 ARM_LENGTHS = (1.0, 0.7, 0.4)
+THREE_LINK_URDF = Path(__file__).parent / "data" / "three_link.urdf"  # revolute, continuous, prismatic, fixed
 
 MODELS: dict[str, Callable[[], nspi_sym.ControlAffineSystem]] = {
     "unicycle": lambda: models.unicycle(),
@@ -66,6 +69,8 @@ MODELS: dict[str, Callable[[], nspi_sym.ControlAffineSystem]] = {
     "team2_unicycle": lambda: compose([models.unicycle(), models.unicycle()]),
     "team3_unicycle": lambda: compose([models.unicycle(), models.unicycle(), models.unicycle()]),
     "team3_kinematic": lambda: compose([models.kinematic_unicycle()] * 3),
+    "robot_torque": lambda: Robot.from_urdf(THREE_LINK_URDF).system("torque"),
+    "robot_velocity": lambda: Robot.from_urdf(THREE_LINK_URDF).system("velocity"),
 }
 
 # sampler of one agent's state, by the model's name (team members use their model's sampler)
@@ -81,6 +86,9 @@ def _sample_agent(kind: str, rng: np.random.Generator) -> np.ndarray:
         return np.concatenate([rng.uniform(-3, 3, 2), rng.uniform(-2, 2, 2)])
     if kind == "planar_arm":  # [q; q̇]
         return np.concatenate([rng.uniform(-np.pi, np.pi, 3), rng.uniform(-2, 2, 3)])
+    if kind in ("robot_torque", "robot_velocity"):  # q = (shoulder, elbow, extend) [; v]; rotation errors < π
+        q = np.array([*rng.uniform(-0.8, 0.8, 2), rng.uniform(-0.04, 0.09)])
+        return np.concatenate([q, rng.uniform(-1, 1, 3)]) if kind == "robot_torque" else q
     raise KeyError(kind)
 
 
@@ -202,6 +210,19 @@ CASES: list[Case] = [
          min_h=ARM_OBST["min_h"]),
     Case(tasks.link_point_obstacle, "planar_arm", 2, label="link3",
          kwargs={"link": 3, "centre": ARM_OBST["centre"]}, min_h=ARM_OBST["min_h"]),
+    # URDF robot (tests/data/three_link.urdf) at the torque (r = 2) and velocity (r = 1) levels
+    *(case for model, r in (("robot_torque", 2), ("robot_velocity", 1)) for case in (
+        Case(tasks.frame_position, model, r, kwargs={"link": "tip"}),
+        Case(tasks.frame_orientation, model, r, kwargs={"link": "tool", "target": (0.2, -0.1, 0.3)}),
+        Case(tasks.relative_position, model, r, kwargs={"link_a": "upper", "link_b": "tip", "expressed_in": "a"}),
+        Case(tasks.collision_distance, model, r, kwargs={"centre": (0.3, 0.2, 0.5)}, min_h=0.0),
+        # a wide box under the arm: the spheres face its top (the box distance is C¹ across edges)
+        Case(tasks.collision_distance, model, r, label="box",
+             kwargs={"obstacle": "box", "centre": (0.2, 0.0, -1.0), "half_extents": (5.0, 5.0, 0.9)}),
+        Case(tasks.collision_distance, model, r, label="plane", kwargs={"obstacle": "plane", "offset": -0.2}),
+        Case(tasks.joint_limits, model, r),
+        Case(tasks.posture, model, r),
+    )),
 ]
 
 # Public names of nspi_sym.tasks that are not task constructors: they build activation
