@@ -7,8 +7,9 @@ from the spheres never overestimates the clearance:
 * cylinder (radius r, length L, axis z): n = ⌈L / (2r)⌉ spheres centred on the axis at spacing
   s = L / n, radius √(r² + (s/2)²) (each covers a slab of thickness s);
 * capsule: the same, n + 1 spheres from −L/2 to L/2, radius max(r, √(r² + (s/2)²));
-* box (full lengths a ≥ b ≥ c, sorted): spheres along the longest axis, cross-section half-
-  diagonal ρ = ½√(b² + c²), n = ⌈a / (2ρ)⌉, s = a / n, radius √(ρ² + (s/2)²).
+* box (full lengths a ≥ b ≥ c): a grid of cells of side about s = max(c, a/4), n_k = ⌈l_k / s⌉
+  cells along each edge l_k (at most 4), one sphere per cell through its corners (radius the
+  cell's half-diagonal).
 
 Meshes are not read: give spheres for such links explicitly.
 """
@@ -47,10 +48,12 @@ def fit_spheres(geometry: Geometry) -> list[Sphere]:
         local = _along(np.array([0.0, 0.0, 1.0]), length, r, ends=geometry.kind == "capsule")
     elif geometry.kind == "box":
         dims = np.asarray(geometry.size, dtype=float)
-        order = np.argsort(dims)[::-1]
-        axis = np.eye(3)[order[0]]
-        rho = 0.5 * math.hypot(dims[order[1]], dims[order[2]])
-        local = _along(axis, float(dims[order[0]]), rho, ends=False)
+        side = max(dims.min(), dims.max() / 4)
+        n = np.minimum(np.ceil(dims / side - 1e-9), 4).astype(int)
+        cell = dims / n
+        radius = 0.5 * float(np.linalg.norm(cell))
+        axes = [-dims[k] / 2 + cell[k] * (np.arange(n[k]) + 0.5) for k in range(3)]
+        local = [(np.array([x, y, z]), radius) for x in axes[0] for y in axes[1] for z in axes[2]]
     else:
         raise ModelError(
             f"cannot fit spheres to a {geometry.kind} ({geometry.filename or 'no file'}); meshes are not read: "
