@@ -41,7 +41,7 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=os.cpu_count())
     ap.add_argument("--set", dest="overrides", action="append", default=None, metavar="NAME=VALUE")
     args = ap.parse_args()
-    from nspi_sym.scenario import parse_assignment
+    from nspi_sym.campaigns.scenario import parse_assignment
 
     base = dict(parse_assignment(t) for t in (args.overrides if args.overrides is not None else DEFAULT_SET))
     base["threads"] = 1  # one trial per worker process
@@ -55,15 +55,22 @@ def main() -> None:
                 jobs = [({**base, "samples": M, "importance_sampling": is_on}, seed) for seed in range(args.trials)]
                 ok = pool.map(_trial, jobs)
                 rate = float(np.mean(ok))
-                rows.append({"variant": variant, "samples": M, "success_rate": rate,
-                             "seconds": time.perf_counter() - t0})
+                rows.append(
+                    {"variant": variant, "samples": M, "success_rate": rate, "seconds": time.perf_counter() - t0}
+                )
                 print(f"{variant:20s} M = {M:6d}: success {rate:.0%} ({args.trials} trials)")
     needed = {}
     for variant in ("plain", "importance_sampling"):
         hits = [r["samples"] for r in rows if r["variant"] == variant and r["success_rate"] >= args.target]
         needed[variant] = min(hits) if hits else None
-    result = {"scenario": "two-agents", "overrides": base, "trials": args.trials, "target": args.target,
-              "rows": rows, "samples_needed": needed}
+    result = {
+        "scenario": "two-agents",
+        "overrides": base,
+        "trials": args.trials,
+        "target": args.target,
+        "rows": rows,
+        "samples_needed": needed,
+    }
     print(f"samples needed for {args.target:.0%}: {needed}")
     write_results(RESULTS / "importance_sampling.json", result)
 

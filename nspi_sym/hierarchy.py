@@ -31,7 +31,14 @@ transition band strict priority is approximate. The augmented projector cannot b
 does not change when a row is scaled), so a smooth level above the last is refused there.
 
 Everything is one SX expression, so the whole hierarchy evaluates as one compiled call.
-Controllers that are not PD (path integral, iLQR) are *external*: their level's input u_k is a
+A level's controller takes part in one of two ways (the protocol of
+:mod:`nspi_sym.controllers.base`; the hierarchy imports no controller):
+
+* *inline* (PD): ``controller.level_law(level, inverse, system)`` returns a :class:`LevelLaw`,
+  the level's input u_k as an SX expression of the state (and of the parameters and memory it
+  declares), from the level's terms (``level.error``, ``level.delta``, ``level.activation``,
+  ``level.terms``) and its pseudo-inverse ``inverse`` (``inverse.apply(w)`` = Λ_a⁺ w);
+* *external* (path integral, iLQR; ``controller.external = True``): their level's input u_k is a
 free input ``v_k`` (n_u numbers) of the hierarchy's functions, chosen at run time; with
 ``task_space=True`` on the controller, u_k = (I − F_k) v_k, the part of v_k that moves σ_k
 (Λ_a⁺Λ_a v_k with a hard activation, Λ⁺ diag(a) Λ v_k with a smooth one).
@@ -41,6 +48,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -48,8 +56,7 @@ import numpy as np
 from .derive import TaskTerms, derive
 from .errors import ConfigError, DerivationError, ModelError
 from .linalg import PseudoInverse
-from .params import ParameterSet, parameter
-from .pd import PD, gain_matrix
+from .params import ParameterSet
 from .system import ControlAffineSystem
 from .task import Task, stack
 
@@ -58,8 +65,8 @@ from .task import Task, stack
 class Level:
     """One level of a hierarchy: a task (or several of equal rank, stacked) and its controller."""
 
-    task: Task | Sequence[Task]
-    controller: object
+    task: Task  # or a sequence of Tasks, stacked into one by __post_init__
+    controller: Any
 
     def __post_init__(self):
         if not isinstance(self.task, Task):
@@ -70,22 +77,37 @@ class Level:
 
 
 @dataclass
+class LevelLaw:
+    """A level input written as part of the hierarchy's SX expression (a PD law, say).
+
+    ``u``: the level's input u_k (n_u × 1) before projection. ``parameters``: named parameters
+    it introduces (gains). ``memory``/``memory_next``: controller state carried between control
+    steps (SX vectors, e.g. the previous error of a finite-difference rate) and its update.
+    """
+
+    u: ca.SX
+    parameters: list = field(default_factory=list)
+    memory: list = field(default_factory=list)
+    memory_next: list = field(default_factory=list)
+
+
+@dataclass
 class LevelTerms:
     """SX expressions of one level inside a built hierarchy."""
 
     index: int
     task: Task
-    controller: object
+    controller: Any
     terms: TaskTerms
     activation: ca.SX  # m × 1, entries in [0, 1]
     Lambda: ca.SX  # m × n_u, rows scaled by activation (hard) or raw (smooth)
     delta: ca.SX  # m × 1
     sigma: ca.SX  # m × 1
     error: ca.SX  # m × 1, σ_d − σ
-    u: ca.SX = field(default=None)  # n_u × 1, the level's own input (before projection)
-    N: ca.SX = field(default=None)  # n_u × n_u, projector applied to u
-    factor: ca.SX = field(default=None)  # I − Λ⁺Λ (activated), used for the levels below
-    apply_factor: object = field(default=None, repr=False)  # w -> factor @ w without forming the matrix
+    u: Any = None  # SX n_u × 1, the level's own input (before projection)
+    N: Any = None  # SX n_u × n_u, projector applied to u
+    factor: Any = None  # SX, I − Λ⁺Λ (activated), used for the levels below
+    apply_factor: Any = field(default=None, repr=False)  # w -> factor @ w without forming the matrix
     external_slice: slice | None = None  # where its v_k sits in v
 
 
@@ -101,8 +123,15 @@ class Hierarchy:
     rank_tol : relative threshold below which a row counts as dependent (rank-revealing form).
     """
 
-    def __init__(self, system: ControlAffineSystem, levels, projector: str = "successive",
-                 damping: float = 0.0, rank_tol: float = 1e-9, name: str = "hierarchy"):
+    def __init__(
+        self,
+        system: ControlAffineSystem,
+        levels,
+        projector: str = "successive",
+        damping: float = 0.0,
+        rank_tol: float = 1e-9,
+        name: str = "hierarchy",
+    ):
         if not isinstance(system, ControlAffineSystem):
             raise ConfigError(f"system must be a ControlAffineSystem, got {type(system).__name__}")
         if projector not in ("successive", "augmented"):
@@ -137,7 +166,9 @@ class Hierarchy:
         system = self.system
         nu = system.nu
         I = ca.SX.eye(nu)
-        mem_parts, mem_next_parts, v_parts = [], [], []
+        mem_parts: list[ca.SX] = []
+        mem_next_parts: list[ca.SX] = []
+        v_parts: list[ca.SX] = []
         gains = []
         n_ext = 0
         for k, lv in enumerate(levels):
@@ -162,7 +193,7 @@ class Hierarchy:
             # hard: Λ_a⁺ of the activated rows; smooth: Λ⁺ with the rows blended by a
             inv = self._pinv(Lam if task.smooth else Lam_used)
             factor = I - ca.mtimes(inv.matrix, Lam_used)
-            apply = (lambda P, Ls: (lambda w: w - P.apply(ca.mtimes(Ls, w))))(inv, Lam_used)
+            apply = (lambda P, Ls: lambda w: w - P.apply(ca.mtimes(Ls, w)))(inv, Lam_used)
             entry = LevelTerms(k, task, ctrl, terms, a, Lam_used, delta, sigma, err)
             if getattr(ctrl, "external", False):
                 self.params.merge(getattr(ctrl, "params", ParameterSet()))
@@ -173,33 +204,17 @@ class Hierarchy:
                 entry.u = v_k - apply(v_k) if getattr(ctrl, "task_space", False) else v_k
                 entry.external_slice = slice(n_ext, n_ext + nu)
                 n_ext += nu
-            elif isinstance(ctrl, PD):
-                kp_par, kd_par = ctrl.gain_parameters(task.name, m)
-                if terms.relative_degree == 1 and np.any(ctrl.kd != 0):
-                    raise ConfigError(
-                        f"level {k + 1} ({task.name}): the task has relative degree 1 on system {system.name!r}, "
-                        f"so its PD law is first order, u = Λ⁺(K_p σ̃ − δ), with no derivative term; "
-                        f"kd={ctrl.kd.tolist()} would be ignored, give kd=0"
-                    )
-                gains += [kp_par, kd_par] if terms.relative_degree == 2 else [kp_par]
-                Kp, Kd = gain_matrix(kp_par, m), gain_matrix(kd_par, m)
-                if terms.relative_degree == 2:
-                    if ctrl.derivative == "analytic":
-                        err_rate = -terms.expr["hdot"]
-                    else:
-                        prev = ca.SX.sym(f"prev_err_{task.name}", m)
-                        fd_dt = parameter(f"{task.name}.fd_dt", 0.01)
-                        gains.append(fd_dt)
-                        mem_parts.append(prev)
-                        mem_next_parts.append(err)
-                        err_rate = (err - prev) / fd_dt.symbol
-                    rhs = ca.mtimes(Kp, err) + ca.mtimes(Kd, err_rate) - delta
-                else:
-                    rhs = ca.mtimes(Kp, err) - delta
-                entry.u = inv.apply(a * rhs)
+            elif callable(getattr(ctrl, "level_law", None)):
+                law = ctrl.level_law(entry, inv, system)
+                gains += law.parameters
+                mem_parts += law.memory
+                mem_next_parts += law.memory_next
+                entry.u = law.u
             else:
                 raise ConfigError(
-                    f"level {k + 1} ({task.name}): controller {ctrl!r} is not a PD, PathIntegral or ILQR controller"
+                    f"level {k + 1} ({task.name}): controller {ctrl!r} is not a PD, PathIntegral or ILQR controller "
+                    f"(a custom controller has `external = True` and `bind()`, or `level_law()`; see "
+                    f"nspi_sym.controllers.base)"
                 )
             entry.factor = factor
             entry.apply_factor = apply
@@ -219,7 +234,7 @@ class Hierarchy:
         # projectors
         N = I
         stacked = []
-        self._stacked_inverses = [None]  # augmented: Λ̄_{k−1}⁺ for each level k ≥ 2
+        self._stacked_inverses: list[PseudoInverse | None] = [None]  # augmented: Λ̄_{k−1}⁺ for each level k ≥ 2
         for k, entry in enumerate(self.levels):
             if k == 0:
                 entry.N = I
@@ -232,13 +247,13 @@ class Hierarchy:
                 inv = self._pinv(Lbar)
                 self._stacked_inverses.append(inv)
                 entry.N = I - ca.mtimes(inv.matrix, Lbar)
-        self.mem = ca.vertcat(*mem_parts) if mem_parts else ca.SX(0, 1)
-        self.mem_next = ca.vertcat(*mem_next_parts) if mem_next_parts else ca.SX(0, 1)
-        self.v = ca.vertcat(*v_parts) if v_parts else ca.SX(0, 1)
+        self.mem: ca.SX = ca.vertcat(*mem_parts) if mem_parts else ca.SX(0, 1)
+        self.mem_next: ca.SX = ca.vertcat(*mem_next_parts) if mem_next_parts else ca.SX(0, 1)
+        self.v: ca.SX = ca.vertcat(*v_parts) if v_parts else ca.SX(0, 1)
         self.u = self._compose_input()
         self.p = self.params.symbol
         self.xdot = system.f + ca.mtimes(system.G, self.u)
-        self._functions = {}
+        self._functions: dict[str, ca.Function] = {}
 
     def _compose_input(self) -> ca.SX:
         """u = Σ_k N_k u_k, evaluated with matrix-vector products only.
@@ -260,7 +275,9 @@ class Hierarchy:
         for k in range(1, len(levels)):
             stacked.append(levels[k - 1].Lambda)
             Lbar = ca.vertcat(*stacked)
-            u = u + levels[k].u - self._stacked_inverses[k].apply(ca.mtimes(Lbar, levels[k].u))
+            inverse = self._stacked_inverses[k]
+            assert inverse is not None  # one per level k ≥ 2
+            u = u + levels[k].u - inverse.apply(ca.mtimes(Lbar, levels[k].u))
         return u
 
     # ------------------------------------------------------------------ sizes
@@ -292,8 +309,13 @@ class Hierarchy:
     def function(self, name: str, outputs: Sequence[ca.SX], out_names: Sequence[str] | None = None) -> ca.Function:
         """A casadi.Function of (x, mem, v, p) returning ``outputs`` (dense)."""
         outs = [ca.densify(o) for o in outputs]
-        return ca.Function(f"{self.name}_{name}", self.inputs, outs, ["x", "mem", "v", "p"],
-                           list(out_names) if out_names else [f"o{i}" for i in range(len(outs))])
+        return ca.Function(
+            f"{self.name}_{name}",
+            self.inputs,
+            outs,
+            ["x", "mem", "v", "p"],
+            list(out_names) if out_names else [f"o{i}" for i in range(len(outs))],
+        )
 
     def control_function(self) -> ca.Function:
         """(x, mem, v, p) -> (u, mem_next): the hierarchy's input and the PD memory update."""
@@ -305,10 +327,14 @@ class Hierarchy:
         """(x, mem, v, p) -> (error norms per level, activation per level (max over rows), clearance, goal error)."""
         if "diag" not in self._functions:
             errs = ca.vertcat(*(ca.norm_2(e.error) for e in self.levels))
-            acts = ca.vertcat(*(ca.mmax(e.activation) if e.activation.numel() > 1 else e.activation for e in self.levels))
+            acts = ca.vertcat(
+                *(ca.mmax(e.activation) if e.activation.numel() > 1 else e.activation for e in self.levels)
+            )
             clear = [e.task.clearance for e in self.levels if e.task.clearance is not None]
             clearance = ca.vertcat(*clear) if clear else ca.SX(0, 1)
-            self._functions["diag"] = self.function("diagnostics", [errs, acts, clearance], ["errors", "activation", "clearance"])
+            self._functions["diag"] = self.function(
+                "diagnostics", [errs, acts, clearance], ["errors", "activation", "clearance"]
+            )
         return self._functions["diag"]
 
     def task_acceleration(self, level) -> ca.SX:
@@ -332,6 +358,8 @@ class Hierarchy:
     def describe(self) -> str:
         lines = [f"hierarchy {self.name!r} on {self.system!r}, projector={self.projector}, damping={self.damping}"]
         for e in self.levels:
-            lines.append(f"  level {e.index + 1}: task {e.task.name!r} (dim {e.task.dim}, relative degree "
-                         f"{e.terms.relative_degree}) controlled by {e.controller!r}")
+            lines.append(
+                f"  level {e.index + 1}: task {e.task.name!r} (dim {e.task.dim}, relative degree "
+                f"{e.terms.relative_degree}) controlled by {e.controller!r}"
+            )
         return "\n".join(lines)

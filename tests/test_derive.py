@@ -155,8 +155,7 @@ ARM_OBST = dict(centre=(0.8, 0.6), min_h=0.2)
 
 
 def _obstacle(model, degree, **kw):
-    return Case(tasks.obstacle_distance, model, degree, kwargs={"centre": OBST["centre"], **kw},
-                min_h=OBST["min_h"])
+    return Case(tasks.obstacle_distance, model, degree, kwargs={"centre": OBST["centre"], **kw}, min_h=OBST["min_h"])
 
 
 CASES: list[Case] = [
@@ -167,8 +166,14 @@ CASES: list[Case] = [
     _obstacle("team2_unicycle", 2),
     _obstacle("team3_unicycle", 2),
     _obstacle("team3_kinematic", 1),
-    Case(tasks.obstacle_distance, "team3_unicycle", 2, label="agent2",
-         kwargs={"centre": OBST["centre"], "agents": ["agent2"]}, min_h=OBST["min_h"]),
+    Case(
+        tasks.obstacle_distance,
+        "team3_unicycle",
+        2,
+        label="agent2",
+        kwargs={"centre": OBST["centre"], "agents": ["agent2"]},
+        min_h=OBST["min_h"],
+    ),
     # position of one agent, σ = p
     Case(tasks.position, "unicycle", 2),
     Case(tasks.position, "kinematic_unicycle", 1),
@@ -187,8 +192,7 @@ CASES: list[Case] = [
     # half squared distance, σ = ½‖p⁽ⁱ⁾ − p⁽ʲ⁾‖² (the paper's σ3)
     Case(tasks.half_squared_distance, "team2_unicycle", 2),
     Case(tasks.half_squared_distance, "team3_unicycle", 2),
-    Case(tasks.half_squared_distance, "team3_unicycle", 2, label="pair13",
-         kwargs={"pairs": [("agent1", "agent3")]}),
+    Case(tasks.half_squared_distance, "team3_unicycle", 2, label="pair13", kwargs={"pairs": [("agent1", "agent3")]}),
     Case(tasks.half_squared_distance, "team3_kinematic", 1),
     # formation offsets, σ = [p⁽ⁱ⁾ − p⁽ʳᵉᶠ⁾]
     Case(tasks.formation_offsets, "team2_unicycle", 2, build=_formation),
@@ -206,23 +210,43 @@ CASES: list[Case] = [
     # planar arm
     Case(tasks.end_effector_position, "planar_arm", 2),
     Case(tasks.joint_centering, "planar_arm", 2, kwargs={"centre": [0.1, -0.2, 0.3]}),
-    Case(tasks.link_point_obstacle, "planar_arm", 2, kwargs={"link": 2, "centre": ARM_OBST["centre"]},
-         min_h=ARM_OBST["min_h"]),
-    Case(tasks.link_point_obstacle, "planar_arm", 2, label="link3",
-         kwargs={"link": 3, "centre": ARM_OBST["centre"]}, min_h=ARM_OBST["min_h"]),
+    Case(
+        tasks.link_point_obstacle,
+        "planar_arm",
+        2,
+        kwargs={"link": 2, "centre": ARM_OBST["centre"]},
+        min_h=ARM_OBST["min_h"],
+    ),
+    Case(
+        tasks.link_point_obstacle,
+        "planar_arm",
+        2,
+        label="link3",
+        kwargs={"link": 3, "centre": ARM_OBST["centre"]},
+        min_h=ARM_OBST["min_h"],
+    ),
     # URDF robot (tests/data/three_link.urdf) at the torque (r = 2) and velocity (r = 1) levels
-    *(case for model, r in (("robot_torque", 2), ("robot_velocity", 1)) for case in (
-        Case(tasks.frame_position, model, r, kwargs={"link": "tip"}),
-        Case(tasks.frame_orientation, model, r, kwargs={"link": "tool", "target": (0.2, -0.1, 0.3)}),
-        Case(tasks.relative_position, model, r, kwargs={"link_a": "upper", "link_b": "tip", "expressed_in": "a"}),
-        Case(tasks.collision_distance, model, r, kwargs={"centre": (0.3, 0.2, 0.5)}, min_h=0.0),
-        # a wide box under the arm: the spheres face its top (the box distance is C¹ across edges)
-        Case(tasks.collision_distance, model, r, label="box",
-             kwargs={"obstacle": "box", "centre": (0.2, 0.0, -1.0), "half_extents": (5.0, 5.0, 0.9)}),
-        Case(tasks.collision_distance, model, r, label="plane", kwargs={"obstacle": "plane", "offset": -0.2}),
-        Case(tasks.joint_limits, model, r),
-        Case(tasks.posture, model, r),
-    )),
+    *(
+        case
+        for model, r in (("robot_torque", 2), ("robot_velocity", 1))
+        for case in (
+            Case(tasks.frame_position, model, r, kwargs={"link": "tip"}),
+            Case(tasks.frame_orientation, model, r, kwargs={"link": "tool", "target": (0.2, -0.1, 0.3)}),
+            Case(tasks.relative_position, model, r, kwargs={"link_a": "upper", "link_b": "tip", "expressed_in": "a"}),
+            Case(tasks.collision_distance, model, r, kwargs={"centre": (0.3, 0.2, 0.5)}, min_h=0.0),
+            # a wide box under the arm: the spheres face its top (the box distance is C¹ across edges)
+            Case(
+                tasks.collision_distance,
+                model,
+                r,
+                label="box",
+                kwargs={"obstacle": "box", "centre": (0.2, 0.0, -1.0), "half_extents": (5.0, 5.0, 0.9)},
+            ),
+            Case(tasks.collision_distance, model, r, label="plane", kwargs={"obstacle": "plane", "offset": -0.2}),
+            Case(tasks.joint_limits, model, r),
+            Case(tasks.posture, model, r),
+        )
+    ),
 ]
 
 # Public names of nspi_sym.tasks that are not task constructors: they build activation
@@ -493,8 +517,11 @@ def test_obstacle_centre_changes_terms_without_rederiving():
         s, th = x[2], x[3]
         cross = r[1] * np.cos(th) - r[0] * np.sin(th)
         np.testing.assert_allclose(float(terms.h(x, p)), d, rtol=1e-14)
-        np.testing.assert_allclose(np.asarray(terms.Lambda(x, p)).ravel(),
-                                   [(r[0] * np.cos(th) + r[1] * np.sin(th)) / d, s * cross / d], rtol=1e-13)
+        np.testing.assert_allclose(
+            np.asarray(terms.Lambda(x, p)).ravel(),
+            [(r[0] * np.cos(th) + r[1] * np.sin(th)) / d, s * cross / d],
+            rtol=1e-13,
+        )
         np.testing.assert_allclose(float(terms.delta(x, p)), s**2 * cross**2 / d**3, rtol=1e-12)
         values[centre] = np.asarray(terms.delta(x, p)).item()
     assert values[(20.0, 0.0)] != values[(4.0, -2.0)]
@@ -512,8 +539,9 @@ TARGET_CASES = [
 ]
 
 
-@pytest.mark.parametrize("constructor, model, pname, value, expected", TARGET_CASES,
-                         ids=[f"{c[0].__name__}-{c[2]}" for c in TARGET_CASES])
+@pytest.mark.parametrize(
+    "constructor, model, pname, value, expected", TARGET_CASES, ids=[f"{c[0].__name__}-{c[2]}" for c in TARGET_CASES]
+)
 def test_parameters_set_targets_without_rederiving(constructor, model, pname, value, expected):
     """A task's desired value σ_d is an expression of its parameters: a new value, no new task."""
     system = MODELS[model]()

@@ -18,7 +18,7 @@ import nspi_sym as ns
 from nspi_sym import tasks
 from nspi_sym.errors import ModelError
 from nspi_sym.robots import Robot
-from tasks.frames import exp_map, log_map
+from nspi_sym.tasks.frames import exp_map, log_map
 
 THREE_LINK = Path(__file__).parent / "data" / "three_link.urdf"
 
@@ -29,8 +29,11 @@ def robot():
 
 
 def values(system, task, x, p=None):
-    fn = ca.Function("t", [system.x, task.params.symbol], [task.h, task.target] + (
-        [task.activation] if task.activation is not None else []))
+    fn = ca.Function(
+        "t",
+        [system.x, task.params.symbol],
+        [task.h, task.target] + ([task.activation] if task.activation is not None else []),
+    )
     return [np.asarray(v, dtype=float).ravel() for v in fn(x, task.params.vector(p))]
 
 
@@ -39,8 +42,9 @@ def test_frame_position_and_relative_position(robot):
     q = np.array([0.3, -0.5, 0.04])
     task = tasks.frame_position(system, "tip", target=(0.1, 0.2, 0.3))
     h, target = values(system, task, q)
-    ref = ca.Function("p", [robot.q], [robot.frame_position("tip"), robot.frame_position("upper"),
-                                       robot.frame_rotation("upper")])
+    ref = ca.Function(
+        "p", [robot.q], [robot.frame_position("tip"), robot.frame_position("upper"), robot.frame_rotation("upper")]
+    )
     p_tip, p_up, R_up = (np.asarray(v) for v in ref(q))
     np.testing.assert_allclose(h, p_tip.ravel(), rtol=1e-15)
     np.testing.assert_array_equal(target, [0.1, 0.2, 0.3])
@@ -92,15 +96,42 @@ def _box_distance(x, centre, half):
 @pytest.mark.parametrize("obstacle", ["sphere", "box", "plane"])
 def test_collision_distance_rows_are_sphere_clearances(robot, obstacle):
     system = robot.system("torque")
-    kw = {"sphere": {"centre": (0.3, 0.1, 0.4), "radius": 0.12},
-          "box": {"centre": (0.3, 0.1, 0.4), "half_extents": (0.1, 0.2, 0.05)},
-          "plane": {"normal": (0.0, 1.0, 2.0), "offset": 0.1}}[obstacle]
+    kw = {
+        "sphere": {"centre": (0.3, 0.1, 0.4), "radius": 0.12},
+        "box": {"centre": (0.3, 0.1, 0.4), "half_extents": (0.1, 0.2, 0.05)},
+        "plane": {"normal": (0.0, 1.0, 2.0), "offset": 0.1},
+    }[obstacle]
     task = tasks.collision_distance(system, links=["fore", "tool"], obstacle=obstacle, threshold=0.5, **kw)
     spheres = [("fore", c, r) for c, r in robot.collision_spheres("fore")] + [
-        ("tool", c, r) for c, r in robot.collision_spheres("tool")]
-    place = ca.Function("pl", [robot.q, robot.v], [ca.horzcat(*(ca.vertcat(
-        robot.frame_position(k), ca.vec(robot.frame_rotation(k)), robot.frame_jacobian(k)[:3, :] @ robot.v,
-        robot.frame_jacobian(k)[3:, :] @ robot.v) for k, _, _ in spheres))])
+        ("tool", c, r) for c, r in robot.collision_spheres("tool")
+    ]
+    place = ca.Function(
+        "pl",
+        [robot.q, robot.v],
+        [
+            ca.horzcat(
+                *(
+                    ca.vertcat(
+                        robot.frame_position(k),
+                        ca.vec(robot.frame_rotation(k)),
+                        robot.frame_jacobian(k)[:3, :] @ robot.v,
+                        robot.frame_jacobian(k)[3:, :] @ robot.v,
+                    )
+                    for k, _, _ in spheres
+                )
+            )
+        ],
+    )
+    centre = np.array(kw.get("centre", (0, 0, 0)))
+    normal = np.array(kw.get("normal", (0, 0, 1))) / np.linalg.norm(kw.get("normal", (0, 0, 1)))
+
+    def dist(y):
+        if obstacle == "sphere":
+            return np.linalg.norm(y - centre) - kw["radius"]
+        if obstacle == "box":
+            return _box_distance(y, centre, np.array(kw["half_extents"]))
+        return normal @ y - kw["offset"]
+
     seen = set()
     q = np.array([0.4, -0.3, 0.05])
     for v in (np.array([0.5, -1.0, 0.2]), np.array([0.5, 1.0, 0.2]), np.array([-1.0, 0.3, 0.2])):
@@ -112,13 +143,6 @@ def test_collision_distance_rows_are_sphere_clearances(robot, obstacle):
             p, R, pdot, w = P[:3, i], P[3:12, i].reshape(3, 3, order="F"), P[12:15, i], P[15:18, i]
             x = p + R @ c
             xdot = pdot + np.cross(w, R @ c)  # the sphere centre's velocity
-            if obstacle == "sphere":
-                dist = lambda y: np.linalg.norm(y - kw["centre"]) - kw["radius"]  # noqa: E731
-            elif obstacle == "box":
-                dist = lambda y: _box_distance(y, np.array(kw["centre"]), np.array(kw["half_extents"]))  # noqa: E731
-            else:
-                n = np.array(kw["normal"]) / np.linalg.norm(kw["normal"])
-                dist = lambda y: n @ y - kw["offset"]  # noqa: E731
             assert h[i] == pytest.approx(dist(x) - r, abs=1e-14)
             # set-based: active within the threshold while approaching
             ddot = (dist(x + 1e-7 * xdot) - dist(x - 1e-7 * xdot)) / 2e-7
@@ -184,11 +208,18 @@ def test_posture_default_is_mid_range(robot):
         tasks.posture(system, centre=[0.0, 1.0])
 
 
-@pytest.mark.parametrize("build", [
-    lambda s: tasks.frame_position(s, "tip"), lambda s: tasks.frame_orientation(s, "tip"),
-    lambda s: tasks.relative_position(s, "upper", "tip"), lambda s: tasks.collision_distance(s),
-    tasks.joint_limits, tasks.posture,
-], ids=["frame_position", "frame_orientation", "relative_position", "collision_distance", "joint_limits", "posture"])
+@pytest.mark.parametrize(
+    "build",
+    [
+        lambda s: tasks.frame_position(s, "tip"),
+        lambda s: tasks.frame_orientation(s, "tip"),
+        lambda s: tasks.relative_position(s, "upper", "tip"),
+        lambda s: tasks.collision_distance(s),
+        tasks.joint_limits,
+        tasks.posture,
+    ],
+    ids=["frame_position", "frame_orientation", "relative_position", "collision_distance", "joint_limits", "posture"],
+)
 def test_robot_tasks_need_a_robot_system(build):
     with pytest.raises(ModelError, match="is not a robot model; build it with nspi_sym.robots.Robot"):
         build(ns.models.planar_arm(3))
@@ -212,24 +243,33 @@ from test_robots import needs_erd, robot_path  # noqa: E402
 @needs_erd
 def test_panda_hand_hierarchy_derives_at_the_torque_level():
     """Joint limits > collision > hand position > posture on the Panda (fingers locked): Λ = J M⁻¹ for the hand."""
-    panda = Robot.from_urdf(robot_path("panda_description/urdf/panda_collision.urdf"),
-                            locked_joints={"panda_finger_joint1": 0.02, "panda_finger_joint2": 0.02})
+    panda = Robot.from_urdf(
+        robot_path("panda_description/urdf/panda_collision.urdf"),
+        locked_joints={"panda_finger_joint1": 0.02, "panda_finger_joint2": 0.02},
+    )
     system = panda.system("torque")
     hand = tasks.frame_position(system, "panda_hand", target=(0.4, 0.3, 0.5))
-    h = ns.Hierarchy(system, [
-        (tasks.joint_limits(system, margin=0.05), ns.PD(kp=10, kd=5)),
-        (tasks.collision_distance(system, links=["panda_link5", "panda_hand"], centre=(0.45, 0, 0.45)), ns.PD(kp=10, kd=5)),
-        (hand, ns.PD(kp=10, kd=5)),
-        (tasks.posture(system), ns.PD(kp=1, kd=2)),
-    ])
+    h = ns.Hierarchy(
+        system,
+        [
+            (tasks.joint_limits(system, margin=0.05), ns.PD(kp=10, kd=5)),
+            (
+                tasks.collision_distance(system, links=["panda_link5", "panda_hand"], centre=(0.45, 0, 0.45)),
+                ns.PD(kp=10, kd=5),
+            ),
+            (hand, ns.PD(kp=10, kd=5)),
+            (tasks.posture(system), ns.PD(kp=1, kd=2)),
+        ],
+    )
     terms = h.level("frame_position").terms
     x = np.r_[panda.neutral() + 0.1, 0.2 * np.ones(7)]
     p = terms.params.vector()
     JM = ca.Function("JM", [panda.q], [panda.frame_jacobian("panda_hand")[:3, :], panda.mass_matrix()])
     J, M = (np.asarray(a) for a in JM(x[:7]))
     np.testing.assert_allclose(np.asarray(terms.Lambda(x, p)), J @ np.linalg.inv(M), rtol=1e-10, atol=1e-12)
-    u = np.asarray(h.control_function()(x, h.initial_memory(x, h.parameter_vector()), np.zeros(h.n_v),
-                                        h.parameter_vector())[0]).ravel()
+    u = np.asarray(
+        h.control_function()(x, h.initial_memory(x, h.parameter_vector()), np.zeros(h.n_v), h.parameter_vector())[0]
+    ).ravel()
     assert u.shape == (7,) and np.all(np.isfinite(u))
 
 

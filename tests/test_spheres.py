@@ -38,10 +38,17 @@ def _points(kind, size, rng, n=4000):
     return pts
 
 
-@pytest.mark.parametrize("kind, size", [
-    ("sphere", (0.07,)), ("box", (0.3, 0.1, 0.05)), ("box", (0.04, 0.2, 0.2)), ("cylinder", (0.05, 0.4)),
-    ("cylinder", (0.09, 0.03)), ("capsule", (0.04, 0.25)),
-])
+@pytest.mark.parametrize(
+    "kind, size",
+    [
+        ("sphere", (0.07,)),
+        ("box", (0.3, 0.1, 0.05)),
+        ("box", (0.04, 0.2, 0.2)),
+        ("cylinder", (0.05, 0.4)),
+        ("cylinder", (0.09, 0.03)),
+        ("capsule", (0.04, 0.25)),
+    ],
+)
 def test_spheres_cover_the_primitive(kind, size):
     spheres = fit_spheres(Geometry(kind, size, ORIGIN))
     rng = np.random.default_rng(0)

@@ -2,7 +2,7 @@
 
 The classic alternative to a task hierarchy: forget priorities and projections, write one
 cost for all tasks and let iLQR find the inputs u of the system ẋ = f(x) + G(x)u directly,
-as a receding-horizon controller. From a scenario :class:`~nspi_sym.scenario.Setup`:
+as a receding-horizon controller. From a scenario :class:`~nspi_sym.campaigns.scenario.Setup`:
 
 * the goal task (``setup.goal_level``) contributes the running cost L(x) and terminal cost
   φ(x) of its controller when it has them (a setup built for ``"ilqr"`` or ``"pi"``), else
@@ -29,12 +29,20 @@ import time
 import casadi as ca
 import numpy as np
 
-from .compile import BufferedCall, compile_function
-from .errors import ConfigError
-from .ilqr import (STAT_KEYS, ILQR, ILQRSolver, LineSearch, OptimalControlProblem, Regularisation, check_bounds,
-                   record_stats)
-from .params import ParameterSet
-from .simulate import SimulationResult, explicit_step
+from ..codegen.compile import BufferedCall, compile_function
+from ..errors import ConfigError
+from ..params import ParameterSet
+from ..simulate import SimulationResult, explicit_step
+from .ilqr import (
+    ILQR,
+    STAT_KEYS,
+    ILQRSolver,
+    LineSearch,
+    OptimalControlProblem,
+    Regularisation,
+    check_bounds,
+    record_stats,
+)
 
 DEFAULT_GOAL_WEIGHT = 0.07  # 1/(m² s): the single-agent scenario's L = 0.07‖p − p_g‖²
 DEFAULT_OBSTACLE_WEIGHT = 10.0  # 1/(m² s)
@@ -48,8 +56,13 @@ def _positive(value, name: str, allow_zero: bool = True) -> float:
     return float(value)
 
 
-def whole_problem_costs(setup, *, goal_weight: float | None = None, obstacle_weight: float = DEFAULT_OBSTACLE_WEIGHT,
-                        task_weight: float = DEFAULT_TASK_WEIGHT):
+def whole_problem_costs(
+    setup,
+    *,
+    goal_weight: float | None = None,
+    obstacle_weight: float = DEFAULT_OBSTACLE_WEIGHT,
+    task_weight: float = DEFAULT_TASK_WEIGHT,
+):
     """(L(x), φ(x), extra parameters) of the folded cost, before the input term; see the module docstring."""
     h = setup.hierarchy
     obstacle_weight = _positive(obstacle_weight, "obstacle_weight")
@@ -76,7 +89,7 @@ def whole_problem_costs(setup, *, goal_weight: float | None = None, obstacle_wei
 
 
 def whole_problem(setup, *, alpha: float | None = None, method: str | None = None, **weights):
-    """The folded problem as an :class:`~nspi_sym.ilqr.OptimalControlProblem` and its parameters.
+    """The folded problem as an :class:`~nspi_sym.controllers.ilqr.OptimalControlProblem` and its parameters.
 
     Returns (problem, parameter ParameterSet of the extra cost parameters). The problem's p is
     [dt; hierarchy parameters; extra cost parameters].
@@ -102,8 +115,9 @@ def whole_problem(setup, *, alpha: float | None = None, method: str | None = Non
     method = method or setup.method
     x_next = explicit_step(rhs, x, dt, method)
     running = (L + 0.5 * alpha * ca.sumsqr(u)) * dt
-    problem = OptimalControlProblem(x, u, x_next, running, phi, p=ca.vertcat(dt, h.p, cost_params.symbol),
-                                    name=f"{h.name}_whole")
+    problem = OptimalControlProblem(
+        x, u, x_next, running, phi, p=ca.vertcat(dt, h.p, cost_params.symbol), name=f"{h.name}_whole"
+    )
     return problem, cost_params
 
 
@@ -138,7 +152,7 @@ def simulate_whole_problem(
     applied input. ``T`` overrides the setup's duration (s). Errors, activation and
     clearance are the hierarchy's diagnostics evaluated on the states; ``stats`` holds
     ``whole.iterations``, ``whole.cost``, ``whole.solve_ms``, ... (see
-    :data:`nspi_sym.ilqr.STAT_KEYS`), one number per control step.
+    :data:`nspi_sym.controllers.ilqr.STAT_KEYS`), one number per control step.
     """
     h = setup.hierarchy
     sys = h.system
@@ -157,11 +171,20 @@ def simulate_whole_problem(
         initial_noise = ctrl.initial_noise if isinstance(ctrl, ILQR) else 0.0
     initial_noise = _positive(initial_noise, "initial_noise")
     bounds = check_bounds(input_limits, sys.nu, "input_limits")
-    problem, cost_params = whole_problem(setup, alpha=alpha, goal_weight=goal_weight,
-                                         obstacle_weight=obstacle_weight, task_weight=task_weight)
-    solver = ILQRSolver(problem, horizon, max_iterations=max_iterations, regularisation=regularisation,
-                        line_search=line_search, cost_tolerance=cost_tolerance,
-                        gradient_tolerance=gradient_tolerance, bounds=bounds, bounds_mode=bounds_mode)
+    problem, cost_params = whole_problem(
+        setup, alpha=alpha, goal_weight=goal_weight, obstacle_weight=obstacle_weight, task_weight=task_weight
+    )
+    solver = ILQRSolver(
+        problem,
+        horizon,
+        max_iterations=max_iterations,
+        regularisation=regularisation,
+        line_search=line_search,
+        cost_tolerance=cost_tolerance,
+        gradient_tolerance=gradient_tolerance,
+        bounds=bounds,
+        bounds_mode=bounds_mode,
+    )
     values = dict(setup.params or {})
     for e in h.levels:
         name = f"{e.task.name}.fd_dt"
@@ -213,7 +236,14 @@ def simulate_whole_problem(
     params = h.params.unpack(p_h)
     params.update({k: np.asarray(v_) for k, v_ in cost_params.unpack(cost_params.vector()).items()})
     return SimulationResult(
-        t=np.arange(n_steps + 1) * dt, x=X, u=U, errors=E, activation=A, clearance=C, controller_ms=ms,
-        level_names=[e.task.name for e in h.levels], params=params,
+        t=np.arange(n_steps + 1) * dt,
+        x=X,
+        u=U,
+        errors=E,
+        activation=A,
+        clearance=C,
+        controller_ms=ms,
+        level_names=[e.task.name for e in h.levels],
+        params=params,
         stats={f"whole.{k}": np.asarray(v_) for k, v_ in stats.items()},
     )

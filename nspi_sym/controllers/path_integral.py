@@ -45,11 +45,11 @@ from concurrent.futures import ThreadPoolExecutor
 import casadi as ca
 import numpy as np
 
-from .compile import compile_function
-from .lanes import lane_fold_kernel
-from .controller import ExternalController, Policy, scalar_cost
-from .errors import ConfigError, ModelError
-from .params import ParameterSet
+from ..codegen.compile import compile_function
+from ..codegen.lanes import lane_fold_kernel
+from ..errors import ConfigError, ModelError
+from ..params import ParameterSet
+from .base import ExternalController, Policy, scalar_cost
 
 
 class PathIntegral(ExternalController):
@@ -77,22 +77,39 @@ class PathIntegral(ExternalController):
     chunk : samples per compiled call (fixed, so results do not depend on ``threads``).
     keep_noise : keep every rollout's whole noise sequence after each step (``policy.noise``),
         for inspection; always on with importance sampling, which needs it for the update.
-    backend : "lanes" (SIMD code over ``lanes`` samples at once, :mod:`nspi_sym.lanes`),
+    backend : "lanes" (SIMD code over ``lanes`` samples at once, :mod:`nspi_sym.codegen.lanes`),
         "casadi" (CasADi's generated code of the mapped block) or "auto" (lanes when they
         compile). Results are reproducible for a given seed and backend; the backends lay
         the noise out differently, so the same seed gives different draws on each.
     """
 
-    def __init__(self, samples: int = 10_000, noise: float | None = None, noise_variance: float | None = None,
-                 alpha: float | None = None, lam: float | None = None, running_cost=None, terminal_cost=None,
-                 horizon: int | None = None, importance_sampling: bool = False, params=(),
-                 threads: int | None = None, block: int = 20, chunk: int = 256, keep_noise: bool = False,
-                 backend: str = "auto", lanes: int = 8, task_space: bool = False):
+    def __init__(
+        self,
+        samples: int = 10_000,
+        noise: float | None = None,
+        noise_variance: float | None = None,
+        alpha: float | None = None,
+        lam: float | None = None,
+        running_cost=None,
+        terminal_cost=None,
+        horizon: int | None = None,
+        importance_sampling: bool = False,
+        params=(),
+        threads: int | None = None,
+        block: int = 20,
+        chunk: int = 256,
+        keep_noise: bool = False,
+        backend: str = "auto",
+        lanes: int = 8,
+        task_space: bool = False,
+    ):
         if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 1:
             raise ConfigError(f"samples={samples!r} must be an integer >= 1 (M, the number of rollouts)")
         if noise is not None and noise_variance is not None:
             if not math.isclose(noise**2, noise_variance, rel_tol=1e-12):
-                raise ConfigError(f"noise={noise} and noise_variance={noise_variance} disagree (ŝ² must equal the variance)")
+                raise ConfigError(
+                    f"noise={noise} and noise_variance={noise_variance} disagree (ŝ² must equal the variance)"
+                )
         if noise_variance is not None:
             if not (np.isfinite(noise_variance) and noise_variance > 0):
                 raise ConfigError(f"noise_variance={noise_variance!r} must be > 0 (ŝ²)")
@@ -110,8 +127,12 @@ class PathIntegral(ExternalController):
         elif lam is None:
             lam = alpha * noise**2
         elif not math.isclose(lam, alpha * noise**2, rel_tol=1e-9):
-            raise ConfigError(f"lam={lam} must equal alpha·noise² = {alpha * noise**2} (λ = α ŝ²); give only two of them")
-        if horizon is not None and (not isinstance(horizon, (int, np.integer)) or isinstance(horizon, bool) or horizon < 1):
+            raise ConfigError(
+                f"lam={lam} must equal alpha·noise² = {alpha * noise**2} (λ = α ŝ²); give only two of them"
+            )
+        if horizon is not None and (
+            not isinstance(horizon, (int, np.integer)) or isinstance(horizon, bool) or horizon < 1
+        ):
             raise ConfigError(f"horizon={horizon!r} must be None (shrinking to T) or an integer >= 1 (steps)")
         if not isinstance(block, int) or block < 1:
             raise ConfigError(f"block={block!r} must be an integer >= 1")
@@ -148,11 +169,13 @@ class PathIntegral(ExternalController):
 
     def __repr__(self) -> str:
         hz = "shrinking" if self.horizon is None else self.horizon
-        return (f"PathIntegral(M={self.samples}, ŝ²={self.noise_variance:g}, α={self.alpha:g}, λ={self.lam:g}, "
-                f"horizon={hz}, importance_sampling={self.importance_sampling}"
-                + (", task_space=True)" if self.task_space else ")"))
+        return (
+            f"PathIntegral(M={self.samples}, ŝ²={self.noise_variance:g}, α={self.alpha:g}, λ={self.lam:g}, "
+            f"horizon={hz}, importance_sampling={self.importance_sampling}"
+            + (", task_space=True)" if self.task_space else ")")
+        )
 
-    def bind(self, hierarchy, level_index: int) -> "PathIntegralPolicy":
+    def bind(self, hierarchy, level_index: int) -> PathIntegralPolicy:
         return PathIntegralPolicy(self, hierarchy, level_index)
 
 
@@ -242,8 +265,7 @@ class PathIntegralPolicy(Policy):
         z_next = ca.cse(ca.vertcat(x_next, m_next, S_next))
         step = ca.Function("pi_step", [z, eps, ubar, mask, mem, v, p, consts, term], [z_next])
         phi = ca.substitute(ctrl.terminal_cost, x, xs)
-        final = ca.Function("pi_final", [z, mem, v, p, consts, term],
-                            [ca.vertcat(z[: self.nz - 1], S + term * phi)])
+        final = ca.Function("pi_final", [z, mem, v, p, consts, term], [ca.vertcat(z[: self.nz - 1], S + term * phi)])
         return step, final
 
     def _casadi_block(self, step: ca.Function, final: ca.Function) -> ca.Function:
@@ -255,8 +277,13 @@ class PathIntegralPolicy(Policy):
         E = ca.MX.sym("E", nu, B)
         Ub = ca.MX.sym("Ubar", nu, B)
         Mk = ca.MX.sym("mask", 1, B)
-        consts = [ca.MX.sym("mem", self.n_mem), ca.MX.sym("v", h.n_v), ca.MX.sym("p", h.params.size),
-                  ca.MX.sym("consts", 4), ca.MX.sym("terminal")]
+        consts = [
+            ca.MX.sym("mem", self.n_mem),
+            ca.MX.sym("v", h.n_v),
+            ca.MX.sym("p", h.params.size),
+            ca.MX.sym("consts", 4),
+            ca.MX.sym("terminal"),
+        ]
         traj = acc(Z0, E, Ub, Mk, *(ca.repmat(c, 1, B) for c in consts))
         z_out = final(traj[:, B - 1], *consts)
         blk = ca.Function("pi_block", [Z0, E, Ub, Mk, *consts], [z_out])
@@ -270,7 +297,9 @@ class PathIntegralPolicy(Policy):
     # ---------------------------------------------------------------- run time
     def reset(self, *, x0, mem, t0, T, dt, p, rng, method="euler", input_limits=None) -> None:
         if method != "euler":
-            raise ConfigError(f"PathIntegral rollouts use explicit Euler like the paper; simulate with method='euler', not {method!r}")
+            raise ConfigError(
+                f"PathIntegral rollouts use explicit Euler like the paper; simulate with method='euler', not {method!r}"
+            )
         ctrl = self.ctrl
         self.dt = float(dt)
         self.n_total = int(round((T - t0) / dt))
@@ -292,11 +321,16 @@ class PathIntegralPolicy(Policy):
         self.eps0 = np.zeros((self.M_pad // L, self.nu, L), dtype=self.noise_dtype)
         self.S = np.zeros(self.M_pad)
         keep = ctrl.importance_sampling or ctrl.keep_noise
-        self.noise_all = np.zeros((self.M_pad // L, self.n_blocks_max * B, self.nu, L), dtype=self.noise_dtype) if keep else None
+        self.noise_all = (
+            np.zeros((self.M_pad // L, self.n_blocks_max * B, self.nu, L), dtype=self.noise_dtype) if keep else None
+        )
         self._scratch = []
         for _ in range(self.threads):
-            bufs = {"noise": np.zeros((G, B, self.n_draw, L), dtype=self.noise_dtype), "z_a": np.zeros((G, self.nz, L)),
-                    "z_b": np.zeros((G, self.nz, L))}
+            bufs = {
+                "noise": np.zeros((G, B, self.n_draw, L), dtype=self.noise_dtype),
+                "z_a": np.zeros((G, self.nz, L)),
+                "z_b": np.zeros((G, self.nz, L)),
+            }
             if self._lanes is None:
                 bufs["casadi"] = self._kernel.buffer()
             self._scratch.append(bufs)
@@ -429,56 +463,3 @@ def normalised_weights(S: np.ndarray, lam: float) -> np.ndarray:
     shifted = np.where(finite, S - np.min(S[finite]), np.inf)
     w = np.exp(-shifted / lam)
     return w / np.sum(w)
-
-
-def prepare_pi_step(scenario: str, samples=None, horizon: int = 100, state=None, threads=None, overrides=None):
-    """A bound PI policy of ``scenario`` at ``state`` (default its start), compiled and warmed up.
-
-    Returns ``(step, info)``: ``step()`` runs one full PI control step (noise, rollouts,
-    weights, input) from that state; ``info`` holds samples, horizon, threads and scenario.
-    """
-    from . import scenarios
-
-    values = dict(overrides or {})
-    if samples is not None:
-        values["samples"] = samples
-    values["horizon"] = horizon
-    if threads:
-        values["threads"] = threads
-    setup = scenarios.get(scenario).build("pi", values)
-    h = setup.hierarchy
-    level = h.external_levels[0]
-    policy = level.controller.bind(h, level.index)
-    x0 = setup.x0 if state is None else h.system.check_state(state, "state")
-    p = h.parameter_vector(setup.params)
-    mem = h.initial_memory(x0, p)
-    policy.reset(x0=x0, mem=mem, t0=0.0, T=setup.T, dt=setup.dt, p=p, rng=np.random.default_rng(0))
-    policy.command(0, 0.0, x0, mem)  # warm-up
-
-    def step() -> None:
-        policy.command(0, 0.0, x0, mem)
-
-    info = {"samples": level.controller.samples, "horizon": horizon, "threads": policy.threads,
-            "scenario": scenario, "backend": policy.backend}
-    return step, info
-
-
-def timing_summary(times_ms, info: dict) -> dict:
-    """Median, 95th percentile and sample-steps per second of one PI step's times (ms)."""
-    med = float(np.median(times_ms))
-    return {"median_ms": med, "p95_ms": float(np.percentile(times_ms, 95)),
-            "sample_steps_per_s": info["samples"] * info["horizon"] / (med / 1e3), **info}
-
-
-def bench_pi_step(scenario: str, samples=None, horizon: int = 100, repeat: int = 20, state=None,
-                  threads=None, overrides=None) -> dict:
-    """Time one full PI control step (noise, rollouts, weights, input) of ``scenario``."""
-    if repeat < 1:
-        raise ConfigError(f"repeat={repeat} must be >= 1")
-    step, info = prepare_pi_step(scenario, samples, horizon, state, threads, overrides)
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        step()
-        times.append((time.perf_counter() - t0) * 1e3)
-    return timing_summary(times, info)
