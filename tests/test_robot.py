@@ -331,3 +331,12 @@ def test_joint_moving_no_mass_is_named():
     )
     with pytest.raises(ModelError, match="joint 'flag_joint' moves no mass"):
         Robot.from_urdf(text).mass_matrix()
+
+
+def test_mimic_cycle_is_named():
+    text = _mimic_arm(1.0, 0.0).replace(
+        '<joint name="elbow" type="continuous">', '<joint name="elbow" type="continuous"><mimic joint="follow"/>'
+    )
+    text = text.replace('<mimic joint="shoulder"', '<mimic joint="elbow"')
+    with pytest.raises(ModelError, match=r"mimic joints \['elbow', 'follow'\] follow each other in a cycle"):
+        Robot.from_urdf(text, mimic="follow")

@@ -278,3 +278,15 @@ def test_panda_mesh_links_need_spheres():
     panda = Robot.from_urdf(robot_path("panda_description/urdf/panda.urdf"))
     with pytest.raises(ModelError, match="link 'panda_link1': cannot fit spheres to a mesh"):
         tasks.collision_distance(panda.system("velocity"))
+
+
+def test_smooth_activation_and_approach_off(robot):
+    system = robot.system("torque")
+    x_away = np.array([2.1, 0.0, -0.045, -1.0, 0.0, 0.5])  # near two limits, moving away from both
+    hard = tasks.joint_limits(system, margin=0.1, approach=False)
+    np.testing.assert_array_equal(values(system, hard, x_away)[2], [1, 0, 0, 1])  # the margin alone decides
+    smooth = tasks.joint_limits(system, margin=0.1, activation="smooth", sharpness=50.0, name="js")
+    act = values(system, smooth, x_away)[2]
+    assert np.all((act > 0) & (act < 1)) and smooth.smooth
+    always = tasks.collision_distance(system, links=["tool"], activation="always", name="ca")
+    assert always.activation is None
