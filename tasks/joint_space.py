@@ -43,7 +43,8 @@ def joint_limits(
     each active while σ < m_i and (when the velocities are states) the joint moves toward that
     limit, σ̇ < 0. ``margin`` is a fraction of each joint's range (0 < margin < 0.5), so one
     number serves revolute (rad) and prismatic (m) joints. Continuous joints have no rows.
-    ``joints``: names (default all). ``clearance`` = σ (negative beyond a limit). Parameter:
+    ``joints``: names (default all). No ``clearance``: that is reserved for distances to obstacle
+    surfaces (m), and σ < 0 means a violated limit. Parameter:
     ``{name}.margin`` (the fraction).
     """
     robot = robot_of(system)
@@ -71,7 +72,6 @@ def joint_limits(
         target=target,
         params=ParameterSet([m]),
         activation=act,
-        clearance=h,
         smooth=activation == "smooth",
     )
 

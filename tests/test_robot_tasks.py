@@ -189,7 +189,7 @@ def test_joint_limits_rows_and_activation(robot):
     x_away[3:] = [-1.0, 0.0, 0.5]  # moving away from both limits: inactive
     np.testing.assert_array_equal(values(system, task, x_away)[2], 0)
     np.testing.assert_allclose(values(system, task, x, {"joint_limits.margin": 0.05})[1], [0.25, 0.25, 0.0075, 0.0075])
-    assert task.clearance is not None
+    assert task.clearance is None  # clearances are distances to obstacles (m), not to joint limits
     with pytest.raises(ModelError, match=r"margin=0.6 is a fraction of each joint's range; it must be in \(0, 0.5\)"):
         tasks.joint_limits(system, margin=0.6)
     with pytest.raises(ModelError, match=r"joints \['wrist'\] are not movable joints"):
