@@ -2,7 +2,9 @@
 
 Installed as :mod:`nspi_sym.tasks`. Every constructor takes the system (and, for a composed
 system, which agents) and returns a :class:`nspi_sym.Task` whose numbers (obstacle centre,
-goal, desired distance...) are named parameters, changeable without re-deriving.
+goal, desired distance...) are named parameters, changeable without re-deriving. The robot
+tasks (:mod:`.frames`, :mod:`.collision`, :mod:`.joint_space`) take a system built by
+:meth:`nspi_sym.robots.Robot.system` and reach the robot through ``system.robot``.
 
 Imports only the core (:mod:`nspi_sym.system`, :mod:`nspi_sym.task`, :mod:`nspi_sym.params`,
 :mod:`nspi_sym.errors`): a task is maths, independent of any controller.
