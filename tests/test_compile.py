@@ -265,7 +265,8 @@ def test_cache_hit_second_time(empty_cache, monkeypatch):
 
 
 def test_library_is_written_then_renamed(empty_cache, monkeypatch):
-    """The library appears under its final name only by one os.replace from a private build dir."""
+    """The library appears under its final name only by one os.replace from a private build dir,
+    and its checksum file after it (a reader never trusts a library without one)."""
     fn = _fresh_function(4.5)
     key = compile_mod.function_key(fn, compile_mod.DEFAULT_FLAGS)
     final = empty_cache / f"nspi_{key}.so"
@@ -273,16 +274,18 @@ def test_library_is_written_then_renamed(empty_cache, monkeypatch):
     real_replace = os.replace
 
     def replace(src, dst):
-        assert not final.exists(), "the final library existed before the rename"
+        if not moves:
+            assert not final.exists(), "the final library existed before the rename"
         assert os.path.getsize(src) > 0
         moves.append((os.path.relpath(src, empty_cache), os.path.relpath(dst, empty_cache)))
         return real_replace(src, dst)
 
     monkeypatch.setattr(compile_mod.os, "replace", replace)
     compile_function(fn)
-    assert len(moves) == 1
+    assert len(moves) == 2
     src, dst = moves[0]
     assert src.startswith(".build-") and os.sep in src and dst == final.name
+    assert moves[1][1] == final.name + ".sha256" and moves[1][0].startswith(".")
     assert final.exists()
 
 
@@ -358,13 +361,14 @@ def test_cache_hit_in_a_new_process(empty_cache, tmp_path):
 
 
 def test_concurrent_builds_do_not_corrupt(empty_cache, tmp_path):
-    """Two processes build the same new entry at the same moment (both compile, slowed by 0.5 s so
-    the builds overlap); both load a working library, agree, and leave exactly one library."""
+    """Two processes ask for the same new entry at the same moment (compiling slowed by 0.5 s so
+    the requests overlap): the entry's build lock lets exactly one compile, the other waits and
+    loads the verified result; both agree, and exactly one library is left."""
     go = tmp_path / "go"
     procs = [_spawn(3.75, go, empty_cache, 0.5) for _ in range(2)]
     _wait_ready(go, 2)
     a, b = (_result(p) for p in procs)
-    assert a["compiled"] >= 1 and b["compiled"] >= 1, "the builds did not overlap"
+    assert a["compiled"] + b["compiled"] == 1, "both processes compiled the same entry"
     assert a["key"] == b["key"] and a["a"] == b["a"]
     libs = list(empty_cache.glob("*.so"))
     assert [p.name for p in libs] == [f"nspi_{a['key']}.so"]

@@ -5,8 +5,9 @@ flags and loads it with ``casadi.external``. Libraries are cached on disk (``$NS
 default ``~/.cache/nspi_sym``) under a hash of the function's serialisation, the flags, the
 compiler (path and version), the CPU's instruction-set flags (code is built with
 ``-march=native``) and the CasADi version, so a second run compiles nothing. A library is written to
-a temporary name and renamed into place, so processes building the same entry at once never
-see a half-written file. Without a C compiler the function is returned as is (CasADi's own
+a temporary name and renamed into place, with a checksum file written last; it is loaded only
+after its size and SHA-256 match that file, and a damaged one is rebuilt after one warning
+(:mod:`.cache`), so no process loads a half-written or corrupted library. Without a C compiler the function is returned as is (CasADi's own
 evaluation) after one warning.
 
 :class:`BufferedCall` evaluates a function on NumPy arrays with no copies through
@@ -36,6 +37,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import CompileError, ConfigError
+from . import cache
 
 DEFAULT_FLAGS = ("-O3", "-march=native", "-fno-math-errno", "-fno-trapping-math")
 AUTO_CHUNK_MIN = 1024  # samples per chunk chosen by BatchEvaluator(chunk=None): at least ...
@@ -123,15 +125,15 @@ def compile_function(fn: ca.Function, flags=DEFAULT_FLAGS, *, verbose: bool = Fa
     cname = f"nspi_{key}"
     directory = cache_dir()
     lib = directory / f"{cname}.so"
-    if not lib.exists():
-        _build(fn, cname, lib, compiler, flags, verbose)
+    if not cache.ensure(lib, lambda: _build(fn, cname, lib, compiler, flags, verbose)):
+        raise CompileError(f"the cached library {lib} could not be verified after rebuilding it; delete {directory}")
     loaded = ca.external(fn.name(), str(lib))
     with _lock:
         _loaded[key] = loaded
     return loaded
 
 
-def _build(fn: ca.Function, cname: str, lib: Path, compiler: str, flags, verbose: bool) -> None:
+def _build(fn: ca.Function, cname: str, lib: Path, compiler: str, flags, verbose: bool) -> bool:
     directory = lib.parent
     with tempfile.TemporaryDirectory(dir=directory, prefix=".build-") as tmp:
         gen = ca.CodeGenerator(f"{cname}.c", {"with_header": False, "casadi_real": "double"})
@@ -152,7 +154,8 @@ def _build(fn: ca.Function, cname: str, lib: Path, compiler: str, flags, verbose
             )
         if verbose:
             print(f"compiled {fn.name()} -> {lib}")
-        os.replace(out, lib)  # atomic: readers see the old file, the new one, never half of one
+        cache.publish(Path(out), lib)  # atomic: readers see the old file, the new one, never half of one
+    return True
 
 
 class BufferedCall:

@@ -31,6 +31,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import ConfigError
+from . import cache
 from .compile import cache_dir, find_compiler, toolchain_identity
 
 _SIMD_MATH = ("sin", "cos", "tan", "exp", "log", "pow", "atan", "atan2", "tanh", "sinh", "cosh", "asin", "acos", "erf")
@@ -312,14 +313,17 @@ def lane_fold_kernel(
     """Compile (or load from the cache) the lane-parallel fold of ``step`` then ``final``.
 
     Returns None (after one warning) when lane code cannot be built here; see :func:`emit_fold_c`.
+    Every call records its outcome (the backend and why), read with :func:`take_outcomes`. A
+    cached library is loaded only once verified (:mod:`.cache`); a damaged one is rebuilt, so a
+    damaged cache never switches the sampler to CasADi's code.
     """
-    if os.environ.get("NSPI_SYM_NO_COMPILE") == "1" or os.environ.get("NSPI_SYM_NO_LANES") == "1":
-        return None
+    backend, why = lanes_policy()
+    if backend != "lanes":
+        return _outcome(None, why)
     if step.n_instructions() + final.n_instructions() > MAX_INSTRUCTIONS:
-        return None  # compile time would be minutes; CasADi's code compiles in seconds
+        # compile time would be minutes; CasADi's code compiles in seconds
+        return _outcome(None, f"more than {MAX_INSTRUCTIONS} instructions")
     compiler = find_compiler()
-    if compiler is None:
-        return None
     h = hashlib.sha256()
     h.update(step.serialize().encode())
     h.update(final.serialize().encode())
@@ -331,15 +335,18 @@ def lane_fold_kernel(
     key = h.hexdigest()[:24]
     symbol = f"nspi_fold_{key}"
     with _lock:
-        if key in _loaded:
-            return LaneKernel(_loaded[key], symbol, lanes)
+        known = _loaded.get(key)
+    if known is not None:
+        return _outcome(LaneKernel(known, symbol, lanes), "")
     lib_path = cache_dir() / f"{symbol}.so"
-    if not lib_path.exists():
+    failure: list[str] = []
+
+    def build() -> bool:
         try:
             source = emit_fold_c(step, final, lanes, symbol, box_muller)
         except ConfigError as exc:
-            _warn_once(f"{exc}; using CasADi's generated code instead")
-            return None
+            failure.append(f"{exc}")
+            return False
         with tempfile.TemporaryDirectory(dir=lib_path.parent, prefix=".lanes-") as tmp:
             src = Path(tmp) / f"{symbol}.c"
             src.write_text(source)
@@ -350,17 +357,50 @@ def lane_fold_kernel(
                 cmd = [c for c in cmd if c != "-march=native"]
                 proc = subprocess.run(cmd, capture_output=True, text=True)
             if proc.returncode != 0:
-                _warn_once(f"compiling lane code failed ({proc.stderr.strip()[-300:]}); using CasADi's generated code")
-                return None
-            os.replace(out, lib_path)
+                failure.append(f"compiling lane code failed ({proc.stderr.strip()[-300:]})")
+                return False
+            cache.publish(out, lib_path)
+        return True
+
+    if not cache.ensure(lib_path, build):
+        reason = failure[0] if failure else f"the cached library {lib_path} could not be verified"
+        _warn_once(f"{reason}; using CasADi's generated code instead")
+        return _outcome(None, reason)
     try:
         lib = ctypes.CDLL(str(lib_path))
     except OSError as exc:  # e.g. built elsewhere against a vector math library missing here
         _warn_once(f"loading lane code failed ({exc}); using CasADi's generated code")
-        return None
+        return _outcome(None, f"loading lane code failed ({exc})")
     with _lock:
         _loaded[key] = lib
-    return LaneKernel(lib, symbol, lanes)
+    return _outcome(LaneKernel(lib, symbol, lanes), "")
+
+
+def lanes_policy() -> tuple[str, str]:
+    """("lanes", "") if this process will try lane kernels, else ("casadi", why not)."""
+    for name in ("NSPI_SYM_NO_COMPILE", "NSPI_SYM_NO_LANES"):
+        if os.environ.get(name) == "1":
+            return "casadi", f"environment variable {name}=1"
+    if find_compiler() is None:
+        return "casadi", "no C compiler"
+    return "lanes", ""
+
+
+_outcomes: list[tuple[str, str]] = []
+
+
+def _outcome(kernel: LaneKernel | None, why: str) -> LaneKernel | None:
+    with _lock:
+        _outcomes.append(("lanes", "") if kernel is not None else ("casadi", why))
+    return kernel
+
+
+def take_outcomes() -> list[tuple[str, str]]:
+    """The (backend, why) of every :func:`lane_fold_kernel` call since the last call; clears them."""
+    with _lock:
+        out = list(_outcomes)
+        _outcomes.clear()
+    return out
 
 
 def _warn_once(message: str) -> None:
