@@ -1,4 +1,9 @@
-"""Campaigns: parallel and Dask execution give the same numbers; nothing is lost or silently reused."""
+"""Campaigns: parallel and Dask execution give the same numbers; nothing is lost or silently reused.
+
+The campaigns run the path-integral controller with few samples (stochastic: every seed gives
+other numbers), so a trial run with the wrong seed, or a stored trial reused for another
+index, changes the summary and fails the comparison with the uninterrupted reference.
+"""
 
 from __future__ import annotations
 
@@ -12,17 +17,22 @@ from pathlib import Path
 
 import pytest
 
+from nspi_sym.campaigns import engine
 from nspi_sym.campaigns.engine import run_campaign
-from nspi_sym.campaigns.spec import make_spec
+from nspi_sym.campaigns.spec import make_spec, trial_seed
 from nspi_sym.campaigns.storage import TrialStore
 from nspi_sym.campaigns.summary import deterministic_view
 from nspi_sym.errors import CampaignError, ConfigError
 
-TINY = {"T": 1.5}  # single-agent: 150 Euler steps, well under a second per trial
+TINY = {"T": 1.0, "samples": 32, "horizon": 5}  # single-agent, PI: well under a second per trial
 N = 6
 
 
-def spec(seed=0, trials=N, overrides=TINY, controllers=("pd",), kind="run"):
+def pi(**more) -> dict:
+    return dict(TINY, **more)
+
+
+def spec(seed=0, trials=N, overrides=TINY, controllers=("pi",), kind="run"):
     return make_spec(kind, "single-agent", list(controllers), trials, seed, dict(overrides))
 
 
@@ -39,10 +49,39 @@ def reference(tmp_path_factory):
     return out
 
 
+def test_trials_are_stochastic_and_record_the_seed_they_ran_with(reference):
+    """Every seed gives other numbers (so a seed mix-up would show), and the summary's and the
+    manifests' seeds are those the trials ran with."""
+    s = summary(reference)
+    assert len(set(s["final_errors"])) == N
+    store = TrialStore(reference)
+    assert s["trial_seeds"] == [store.seed("pi", i) for i in range(N)] == [trial_seed(0, i) for i in range(N)]
+    assert len(set(s["trial_seeds"])) == N
+
+
+def test_a_trial_run_with_a_swapped_seed_is_refused(tmp_path, monkeypatch):
+    """A scheduling bug that hands trial 1 the seed of trial 2 stops the campaign; nothing wrong is stored."""
+    real = engine._tasks
+
+    def swapped(sp, todo, threads):
+        tasks = real(sp, todo, threads)
+        tasks[1]["trial_seed"], tasks[2]["trial_seed"] = tasks[2]["trial_seed"], tasks[1]["trial_seed"]
+        return tasks
+
+    monkeypatch.setattr(engine, "_tasks", swapped)
+    out = tmp_path / "swap"
+    with pytest.raises(
+        CampaignError, match=rf"trial 1 of 'pi' ran with seed {trial_seed(0, 2)}, not {trial_seed(0, 1)}"
+    ):
+        run_campaign(spec(), out, workers=1, quiet=True, outputs=False)
+    store = TrialStore(out)
+    assert [store.check(spec(), "pi", i) for i in range(3)] == [None, "missing", "missing"]
+
+
 def test_worker_pool_gives_the_same_numbers_as_one_process(reference, tmp_path):
     outcome = run_campaign(spec(), tmp_path / "pool", workers=2, quiet=True, outputs=False)
     assert outcome.computed == N
-    pids = {json.loads(p.read_text())["worker"]["pid"] for p in (tmp_path / "pool/trials/pd").glob("*.json")}
+    pids = {json.loads(p.read_text())["worker"]["pid"] for p in (tmp_path / "pool/trials/pi").glob("*.json")}
     assert os.getpid() not in pids and len(pids) >= 1  # trials ran in worker processes
     assert deterministic_view(summary(tmp_path / "pool")) == deterministic_view(summary(reference))
 
@@ -59,7 +98,7 @@ def test_interrupted_then_resumed_equals_uninterrupted(reference, tmp_path):
     with pytest.raises(KeyboardInterrupt):
         run_campaign(spec(), out, workers=1, quiet=True, outputs=False, on_trial=stop_after_two)
     assert not (out / "summary.json").exists()
-    assert len(list((out / "trials/pd").glob("*.npz"))) == 2
+    assert len(list((out / "trials/pi").glob("*.npz"))) == 2
     assert json.loads((out / "campaign.json").read_text())["status"] == "interrupted"
     with pytest.raises(ConfigError, match="--resume"):
         run_campaign(spec(), out, workers=1, quiet=True, outputs=False)  # neither resume nor force
@@ -74,23 +113,23 @@ def test_corrupted_truncated_and_half_written_trials_are_recomputed(reference, t
     out = tmp_path / "c"
     run_campaign(spec(), out, workers=1, quiet=True, outputs=False)
     store, sp = TrialStore(out), spec()
-    flipped = store.npz_path("pd", 1)
+    flipped = store.npz_path("pi", 1)
     data = bytearray(flipped.read_bytes())
     data[len(data) // 2] ^= 0xFF
     flipped.write_bytes(bytes(data))
-    truncated = store.npz_path("pd", 3)
+    truncated = store.npz_path("pi", 3)
     truncated.write_bytes(truncated.read_bytes()[:100])
-    store.manifest_path("pd", 4).unlink()  # killed between writing the data and its manifest
-    (store.trial_dir("pd") / ".trial-00005.npz.tmp-1-abcd").write_bytes(b"partial")
-    assert "SHA-256" in store.check(sp, "pd", 1)
-    assert "truncated" in store.check(sp, "pd", 3)
-    assert "half-written" in store.check(sp, "pd", 4)
+    store.manifest_path("pi", 4).unlink()  # killed between writing the data and its manifest
+    (store.trial_dir("pi") / ".trial-00005.npz.tmp-1-abcd").write_bytes(b"partial")
+    assert "SHA-256" in store.check(sp, "pi", 1)
+    assert "truncated" in store.check(sp, "pi", 3)
+    assert "half-written" in store.check(sp, "pi", 4)
     with pytest.raises(CampaignError, match="corrupted"):
-        store.load(sp, "pd", 1)
+        store.load(sp, "pi", 1)
     outcome = run_campaign(sp, out, workers=1, quiet=True, outputs=False, resume=True)
-    assert outcome.computed == 3 and sorted(outcome.recomputed) == ["pd/1", "pd/3", "pd/4"]
-    assert not list(store.trial_dir("pd").glob(".*tmp*"))
-    assert all(store.check(sp, "pd", i) is None for i in range(N))
+    assert outcome.computed == 3 and sorted(outcome.recomputed) == ["pi/1", "pi/3", "pi/4"]
+    assert not list(store.trial_dir("pi").glob(".*tmp*"))
+    assert all(store.check(sp, "pi", i) is None for i in range(N))
     assert deterministic_view(summary(out)) == deterministic_view(summary(reference))
 
 
@@ -98,7 +137,7 @@ def test_a_trial_of_another_campaign_is_not_used(tmp_path):
     out = tmp_path / "c"
     run_campaign(spec(trials=2), out, workers=1, quiet=True, outputs=False)
     other = spec(seed=5, trials=2)
-    assert TrialStore(out).check(other, "pd", 0) == "belongs to a different campaign"
+    assert TrialStore(out).check(other, "pi", 0) == "belongs to a different campaign"
 
 
 def test_a_different_campaign_is_refused_and_left_untouched(tmp_path):
@@ -107,7 +146,7 @@ def test_a_different_campaign_is_refused_and_left_untouched(tmp_path):
     before = {p: p.read_bytes() for p in out.rglob("*") if p.is_file()}
     for other, flags, pattern in [
         (spec(seed=1, trials=2), {}, r"different campaign \(seed 0 \(stored\) vs 1"),
-        (spec(trials=2, overrides={"T": 1.0}), {}, r"parameters T: 1.5 vs 1.0"),
+        (spec(trials=2, overrides=pi(T=1.5)), {}, r"parameters T: 1.0 vs 1.5"),
         (spec(seed=1, trials=2), {"resume": True}, "cannot resume"),
         (make_spec("run", "two-agents", ["pd"], 2, 0, {"T": 1.0}), {}, "scenario 'single-agent'"),
     ]:
@@ -127,8 +166,9 @@ def test_a_directory_with_other_files_is_refused(tmp_path):
     (tmp_path / "notes.txt").write_text("mine")
     with pytest.raises(ConfigError, match="not empty.*notes.txt"):
         run_campaign(spec(trials=1), tmp_path, workers=1, quiet=True, outputs=False)
-    out = run_campaign(spec(trials=1), tmp_path, workers=1, quiet=True, outputs=False, force=True)
-    assert out.computed == 1 and (tmp_path / "notes.txt").read_text() == "mine"  # --force deletes only nspi files
+    with pytest.raises(ConfigError, match="--force refused.*notes.txt.*nothing was deleted"):
+        run_campaign(spec(trials=1), tmp_path, workers=1, quiet=True, outputs=False, force=True)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.txt"]
 
 
 def test_bad_arguments_are_clear_errors(tmp_path):
@@ -172,7 +212,7 @@ def test_local_dask_cluster_gives_the_same_numbers_even_when_a_worker_is_lost(re
             on_trial=kill_a_worker,
         )
     assert killed and outcome.computed == N
-    workers = {json.loads(p.read_text())["worker"]["pid"] for p in (tmp_path / "dask/trials/pd").glob("*.json")}
+    workers = {json.loads(p.read_text())["worker"]["pid"] for p in (tmp_path / "dask/trials/pi").glob("*.json")}
     assert os.getpid() not in workers
     assert json.loads((tmp_path / "dask/campaign.json").read_text())["executor"]["mode"] == "dask"
     assert deterministic_view(summary(tmp_path / "dask")) == deterministic_view(summary(reference))
@@ -189,15 +229,13 @@ def test_a_killed_worker_loses_nothing(reference, tmp_path):
 
     with pytest.raises(CampaignError, match="worker process died.*--resume"):
         run_campaign(
-            spec(trials=12, overrides={"T": 3.0}), out, workers=2, quiet=True, outputs=False, on_trial=kill_a_worker
+            spec(trials=12, overrides=pi(T=3.0)), out, workers=2, quiet=True, outputs=False, on_trial=kill_a_worker
         )
-    saved = [i for i in range(12) if TrialStore(out).check(spec(trials=12, overrides={"T": 3.0}), "pd", i) is None]
+    saved = [i for i in range(12) if TrialStore(out).check(spec(trials=12, overrides=pi(T=3.0)), "pi", i) is None]
     assert 1 <= len(saved) < 12
-    outcome = run_campaign(
-        spec(trials=12, overrides={"T": 3.0}), out, workers=2, quiet=True, outputs=False, resume=True
-    )
+    outcome = run_campaign(spec(trials=12, overrides=pi(T=3.0)), out, workers=2, quiet=True, outputs=False, resume=True)
     assert outcome.computed == 12 - len(saved)
-    ref = run_campaign(spec(trials=12, overrides={"T": 3.0}), tmp_path / "ref12", workers=1, quiet=True, outputs=False)
+    ref = run_campaign(spec(trials=12, overrides=pi(T=3.0)), tmp_path / "ref12", workers=1, quiet=True, outputs=False)
     assert deterministic_view(summary(out)) == deterministic_view(ref.summary)
 
 
@@ -210,12 +248,18 @@ def test_ctrl_c_on_the_command_line_then_resume(reference, tmp_path):
         "nspi_sym",
         "run",
         "single-agent",
+        "--controller",
+        "pi",
         "--trials",
-        "16",
+        "10",
         "--seed",
         "0",
         "--set",
-        "T=10.0",
+        "T=5.0",
+        "--samples",
+        "32",
+        "--horizon",
+        "5",
         "--workers",
         "2",
         "--out",
@@ -224,18 +268,18 @@ def test_ctrl_c_on_the_command_line_then_resume(reference, tmp_path):
     ]
     proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 60
-    while time.time() < deadline and len(list(out.glob("trials/pd/*.json"))) < 2:
+    while time.time() < deadline and len(list(out.glob("trials/pi/*.json"))) < 2:
         time.sleep(0.02)
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130, (stdout, stderr)
     assert "--resume" in stdout and "Traceback" not in stderr
-    done = len(list(out.glob("trials/pd/*.json")))
-    assert 2 <= done < 16
+    done = len(list(out.glob("trials/pi/*.json")))
+    assert 2 <= done < 10
     resumed = subprocess.run(args + ["--resume", "--quiet"], capture_output=True, text=True, timeout=120)
     assert resumed.returncode == 0, resumed.stderr
-    assert f"{16 - done} trial(s) computed, {done} reused" in resumed.stdout
-    ref = run_campaign(spec(trials=16, overrides={"T": 10.0}), tmp_path / "ref16", workers=2, quiet=True, outputs=False)
+    assert f"{10 - done} trial(s) computed, {done} reused" in resumed.stdout
+    ref = run_campaign(spec(trials=10, overrides=pi(T=5.0)), tmp_path / "ref10", workers=2, quiet=True, outputs=False)
     got, want = deterministic_view(summary(out)), deterministic_view(ref.summary)
     assert got == want, {k: (got.get(k), want.get(k)) for k in set(got) | set(want) if got.get(k) != want.get(k)}
 
@@ -243,7 +287,7 @@ def test_ctrl_c_on_the_command_line_then_resume(reference, tmp_path):
 def test_workers_load_compiled_libraries_instead_of_recompiling(tmp_path, monkeypatch):
     cache = tmp_path / "cache"
     monkeypatch.setenv("NSPI_SYM_CACHE", str(cache))
-    overrides = {"T": 1.0, "dt": 0.02}  # a step size no other test uses: its libraries are new here
+    overrides = pi(dt=0.02)  # a step size no other test uses: its libraries are new here
     run_campaign(spec(trials=2, overrides=overrides), tmp_path / "a", workers=2, quiet=True, outputs=False)
     libs = {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in cache.glob("*.so")}
     assert libs  # the first campaign's workers compiled into the fresh cache

@@ -3,9 +3,16 @@ resumable. :func:`run_campaign` checks the directory against the spec, schedules
 trials on an executor (:mod:`.executors`), stores each as it finishes (:mod:`.storage`),
 then summarises the stored trials (:mod:`.summary`) and writes the report (:mod:`.report`).
 
-An interrupted campaign (Ctrl-C, a killed worker, a lost Dask worker) is continued with
+An interrupted campaign (Ctrl-C, SIGTERM, a killed worker, a lost Dask worker) is continued with
 ``resume=True``; since every trial's seed depends only on (seed, index) (:mod:`.spec`) and the
 summary is computed from the stored arrays, the result equals that of an uninterrupted run.
+
+Never mixed: the campaign's identity (sampler backend, compiler flags, toolchain, CasADi and
+NumPy versions: :mod:`.provenance`) is recorded in campaign.json and in every trial manifest; a
+resume under another identity is refused, and a trial that ran under another identity or with
+another seed than its index implies is never stored. Never deleted: ``force=True`` deletes only
+the files the campaign listed as its own (:mod:`.record`). Interrupts: everything an interrupt
+could cut (imports, trial writes, campaign.json) happens before the trials or with signals held.
 """
 
 from __future__ import annotations
@@ -20,54 +27,68 @@ from ..errors import CampaignError, ConfigError
 from .executors import connect, execute_dask, execute_inline, execute_pool
 from .json_output import clean_json, dumps
 from .progress import Progress
-from .provenance import machine, versions
+from .provenance import campaign_identity, identity_differences, machine, versions
+from .record import FILES_FILE, FileList, owned_files, remove_owned
 from .report import write_report
 from .spec import FORMAT, CampaignSpec, describe_difference, trial_seed
 from .storage import (
     CAMPAIGN_FILE,
     LOCK_FILE,
-    OUTPUT_NAMES,
     SUMMARY_FILE,
     TrialStore,
     atomic_write,
     directory_lock,
     read_record,
-    remove_outputs,
+    signals_deferred,
 )
 from .summary import SUMMARY_FORMAT, summarize
 from .trial import build_setup
 
 
-def prepare_directory(root: Path, spec: CampaignSpec, resume: bool, force: bool) -> str:
+def prepare_directory(root: Path, spec: CampaignSpec, resume: bool, force: bool, identity: dict | None = None) -> str:
     """Check ``root`` against ``spec``; returns "new", "resume" or "force". Raises before touching anything."""
     if resume and force:
         raise ConfigError("--resume and --force exclude each other: resume keeps finished trials, force deletes them")
     if root.exists() and not root.is_dir():
         raise ConfigError(f"--out {root} exists and is not a directory")
-    old = read_record(root) if root.exists() else None
-    if old is None:
-        entries = [p.name for p in root.iterdir() if p.name != LOCK_FILE] if root.exists() else []
-        if entries and not force:
-            ours = [e for e in entries if e in OUTPUT_NAMES]
-            what = (
-                f"nspi output files {ours} without a {CAMPAIGN_FILE}"
-                if ours
-                else f"other files ({', '.join(sorted(entries)[:5])})"
-            )
-            raise ConfigError(
-                f"--out {root} is not empty: it holds {what}; choose an empty or new directory, or pass --force "
-                f"(which deletes only nspi's own files there: {', '.join(OUTPUT_NAMES)})"
-            )
-        return "force" if force else "new"
-    same = old.get("key") == spec.key and old.get("kind") == spec.kind and old.get("format") == FORMAT
+    entries = sorted(p.name for p in root.iterdir() if p.name != LOCK_FILE) if root.exists() else []
+    if not entries:
+        return "new"
     if force:
+        if owned_files(root) is None:
+            raise ConfigError(
+                f"--force refused: {root} holds no nspi campaign record ({CAMPAIGN_FILE} or {FILES_FILE}) but "
+                f"other files ({', '.join(entries[:5])}); --force deletes only files a campaign listed as its own, "
+                f"so nothing was deleted. Choose an empty or new directory"
+            )
         return "force"
+    old = read_record(root)
+    if old is None:
+        raise ConfigError(
+            f"--out {root} is not empty and holds no nspi campaign: it holds {', '.join(entries[:5])}; "
+            f"choose an empty or new directory"
+        )
+    same = old.get("key") == spec.key and old.get("kind") == spec.kind and old.get("format") == FORMAT
     if resume:
         if not same:
             raise ConfigError(
                 f"cannot resume: {root} holds a different campaign ({describe_difference(old, spec)}); "
                 f"pass --force to replace it, or choose another --out"
             )
+        if identity is not None:
+            stored = old.get("identity")
+            diffs = (
+                ["the stored trials record no identity (written by an older version)"]
+                if not isinstance(stored, dict)
+                else identity_differences(stored, identity, spec.controllers)
+            )
+            if diffs:
+                raise ConfigError(
+                    f"cannot resume: the trials in {root} were computed under another identity than this process "
+                    f"would use ({'; '.join(diffs)}; stored vs now); mixing them would combine different numbers. "
+                    f"Restore the stored setting (e.g. the NSPI_SYM_NO_LANES environment variable), pass --force "
+                    f"to recompute every trial, or choose another --out"
+                )
         return "resume"
     if same and old.get("controllers") == spec.controllers and old.get("trials") == spec.trials:
         raise ConfigError(
@@ -145,29 +166,56 @@ def run_campaign(
         raise ConfigError(f"workers={workers!r} must be an integer >= 1")
     # Validate every controller's set-up in this process first: a bad parameter fails here,
     # before any directory is touched or worker started.
-    for c in spec.controllers:
-        build_setup(spec.scenario, c, spec.overrides)
-    mode = prepare_directory(root, spec, resume, force)
+    setups = {c: build_setup(spec.scenario, c, spec.overrides) for c in spec.controllers}
+    identity = campaign_identity(setups)
+    mode = prepare_directory(root, spec, resume, force, identity)
     # Reach the scheduler before writing anything, so an unreachable one leaves DIR untouched.
     client = connect(scheduler, connect_timeout) if scheduler else None
     try:
-        return _run(spec, root, mode, client, scheduler, workers, quiet, outputs, on_trial)
+        return _run(spec, root, mode, client, scheduler, workers, quiet, outputs, on_trial, identity)
     finally:
         if client is not None:
             client.close()
 
 
-def _run(spec, root, mode, client, scheduler, workers, quiet, outputs, on_trial) -> CampaignOutcome:
+def _check_result(spec: CampaignSpec, identity: dict, result: dict) -> None:
+    """Refuse a trial that ran with another seed than its index implies, or under another identity."""
+    c, i = result["controller"], result["index"]
+    want = trial_seed(spec.seed, i)
+    if result["trial_seed"] != want:
+        raise CampaignError(f"trial {i} of {c!r} ran with seed {result['trial_seed']}, not {want} (its index's seed)")
+    got = result.get("identity")
+    diffs = ["it recorded no identity"] if got is None else identity_differences(identity, got, [c])
+    if diffs:
+        raise CampaignError(
+            f"trial {i} of {c!r} ran under another identity than the campaign ({'; '.join(diffs)}; campaign vs "
+            f"trial), e.g. a worker whose lane kernel failed to load or with other library versions"
+        )
+
+
+def _run(spec, root, mode, client, scheduler, workers, quiet, outputs, on_trial, identity) -> CampaignOutcome:
     log = Progress(0, quiet=quiet)
     with directory_lock(root):
         if mode == "force":
-            remove_outputs(root)
-        store = TrialStore(root)
+            remove_owned(root)
+        files = FileList(root)
+        store = TrialStore(root, files)
         store.clean_temporaries()
         started = time.time()
         record = spec.to_json()
-        record.update({"started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "status": "running"})
-        atomic_write(root / CAMPAIGN_FILE, dumps(record).encode())
+        # Provenance is gathered (its imports done) before any trial: an interrupt cannot hit an import later.
+        record.update(
+            {
+                "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+                "status": "running",
+                "identity": identity,
+                "versions": versions(),
+                "machine": machine(),
+            }
+        )
+        with signals_deferred():
+            files.add(root / CAMPAIGN_FILE, root / SUMMARY_FILE)
+            atomic_write(root / CAMPAIGN_FILE, dumps(record).encode())
         todo, reasons = [], {}
         for i in range(spec.trials):
             for c in spec.controllers:
@@ -202,8 +250,10 @@ def _run(spec, root, mode, client, scheduler, workers, quiet, outputs, on_trial)
 
         def on_result(result):
             nonlocal computed
-            store.write(spec, result)
-            computed += 1
+            _check_result(spec, identity, result)
+            with signals_deferred():
+                store.write(spec, result, identity)
+                computed += 1
             progress.update(1, last=f"{result['controller']}#{result['index']}")
             if on_trial is not None:
                 on_trial(result)
@@ -236,45 +286,65 @@ def _run(spec, root, mode, client, scheduler, workers, quiet, outputs, on_trial)
             ) from None
         finally:
             progress.close()
-        summaries, trials = {}, {}
-        info = {"scenario": spec.scenario, "seed": spec.seed, "values": spec.values, "overrides": spec.overrides}
-        for c in spec.controllers:
-            arrays = [store.load(spec, c, i) for i in range(spec.trials)]
-            trials[c] = arrays
-            summaries[c] = summarize(info, c, arrays)
-        if spec.kind == "run":
-            summary = summaries[spec.controllers[0]]
-        else:
-            summary = clean_json(
-                {
-                    "format": SUMMARY_FORMAT,
-                    "scenario": spec.scenario,
-                    "trials": spec.trials,
-                    "seed": spec.seed,
-                    "controllers": summaries,
-                }
+        try:
+            summary, summaries, files_out = _finish(
+                spec, root, store, files, record, started, computed, reused, executor_info, outputs
             )
-        atomic_write(root / SUMMARY_FILE, dumps(summary).encode())
-        record.update(
+        except KeyboardInterrupt:
+            _note_interrupted(root, record, spec.trials * len(spec.controllers), spec)
+            print(
+                f"interrupted while summarising: all trials are saved in {root}; run the same command with "
+                f"--resume to write the summary and report",
+                flush=True,
+            )
+            raise
+    return CampaignOutcome(root, spec, summary, summaries, computed, reused, reasons, files_out)
+
+
+def _finish(spec, root, store, files, record, started, computed, reused, executor_info, outputs):
+    """Summary, final campaign.json and report of a campaign whose trials are all stored."""
+    summaries, trials = {}, {}
+    info = {"scenario": spec.scenario, "seed": spec.seed, "values": spec.values, "overrides": spec.overrides}
+    for c in spec.controllers:
+        arrays = [store.load(spec, c, i) for i in range(spec.trials)]
+        trials[c] = arrays
+        summaries[c] = summarize(info, c, arrays)
+        summaries[c]["trial_seeds"] = [store.seed(c, i) for i in range(spec.trials)]  # the seeds that ran
+    if spec.kind == "run":
+        summary = summaries[spec.controllers[0]]
+    else:
+        summary = clean_json(
             {
-                "status": "complete",
-                "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-                "elapsed_s": round(time.time() - started, 3),
-                "computed": computed,
-                "reused": reused,
-                "executor": executor_info,
-                "versions": versions(),
-                "machine": machine(),
+                "format": SUMMARY_FORMAT,
+                "scenario": spec.scenario,
+                "trials": spec.trials,
+                "seed": spec.seed,
+                "controllers": summaries,
             }
         )
+    record.update(
+        {
+            "status": "complete",
+            "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            "elapsed_s": round(time.time() - started, 3),
+            "computed": computed,
+            "reused": reused,
+            "executor": executor_info,
+        }
+    )
+    with signals_deferred():
+        atomic_write(root / SUMMARY_FILE, dumps(summary).encode())
         atomic_write(root / CAMPAIGN_FILE, dumps(record).encode())
-        files = [root / SUMMARY_FILE]
-        if outputs:
-            files += write_report(root, spec, summaries, trials, record)
-    return CampaignOutcome(root, spec, summary, summaries, computed, reused, reasons, files)
+    out = [root / SUMMARY_FILE]
+    if outputs:
+        written = write_report(root, spec, summaries, trials, record)
+        with signals_deferred():
+            files.add(*[p for p in written if Path(p).is_file()])
+        out += written
+    return summary, summaries, out
 
 
 def _note_interrupted(root: Path, record: dict, saved: int, spec: CampaignSpec) -> None:
     record = dict(record, status="interrupted", saved=saved)
-    with contextlib.suppress(OSError):
+    with contextlib.suppress(OSError), signals_deferred():
         atomic_write(root / CAMPAIGN_FILE, dumps(record).encode())

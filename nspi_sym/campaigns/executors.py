@@ -7,25 +7,68 @@ Workers build each trial's scenario themselves; compiled CasADi libraries come f
 :mod:`nspi_sym.codegen.compile`'s on-disk cache (keyed by a hash of the function), so a library
 is compiled at most once per machine (per cache directory) and loaded at most once per worker
 process, never once per trial. Dask workers need nspi_sym (and any custom scenario) installed.
+
+Every trial runs through :func:`run_recorded`, which adds the identity it ran under (the sampler
+backend its controllers chose, flags, toolchain, versions: :mod:`.provenance`) to its result.
+Local workers exit when the coordinating process dies, however it dies (:func:`exit_with_parent`).
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import multiprocessing
 import os
 import signal
+import sys
+import threading
+import time
 import uuid
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 
+from ..codegen.lanes import take_outcomes
 from ..errors import CampaignError, ConfigError, NspiError
+from .provenance import trial_identity
 from .trial import run_trial
 
+PR_SET_PDEATHSIG = 1  # linux/prctl.h
+WATCHDOG_PERIOD_S = 0.5
 
-def ignore_sigint() -> None:
-    # Workers leave Ctrl-C to the coordinating process, which stops them and keeps what is done.
+
+def worker_init(parent: int) -> None:
+    """Initializer of local worker processes: leave Ctrl-C to the coordinating process (which
+    stops the workers and keeps what is done), and exit when that process dies."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    exit_with_parent(parent)
+
+
+def exit_with_parent(parent: int) -> None:
+    """Make this process exit when process ``parent`` dies: the kernel's parent-death signal on
+    Linux (``prctl(PR_SET_PDEATHSIG, SIGKILL)``), and everywhere a watchdog thread that polls the
+    parent's pid every :data:`WATCHDOG_PERIOD_S` (an orphan is re-parented, so its ppid changes)."""
+    if sys.platform.startswith("linux"):
+        with contextlib.suppress(OSError, AttributeError):
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0)
+    if os.getppid() != parent:  # the parent died before the signal was armed
+        os._exit(1)
+
+    def watch() -> None:
+        while True:
+            time.sleep(WATCHDOG_PERIOD_S)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, name="nspi-parent-watchdog", daemon=True).start()
+
+
+def run_recorded(task: dict) -> dict:
+    """:func:`run_trial` plus ``result["identity"]``: what the trial's numbers depend on besides its task."""
+    take_outcomes()  # forget what earlier trials in this process chose
+    result = run_trial(task)
+    result["identity"] = trial_identity(task["controller"], take_outcomes())
+    return result
 
 
 def trial_failed(task: dict, exc: BaseException) -> CampaignError:
@@ -38,7 +81,7 @@ def trial_failed(task: dict, exc: BaseException) -> CampaignError:
 def execute_inline(tasks, on_result) -> None:
     for task in tasks:
         try:
-            result = run_trial(task)
+            result = run_recorded(task)
         except (KeyboardInterrupt, NspiError):
             raise
         except Exception as exc:
@@ -60,11 +103,13 @@ def terminate(executor: ProcessPoolExecutor) -> None:
 
 def execute_pool(tasks, workers: int, on_result) -> None:
     ctx = multiprocessing.get_context("spawn")
-    executor = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=ignore_sigint)
+    executor = ProcessPoolExecutor(
+        max_workers=workers, mp_context=ctx, initializer=worker_init, initargs=(os.getpid(),)
+    )
     pending = {}
     try:
         for task in tasks:
-            pending[executor.submit(run_trial, task)] = task
+            pending[executor.submit(run_recorded, task)] = task
         while pending:
             done, _ = wait(list(pending), return_when=FIRST_COMPLETED)
             for fut in done:
@@ -137,7 +182,7 @@ def execute_dask(tasks, client, on_result) -> dict:
     try:
         for task in tasks:
             key = f"nspi-trial-{task['controller']}-{task['index']}-{uuid.uuid4().hex[:8]}"
-            futures[client.submit(run_trial, task, key=key, pure=False)] = task
+            futures[client.submit(run_recorded, task, key=key, pure=False)] = task
         for fut in as_completed(list(futures), loop=client.loop):
             task = futures[fut]
             try:

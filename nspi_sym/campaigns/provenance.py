@@ -1,4 +1,12 @@
-"""Provenance of a result: the software versions and the machine that produced it."""
+"""Provenance of a result: the software versions and the machine that produced it, and the
+campaign's *identity*: what its numbers depend on besides the scenario, parameters and seeds.
+
+The identity (:func:`campaign_identity`, :func:`trial_identity`) holds, per controller, the
+sampler backend its path-integral levels use ("lanes", or "casadi (why)": an environment
+variable, no compiler, a failed build or load), the compiler flags, the toolchain (compiler and
+CPU instruction set: code is built with ``-march=native``) and the versions of CasADi and NumPy.
+A campaign never mixes trials of different identities (:func:`identity_differences`).
+"""
 
 from __future__ import annotations
 
@@ -6,7 +14,12 @@ import os
 import platform
 import sys
 
+import casadi
 import numpy as np
+
+from ..codegen.compile import DEFAULT_FLAGS, find_compiler, toolchain_identity
+from ..codegen.lanes import LANE_FLAGS, take_outcomes
+from ..controllers.path_integral import PathIntegral
 
 
 def versions() -> dict:
@@ -51,3 +64,54 @@ def machine() -> dict:
         "python_implementation": platform.python_implementation(),
         "executable": sys.executable,
     }
+
+
+def describe_sampler(outcomes: list[tuple[str, str]]) -> str | None:
+    """One string for the (backend, why) outcomes of a controller's lane-kernel requests; None if none."""
+    if not outcomes:
+        return None
+    names = sorted({backend if not why else f"{backend} ({why})" for backend, why in outcomes})
+    return " + ".join(names)
+
+
+def _static_identity() -> dict:
+    return {
+        "compiler_flags": {"functions": list(DEFAULT_FLAGS), "lanes": list(LANE_FLAGS)},
+        "toolchain": toolchain_identity(find_compiler()),
+        "casadi": casadi.__version__,
+        "numpy": np.__version__,
+    }
+
+
+def trial_identity(controller: str, outcomes: list[tuple[str, str]]) -> dict:
+    """The identity a trial of ``controller`` ran under, from its lane-kernel ``outcomes``."""
+    return {"sampler": {controller: describe_sampler(outcomes)}, **_static_identity()}
+
+
+def campaign_identity(setups: dict) -> dict:
+    """The identity of a campaign over ``setups`` (controller -> Setup), found in this process by
+    building each path-integral level's sampler exactly as a trial will (compiled libraries
+    come from the cache, so the workers then only load them)."""
+    sampler = {}
+    for controller, setup in setups.items():
+        take_outcomes()
+        h = setup.hierarchy
+        for level in getattr(h, "external_levels", []):
+            if isinstance(level.controller, PathIntegral):
+                level.controller.bind(h, level.index)
+        sampler[controller] = describe_sampler(take_outcomes())
+    return {"sampler": sampler, **_static_identity()}
+
+
+def identity_differences(stored: dict, current: dict, controllers=None) -> list[str]:
+    """What differs between two identities ("name: stored vs current"), for ``controllers``' samplers."""
+    diffs = []
+    names = controllers if controllers is not None else sorted(set(stored.get("sampler", {})) | set(current["sampler"]))
+    for c in names:
+        a, b = (stored.get("sampler") or {}).get(c), current["sampler"].get(c)
+        if a != b:
+            diffs.append(f"sampler backend of {c!r}: {a!r} vs {b!r}")
+    for key in ("compiler_flags", "toolchain", "casadi", "numpy"):
+        if stored.get(key) != current.get(key):
+            diffs.append(f"{key}: {stored.get(key)!r} vs {current.get(key)!r}")
+    return diffs

@@ -13,6 +13,9 @@ temporary name and renamed into place (``os.replace``): first the ``.npz``, then
 holding the ``.npz``'s SHA-256. A trial counts as done only when its manifest parses, belongs to
 this campaign (same scenario, parameters and seed) and the ``.npz`` has the recorded size and
 checksum, so a half-written, truncated or corrupted trial is detected and recomputed, never used.
+Every file is listed in the campaign's file list before it is written, and each manifest also
+holds the campaign's spec and identity, so a damaged campaign.json can be rebuilt (:mod:`.record`).
+Writes that must not be cut by Ctrl-C or SIGTERM run in :func:`signals_deferred`.
 """
 
 from __future__ import annotations
@@ -22,25 +25,34 @@ import hashlib
 import io
 import json
 import os
-import shutil
+import signal
+import threading
 import uuid
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import CampaignError, ConfigError
+from .record import CAMPAIGN_FILE, FileList, damaged_record_error, parse_record, rebuild_record
 from .spec import CampaignSpec, trial_seed
 
-CAMPAIGN_FILE = "campaign.json"
-
-
 SUMMARY_FILE = "summary.json"
-
-
-OUTPUT_NAMES = (CAMPAIGN_FILE, SUMMARY_FILE, "report.md", "report.html", "trials", "figures", "animations")
-
-
 LOCK_FILE = ".nspi-lock"
+
+
+@contextlib.contextmanager
+def signals_deferred():
+    """Hold SIGINT and SIGTERM until the block is done (in the main thread; elsewhere a no-op):
+    a Ctrl-C arriving meanwhile is raised right after it, so a block is never cut halfway."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def atomic_write(path: Path, data: bytes) -> None:
@@ -59,8 +71,9 @@ def atomic_write(path: Path, data: bytes) -> None:
 class TrialStore:
     """The trial files of a campaign directory (see the module docstring)."""
 
-    def __init__(self, root):
+    def __init__(self, root, files: FileList | None = None):
         self.root = Path(root)
+        self.files = files if files is not None else FileList(self.root)
 
     def trial_dir(self, controller: str) -> Path:
         return self.root / "trials" / controller
@@ -71,10 +84,12 @@ class TrialStore:
     def manifest_path(self, controller: str, index: int) -> Path:
         return self.trial_dir(controller) / f"trial-{index:05d}.json"
 
-    def write(self, spec: CampaignSpec, result: dict) -> None:
-        """Store one finished trial: the .npz, then its manifest with the checksum."""
+    def write(self, spec: CampaignSpec, result: dict, identity: dict | None = None) -> None:
+        """Store one finished trial: the .npz, then its manifest with the checksum, the seed the
+        trial ran with (``result["trial_seed"]``) and the campaign's spec and ``identity``."""
         c, i = result["controller"], result["index"]
         directory = self.trial_dir(c)
+        self.files.add(self.npz_path(c, i), self.manifest_path(c, i))
         directory.mkdir(parents=True, exist_ok=True)
         meta = {
             "key": spec.key,
@@ -93,6 +108,8 @@ class TrialStore:
             bytes=len(data),
             sha256=hashlib.sha256(data).hexdigest(),
             worker=result.get("worker", {}),
+            campaign=spec.to_json(),
+            identity=identity,
         )
         atomic_write(self.manifest_path(c, i), (json.dumps(manifest, indent=1) + "\n").encode())
 
@@ -130,6 +147,10 @@ class TrialStore:
             arrays = {k: z[k] for k in z.files if k != "meta"}
         return arrays
 
+    def seed(self, controller: str, index: int) -> int:
+        """The seed a stored trial ran with, as its manifest records it."""
+        return int(json.loads(self.manifest_path(controller, index).read_text(encoding="utf-8"))["trial_seed"])
+
     def clean_temporaries(self) -> int:
         """Delete temporary files left by a killed writer; returns how many."""
         n = 0
@@ -166,22 +187,22 @@ def directory_lock(root: Path):
 
 
 def read_record(root: Path) -> dict | None:
-    path = root / CAMPAIGN_FILE
-    if not path.exists():
+    """The campaign record of ``root``: campaign.json, or, if that is damaged or missing while
+    trials are stored, the record rebuilt from the trial manifests (with a warning). None if
+    ``root`` holds no campaign; :class:`ConfigError` if the record is damaged beyond repair."""
+    root = Path(root)
+    record, why = parse_record(root)
+    if record is not None:
+        return record
+    if why == "missing" and not (root / "trials").is_dir():
         return None
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise ConfigError(f"{path} is unreadable ({exc}); pass --force to replace the campaign in {root}") from None
-
-
-def remove_outputs(root: Path) -> None:
-    for name in OUTPUT_NAMES:
-        path = root / name
-        if path.is_dir():
-            shutil.rmtree(path)
-        elif path.exists():
-            path.unlink()
+    rebuilt, how = rebuild_record(root)
+    if rebuilt is None:
+        if why == "missing":
+            return None
+        raise damaged_record_error(root, why, how)
+    warnings.warn(f"nspi_sym: {root / CAMPAIGN_FILE} is {why}; {how}", RuntimeWarning, stacklevel=2)
+    return rebuilt
 
 
 def load_campaign(root) -> tuple[CampaignSpec, dict]:
