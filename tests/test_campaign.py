@@ -279,7 +279,7 @@ def test_ctrl_c_on_the_command_line_then_resume(reference, tmp_path):
     resumed = subprocess.run(args + ["--resume", "--quiet"], capture_output=True, text=True, timeout=120)
     assert resumed.returncode == 0, resumed.stderr
     assert f"{10 - done} trial(s) computed, {done} reused" in resumed.stdout
-    ref = run_campaign(spec(trials=10, overrides=pi(T=5.0)), tmp_path / "ref10", workers=2, quiet=True, outputs=False)
+    ref = run_campaign(spec(trials=10, overrides=pi(T=5.0)), tmp_path / "ref10", workers=1, quiet=True, outputs=False)
     got, want = deterministic_view(summary(out)), deterministic_view(ref.summary)
     assert got == want, {k: (got.get(k), want.get(k)) for k in set(got) | set(want) if got.get(k) != want.get(k)}
 

@@ -142,7 +142,10 @@ def rebuild_record(root: Path) -> tuple[dict | None, str]:
         return None, "some trial manifests were written by an older version and hold no campaign spec"
     first = specs[0]
     for field in AGREE_FIELDS:
-        values = {json.dumps(s.get(field), sort_keys=True) for s in specs}
+        values = {
+            json.dumps(m.get(field) if field == "identity" else s.get(field), sort_keys=True)
+            for m, s in zip(manifests, specs)
+        }
         if len(values) > 1:
             return None, f"the trial manifests disagree on the campaign's {field}"
     if valid_record(first) is not None:
@@ -159,7 +162,8 @@ def rebuild_record(root: Path) -> tuple[dict | None, str]:
     for s in specs:  # the longest controller list and trial count any run of the campaign asked for
         controllers += [c for c in s["controllers"] if c not in controllers]
     record = {
-        **{k: first.get(k) for k in ("format", "kind", "scenario", "seed", "overrides", "values", "key", "identity")},
+        **{k: first.get(k) for k in ("format", "kind", "scenario", "seed", "overrides", "values", "key")},
+        "identity": manifests[0].get("identity"),
         "controllers": controllers,
         "trials": max(int(s["trials"]) for s in specs),
         "status": "rebuilt",
