@@ -188,23 +188,38 @@ def _wait_for(predicate, timeout: float, what: str) -> None:
         time.sleep(0.02)
 
 
-def _start_pool_run(out: Path) -> subprocess.Popen:
-    """`nspi run ... --workers 2` in its own session and process group, once its workers are busy."""
-    proc = subprocess.Popen(
-        _cli(out, "--no-report", trials=40, T=5.0, workers=2),
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        start_new_session=True,
-        cwd=ROOT,
-    )
-    _wait_for(lambda: len(list(out.glob("trials/pi/*.json"))) >= 1 or proc.poll() is not None, 120, "a first trial")
-    assert proc.poll() is None, proc.stderr.read().decode()[-2000:]
-    assert len(_group(proc.pid)) >= 3  # the coordinator, the resource tracker, the workers
-    return proc
+@pytest.fixture
+def pool_run():
+    """Start `nspi run ... --workers 2` in its own session and process group and return once its
+    workers are busy; whatever the test does, no process of the group outlives it."""
+    started = []
+
+    def start(out: Path) -> subprocess.Popen:
+        proc = subprocess.Popen(
+            _cli(out, "--no-report", trials=40, T=5.0, workers=2),
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            start_new_session=True,
+            cwd=ROOT,
+        )
+        started.append(proc)
+        _wait_for(lambda: len(list(out.glob("trials/pi/*.json"))) >= 1 or proc.poll() is not None, 120, "a trial")
+        assert proc.poll() is None, proc.stderr.read().decode()[-2000:]
+        assert len(_group(proc.pid)) >= 3  # the coordinator, the resource tracker, the workers
+        return proc
+
+    yield start
+    for proc in started:
+        for pid in _group(proc.pid):
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
+        with contextlib.suppress(Exception):
+            proc.kill()
+            proc.wait(timeout=10)
 
 
-def test_sigkill_of_the_coordinator_leaves_no_orphan_process(tmp_path):
-    proc = _start_pool_run(tmp_path / "k")
+def test_sigkill_of_the_coordinator_leaves_no_orphan_process(tmp_path, pool_run):
+    proc = pool_run(tmp_path / "k")
     before = _group(proc.pid)
     os.kill(proc.pid, signal.SIGKILL)
     proc.wait(timeout=10)
@@ -212,17 +227,14 @@ def test_sigkill_of_the_coordinator_leaves_no_orphan_process(tmp_path):
     while _group(proc.pid) and time.time() < deadline:
         time.sleep(0.05)
     left = _group(proc.pid)
-    for pid in left:  # do not leave them running whatever the assertion says
-        with contextlib.suppress(OSError):
-            os.kill(pid, signal.SIGKILL)
     assert not left, f"orphans 5 s after SIGKILL of the coordinator (of {sorted(before)}): {left}"
 
 
-def test_sigterm_is_an_interrupt_that_keeps_the_finished_trials(tmp_path):
+def test_sigterm_is_an_interrupt_that_keeps_the_finished_trials(tmp_path, pool_run):
     from nspi_sym.campaigns.storage import TrialStore
 
     out = tmp_path / "t"
-    proc = _start_pool_run(out)
+    proc = pool_run(out)
     proc.send_signal(signal.SIGTERM)
     _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130, stderr.decode()[-2000:]
@@ -427,3 +439,52 @@ def test_a_damaged_campaign_json_that_cannot_be_rebuilt_is_a_clear_error(tmp_pat
             call()
     forced = run_campaign(_spec(), out, workers=1, quiet=True, outputs=False, force=True)
     assert forced.computed == 3
+
+
+def test_a_full_disk_stops_the_campaign_with_the_stored_trials_intact(tmp_path, monkeypatch, reference):
+    import errno
+
+    from nspi_sym.campaigns import storage
+    from nspi_sym.campaigns.engine import run_campaign
+    from nspi_sym.campaigns.summary import deterministic_view
+    from nspi_sym.errors import CampaignError
+
+    real = storage.atomic_write
+
+    def full_at_trial_2(path, data):
+        if "trial-00002" in path.name:
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
+        return real(path, data)
+
+    out = tmp_path / "c"
+    monkeypatch.setattr(storage, "atomic_write", full_at_trial_2)
+    with pytest.raises(
+        CampaignError, match=r"cannot store trial 2 of 'pi'.*No space left.*2 of 3 trials are saved.*--resume"
+    ):
+        run_campaign(_spec(), out, workers=1, quiet=True, outputs=False)
+    assert json.loads((out / "campaign.json").read_text())["status"] == "interrupted"
+    monkeypatch.undo()
+    done = run_campaign(_spec(), out, workers=1, quiet=True, outputs=False, resume=True)
+    assert (done.computed, done.reused) == (1, 2)
+    assert deterministic_view(done.summary) == deterministic_view(reference)
+
+
+def test_a_full_disk_while_caching_a_library_is_a_clear_error(tmp_path, monkeypatch):
+    import errno
+
+    import casadi as ca
+
+    from nspi_sym.codegen import cache
+    from nspi_sym.codegen import compile as compile_mod
+    from nspi_sym.errors import CompileError
+
+    monkeypatch.setenv("NSPI_SYM_CACHE", str(tmp_path / "cache"))
+
+    def full(built, lib):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(lib))
+
+    monkeypatch.setattr(cache, "publish", full)
+    x = ca.SX.sym("x")
+    with pytest.raises(CompileError, match=r"writing the cached library .*No space left.*NSPI_SYM_CACHE"):
+        compile_mod.compile_function(ca.Function("full_disk_fn", [x], [x * 7.125]))
+    assert not list((tmp_path / "cache").glob("*.so"))

@@ -15,6 +15,7 @@ from PIL import Image
 
 from ..errors import ConfigError
 from . import plots
+from .record import FileList
 from .storage import TrialStore, load_campaign
 from .trial import build_setup, is_failed
 
@@ -150,6 +151,8 @@ def animate_campaign(
         )
     setup = build_setup(spec.scenario, "pd", spec.overrides)
     path = Path(out) if out else root / "animations" / f"{controller}-trial-{trial:05d}.gif"
+    if not out:
+        FileList(root).add(path)  # the campaign's own file: --force may delete it
     return animate_trial(
         setup, arrays, path, title=f"{spec.scenario}, {controller}, trial {trial}", fps=fps, max_frames=max_frames
     )

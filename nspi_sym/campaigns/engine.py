@@ -252,7 +252,13 @@ def _run(spec, root, mode, client, scheduler, workers, quiet, outputs, on_trial,
             nonlocal computed
             _check_result(spec, identity, result)
             with signals_deferred():
-                store.write(spec, result, identity)
+                try:
+                    store.write(spec, result, identity)
+                except OSError as exc:  # a full disk, a quota, a folder made read-only meanwhile
+                    raise CampaignError(
+                        f"cannot store trial {result['index']} of {result['controller']!r} in {root} "
+                        f"({type(exc).__name__}: {exc}); the trials stored before it are intact"
+                    ) from None
                 computed += 1
             progress.update(1, last=f"{result['controller']}#{result['index']}")
             if on_trial is not None:

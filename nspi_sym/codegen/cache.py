@@ -28,6 +28,8 @@ import warnings
 from collections.abc import Callable
 from pathlib import Path
 
+from ..errors import CompileError
+
 CHECKSUM_SUFFIX = ".sha256"
 
 
@@ -133,4 +135,11 @@ def ensure(lib: Path, build: Callable[[], bool]) -> bool:
             warn_damaged(lib, why)
         # The damaged file stays until the rebuilt one replaces it: a process that has it mapped
         # keeps its (unlinked) copy, and a reader finds no valid checksum for it meanwhile.
-        return bool(build()) and check(lib) is None
+        try:
+            built = bool(build())
+        except OSError as exc:  # a full disk or a read-only cache: nothing half-written is ever trusted
+            raise CompileError(
+                f"writing the cached library {lib} failed ({type(exc).__name__}: {exc}); free space in "
+                f"{lib.parent} or point NSPI_SYM_CACHE at a writable directory"
+            ) from None
+        return built and check(lib) is None
