@@ -366,7 +366,7 @@ def test_ctrl_c_while_summarising_keeps_a_valid_record(tmp_path, monkeypatch, re
     assert deterministic_view(done.summary) == deterministic_view(reference)
 
 
-@pytest.mark.parametrize("delay", [0.0, 0.25, 0.6, 1.1, 1.8])
+@pytest.mark.parametrize("delay", [0.0, 0.2, 0.5, 1.2, 2.5])
 def test_sigint_at_any_moment_leaves_valid_results(tmp_path, delay, reference):
     """SIGINT `delay` s after campaign.json appears: during the trials, the summary, the report or
     the final provenance. The run exits 0 or 130 (never killed by a signal), campaign.json parses,

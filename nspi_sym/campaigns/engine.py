@@ -25,6 +25,7 @@ from pathlib import Path
 
 from ..errors import CampaignError, ConfigError
 from .executors import connect, execute_dask, execute_inline, execute_pool
+from .interrupts import Interrupts
 from .json_output import clean_json, dumps
 from .progress import Progress
 from .provenance import campaign_identity, identity_differences, machine, versions
@@ -39,7 +40,6 @@ from .storage import (
     atomic_write,
     directory_lock,
     read_record,
-    signals_deferred,
 )
 from .summary import SUMMARY_FORMAT, summarize
 from .trial import build_setup
@@ -195,7 +195,7 @@ def _check_result(spec: CampaignSpec, identity: dict, result: dict) -> None:
 
 def _run(spec, root, mode, client, scheduler, workers, quiet, outputs, on_trial, identity) -> CampaignOutcome:
     log = Progress(0, quiet=quiet)
-    with directory_lock(root):
+    with directory_lock(root), Interrupts() as interrupts:
         if mode == "force":
             remove_owned(root)
         files = FileList(root)
@@ -213,7 +213,7 @@ def _run(spec, root, mode, client, scheduler, workers, quiet, outputs, on_trial,
                 "machine": machine(),
             }
         )
-        with signals_deferred():
+        with interrupts.held():
             files.add(root / CAMPAIGN_FILE, root / SUMMARY_FILE)
             atomic_write(root / CAMPAIGN_FILE, dumps(record).encode())
         todo, reasons = [], {}
@@ -251,7 +251,7 @@ def _run(spec, root, mode, client, scheduler, workers, quiet, outputs, on_trial,
         def on_result(result):
             nonlocal computed
             _check_result(spec, identity, result)
-            with signals_deferred():
+            with interrupts.held():
                 try:
                     store.write(spec, result, identity)
                 except OSError as exc:  # a full disk, a quota, a folder made read-only meanwhile
@@ -274,18 +274,22 @@ def _run(spec, root, mode, client, scheduler, workers, quiet, outputs, on_trial,
                     execute_inline(_tasks(spec, todo, None), on_result)
                 else:
                     execute_pool(_tasks(spec, todo, max(1, cpus // n_workers)), n_workers, on_result)
-        except KeyboardInterrupt:
+            interrupts.check()  # one swallowed by a finaliser is raised here, never lost
+        except BaseException as exc:
             progress.close()
-            _note_interrupted(root, record, computed + reused, spec)
-            print(
-                f"interrupted: {computed + reused} of {spec.trials * len(spec.controllers)} trials are saved in {root}; "
-                f"run the same command with --resume to compute the rest",
-                flush=True,
-            )
-            raise
-        except CampaignError as exc:
-            progress.close()
-            _note_interrupted(root, record, computed + reused, spec)
+            # An interrupt inside C code can surface as another error (e.g. a SystemError from NumPy):
+            # whatever is raised after a request, it is the interrupt.
+            if isinstance(exc, KeyboardInterrupt) or interrupts.requested is not None:
+                _note_interrupted(root, record, computed + reused, interrupts)
+                print(
+                    f"interrupted: {computed + reused} of {spec.trials * len(spec.controllers)} trials are saved in "
+                    f"{root}; run the same command with --resume to compute the rest",
+                    flush=True,
+                )
+                raise KeyboardInterrupt from None
+            if not isinstance(exc, CampaignError):
+                raise
+            _note_interrupted(root, record, computed + reused, interrupts)
             raise CampaignError(
                 f"{exc}. {computed + reused} of {spec.trials * len(spec.controllers)} trials are saved "
                 f"in {root}; run the same command with --resume to compute the rest"
@@ -294,20 +298,22 @@ def _run(spec, root, mode, client, scheduler, workers, quiet, outputs, on_trial,
             progress.close()
         try:
             summary, summaries, files_out = _finish(
-                spec, root, store, files, record, started, computed, reused, executor_info, outputs
+                spec, root, store, files, record, started, computed, reused, executor_info, outputs, interrupts
             )
-        except KeyboardInterrupt:
-            _note_interrupted(root, record, spec.trials * len(spec.controllers), spec)
+        except BaseException as exc:
+            if not isinstance(exc, KeyboardInterrupt) and interrupts.requested is None:
+                raise
+            _note_interrupted(root, record, spec.trials * len(spec.controllers), interrupts)
             print(
                 f"interrupted while summarising: all trials are saved in {root}; run the same command with "
                 f"--resume to write the summary and report",
                 flush=True,
             )
-            raise
+            raise KeyboardInterrupt from None
     return CampaignOutcome(root, spec, summary, summaries, computed, reused, reasons, files_out)
 
 
-def _finish(spec, root, store, files, record, started, computed, reused, executor_info, outputs):
+def _finish(spec, root, store, files, record, started, computed, reused, executor_info, outputs, interrupts):
     """Summary, final campaign.json and report of a campaign whose trials are all stored."""
     summaries, trials = {}, {}
     info = {"scenario": spec.scenario, "seed": spec.seed, "values": spec.values, "overrides": spec.overrides}
@@ -338,19 +344,21 @@ def _finish(spec, root, store, files, record, started, computed, reused, executo
             "executor": executor_info,
         }
     )
-    with signals_deferred():
+    interrupts.check()
+    with interrupts.held():
         atomic_write(root / SUMMARY_FILE, dumps(summary).encode())
         atomic_write(root / CAMPAIGN_FILE, dumps(record).encode())
     out = [root / SUMMARY_FILE]
     if outputs:
         written = write_report(root, spec, summaries, trials, record)
-        with signals_deferred():
+        with interrupts.held():
             files.add(*[p for p in written if Path(p).is_file()])
         out += written
+    interrupts.check()
     return summary, summaries, out
 
 
-def _note_interrupted(root: Path, record: dict, saved: int, spec: CampaignSpec) -> None:
+def _note_interrupted(root: Path, record: dict, saved: int, interrupts: Interrupts) -> None:
     record = dict(record, status="interrupted", saved=saved)
-    with contextlib.suppress(OSError), signals_deferred():
+    with contextlib.suppress(OSError), interrupts.held(check=False):
         atomic_write(root / CAMPAIGN_FILE, dumps(record).encode())

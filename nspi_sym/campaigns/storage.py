@@ -15,7 +15,6 @@ this campaign (same scenario, parameters and seed) and the ``.npz`` has the reco
 checksum, so a half-written, truncated or corrupted trial is detected and recomputed, never used.
 Every file is listed in the campaign's file list before it is written, and each manifest also
 holds the campaign's spec and identity, so a damaged campaign.json can be rebuilt (:mod:`.record`).
-Writes that must not be cut by Ctrl-C or SIGTERM run in :func:`signals_deferred`.
 """
 
 from __future__ import annotations
@@ -25,8 +24,6 @@ import hashlib
 import io
 import json
 import os
-import signal
-import threading
 import uuid
 import warnings
 from pathlib import Path
@@ -39,20 +36,6 @@ from .spec import CampaignSpec, trial_seed
 
 SUMMARY_FILE = "summary.json"
 LOCK_FILE = ".nspi-lock"
-
-
-@contextlib.contextmanager
-def signals_deferred():
-    """Hold SIGINT and SIGTERM until the block is done (in the main thread; elsewhere a no-op):
-    a Ctrl-C arriving meanwhile is raised right after it, so a block is never cut halfway."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
-    try:
-        yield
-    finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def atomic_write(path: Path, data: bytes) -> None:
