@@ -4,10 +4,12 @@ Along a campaign's data path, each module depending only on those listed before 
 
 * :mod:`.scenario`: :class:`~.scenario.Scenario`, named parameterised set-ups (the paper's
   live in ``examples/scenarios/``, installed as :mod:`nspi_sym.scenarios`);
-* :mod:`.json_output`, :mod:`.progress`, :mod:`.provenance`: JSON cleaning, progress bars,
-  software versions and machine;
+* :mod:`.json_output`, :mod:`.progress`, :mod:`.provenance`, :mod:`.interrupts`: JSON cleaning,
+  progress bars, software versions, machine and a campaign's identity (sampler backend, flags,
+  toolchain), Ctrl-C/SIGTERM handling;
 * :mod:`.trial`: one trial (build, simulate, return its arrays): what a worker runs;
 * :mod:`.spec`: what a campaign computes, its key and its trial seeds;
+* :mod:`.record`: campaign.json, the list of the campaign's own files, rebuilding a damaged record;
 * :mod:`.storage`: the directory layout, atomic writes, trial files and manifests;
 * :mod:`.summary`: metrics of a trial, summaries of many, the table;
 * :mod:`.plots`, :mod:`.report`, :mod:`.animate`: figures, report.md/report.html, GIFs;

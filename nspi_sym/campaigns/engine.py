@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import CampaignError, ConfigError
-from .executors import connect, execute_dask, execute_inline, execute_pool
+from .executors import connect, dask_identity, execute_dask, execute_inline, execute_pool
 from .interrupts import Interrupts
 from .json_output import clean_json, dumps
 from .progress import Progress
@@ -167,11 +167,13 @@ def run_campaign(
     # Validate every controller's set-up in this process first: a bad parameter fails here,
     # before any directory is touched or worker started.
     setups = {c: build_setup(spec.scenario, c, spec.overrides) for c in spec.controllers}
-    identity = campaign_identity(setups)
-    mode = prepare_directory(root, spec, resume, force, identity)
     # Reach the scheduler before writing anything, so an unreachable one leaves DIR untouched.
     client = connect(scheduler, connect_timeout) if scheduler else None
     try:
+        # The identity of where the trials run: this machine (local workers inherit its
+        # environment) or a Dask worker.
+        identity = dask_identity(client, spec) if client is not None else campaign_identity(setups)
+        mode = prepare_directory(root, spec, resume, force, identity)
         return _run(spec, root, mode, client, scheduler, workers, quiet, outputs, on_trial, identity)
     finally:
         if client is not None:

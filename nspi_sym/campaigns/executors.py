@@ -29,8 +29,8 @@ from concurrent.futures.process import BrokenProcessPool
 
 from ..codegen.lanes import take_outcomes
 from ..errors import CampaignError, ConfigError, NspiError
-from .provenance import trial_identity
-from .trial import run_trial
+from .provenance import campaign_identity, trial_identity
+from .trial import build_setup, run_trial
 
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
 WATCHDOG_PERIOD_S = 0.5
@@ -128,6 +128,23 @@ def execute_pool(tasks, workers: int, on_result) -> None:
         terminate(executor)
         raise
     executor.shutdown(wait=True)
+
+
+def identity_probe(scenario: str, controllers: list[str], overrides: dict) -> dict:
+    """The campaign identity where this runs (see :func:`.provenance.campaign_identity`)."""
+    return campaign_identity({c: build_setup(scenario, c, overrides) for c in controllers})
+
+
+def dask_identity(client, spec) -> dict:
+    """The campaign identity on a Dask worker: where the trials will run, not where they are scheduled."""
+    fut = client.submit(identity_probe, spec.scenario, list(spec.controllers), dict(spec.overrides), pure=False)
+    try:
+        return fut.result()
+    except Exception as exc:
+        raise ConfigError(
+            f"a Dask worker cannot set up {spec.scenario!r} ({type(exc).__name__}: {exc}); install nspi_sym "
+            f"(and any custom scenario) on every worker"
+        ) from None
 
 
 def worker_probe() -> dict:

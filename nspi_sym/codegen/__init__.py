@@ -3,6 +3,8 @@
 * :mod:`.compile`: CasADi C code generation, the compiler call, the on-disk cache keyed by the
   function, flags and toolchain, and the zero-copy evaluators (:class:`~.compile.BufferedCall`,
   :class:`~.compile.BatchEvaluator`).
+* :mod:`.cache`: the cache's integrity: a checksum file per library, verified before every
+  load; damaged libraries rebuilt; one builder per entry at a time.
 * :mod:`.lanes`: the lane-parallel C emitter of the path integral's rollouts (one SIMD lane
   per sample).
 
