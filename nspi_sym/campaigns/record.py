@@ -37,8 +37,12 @@ class FileList:
     def add(self, *paths: Path) -> None:
         """List ``paths`` (inside the directory) before they are written."""
         new = []
+        base = self.root.resolve()
         for path in paths:
-            rel = Path(path).resolve().relative_to(self.root.resolve()).as_posix()
+            full = Path(path).resolve()
+            if base not in full.parents:
+                continue  # outside the campaign directory: never ours to delete
+            rel = full.relative_to(base).as_posix()
             if rel not in self._known:
                 new.append(rel)
         if not new:
