@@ -9,7 +9,9 @@ behaviour asserted.
 * a resume under another sampler backend is refused, naming what differs;
 * `--force` deletes only the files the campaign wrote, and refuses a folder that holds none;
 * SIGINT at any moment leaves a valid campaign.json and intact trials;
-* a damaged campaign.json is rebuilt from the trial manifests, or is a clear error.
+* a damaged campaign.json is rebuilt from the trial manifests, or is a clear error;
+* a full disk stops a campaign with its stored trials intact, and a cache write that fails is a
+  CompileError.
 
 Subprocess tests use a private cache (``NSPI_SYM_CACHE``) or the shared one, and small trials.
 """
@@ -488,3 +490,20 @@ def test_a_full_disk_while_caching_a_library_is_a_clear_error(tmp_path, monkeypa
     with pytest.raises(CompileError, match=r"writing the cached library .*No space left.*NSPI_SYM_CACHE"):
         compile_mod.compile_function(ca.Function("full_disk_fn", [x], [x * 7.125]))
     assert not list((tmp_path / "cache").glob("*.so"))
+
+
+def test_resume_names_every_part_of_the_identity_that_differs(tmp_path):
+    from nspi_sym.campaigns.engine import run_campaign
+
+    out = tmp_path / "c"
+    run_campaign(_spec(trials=1), out, workers=1, quiet=True, outputs=False)
+    path = out / "campaign.json"
+    record = json.loads(path.read_text())
+    record["identity"].update(casadi="3.0.0", compiler_flags={"functions": ["-O0"], "lanes": []})
+    path.write_text(json.dumps(record))
+    with pytest.raises(ConfigError, match=r"cannot resume.*compiler_flags: .*'-O0'.*casadi: '3.0.0' vs '3\."):
+        run_campaign(_spec(trials=2), out, workers=1, quiet=True, outputs=False, resume=True)
+    del record["identity"]
+    path.write_text(json.dumps(record))
+    with pytest.raises(ConfigError, match=r"cannot resume.*record no identity \(written by an older version\)"):
+        run_campaign(_spec(trials=2), out, workers=1, quiet=True, outputs=False, resume=True)
