@@ -1,7 +1,7 @@
 """Exported C controllers against the Python-called compiled ones, on one machine in one run.
 
 * PD step (single agent): ``nspi_controller_step`` vs the compiled hierarchy input called from
-  Python (:class:`nspi_sym.compile.BufferedCall`, what :func:`nspi_sym.simulate` calls).
+  Python (:class:`nspi_sym.codegen.compile.BufferedCall`, what :func:`nspi_sym.simulate` calls).
 * iLQR iteration (single agent, H = 100): the exported controller with one iteration per step
   and no warm start (a step is then the start rollout plus one iteration: backward pass and line
   search) vs ``ILQRSolver.start`` + ``iterate`` from Python, both from zero inputs at the start.
@@ -38,9 +38,10 @@ sys.path.insert(0, str(Path(__file__).parent))
 from results_io import RESULTS, write_results  # noqa: E402
 
 from nspi_sym import scenarios  # noqa: E402
-from nspi_sym.codegen.export import export, export_scenario  # noqa: E402
-from nspi_sym.compile import BufferedCall, compile_function  # noqa: E402
-from nspi_sym.ilqr import bind_setup  # noqa: E402
+from nspi_sym.codegen.compile import BufferedCall, compile_function  # noqa: E402
+from nspi_sym.codegen.export import export  # noqa: E402
+from nspi_sym.commands.bench import bind_setup  # noqa: E402
+from nspi_sym.commands.export import export_scenario  # noqa: E402
 
 HERE = Path(__file__).parent
 BUILDS = {"default": [], "fast": ["FAST=1"]}

@@ -8,15 +8,18 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
 
 from .errors import NspiError
 
-COMMANDS = ("derive", "show", "run", "compare", "bench", "animate", "demo", "export")
+COMMANDS = ("derive", "show", "run", "compare", "tune", "bench", "animate", "demo", "export")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="nspi", description="Task-hierarchical control with PD, path-integral and iLQR levels")
+    parser = argparse.ArgumentParser(
+        prog="nspi", description="Task-hierarchical control with PD, path-integral and iLQR levels"
+    )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name in COMMANDS:
@@ -30,9 +33,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _terminated(signum, frame):
+    raise KeyboardInterrupt  # SIGTERM is an interrupt: finished trials are kept, exit code 130
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    signal.signal(signal.SIGTERM, _terminated)
     try:
         return int(args.func(args) or 0)
     except NspiError as exc:

@@ -14,6 +14,7 @@ task accelerations. ``hdot`` = L_f h, which is σ̇ itself for relative degree 2
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -23,7 +24,7 @@ from .errors import DerivationError, ModelError
 from .params import ParameterSet
 from .system import ControlAffineSystem
 
-_ZERO_TOL = 1e-12
+_REL_TOL = 1e-9  # an input term cancelled to this fraction of its parts counts as zero
 
 
 def _free_symbols_check(system: ControlAffineSystem, expr: ca.SX, params: ParameterSet, what: str) -> None:
@@ -43,26 +44,125 @@ def _free_symbols_check(system: ControlAffineSystem, expr: ca.SX, params: Parame
         )
 
 
-def _rows_identically_zero(expr: ca.SX, inputs: list[ca.SX], samples: list[list[np.ndarray]]) -> list[bool]:
-    """For each row of ``expr``: True if it is zero structurally or at every sampled point."""
-    expr = ca.simplify(expr)
+def _rows_identically_zero(A: ca.SX, G: ca.SX, inputs: list[ca.SX], samples: list[list[np.ndarray]]) -> list[bool]:
+    """For each row i of L = A G (A = ∂φ/∂x of some φ, so L = L_G φ): True if it is identically zero.
+
+    Structure first: an entry that CasADi's simplification leaves structurally zero is zero.
+    A structurally nonzero entry L_ik = Σ_j A_ij G_jk is zero only if at every sample it is
+    below ``_REL_TOL`` times the size of its own terms, Σ_j |A_ij| |G_jk|: that is cancellation
+    (sin²θ + cos²θ − 1, terms that cancel across the sum), whatever the scale of the map, so
+    h = 10⁻¹³ x₁ or exp(−‖p − c‖²/8) far from c (values ~1e-22) keep their input terms. An
+    entry whose terms are all exactly 0 at every sample (underflow) is taken as structure says:
+    nonzero. Samples: states in [−2, 2] and at magnitudes 10⁻³..10³, parameters around their
+    defaults (see :func:`_samples`).
+    """
+    L = ca.simplify(ca.mtimes(A, G))
+    m, nu = L.size1(), L.size2()
+    structural = [[L[i, k].is_zero() for k in range(nu)] for i in range(m)]
+    fun = ca.Function("zero_probe", inputs, [L, A, G])
+    cancelled = np.ones((m, nu), dtype=bool)
+    seen_scale = np.zeros((m, nu), dtype=bool)
+    for point in samples:
+        Lv, Av, Gv = (np.asarray(o.full(), dtype=float) for o in fun(*point))
+        scale = np.abs(Av) @ np.abs(Gv)
+        with np.errstate(invalid="ignore"):
+            small = np.abs(Lv) <= _REL_TOL * scale
+        seen_scale |= scale > 0
+        cancelled &= small | ~np.isfinite(Lv)
     rows = []
-    fun = ca.Function("zero_probe", inputs, [expr])
-    values = [np.abs(fun(*point).full()) for point in samples]
-    for i in range(expr.size1()):
-        structural = all(expr[i, j].is_zero() for j in range(expr.size2()))
-        numeric = all(float(np.max(v[i, :])) <= _ZERO_TOL for v in values) if expr.size2() else True
-        rows.append(structural or numeric)
+    for i in range(m):
+        zero = True
+        for k in range(nu):
+            if structural[i][k]:
+                continue
+            if not (seen_scale[i, k] and cancelled[i, k]):
+                zero = False
+        rows.append(zero)
     return rows
+
+
+def _samples(system: ControlAffineSystem, params: ParameterSet, count: int = 16) -> list[list[np.ndarray]]:
+    """Probe points for :func:`_rows_identically_zero`: ``count`` states uniform in [−2, 2], as
+    many with random signs and magnitudes log-uniform in [10⁻³, 10³]; parameters around their
+    defaults (±0.5, then ±50 %)."""
+    rng = np.random.default_rng(20240517)
+    out = []
+    for k in range(2 * count):
+        if k < count:
+            x = rng.uniform(-2.0, 2.0, system.nx)
+        else:
+            x = rng.choice([-1.0, 1.0], system.nx) * 10.0 ** rng.uniform(-3.0, 3.0, system.nx)
+        point = [x]
+        if params.size:
+            base = params.vector()
+            delta = rng.uniform(-0.5, 0.5, params.size) if k < count else base * rng.uniform(-0.5, 0.5, params.size)
+            point.append(base + delta)
+        out.append(point)
+    return out
+
+
+class SingularTermsWarning(RuntimeWarning):
+    """A task's derived terms are undefined (NaN or ±inf) at a finite state: a singular point."""
+
+
+class TermFunction:
+    """One derived term as a callable ``term(x[, p])``: the ``casadi.Function`` with its inputs checked.
+
+    Arguments of the wrong size raise a :class:`ModelError` naming the expected size, not CasADi's
+    shape error. At a state where the term is undefined (a distance's gradient at its centre,
+    say) the value is NaN, as CasADi computes it, and a :class:`SingularTermsWarning` names the
+    term and the state; the convention the hierarchy follows there is in :mod:`nspi_sym.hierarchy`.
+    Every other attribute (``call``, ``n_instructions``, ``serialize``...) is the Function's.
+    """
+
+    def __init__(self, function: ca.Function, system: ControlAffineSystem, params: ParameterSet):
+        self.function = function
+        self._system = system
+        self._params = params
+
+    def __getattr__(self, name):
+        function = self.__dict__.get("function")
+        if function is None or name.startswith("__"):  # e.g. while unpickling, before __init__ ran
+            raise AttributeError(name)
+        return getattr(function, name)
+
+    def __repr__(self) -> str:
+        return f"TermFunction({self.function.name()})"
+
+    def __call__(self, *args):
+        fn, nx, n_p = self.function, self._system.nx, self._params.size
+        wanted = [("x", nx)] + ([("p", n_p)] if n_p else [])
+        if len(args) != len(wanted):
+            hint = f"(x, p) with p = terms.params.vector() ({self._params.names})" if n_p else "(x)"
+            raise ModelError(f"{fn.name()} takes {hint}, got {len(args)} argument(s)")
+        flat = []
+        for arg, (what, size) in zip(args, wanted):
+            try:
+                arr = np.asarray(arg.full() if isinstance(arg, ca.DM) else arg, dtype=float)
+            except (TypeError, ValueError):
+                raise ModelError(f"{fn.name()}: {what}={arg!r} must be {size} numbers") from None
+            if arr.size != size or (arr.ndim > 1 and 1 not in arr.shape):
+                names = self._system.state_names if what == "x" else self._params.names
+                raise ModelError(f"{fn.name()}: {what} has shape {arr.shape}; it needs {size} numbers {names}")
+            flat.append(arr.reshape(-1))
+        out = fn(*flat)
+        if not np.all(np.isfinite(out.full())) and all(np.all(np.isfinite(a)) for a in flat):
+            warnings.warn(
+                f"{fn.name()} is undefined (non-finite) at x = {flat[0].tolist()}: the task map is not "
+                f"differentiable there (a singular point, e.g. a distance at its centre)",
+                SingularTermsWarning,
+                stacklevel=2,
+            )
+        return out
 
 
 @dataclass
 class TaskTerms:
     """The derived terms of one task map on one system.
 
-    ``J``, ``Jdot``, ``Lambda``, ``delta``, ``h``, ``hdot`` are ``casadi.Function`` objects taking
-    the state ``x`` (and the parameter vector ``p`` when the task or system has parameters)
-    and returning dense matrices: h, hdot, delta (m × 1), J, Jdot (m × n_q), Lambda (m × n_u).
+    ``J``, ``Jdot``, ``Lambda``, ``delta``, ``h``, ``hdot`` are :class:`TermFunction` objects
+    (checked wrappers of ``casadi.Function``) taking the state ``x`` (and the parameter vector
+    ``p`` when the task or system has parameters) and returning dense matrices: h, hdot, delta (m × 1), J, Jdot (m × n_q), Lambda (m × n_u).
     The same quantities as SX expressions are in ``expr``.
     """
 
@@ -70,12 +170,12 @@ class TaskTerms:
     relative_degree: int
     params: ParameterSet
     expr: dict[str, ca.SX]
-    J: ca.Function = field(repr=False)
-    Jdot: ca.Function = field(repr=False)
-    Lambda: ca.Function = field(repr=False)
-    delta: ca.Function = field(repr=False)
-    h: ca.Function = field(repr=False)
-    hdot: ca.Function = field(repr=False)
+    J: TermFunction = field(repr=False)
+    Jdot: TermFunction = field(repr=False)
+    Lambda: TermFunction = field(repr=False)
+    delta: TermFunction = field(repr=False)
+    h: TermFunction = field(repr=False)
+    hdot: TermFunction = field(repr=False)
 
     @property
     def dim(self) -> int:
@@ -129,23 +229,18 @@ def derive(system: ControlAffineSystem, h, params: ParameterSet | None = None, n
     all_params.merge(params)
     x, f, G = system.x, system.f, system.G
     inputs = [x] + ([all_params.symbol] if all_params.size else [])
-    rng = np.random.default_rng(20240517)
-    samples = []
-    for _ in range(16):
-        point = [rng.uniform(-2.0, 2.0, system.nx)]
-        if all_params.size:
-            point.append(all_params.vector() + rng.uniform(-0.5, 0.5, all_params.size))
-        samples.append(point)
+    samples = _samples(system, all_params)
 
     dh = ca.jacobian(h, x)
     Lg_h = ca.mtimes(dh, G)
-    zero1 = _rows_identically_zero(Lg_h, inputs, samples)
+    zero1 = _rows_identically_zero(dh, G, inputs, samples)
     Lf_h = ca.mtimes(dh, f)
     if not any(zero1):
         degree, delta, Lam = 1, Lf_h, Lg_h
     elif all(zero1):
-        Lg_Lf_h = ca.mtimes(ca.jacobian(Lf_h, x), G)
-        zero2 = _rows_identically_zero(Lg_Lf_h, inputs, samples)
+        dLf_h = ca.jacobian(Lf_h, x)
+        Lg_Lf_h = ca.mtimes(dLf_h, G)
+        zero2 = _rows_identically_zero(dLf_h, G, inputs, samples)
         if any(zero2):
             bad = [i for i, z in enumerate(zero2) if z]
             raise DerivationError(
@@ -157,8 +252,8 @@ def derive(system: ControlAffineSystem, h, params: ParameterSet | None = None, n
     else:
         first = [i for i, z in enumerate(zero1) if not z]
         rest = [i for i, z in enumerate(zero1) if z]
-        Lg_Lf_rest = ca.mtimes(ca.jacobian(Lf_h[rest], x), G)
-        unreached = [i for i, z in zip(rest, _rows_identically_zero(Lg_Lf_rest, inputs, samples)) if z]
+        zero_rest = _rows_identically_zero(ca.jacobian(Lf_h[rest], x), G, inputs, samples)
+        unreached = [i for i, z in zip(rest, zero_rest) if z]
         if unreached:
             raise DerivationError(
                 f"task map {name!r}: rows {unreached} have L_G h ≡ 0 and L_G L_f h ≡ 0 on system "
@@ -182,6 +277,7 @@ def derive(system: ControlAffineSystem, h, params: ParameterSet | None = None, n
     }
     names_in = ["x"] + (["p"] if all_params.size else [])
     funcs = {
-        key: ca.Function(f"{name}_{key}", inputs, [value], names_in, [key]) for key, value in expr.items()
+        key: TermFunction(ca.Function(f"{name}_{key}", inputs, [value], names_in, [key]), system, all_params)
+        for key, value in expr.items()
     }
     return TaskTerms(system=system, relative_degree=degree, params=all_params, expr=expr, **funcs)

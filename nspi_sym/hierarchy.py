@@ -25,13 +25,33 @@ active rows of δ_j + Λ_j u by at most (μ/2) Σ_{k>j} ‖Δu_k‖.
 Activation (set-based tasks): with a hard 0/1 activation a = diag(a_i), a level uses Λ_a =
 diag(a)Λ, u_k = Λ_a⁺ diag(a)(…) and I − Λ_a⁺Λ_a, so an inactive row contributes no input and
 no projection, exactly. With a smooth activation (``Task.smooth``) the level blends instead:
-u_k = Λ⁺ diag(a)(…) and factor I − Λ⁺ diag(a) Λ: continuous in the state (for gradient-based
-controllers), but only a projector where every a_i ∈ {0, 1} (and Λ has full row rank); in the
-transition band strict priority is approximate. The augmented projector cannot blend (I − Λ̄⁺Λ̄
+u_k = Λ⁺ diag(a)(…) and factor I − P_a with P_a the layer-cake blend of the projectors onto the
+rows of Λ (:func:`nspi_sym.linalg.blended_projection`): symmetric, 0 ≼ P_a ≼ I, so the factor
+never amplifies the lower levels (‖I − P_a‖ ≤ 1), continuous in the state (for gradient-based
+controllers), and a projector where every a_i ∈ {0, 1}; for rows that share no input it is
+I − Λ⁺ diag(a) Λ. In the transition band strict priority is approximate. The augmented projector cannot blend (I − Λ̄⁺Λ̄
 does not change when a row is scaled), so a smooth level above the last is refused there.
 
+Singular points: where a level's derived terms are undefined (Λ_k, δ_k, L_f h_k or its
+activation not finite, e.g. a distance task at its centre, where ∂‖p − c‖/∂p = (p − c)/‖p − c‖
+is 0/0), no number is made up for them. With the exact pseudo-inverse (``damping=0``) the
+level's NaN rows count as zero rows, so the level drops out there (no input, no projection);
+with the damped one its NaN reaches u, and :func:`nspi_sym.simulate` stops with a
+``FloatingPointError`` that names the level. Either way simulate warns
+(:class:`~nspi_sym.derive.SingularTermsWarning`) once per level and simulation, with the time
+and the state. (Terms are not silently zeroed: a diverging closed loop also makes them
+non-finite, and must still be reported as divergence.) ``Hierarchy.defined`` is the K × 1
+indicator, 1 where a level's terms are finite.
+
 Everything is one SX expression, so the whole hierarchy evaluates as one compiled call.
-Controllers that are not PD (path integral, iLQR) are *external*: their level's input u_k is a
+A level's controller takes part in one of two ways (the protocol of
+:mod:`nspi_sym.controllers.base`; the hierarchy imports no controller):
+
+* *inline* (PD): ``controller.level_law(level, inverse, system)`` returns a :class:`LevelLaw`,
+  the level's input u_k as an SX expression of the state (and of the parameters and memory it
+  declares), from the level's terms (``level.error``, ``level.delta``, ``level.activation``,
+  ``level.terms``) and its pseudo-inverse ``inverse`` (``inverse.apply(w)`` = Λ_a⁺ w);
+* *external* (path integral, iLQR; ``controller.external = True``): their level's input u_k is a
 free input ``v_k`` (n_u numbers) of the hierarchy's functions, chosen at run time; with
 ``task_space=True`` on the controller, u_k = (I − F_k) v_k, the part of v_k that moves σ_k
 (Λ_a⁺Λ_a v_k with a hard activation, Λ⁺ diag(a) Λ v_k with a smooth one).
@@ -41,15 +61,15 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import casadi as ca
 import numpy as np
 
 from .derive import TaskTerms, derive
 from .errors import ConfigError, DerivationError, ModelError
-from .linalg import PseudoInverse
-from .params import ParameterSet, parameter
-from .pd import PD, gain_matrix
+from .linalg import PseudoInverse, blended_projection
+from .params import ParameterSet
 from .system import ControlAffineSystem
 from .task import Task, stack
 
@@ -58,8 +78,8 @@ from .task import Task, stack
 class Level:
     """One level of a hierarchy: a task (or several of equal rank, stacked) and its controller."""
 
-    task: Task | Sequence[Task]
-    controller: object
+    task: Task  # or a sequence of Tasks, stacked into one by __post_init__
+    controller: Any
 
     def __post_init__(self):
         if not isinstance(self.task, Task):
@@ -69,23 +89,79 @@ class Level:
             self.task = stack(tasks)
 
 
+def _all_finite(parts: list[ca.SX]) -> ca.SX:
+    """1 where every entry of ``parts`` is finite, else 0 (SX; NaN and ±inf fail |v| < inf)."""
+    ok = ca.SX(1)
+    for part in parts:
+        for i in range(part.numel()):
+            entry = part[i]
+            if not entry.is_constant():
+                ok = ca.logic_and(ok, ca.fabs(entry) < np.inf)
+    return ok
+
+
+def _as_level(value, index: int) -> Level:
+    """A :class:`Level` from a Level or a ``(task, controller)`` pair, or a clear error."""
+    if isinstance(value, Level):
+        return value
+    if not isinstance(value, (tuple, list)) or len(value) != 2:
+        got = (
+            f"{len(value)} elements ({', '.join(type(v).__name__ for v in value)})"
+            if isinstance(value, (tuple, list))
+            else type(value).__name__
+        )
+        raise ConfigError(
+            f"level {index + 1} must be a Level or a (task, controller) pair, got {got}; "
+            f"give each level as (task, controller), e.g. (tasks.position(system, goal=[1, 0]), PD(1.0, 2.0))"
+        )
+    return Level(*value)
+
+
+def _check_external_controllers_distinct(levels: list[Level]) -> None:
+    """One external controller (path integral, iLQR) instance per level: each keeps its own sampler state."""
+    seen: dict[int, int] = {}
+    for k, lv in enumerate(levels):
+        if getattr(lv.controller, "external", False):
+            first = seen.setdefault(id(lv.controller), k)
+            if first != k:
+                raise ConfigError(
+                    f"levels {first + 1} and {k + 1} share one {type(lv.controller).__name__} instance "
+                    f"({lv.controller!r}); an external controller plans for one level, so create one per level"
+                )
+
+
+@dataclass
+class LevelLaw:
+    """A level input written as part of the hierarchy's SX expression (a PD law, say).
+
+    ``u``: the level's input u_k (n_u × 1) before projection. ``parameters``: named parameters
+    it introduces (gains). ``memory``/``memory_next``: controller state carried between control
+    steps (SX vectors, e.g. the previous error of a finite-difference rate) and its update.
+    """
+
+    u: ca.SX
+    parameters: list = field(default_factory=list)
+    memory: list = field(default_factory=list)
+    memory_next: list = field(default_factory=list)
+
+
 @dataclass
 class LevelTerms:
     """SX expressions of one level inside a built hierarchy."""
 
     index: int
     task: Task
-    controller: object
+    controller: Any
     terms: TaskTerms
     activation: ca.SX  # m × 1, entries in [0, 1]
     Lambda: ca.SX  # m × n_u, rows scaled by activation (hard) or raw (smooth)
     delta: ca.SX  # m × 1
     sigma: ca.SX  # m × 1
     error: ca.SX  # m × 1, σ_d − σ
-    u: ca.SX = field(default=None)  # n_u × 1, the level's own input (before projection)
-    N: ca.SX = field(default=None)  # n_u × n_u, projector applied to u
-    factor: ca.SX = field(default=None)  # I − Λ⁺Λ (activated), used for the levels below
-    apply_factor: object = field(default=None, repr=False)  # w -> factor @ w without forming the matrix
+    u: Any = None  # SX n_u × 1, the level's own input (before projection)
+    N: Any = None  # SX n_u × n_u, projector applied to u
+    factor: Any = None  # SX, I − Λ⁺Λ (activated), used for the levels below
+    apply_factor: Any = field(default=None, repr=False)  # w -> factor @ w without forming the matrix
     external_slice: slice | None = None  # where its v_k sits in v
 
 
@@ -101,8 +177,15 @@ class Hierarchy:
     rank_tol : relative threshold below which a row counts as dependent (rank-revealing form).
     """
 
-    def __init__(self, system: ControlAffineSystem, levels, projector: str = "successive",
-                 damping: float = 0.0, rank_tol: float = 1e-9, name: str = "hierarchy"):
+    def __init__(
+        self,
+        system: ControlAffineSystem,
+        levels,
+        projector: str = "successive",
+        damping: float = 0.0,
+        rank_tol: float = 1e-9,
+        name: str = "hierarchy",
+    ):
         if not isinstance(system, ControlAffineSystem):
             raise ConfigError(f"system must be a ControlAffineSystem, got {type(system).__name__}")
         if projector not in ("successive", "augmented"):
@@ -111,9 +194,10 @@ class Hierarchy:
             raise ConfigError(f"damping={damping!r} must be a finite number >= 0")
         if not (0 < rank_tol < 1):
             raise ConfigError(f"rank_tol={rank_tol!r} must be in (0, 1)")
-        levels = [lv if isinstance(lv, Level) else Level(*lv) for lv in levels]
+        levels = [_as_level(lv, i) for i, lv in enumerate(levels)]
         if not levels:
             raise ConfigError("a hierarchy needs at least one level")
+        _check_external_controllers_distinct(levels)
         self.system = system
         self.name = name
         self.projector = projector
@@ -137,11 +221,15 @@ class Hierarchy:
         system = self.system
         nu = system.nu
         I = ca.SX.eye(nu)
-        mem_parts, mem_next_parts, v_parts = [], [], []
+        mem_parts: list[ca.SX] = []
+        mem_next_parts: list[ca.SX] = []
+        v_parts: list[ca.SX] = []
+        defined_parts: list[ca.SX] = []
         gains = []
         n_ext = 0
         for k, lv in enumerate(levels):
             task, ctrl = lv.task, lv.controller
+            assert isinstance(task, Task)  # Level.__post_init__ stacks a list of tasks into one
             try:
                 terms = derive(system, task.h, task.params, name=task.name)
             except DerivationError as exc:
@@ -156,13 +244,23 @@ class Hierarchy:
             a = task.activation if task.activation is not None else ca.SX.ones(m, 1)
             sigma = terms.expr["h"]
             err = task.target - sigma
+            # 1 where the level's terms are finite (0 at a singular point of h, or after overflow)
+            defined_parts.append(_all_finite([terms.expr["Lambda"], terms.expr["delta"], terms.expr["hdot"], a]))
             Lam = terms.expr["Lambda"]
             delta = terms.expr["delta"]
             Lam_used = ca.mtimes(ca.diag(a), Lam)
             # hard: Λ_a⁺ of the activated rows; smooth: Λ⁺ with the rows blended by a
             inv = self._pinv(Lam if task.smooth else Lam_used)
-            factor = I - ca.mtimes(inv.matrix, Lam_used)
-            apply = (lambda P, Ls: (lambda w: w - P.apply(ca.mtimes(Ls, w))))(inv, Lam_used)
+            if task.smooth:  # I − P_a, the layer-cake blend: symmetric, a contraction for every a
+                try:
+                    blend, blend_apply = blended_projection(Lam, a, self._pinv, terms.expr["Lambda"])
+                except ConfigError as exc:
+                    raise ConfigError(f"level {k + 1} (task {task.name!r}): {exc}") from None
+                factor = I - blend
+                apply = (lambda B: lambda w: w - B(w))(blend_apply)
+            else:
+                factor = I - ca.mtimes(inv.matrix, Lam_used)
+                apply = (lambda P, Ls: lambda w: w - P.apply(ca.mtimes(Ls, w)))(inv, Lam_used)
             entry = LevelTerms(k, task, ctrl, terms, a, Lam_used, delta, sigma, err)
             if getattr(ctrl, "external", False):
                 self.params.merge(getattr(ctrl, "params", ParameterSet()))
@@ -173,33 +271,17 @@ class Hierarchy:
                 entry.u = v_k - apply(v_k) if getattr(ctrl, "task_space", False) else v_k
                 entry.external_slice = slice(n_ext, n_ext + nu)
                 n_ext += nu
-            elif isinstance(ctrl, PD):
-                kp_par, kd_par = ctrl.gain_parameters(task.name, m)
-                if terms.relative_degree == 1 and np.any(ctrl.kd != 0):
-                    raise ConfigError(
-                        f"level {k + 1} ({task.name}): the task has relative degree 1 on system {system.name!r}, "
-                        f"so its PD law is first order, u = Λ⁺(K_p σ̃ − δ), with no derivative term; "
-                        f"kd={ctrl.kd.tolist()} would be ignored, give kd=0"
-                    )
-                gains += [kp_par, kd_par] if terms.relative_degree == 2 else [kp_par]
-                Kp, Kd = gain_matrix(kp_par, m), gain_matrix(kd_par, m)
-                if terms.relative_degree == 2:
-                    if ctrl.derivative == "analytic":
-                        err_rate = -terms.expr["hdot"]
-                    else:
-                        prev = ca.SX.sym(f"prev_err_{task.name}", m)
-                        fd_dt = parameter(f"{task.name}.fd_dt", 0.01)
-                        gains.append(fd_dt)
-                        mem_parts.append(prev)
-                        mem_next_parts.append(err)
-                        err_rate = (err - prev) / fd_dt.symbol
-                    rhs = ca.mtimes(Kp, err) + ca.mtimes(Kd, err_rate) - delta
-                else:
-                    rhs = ca.mtimes(Kp, err) - delta
-                entry.u = inv.apply(a * rhs)
+            elif callable(getattr(ctrl, "level_law", None)):
+                law = ctrl.level_law(entry, inv, system)
+                gains += law.parameters
+                mem_parts += law.memory
+                mem_next_parts += law.memory_next
+                entry.u = law.u
             else:
                 raise ConfigError(
-                    f"level {k + 1} ({task.name}): controller {ctrl!r} is not a PD, PathIntegral or ILQR controller"
+                    f"level {k + 1} ({task.name}): controller {ctrl!r} is not a PD, PathIntegral or ILQR controller "
+                    f"(a custom controller has `external = True` and `bind()`, or `level_law()`; see "
+                    f"nspi_sym.controllers.base)"
                 )
             entry.factor = factor
             entry.apply_factor = apply
@@ -219,7 +301,7 @@ class Hierarchy:
         # projectors
         N = I
         stacked = []
-        self._stacked_inverses = [None]  # augmented: Λ̄_{k−1}⁺ for each level k ≥ 2
+        self._stacked_inverses: list[PseudoInverse | None] = [None]  # augmented: Λ̄_{k−1}⁺ for each level k ≥ 2
         for k, entry in enumerate(self.levels):
             if k == 0:
                 entry.N = I
@@ -232,13 +314,14 @@ class Hierarchy:
                 inv = self._pinv(Lbar)
                 self._stacked_inverses.append(inv)
                 entry.N = I - ca.mtimes(inv.matrix, Lbar)
-        self.mem = ca.vertcat(*mem_parts) if mem_parts else ca.SX(0, 1)
-        self.mem_next = ca.vertcat(*mem_next_parts) if mem_next_parts else ca.SX(0, 1)
-        self.v = ca.vertcat(*v_parts) if v_parts else ca.SX(0, 1)
+        self.defined: ca.SX = ca.vertcat(*defined_parts)  # K × 1: 1 where level k's terms are finite
+        self.mem: ca.SX = ca.vertcat(*mem_parts) if mem_parts else ca.SX(0, 1)
+        self.mem_next: ca.SX = ca.vertcat(*mem_next_parts) if mem_next_parts else ca.SX(0, 1)
+        self.v: ca.SX = ca.vertcat(*v_parts) if v_parts else ca.SX(0, 1)
         self.u = self._compose_input()
         self.p = self.params.symbol
         self.xdot = system.f + ca.mtimes(system.G, self.u)
-        self._functions = {}
+        self._functions: dict[str, ca.Function] = {}
 
     def _compose_input(self) -> ca.SX:
         """u = Σ_k N_k u_k, evaluated with matrix-vector products only.
@@ -260,7 +343,9 @@ class Hierarchy:
         for k in range(1, len(levels)):
             stacked.append(levels[k - 1].Lambda)
             Lbar = ca.vertcat(*stacked)
-            u = u + levels[k].u - self._stacked_inverses[k].apply(ca.mtimes(Lbar, levels[k].u))
+            inverse = self._stacked_inverses[k]
+            assert inverse is not None  # one per level k ≥ 2
+            u = u + levels[k].u - inverse.apply(ca.mtimes(Lbar, levels[k].u))
         return u
 
     # ------------------------------------------------------------------ sizes
@@ -292,8 +377,13 @@ class Hierarchy:
     def function(self, name: str, outputs: Sequence[ca.SX], out_names: Sequence[str] | None = None) -> ca.Function:
         """A casadi.Function of (x, mem, v, p) returning ``outputs`` (dense)."""
         outs = [ca.densify(o) for o in outputs]
-        return ca.Function(f"{self.name}_{name}", self.inputs, outs, ["x", "mem", "v", "p"],
-                           list(out_names) if out_names else [f"o{i}" for i in range(len(outs))])
+        return ca.Function(
+            f"{self.name}_{name}",
+            self.inputs,
+            outs,
+            ["x", "mem", "v", "p"],
+            list(out_names) if out_names else [f"o{i}" for i in range(len(outs))],
+        )
 
     def control_function(self) -> ca.Function:
         """(x, mem, v, p) -> (u, mem_next): the hierarchy's input and the PD memory update."""
@@ -305,10 +395,14 @@ class Hierarchy:
         """(x, mem, v, p) -> (error norms per level, activation per level (max over rows), clearance, goal error)."""
         if "diag" not in self._functions:
             errs = ca.vertcat(*(ca.norm_2(e.error) for e in self.levels))
-            acts = ca.vertcat(*(ca.mmax(e.activation) if e.activation.numel() > 1 else e.activation for e in self.levels))
+            acts = ca.vertcat(
+                *(ca.mmax(e.activation) if e.activation.numel() > 1 else e.activation for e in self.levels)
+            )
             clear = [e.task.clearance for e in self.levels if e.task.clearance is not None]
             clearance = ca.vertcat(*clear) if clear else ca.SX(0, 1)
-            self._functions["diag"] = self.function("diagnostics", [errs, acts, clearance], ["errors", "activation", "clearance"])
+            self._functions["diag"] = self.function(
+                "diagnostics", [errs, acts, clearance], ["errors", "activation", "clearance"]
+            )
         return self._functions["diag"]
 
     def task_acceleration(self, level) -> ca.SX:
@@ -332,6 +426,8 @@ class Hierarchy:
     def describe(self) -> str:
         lines = [f"hierarchy {self.name!r} on {self.system!r}, projector={self.projector}, damping={self.damping}"]
         for e in self.levels:
-            lines.append(f"  level {e.index + 1}: task {e.task.name!r} (dim {e.task.dim}, relative degree "
-                         f"{e.terms.relative_degree}) controlled by {e.controller!r}")
+            lines.append(
+                f"  level {e.index + 1}: task {e.task.name!r} (dim {e.task.dim}, relative degree "
+                f"{e.terms.relative_degree}) controlled by {e.controller!r}"
+            )
         return "\n".join(lines)

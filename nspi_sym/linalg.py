@@ -16,7 +16,12 @@ Both branches of SX ``if_else`` are evaluated, so every division is guarded insi
 
 from __future__ import annotations
 
+import itertools
+from typing import Any
+
 import casadi as ca
+
+from .errors import ConfigError
 
 _TINY = 1e-24  # squared row norms below this count as zero rows
 
@@ -26,15 +31,13 @@ def pinv_rank_revealing(A: ca.SX, rank_tol: float = 1e-9) -> ca.SX:
     m, n = A.shape
     if m == 0:
         return ca.SX(n, 0)
-    rows_pinv = None  # P_k = pinv(A[:k, :]) of shape (n × k)
-    for k in range(m):
-        a = A[k, :].T  # column n × 1
+    a = A[0, :].T  # column n × 1
+    aa = ca.dot(a, a)
+    indep = aa > _TINY
+    rows_pinv = ca.if_else(indep, a / ca.if_else(indep, aa, 1), ca.SX.zeros(n, 1))  # P_k = pinv(A[:k, :]), n × k
+    for k in range(1, m):
+        a = A[k, :].T
         aa = ca.dot(a, a)
-        if rows_pinv is None:
-            indep = aa > _TINY
-            safe = ca.if_else(indep, aa, 1)
-            rows_pinv = ca.if_else(indep, a / safe, ca.SX.zeros(n, 1))
-            continue
         Ak = A[:k, :]  # k × n; pinv(Ak) = rows_pinv (n × k)
         d = ca.mtimes(rows_pinv.T, a)  # k × 1: coefficients of a on the previous rows
         c = a - ca.mtimes(Ak.T, d)  # component of a orthogonal to the row space so far
@@ -71,8 +74,8 @@ class PseudoInverse:
     def __init__(self, A: ca.SX, damping: float = 0.0, rank_tol: float = 1e-9):
         self.A = A
         self.damping = float(damping)
-        self._matrix = None
-        self._factor = None
+        self._matrix: ca.SX | None = None
+        self._factor: list[list[Any]] | None = None
         if self.damping > 0:
             m = A.size1()
             self._factor = _cholesky(ca.mtimes(A, A.T) + self.damping**2 * ca.SX.eye(m), self.damping**2)
@@ -82,6 +85,7 @@ class PseudoInverse:
     def apply(self, b: ca.SX) -> ca.SX:
         """A⁺ b for an m × c ``b``."""
         if self._factor is None:
+            assert self._matrix is not None  # exact form: the matrix is built in __init__
             return ca.mtimes(self._matrix, b)
         if self.A.size1() == 0:
             return ca.SX(self.A.size2(), b.size2())
@@ -94,6 +98,7 @@ class PseudoInverse:
             if self.A.size1() == 0:
                 self._matrix = ca.SX(self.A.size2(), 0)
             else:
+                assert self._factor is not None  # damped form: the factor is built in __init__
                 self._matrix = _cholesky_solve(self._factor, self.A).T
         return self._matrix
 
@@ -107,7 +112,7 @@ def _cholesky(M: ca.SX, floor: float) -> list[list]:
     arithmetic, so clamping it at ``floor`` only guards against round-off.
     """
     m = M.size1()
-    L = [[None] * (i + 1) for i in range(m)]
+    L: list[list[Any]] = [[None] * (i + 1) for i in range(m)]
     for j in range(m):
         d = M[j, j] - sum((L[j][k] * L[j][k] for k in range(j)), ca.SX(0))
         L[j][j] = ca.sqrt(ca.fmax(d, floor))
@@ -119,10 +124,10 @@ def _cholesky(M: ca.SX, floor: float) -> list[list]:
 def _cholesky_solve(L: list[list], B: ca.SX) -> ca.SX:
     """M⁻¹ B = L⁻ᵀ L⁻¹ B by forward then backward substitution, row by row of B."""
     m = len(L)
-    Y = [None] * m  # L Y = B
+    Y: list[Any] = [None] * m  # L Y = B
     for i in range(m):
         Y[i] = (B[i, :] - sum((L[i][k] * Y[k] for k in range(i)), ca.SX.zeros(1, B.size2()))) / L[i][i]
-    X = [None] * m  # Lᵀ X = Y
+    X: list[Any] = [None] * m  # Lᵀ X = Y
     for i in reversed(range(m)):
         X[i] = (Y[i] - sum((L[k][i] * X[k] for k in range(i + 1, m)), ca.SX.zeros(1, B.size2()))) / L[i][i]
     return ca.vertcat(*X)
@@ -131,3 +136,87 @@ def _cholesky_solve(L: list[list], B: ca.SX) -> ca.SX:
 def pinv(A: ca.SX, damping: float = 0.0, rank_tol: float = 1e-9) -> ca.SX:
     """Robust pseudo-inverse matrix: damped when ``damping`` > 0, exact rank-revealing otherwise."""
     return PseudoInverse(A, damping, rank_tol).matrix
+
+
+MAX_COUPLED_ROWS = 6  # a blend over c coupled rows sums 2^c − 1 projectors
+
+
+def blended_projection(A: ca.SX, a: ca.SX, inverse, structure: ca.SX | None = None):
+    """P_a, the activation-blended projection onto the rows of ``A`` (m × n) with weights
+    ``a`` ∈ [0, 1]^m, as ``(matrix, apply)`` with ``apply(w)`` = P_a w.
+
+    Layer-cake form: with the activations sorted, a_(1) ≥ … ≥ a_(m), and P_k the orthogonal
+    projector onto the rows of the k most active,
+
+        P_a = Σ_k (a_(k) − a_(k+1)) P_k   (a_(m+1) = 0),
+
+    written without sorting as Σ_S w_S P_S over the nonempty row sets S with
+    w_S = max(0, min_{i∈S} a_i − max_{j∉S} a_j). A convex combination (Σ w_S = max a ≤ 1) of
+    orthogonal projectors, so P_a is symmetric with eigenvalues in [0, 1] and I − P_a is a
+    contraction (‖I − P_a‖ ≤ 1) for every a; P_a is continuous in a and is the projector onto
+    the active rows where every a_i ∈ {0, 1}. (The plain blend A⁺ diag(a) A is neither
+    symmetric nor bounded: norm ≈ 500 for rows [1, 0], [1, 10⁻³] at a = (1, 0.5).) Rows whose
+    entries share no column of ``structure`` (default ``A``) are orthogonal, so the sum splits
+    over the groups of coupled rows; a group of one row gives a_i A_i⁺ A_i. ``inverse(B)``
+    returns the :class:`PseudoInverse` of a row subset B (damped or exact); with damping
+    μ > 0 each P_S = B⁺_μ B still has eigenvalues in [0, 1).
+    """
+    m, n = A.shape
+    structure = A if structure is None else structure
+    groups = _coupled_row_groups(structure)
+    big = [g for g in groups if len(g) > MAX_COUPLED_ROWS]
+    if big:
+        raise ConfigError(
+            f"rows {big[0]} of a smoothly activated task are coupled (they share inputs); blending more than "
+            f"{MAX_COUPLED_ROWS} coupled rows needs 2^{len(big[0])} − 1 projectors: split the task or use a hard activation"
+        )
+    terms = []  # (weight, rows, pseudo-inverse)
+    for group in groups:
+        for size in range(1, len(group) + 1):
+            for subset in itertools.combinations(group, size):
+                rest = [j for j in group if j not in subset]
+                low = a[subset[0]]
+                for i in subset[1:]:
+                    low = ca.fmin(low, a[i])
+                high = ca.SX(0)
+                for j in rest:
+                    high = ca.fmax(high, a[j])
+                weight = ca.fmax(0, low - high)
+                rows = list(subset)
+                terms.append((weight, rows, inverse(A[rows, :])))
+
+    def apply(w: ca.SX) -> ca.SX:
+        out = ca.SX.zeros(n, w.size2())
+        for weight, rows, inv in terms:
+            out += weight * inv.apply(ca.mtimes(A[rows, :], w))
+        return out
+
+    matrix = ca.SX.zeros(n, n)
+    for weight, rows, inv in terms:
+        matrix += weight * ca.mtimes(inv.matrix, A[rows, :])
+    return matrix, apply
+
+
+def _coupled_row_groups(A: ca.SX) -> list[list[int]]:
+    """The rows of A grouped so that rows of different groups share no structurally nonzero column."""
+    m, n = A.shape
+    parent = list(range(m))
+
+    def find(i):
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    owner: dict[int, int] = {}
+    for i in range(m):
+        for k in range(n):
+            if not A[i, k].is_zero():
+                if k in owner:
+                    parent[find(i)] = find(owner[k])
+                else:
+                    owner[k] = i
+    groups: dict[int, list[int]] = {}
+    for i in range(m):
+        groups.setdefault(find(i), []).append(i)
+    return list(groups.values())

@@ -37,6 +37,10 @@ def parameter(name: str, default) -> Parameter:
     return Parameter(name, ca.SX.sym(name, value.size), value)
 
 
+def _count(size: int) -> str:
+    return "a number" if size == 1 else f"{size} numbers"
+
+
 class ParameterSet:
     """An ordered collection of parameters, packed into one flat vector ``p`` for compiled functions."""
 
@@ -55,7 +59,7 @@ class ParameterSet:
             )
         self._items[par.name] = par
 
-    def merge(self, other: "ParameterSet") -> None:
+    def merge(self, other: ParameterSet) -> None:
         for par in other:
             self.add(par)
 
@@ -88,7 +92,7 @@ class ParameterSet:
 
     def symbols(self) -> list[ca.SX]:
         """The scalar SX symbols of every parameter, in vector order."""
-        out = []
+        out: list[ca.SX] = []
         for par in self._items.values():
             out.extend(par.symbol[i] for i in range(par.size))
         return out
@@ -101,11 +105,15 @@ class ParameterSet:
             raise ConfigError(f"unknown parameter(s) {unknown}; valid names: {self.names}")
         parts = []
         for name, par in self._items.items():
-            value = np.atleast_1d(np.asarray(values.get(name, par.default), dtype=float)).ravel()
-            if value.size != par.size:
+            raw = values.get(name, par.default)
+            try:
+                value = np.atleast_1d(np.asarray(raw, dtype=float)).ravel()
+            except (TypeError, ValueError):
                 raise ConfigError(
-                    f"parameter {name!r} needs {par.size} value(s), got {value.size} ({values[name]!r})"
-                )
+                    f"parameter {name!r} = {raw!r} must be {_count(par.size)} (default {par.default.tolist()})"
+                ) from None
+            if value.size != par.size:
+                raise ConfigError(f"parameter {name!r} needs {par.size} value(s), got {value.size} ({values[name]!r})")
             if not np.all(np.isfinite(value)):
                 raise ConfigError(f"parameter {name!r} must be finite, got {values[name]!r}")
             parts.append(value)

@@ -18,15 +18,23 @@ T must be a whole number of steps Δt (T = N·Δt); the result has N + 1 states.
 from __future__ import annotations
 
 import inspect
+import os
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
 
-from .compile import BufferedCall, compile_function
+from .codegen.compile import BufferedCall, cache_dir, compile_function
+from .derive import SingularTermsWarning
 from .errors import ConfigError
 from .hierarchy import Hierarchy
+
+# A state entry beyond this magnitude counts as diverged, like a non-finite one: products in
+# the task terms overflow there, the terms become undefined and their levels inactive, so the
+# state would otherwise stay finite while it grows without bound.
+DIVERGED_STATE = 1e100
 
 
 @dataclass
@@ -68,6 +76,15 @@ def _number(value, what: str) -> float:
         raise ConfigError(f"{what}={value!r} must be a number (s)") from None
 
 
+def _seed(value):
+    """``seed`` as simulate() accepts it: None (fresh entropy) or an integer >= 0."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+        raise ConfigError(f"seed={value!r} must be None or an integer >= 0 (it seeds every stochastic controller)")
+    return int(value)
+
+
 def _limit_vector(value, nu: int, what: str, names: list[str]) -> np.ndarray:
     """One side of ``input_limits`` as an n_u vector (a number is broadcast), or a clear error."""
     try:
@@ -96,7 +113,9 @@ def explicit_step(rhs, x, dt, method: str):
     raise ConfigError(f"method={method!r} must be 'euler' or 'rk4'")
 
 
-def _step_function(h: Hierarchy, method: str) -> ca.Function:
+def _step_function(h: Hierarchy, method: str, with_defined: bool = False) -> ca.Function:
+    """(x, mem, v, p, dt, u_min, u_max) -> (x_next, u, mem_next[, defined]): one closed-loop step;
+    ``defined`` (K numbers, see ``Hierarchy.defined``) flags the levels whose terms are finite."""
     x, mem, v, p = h.inputs
     dt = ca.SX.sym("dt")
     lo = ca.SX.sym("u_min", h.system.nu)
@@ -106,12 +125,32 @@ def _step_function(h: Hierarchy, method: str) -> ca.Function:
     F = ca.Function("rhs", [x, mem, v, p, lo, hi], [rhs])
     x_next = explicit_step(lambda xx: F(xx, mem, v, p, lo, hi), x, dt, method)
     u = clipped  # the input applied over the step: the one at its start state
-    return ca.Function(f"{h.name}_step_{method}", [x, mem, v, p, dt, lo, hi],
-                       [x_next, u, h.mem_next], ["x", "mem", "v", "p", "dt", "u_min", "u_max"],
-                       ["x_next", "u", "mem_next"])
+    return ca.Function(
+        f"{h.name}_step_{method}" + ("_checked" if with_defined else ""),
+        [x, mem, v, p, dt, lo, hi],
+        [x_next, u, h.mem_next] + ([h.defined] if with_defined else []),
+        ["x", "mem", "v", "p", "dt", "u_min", "u_max"],
+        ["x_next", "u", "mem_next"] + (["defined"] if with_defined else []),
+    )
 
 
-def simulate(
+@dataclass
+class RunPlan:
+    """A simulation's arguments, checked: what :func:`simulate` runs (see :func:`check_run`)."""
+
+    hierarchy: Hierarchy
+    x0: np.ndarray
+    dt: float
+    n_steps: int
+    p: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    seed: int | None
+    memory_bytes: float  # estimate: trajectory arrays and every sampler's buffers
+    seconds: float  # rough estimate of the run's wall time on this machine
+
+
+def check_run(
     hierarchy: Hierarchy,
     x0,
     T: float,
@@ -120,18 +159,19 @@ def simulate(
     params: dict | None = None,
     seed: int | None = 0,
     input_limits=None,
-    progress=None,
-) -> SimulationResult:
-    """Simulate ``hierarchy`` from ``x0`` for ``T`` seconds with step ``dt`` (s).
+) -> RunPlan:
+    """Check every argument of :func:`simulate` without running it; raise a :class:`ConfigError`
+    (or :class:`ModelError` for the state) naming the offending one.
 
-    ``params`` overrides parameter values by name (see ``hierarchy.params.names``).
-    ``seed`` seeds every stochastic controller (each external level gets its own stream).
-    ``input_limits`` is ``(u_min, u_max)`` (each a number or an n_u vector) or None.
-    ``progress`` is an optional callable ``progress(step, n_steps)``.
+    Also estimates the memory and time of the run (:func:`resource_estimate`): a run that
+    cannot fit in this machine's memory is refused, one that needs more than half of it or
+    more than ``WARN_SECONDS`` draws a :class:`ResourceUsageWarning` with the estimate.
     """
     h = hierarchy
     if not isinstance(h, Hierarchy):
         raise ConfigError(f"simulate() needs a Hierarchy, got {type(h).__name__}")
+    if method not in ("euler", "rk4"):
+        raise ConfigError(f"method={method!r} must be 'euler' or 'rk4'")
     T, dt = _number(T, "T"), _number(dt, "dt")
     if not (np.isfinite(T) and T > 0):
         raise ConfigError(f"T={T!r} must be a finite number > 0 (s)")
@@ -139,6 +179,15 @@ def simulate(
         raise ConfigError(f"dt={dt!r} must be a finite number > 0 (s)")
     if dt > T:
         raise ConfigError(f"dt={dt} is larger than T={T}; choose dt <= T")
+    steps = T / dt
+    if steps > MAX_STEPS:
+        raise ConfigError(
+            f"T={T:g} s with dt={dt:g} s is {steps:.3g} steps, more than {MAX_STEPS:.0e}; shorten T or enlarge dt"
+        )
+    n_steps = int(round(steps))
+    if abs(n_steps * dt - T) > 1e-9 * T:
+        raise ConfigError(f"T={T!r} is not a whole number of steps dt={dt!r} ({steps:.4g} steps); choose T = N·dt")
+    seed = _seed(seed)
     x = h.system.check_state(x0, "x0")
     nu = h.system.nu
     if input_limits is None:
@@ -158,12 +207,158 @@ def simulate(
         if name in h.params and name not in values:
             values[name] = dt
     p = h.parameter_vector(values)
-    n_steps = int(round(T / dt))
-    if abs(n_steps * dt - T) > 1e-9 * T:
+    _check_cache()
+    memory, seconds = resource_estimate(h, n_steps)
+    _check_resources(memory, seconds, f"simulating {h.name!r} for {n_steps} steps")
+    return RunPlan(h, x, dt, n_steps, p, lo, hi, seed, memory, seconds)
+
+
+class ResourceUsageWarning(UserWarning):
+    """A run will need a large share of this machine's memory, or a long time (the message estimates both)."""
+
+
+MAX_STEPS = 1e8  # longer trajectories (0.8 GB per recorded state variable) are typos, not experiments
+WARN_SECONDS = 3600.0
+SECONDS_PER_INSTRUCTION = 1e-9  # order of magnitude of one compiled SX instruction per sample on one core
+
+
+def resource_estimate(h: Hierarchy, n_steps: int) -> tuple[float, float]:
+    """(bytes, seconds): a rough estimate of what simulating ``h`` for ``n_steps`` steps needs.
+
+    Memory: the recorded arrays, (N + 1)(n_x + 2K + n_c + n_u + 1) float64, plus, for each
+    sampling controller (one with ``samples`` M), its per-sample buffers: costs and first-step
+    noise, M (8 + 4 n_u) bytes, and the whole noise sequence M·H·n_u·4 bytes when it keeps it
+    (importance sampling, ``keep_noise``). Time: every rollout step costs about one evaluation
+    of the hierarchy's input, n_instr · ``SECONDS_PER_INSTRUCTION``, shared by the cores; a
+    controller runs M rollouts of H̄ steps at each of the N steps (H̄ = N/2 for the shrinking
+    horizon). Deliberately coarse: it exists to catch orders of magnitude, not to schedule.
+    Checked on this 2-core machine: the paper's single-agent PI (M = 10⁴, shrinking horizon,
+    1000 steps) is estimated at 375 s and takes 72 s (README, lane kernels); with M = 100 and
+    H = 100 over 500 steps, 0.38 s estimated, 1.2–2.3 s measured (fixed costs per step dominate).
+    """
+    system = h.system
+    K, nx, nu = len(h.levels), system.nx, system.nu
+    n_c = sum(int(e.task.clearance.numel()) for e in h.levels if e.task.clearance is not None)
+    memory = (n_steps + 1.0) * (nx + 2 * K + n_c + nu + 1) * 8
+    n_instr = float(h.control_function().n_instructions())
+    seconds = n_steps * n_instr * SECONDS_PER_INSTRUCTION
+    cores = _cores()
+    for e in h.external_levels:
+        M = getattr(e.controller, "samples", None)
+        if not isinstance(M, (int, np.integer)):
+            continue
+        horizon = getattr(e.controller, "horizon", None)
+        H_max = float(n_steps if horizon is None else horizon)
+        H_mean = n_steps / 2.0 if horizon is None else float(horizon)
+        memory += float(M) * (8 + 4 * nu)
+        if getattr(e.controller, "importance_sampling", False) or getattr(e.controller, "keep_noise", False):
+            memory += float(M) * H_max * nu * 4
+        threads = min(getattr(e.controller, "threads", None) or cores, cores)
+        seconds += n_steps * float(M) * H_mean * n_instr * SECONDS_PER_INSTRUCTION / threads
+    return memory, seconds
+
+
+def _check_cache() -> None:
+    """The compile cache must be a directory this process can create (``$NSPI_SYM_CACHE``)."""
+    if os.environ.get("NSPI_SYM_NO_COMPILE") == "1":
+        return
+    try:
+        cache_dir()
+    except OSError as exc:
+        where = os.environ.get("NSPI_SYM_CACHE") or "~/.cache/nspi_sym"
         raise ConfigError(
-            f"T={T!r} is not a whole number of steps dt={dt!r} ({T / dt:.4g} steps); choose T = N·dt"
+            f"the compile cache {where} is not a usable directory ({exc.strerror or exc}); point NSPI_SYM_CACHE "
+            f"at a writable directory (or unset it for ~/.cache/nspi_sym)"
+        ) from None
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover - not Linux
+        return os.cpu_count() or 1
+
+
+def physical_memory() -> float:
+    """Bytes of physical memory of this machine (inf if unknown)."""
+    try:
+        return float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):  # pragma: no cover - not POSIX
+        return float("inf")
+
+
+def _check_resources(memory: float, seconds: float, what: str) -> None:
+    ram = physical_memory()
+    estimate = f"about {memory / 2**30:.3g} GiB of memory and {_duration(seconds)} on {_cores()} core(s)"
+    if memory > ram:
+        raise ConfigError(
+            f"{what} needs {estimate}; this machine has {ram / 2**30:.3g} GiB. Reduce the samples, the horizon "
+            f"or the number of steps (T/dt)"
         )
-    step = BufferedCall(compile_function(_step_function(h, method)))
+    if memory > 0.5 * ram or seconds > WARN_SECONDS:
+        warnings.warn(
+            f"{what} needs {estimate} (machine: {ram / 2**30:.3g} GiB); reduce the samples, the horizon or T/dt "
+            f"if that is not intended",
+            ResourceUsageWarning,
+            stacklevel=3,
+        )
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.2g} s"
+    if seconds < 3 * 3600:
+        return f"{seconds / 60:.3g} min"
+    if seconds < 3 * 86400:
+        return f"{seconds / 3600:.3g} h"
+    return f"{seconds / 86400:.3g} days"
+
+
+def _warn_singular(h: Hierarchy, defined: np.ndarray, warned: set[int], t: float, x: np.ndarray) -> None:
+    """One :class:`SingularTermsWarning` per level and simulation where its terms are undefined."""
+    for k in np.flatnonzero(defined == 0):
+        if k in warned:
+            continue
+        warned.add(int(k))
+        names = h.system.state_names
+        state = ", ".join(f"{n}={v:.6g}" for n, v in zip(names, x))
+        warnings.warn(
+            f"level {k + 1} (task {h.levels[k].task.name!r}) is undefined at t = {t:g} s, state [{state}]: its Λ or "
+            f"δ is not finite there (a singular point of its task map, e.g. a distance at its centre, or overflow); "
+            f"with damping=0 the level drops out at such states, with damping its NaN reaches the input. Warned "
+            f"once per simulation",
+            SingularTermsWarning,
+            stacklevel=3,
+        )
+
+
+def simulate(
+    hierarchy: Hierarchy,
+    x0,
+    T: float,
+    dt: float,
+    method: str = "euler",
+    params: dict | None = None,
+    seed: int | None = 0,
+    input_limits=None,
+    progress=None,
+) -> SimulationResult:
+    """Simulate ``hierarchy`` from ``x0`` for ``T`` seconds with step ``dt`` (s).
+
+    ``params`` overrides parameter values by name (see ``hierarchy.params.names``).
+    ``seed`` seeds every stochastic controller (each external level gets its own stream).
+    ``input_limits`` is ``(u_min, u_max)`` (each a number or an n_u vector) or None.
+    ``progress`` is an optional callable ``progress(step, n_steps)``.
+    Every argument is checked first (:func:`check_run`), before anything is compiled or
+    allocated; a level whose terms are undefined at a visited state (a singular point of its
+    task map) draws one :class:`~nspi_sym.derive.SingularTermsWarning` per simulation.
+    """
+    plan = check_run(hierarchy, x0, T, dt, method, params, seed, input_limits)
+    h, x, p = plan.hierarchy, plan.x0, plan.p
+    lo, hi, seed = plan.lo, plan.hi, plan.seed
+    n_steps, dt = plan.n_steps, plan.dt
+    nu = h.system.nu
+    step = BufferedCall(compile_function(_step_function(h, method, with_defined=True)))
     diag = BufferedCall(compile_function(h.diagnostics_function()))
     mem = h.initial_memory(x, p)
     v = np.zeros(h.n_v)
@@ -172,8 +367,17 @@ def simulate(
     policies = []
     for e, stream in zip(h.external_levels, streams):
         pol = e.controller.bind(h, e.index)
-        pol.reset(x0=x, mem=mem, t0=0.0, T=n_steps * dt, dt=dt, p=p, rng=np.random.default_rng(stream),
-                  method=method, input_limits=(lo, hi))
+        pol.reset(
+            x0=x,
+            mem=mem,
+            t0=0.0,
+            T=n_steps * dt,
+            dt=dt,
+            p=p,
+            rng=np.random.default_rng(stream),
+            method=method,
+            input_limits=(lo, hi),
+        )
         takes_v = "v" in inspect.signature(pol.command).parameters
         policies.append((e, pol, takes_v))
     K = len(h.levels)
@@ -186,6 +390,7 @@ def simulate(
     ms = np.empty(n_steps)
     X[0] = x
     dt_arr = np.array([dt])
+    warned: set[int] = set()
     try:
         for i in range(n_steps + 1):
             err, act, clear = diag(X[i], mem, v, p)
@@ -198,13 +403,23 @@ def simulate(
                     v[e.external_slice] = pol.command(i, i * dt, X[i], mem, v=v)
                 else:
                     v[e.external_slice] = pol.command(i, i * dt, X[i], mem)
-            x_next, u, mem_next = step(X[i], mem, v, p, dt_arr, lo, hi)
+            x_next, u, mem_next, defined = step(X[i], mem, v, p, dt_arr, lo, hi)
             ms[i] = (time.perf_counter() - t0) * 1e3
+            if not defined.all():
+                _warn_singular(h, defined, warned, i * dt, X[i])
             U[i] = u
-            if not np.all(np.isfinite(x_next)):
+            if not np.all(np.abs(x_next) <= DIVERGED_STATE):
+                what = "non-finite" if not np.all(np.isfinite(x_next)) else f"larger than {DIVERGED_STATE:g}"
+                singular = [f"level {k + 1} ({h.levels[k].task.name!r})" for k in sorted(warned)]
+                cause = (
+                    f"; {', '.join(singular)} had undefined terms on the way (see the SingularTermsWarning: a "
+                    f"singular point of its task map, which the damped pseudo-inverse cannot skip)"
+                    if singular
+                    else ""
+                )
                 raise FloatingPointError(
-                    f"state became non-finite at step {i + 1} (t = {(i + 1) * dt:g} s): {x_next.tolist()}; "
-                    f"reduce dt or check the task gains"
+                    f"state became {what} at step {i + 1} (t = {(i + 1) * dt:g} s): {x_next.tolist()}; "
+                    f"reduce dt or check the task gains{cause}"
                 )
             X[i + 1] = x_next
             mem = mem_next.copy()
@@ -219,7 +434,14 @@ def simulate(
         for key, val in getattr(pol, "stats", {}).items():
             stats[f"{e.task.name}.{key}"] = np.asarray(val)
     return SimulationResult(
-        t=np.arange(n_steps + 1) * dt, x=X, u=U, errors=E, activation=A, clearance=C,
-        controller_ms=ms, level_names=[e.task.name for e in h.levels],
-        params=h.params.unpack(p), stats=stats,
+        t=np.arange(n_steps + 1) * dt,
+        x=X,
+        u=U,
+        errors=E,
+        activation=A,
+        clearance=C,
+        controller_ms=ms,
+        level_names=[e.task.name for e in h.levels],
+        params=h.params.unpack(p),
+        stats=stats,
     )

@@ -1,4 +1,4 @@
-"""Compiled, cached, zero-copy, batched evaluation (nspi_sym.compile).
+"""Compiled, cached, zero-copy, batched evaluation (nspi_sym.codegen.compile).
 
 * compile_function(fn) evaluates like fn (same inputs/outputs, values to rounding);
 * BatchEvaluator over N = 10⁴ states equals N single evaluations of the CasADi function, with
@@ -28,7 +28,7 @@ import numpy as np
 import pytest
 
 from nspi_sym import BatchEvaluator, BufferedCall, compile_function, derive, models, tasks
-from nspi_sym import compile as compile_mod
+from nspi_sym.codegen import compile as compile_mod
 from nspi_sym.errors import CompileError, ConfigError
 
 N = 10_000
@@ -40,8 +40,9 @@ def obstacle_terms():
     task = tasks.obstacle_distance(sysm)
     terms = derive(sysm, task.h, task.params, name="obstacle")
     keys = ("h", "J", "Jdot", "Lambda", "delta")
-    fn = ca.Function("obstacle_terms", [sysm.x, terms.params.symbol], [terms.expr[k] for k in keys], ["x", "p"],
-                     list(keys))
+    fn = ca.Function(
+        "obstacle_terms", [sysm.x, terms.params.symbol], [terms.expr[k] for k in keys], ["x", "p"], list(keys)
+    )
     return fn, terms.params
 
 
@@ -53,8 +54,9 @@ def terms_fn():
 @pytest.fixture(scope="module")
 def states():
     rng = np.random.default_rng(11)
-    X = np.column_stack([rng.uniform(5, 35, N), rng.uniform(-15, 15, N), rng.uniform(-2, 2, N),
-                         rng.uniform(0, 2 * np.pi, N)])
+    X = np.column_stack(
+        [rng.uniform(5, 35, N), rng.uniform(-15, 15, N), rng.uniform(-2, 2, N), rng.uniform(0, 2 * np.pi, N)]
+    )
     X[:100, 2] = 0.0
     return X
 
@@ -263,7 +265,8 @@ def test_cache_hit_second_time(empty_cache, monkeypatch):
 
 
 def test_library_is_written_then_renamed(empty_cache, monkeypatch):
-    """The library appears under its final name only by one os.replace from a private build dir."""
+    """The library appears under its final name only by one os.replace from a private build dir,
+    and its checksum file after it (a reader never trusts a library without one)."""
     fn = _fresh_function(4.5)
     key = compile_mod.function_key(fn, compile_mod.DEFAULT_FLAGS)
     final = empty_cache / f"nspi_{key}.so"
@@ -271,16 +274,18 @@ def test_library_is_written_then_renamed(empty_cache, monkeypatch):
     real_replace = os.replace
 
     def replace(src, dst):
-        assert not final.exists(), "the final library existed before the rename"
+        if not moves:
+            assert not final.exists(), "the final library existed before the rename"
         assert os.path.getsize(src) > 0
         moves.append((os.path.relpath(src, empty_cache), os.path.relpath(dst, empty_cache)))
         return real_replace(src, dst)
 
     monkeypatch.setattr(compile_mod.os, "replace", replace)
     compile_function(fn)
-    assert len(moves) == 1
+    assert len(moves) == 2
     src, dst = moves[0]
     assert src.startswith(".build-") and os.sep in src and dst == final.name
+    assert moves[1][1] == final.name + ".sha256" and moves[1][0].startswith(".")
     assert final.exists()
 
 
@@ -290,7 +295,7 @@ _CHILD = textwrap.dedent(
     import numpy as np
     from pathlib import Path
     sys.path.insert(0, {tests!r})
-    from nspi_sym import compile as cm
+    from nspi_sym.codegen import compile as cm
     from test_compile import _fresh_function
     cm.toolchain_identity(cm.find_compiler())  # asks the compiler its version: not a build
     calls = []
@@ -317,8 +322,13 @@ def _spawn(tag: float, go, cache, slow: float):
     env = dict(os.environ, NSPI_SYM_CACHE=str(cache), SLOW_COMPILE=str(slow))
     env.pop("NSPI_SYM_NO_COMPILE", None)
     code = _CHILD.format(tests=os.path.dirname(__file__))
-    return subprocess.Popen([sys.executable, "-c", code, str(tag), str(go)], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-c", code, str(tag), str(go)],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def _result(proc):
@@ -351,13 +361,14 @@ def test_cache_hit_in_a_new_process(empty_cache, tmp_path):
 
 
 def test_concurrent_builds_do_not_corrupt(empty_cache, tmp_path):
-    """Two processes build the same new entry at the same moment (both compile, slowed by 0.5 s so
-    the builds overlap); both load a working library, agree, and leave exactly one library."""
+    """Two processes ask for the same new entry at the same moment (compiling slowed by 0.5 s so
+    the requests overlap): the entry's build lock lets exactly one compile, the other waits and
+    loads the verified result; both agree, and exactly one library is left."""
     go = tmp_path / "go"
     procs = [_spawn(3.75, go, empty_cache, 0.5) for _ in range(2)]
     _wait_ready(go, 2)
     a, b = (_result(p) for p in procs)
-    assert a["compiled"] >= 1 and b["compiled"] >= 1, "the builds did not overlap"
+    assert a["compiled"] + b["compiled"] == 1, "both processes compiled the same entry"
     assert a["key"] == b["key"] and a["a"] == b["a"]
     libs = list(empty_cache.glob("*.so"))
     assert [p.name for p in libs] == [f"nspi_{a['key']}.so"]
@@ -452,9 +463,9 @@ def test_threads_share_one_batch_evaluator(terms_fn, states, reference):
     def worker(t):
         for rep in range(5):
             lo = 1000 * ((t + rep) % 10)
-            got = be(states[lo:lo + 1000], params.vector())
+            got = be(states[lo : lo + 1000], params.vector())
             for i, g in enumerate(got):
-                if not np.allclose(g, reference[i][lo:lo + 1000], rtol=1e-12, atol=1e-15):
+                if not np.allclose(g, reference[i][lo : lo + 1000], rtol=1e-12, atol=1e-15):
                     errors.append((t, rep, i))
 
     threads = [threading.Thread(target=worker, args=(t,)) for t in range(3)]

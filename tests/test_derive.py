@@ -38,6 +38,7 @@ from __future__ import annotations
 import inspect
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -46,6 +47,7 @@ import pytest
 import nspi_sym
 from nspi_sym import compose, derive, models, tasks
 from nspi_sym.errors import ModelError, NspiError
+from nspi_sym.robots import Robot
 
 N_STATES = 20
 N_ZERO_SPEED = 6  # states 0..2: every unicycle agent has s = 0; 3..5: only the first agent
@@ -57,6 +59,7 @@ RK4_STEPS_PER_TAU = 8
 # ----------------------------------------------------------------------------- models
 
 ARM_LENGTHS = (1.0, 0.7, 0.4)
+THREE_LINK_URDF = Path(__file__).parent / "data" / "three_link.urdf"  # revolute, continuous, prismatic, fixed
 
 MODELS: dict[str, Callable[[], nspi_sym.ControlAffineSystem]] = {
     "unicycle": lambda: models.unicycle(),
@@ -66,6 +69,8 @@ MODELS: dict[str, Callable[[], nspi_sym.ControlAffineSystem]] = {
     "team2_unicycle": lambda: compose([models.unicycle(), models.unicycle()]),
     "team3_unicycle": lambda: compose([models.unicycle(), models.unicycle(), models.unicycle()]),
     "team3_kinematic": lambda: compose([models.kinematic_unicycle()] * 3),
+    "robot_torque": lambda: Robot.from_urdf(THREE_LINK_URDF).system("torque"),
+    "robot_velocity": lambda: Robot.from_urdf(THREE_LINK_URDF).system("velocity"),
 }
 
 # sampler of one agent's state, by the model's name (team members use their model's sampler)
@@ -81,6 +86,9 @@ def _sample_agent(kind: str, rng: np.random.Generator) -> np.ndarray:
         return np.concatenate([rng.uniform(-3, 3, 2), rng.uniform(-2, 2, 2)])
     if kind == "planar_arm":  # [q; q̇]
         return np.concatenate([rng.uniform(-np.pi, np.pi, 3), rng.uniform(-2, 2, 3)])
+    if kind in ("robot_torque", "robot_velocity"):  # q = (shoulder, elbow, extend) [; v]; rotation errors < π
+        q = np.array([*rng.uniform(-0.8, 0.8, 2), rng.uniform(-0.04, 0.09)])
+        return np.concatenate([q, rng.uniform(-1, 1, 3)]) if kind == "robot_torque" else q
     raise KeyError(kind)
 
 
@@ -147,8 +155,7 @@ ARM_OBST = dict(centre=(0.8, 0.6), min_h=0.2)
 
 
 def _obstacle(model, degree, **kw):
-    return Case(tasks.obstacle_distance, model, degree, kwargs={"centre": OBST["centre"], **kw},
-                min_h=OBST["min_h"])
+    return Case(tasks.obstacle_distance, model, degree, kwargs={"centre": OBST["centre"], **kw}, min_h=OBST["min_h"])
 
 
 CASES: list[Case] = [
@@ -159,8 +166,14 @@ CASES: list[Case] = [
     _obstacle("team2_unicycle", 2),
     _obstacle("team3_unicycle", 2),
     _obstacle("team3_kinematic", 1),
-    Case(tasks.obstacle_distance, "team3_unicycle", 2, label="agent2",
-         kwargs={"centre": OBST["centre"], "agents": ["agent2"]}, min_h=OBST["min_h"]),
+    Case(
+        tasks.obstacle_distance,
+        "team3_unicycle",
+        2,
+        label="agent2",
+        kwargs={"centre": OBST["centre"], "agents": ["agent2"]},
+        min_h=OBST["min_h"],
+    ),
     # position of one agent, σ = p
     Case(tasks.position, "unicycle", 2),
     Case(tasks.position, "kinematic_unicycle", 1),
@@ -179,8 +192,7 @@ CASES: list[Case] = [
     # half squared distance, σ = ½‖p⁽ⁱ⁾ − p⁽ʲ⁾‖² (the paper's σ3)
     Case(tasks.half_squared_distance, "team2_unicycle", 2),
     Case(tasks.half_squared_distance, "team3_unicycle", 2),
-    Case(tasks.half_squared_distance, "team3_unicycle", 2, label="pair13",
-         kwargs={"pairs": [("agent1", "agent3")]}),
+    Case(tasks.half_squared_distance, "team3_unicycle", 2, label="pair13", kwargs={"pairs": [("agent1", "agent3")]}),
     Case(tasks.half_squared_distance, "team3_kinematic", 1),
     # formation offsets, σ = [p⁽ⁱ⁾ − p⁽ʳᵉᶠ⁾]
     Case(tasks.formation_offsets, "team2_unicycle", 2, build=_formation),
@@ -198,10 +210,43 @@ CASES: list[Case] = [
     # planar arm
     Case(tasks.end_effector_position, "planar_arm", 2),
     Case(tasks.joint_centering, "planar_arm", 2, kwargs={"centre": [0.1, -0.2, 0.3]}),
-    Case(tasks.link_point_obstacle, "planar_arm", 2, kwargs={"link": 2, "centre": ARM_OBST["centre"]},
-         min_h=ARM_OBST["min_h"]),
-    Case(tasks.link_point_obstacle, "planar_arm", 2, label="link3",
-         kwargs={"link": 3, "centre": ARM_OBST["centre"]}, min_h=ARM_OBST["min_h"]),
+    Case(
+        tasks.link_point_obstacle,
+        "planar_arm",
+        2,
+        kwargs={"link": 2, "centre": ARM_OBST["centre"]},
+        min_h=ARM_OBST["min_h"],
+    ),
+    Case(
+        tasks.link_point_obstacle,
+        "planar_arm",
+        2,
+        label="link3",
+        kwargs={"link": 3, "centre": ARM_OBST["centre"]},
+        min_h=ARM_OBST["min_h"],
+    ),
+    # URDF robot (tests/data/three_link.urdf) at the torque (r = 2) and velocity (r = 1) levels
+    *(
+        case
+        for model, r in (("robot_torque", 2), ("robot_velocity", 1))
+        for case in (
+            Case(tasks.frame_position, model, r, kwargs={"link": "tip"}),
+            Case(tasks.frame_orientation, model, r, kwargs={"link": "tool", "target": (0.2, -0.1, 0.3)}),
+            Case(tasks.relative_position, model, r, kwargs={"link_a": "upper", "link_b": "tip", "expressed_in": "a"}),
+            Case(tasks.collision_distance, model, r, kwargs={"centre": (0.3, 0.2, 0.5)}, min_h=0.0),
+            # a wide box under the arm: the spheres face its top (the box distance is C¹ across edges)
+            Case(
+                tasks.collision_distance,
+                model,
+                r,
+                label="box",
+                kwargs={"obstacle": "box", "centre": (0.2, 0.0, -1.0), "half_extents": (5.0, 5.0, 0.9)},
+            ),
+            Case(tasks.collision_distance, model, r, label="plane", kwargs={"obstacle": "plane", "offset": -0.2}),
+            Case(tasks.joint_limits, model, r),
+            Case(tasks.posture, model, r),
+        )
+    ),
 ]
 
 # Public names of nspi_sym.tasks that are not task constructors: they build activation
@@ -472,8 +517,11 @@ def test_obstacle_centre_changes_terms_without_rederiving():
         s, th = x[2], x[3]
         cross = r[1] * np.cos(th) - r[0] * np.sin(th)
         np.testing.assert_allclose(float(terms.h(x, p)), d, rtol=1e-14)
-        np.testing.assert_allclose(np.asarray(terms.Lambda(x, p)).ravel(),
-                                   [(r[0] * np.cos(th) + r[1] * np.sin(th)) / d, s * cross / d], rtol=1e-13)
+        np.testing.assert_allclose(
+            np.asarray(terms.Lambda(x, p)).ravel(),
+            [(r[0] * np.cos(th) + r[1] * np.sin(th)) / d, s * cross / d],
+            rtol=1e-13,
+        )
         np.testing.assert_allclose(float(terms.delta(x, p)), s**2 * cross**2 / d**3, rtol=1e-12)
         values[centre] = np.asarray(terms.delta(x, p)).item()
     assert values[(20.0, 0.0)] != values[(4.0, -2.0)]
@@ -491,8 +539,9 @@ TARGET_CASES = [
 ]
 
 
-@pytest.mark.parametrize("constructor, model, pname, value, expected", TARGET_CASES,
-                         ids=[f"{c[0].__name__}-{c[2]}" for c in TARGET_CASES])
+@pytest.mark.parametrize(
+    "constructor, model, pname, value, expected", TARGET_CASES, ids=[f"{c[0].__name__}-{c[2]}" for c in TARGET_CASES]
+)
 def test_parameters_set_targets_without_rederiving(constructor, model, pname, value, expected):
     """A task's desired value σ_d is an expression of its parameters: a new value, no new task."""
     system = MODELS[model]()
@@ -538,3 +587,70 @@ def test_formation_offsets_parameter():
     h, target = fn(x, task.params.vector({"formation.offsets": [5, 6, 7, 8]}))
     np.testing.assert_array_equal(np.asarray(target).ravel(), [5, 6, 7, 8])
     np.testing.assert_array_equal(np.asarray(h).ravel(), [4, 4, 8, 8])
+
+
+def test_term_functions_check_their_arguments():
+    uni = models.unicycle()
+    obstacle = tasks.obstacle_distance(uni)
+    terms = derive(uni, obstacle.h, obstacle.params, name="obstacle")
+    p = terms.params.vector()
+    with pytest.raises(
+        ModelError, match=r"obstacle_Lambda: x has shape \(2,\); it needs 4 numbers \['px', 'py', 's', 'theta'\]"
+    ):
+        terms.Lambda([1.0, 2.0], p)
+    with pytest.raises(ModelError, match=r"obstacle_delta takes \(x, p\) with p = terms\.params\.vector\(\)"):
+        terms.delta([1.0, 2.0, 1.0, 0.0])
+    with pytest.raises(ModelError, match=r"obstacle_J: p has shape \(1,\); it needs \d+ numbers"):
+        terms.J([1.0, 2.0, 1.0, 0.0], [1.0])
+    with pytest.raises(ModelError, match=r"obstacle_h: x=.* must be 4 numbers"):
+        terms.h(["a", 2.0, 1.0, 0.0], p)
+    # a CasADi DM and a column are accepted; the Function's own methods are reachable
+    x = ca.DM([1.0, 2.0, 1.0, 0.0])
+    np.testing.assert_array_equal(np.asarray(terms.Lambda(x, p)), np.asarray(terms.Lambda(np.array(x), p)))
+    assert terms.Lambda.n_instructions() > 0 and terms.Lambda.name() == "obstacle_Lambda"
+
+
+# ----------------------------------------------------------------------------- relative degree: scale-free decision
+def _chain_with_bump():
+    """ẋ1 = x2 + exp(−(x1 − 20)²) u, ẋ2 = u: L_G x1 = exp(−(x1 − 20)²) ≠ 0 (≈ 1e-210 where the old
+    probe sampled, x1 ∈ [−2, 2], so it was classed as relative degree 2)."""
+    x, u = ca.SX.sym("x", 2), ca.SX.sym("u")
+    G = ca.vertcat(ca.exp(-((x[0] - 20) ** 2)), 1)
+    return nspi_sym.ControlAffineSystem(x, u, ca.vertcat(x[1], 0), G, name="bump")
+
+
+def test_relative_degree_one_however_small_the_input_term():
+    system = _chain_with_bump()
+    terms = derive(system, system.x[0])
+    assert terms.relative_degree == 1
+    np.testing.assert_allclose(float(terms.Lambda([20.0, 0.0])), 1.0)
+
+
+@pytest.mark.parametrize("scale", [1.0, 1e-13, 1e-200])
+def test_relative_degree_does_not_depend_on_the_scale_of_the_map(scale):
+    """h = s·exp(−‖p − c‖²/8), c = (20, 0), on the unicycle: ≈ 1e-22·s at the probe states."""
+    uni = models.unicycle()
+    p = uni.select("position")
+    h = scale * ca.exp(-ca.sumsqr(p - ca.DM([20.0, 0.0])) / 8)
+    assert derive(uni, h).relative_degree == 2
+    assert derive(uni, scale * p[0]).relative_degree == 2
+
+
+def test_cancelled_input_terms_still_count_as_zero():
+    """L_G h = ((x₁ + 1)² − x₁² − 2x₁) − 1: zero, though not structurally (CasADi does not expand
+    the square); the rounding residue (up to ~1e-10 at |x₁| = 10³) is far below the relative
+    tolerance times the size of its terms, so h has relative degree 2."""
+    x, u = ca.SX.sym("x", 2), ca.SX.sym("u")
+    G = ca.vertcat((x[0] + 1) ** 2 - x[0] ** 2 - 2 * x[0], 1)
+    system = nspi_sym.ControlAffineSystem(x, u, ca.vertcat(x[1], 0), G, name="hidden_zero")
+    terms = derive(system, x[0] - x[1])
+    assert terms.relative_degree == 2
+    L_G_h = ca.simplify(ca.mtimes(ca.jacobian(x[0] - x[1], x), G))
+    assert not L_G_h.is_zero()  # so the decision was numerical, relative to the size of the terms
+
+
+@pytest.mark.parametrize("sharpness", [-5.0, 0.0, float("inf"), float("nan")])
+def test_smooth_activation_needs_a_positive_sharpness(sharpness):
+    uni = models.unicycle()
+    with pytest.raises(ModelError, match=r"sharpness=.* must be a finite number > 0"):
+        tasks.obstacle_distance(uni, activation="smooth", sharpness=sharpness)

@@ -17,7 +17,7 @@ import pytest
 
 import nspi_sym as ns
 from nspi_sym import scenarios, tasks
-from nspi_sym.controller import ExternalController
+from nspi_sym.controllers.base import ExternalController
 from nspi_sym.errors import ConfigError, DerivationError, ModelError
 
 EXACT = 1e-9  # "unchanged" with the undamped (rank-revealing) projector
@@ -115,8 +115,12 @@ def arm_state(rng, active: bool):
         q1 = np.arctan2(e[1], e[0]) - q2 / 2.0
         q = np.array([q1, q2, rng.uniform(0.4, 2.6) * rng.choice([-1.0, 1.0])])
         dq = rng.uniform(-2, 2, 3)
-        J = np.array([[-np.sin(q1) - np.sin(q1 + q2), -np.sin(q1 + q2), 0.0],
-                      [np.cos(q1) + np.cos(q1 + q2), np.cos(q1 + q2), 0.0]])
+        J = np.array(
+            [
+                [-np.sin(q1) - np.sin(q1 + q2), -np.sin(q1 + q2), 0.0],
+                [np.cos(q1) + np.cos(q1 + q2), np.cos(q1 + q2), 0.0],
+            ]
+        )
         toward = (ARM_CENTRE - e) @ (J @ dq)
         if abs(toward) < 0.05:
             continue
@@ -136,10 +140,18 @@ def two_agents(**kw):
 def planar_arm(projector="successive", damping=0.0, external=(), activation="hard"):
     arm = ns.models.planar_arm(3)
     ctrl = {"elbow_obstacle": ns.PD(3.0, 1.0), "end_effector": ns.PD(4.0, 4.0), "joint_centering": ns.PD(1.0, 2.0)}
-    levels = [tasks.link_point_obstacle(arm, link=2, activation=activation), tasks.end_effector_position(arm),
-              tasks.joint_centering(arm)]
-    return ns.Hierarchy(arm, [(t, Free() if t.name in external else ctrl[t.name]) for t in levels],
-                        projector=projector, damping=damping, name="arm3")
+    levels = [
+        tasks.link_point_obstacle(arm, link=2, activation=activation),
+        tasks.end_effector_position(arm),
+        tasks.joint_centering(arm),
+    ]
+    return ns.Hierarchy(
+        arm,
+        [(t, Free() if t.name in external else ctrl[t.name]) for t in levels],
+        projector=projector,
+        damping=damping,
+        name="arm3",
+    )
 
 
 def random_override(rng, h: ns.Hierarchy, name: str):
@@ -155,8 +167,14 @@ def random_override(rng, h: ns.Hierarchy, name: str):
 LOWER = {
     "single": ["goal.goal", "goal.kp", "goal.kd"],
     "two": ["centroid.goal", "centroid.kp", "centroid.kd", "spacing.distance", "spacing.kp", "spacing.kd"],
-    "arm": ["end_effector.target", "end_effector.kp", "end_effector.kd",
-            "joint_centering.centre", "joint_centering.kp", "joint_centering.kd"],
+    "arm": [
+        "end_effector.target",
+        "end_effector.kp",
+        "end_effector.kd",
+        "joint_centering.centre",
+        "joint_centering.kp",
+        "joint_centering.kd",
+    ],
 }
 LEVEL_OF = {"goal": 1, "centroid": 1, "spacing": 2, "end_effector": 1, "joint_centering": 2}
 BUILD = {"single": single_agent, "two": two_agents, "arm": planar_arm}
@@ -285,8 +303,9 @@ def test_augmented_every_level_protected_from_every_lower_level(case):
             k = LEVEL_OF[n.split(".")[0]]
             new = probe(x, {n: random_override(rng, h, n)})
             for j in range(k):
-                np.testing.assert_allclose(active_rows(new, j), active_rows(base, j), rtol=0, atol=EXACT,
-                                           err_msg=f"{n} moved level {j + 1}")
+                np.testing.assert_allclose(
+                    active_rows(new, j), active_rows(base, j), rtol=0, atol=EXACT, err_msg=f"{n} moved level {j + 1}"
+                )
             if k == 2 and np.abs(new["u"] - base["u"]).max() > 1e-6:
                 moved_third += 1
     # the lowest level did act in some of these states (its null space was not always empty)
@@ -310,8 +329,9 @@ def test_successive_level2_not_protected_from_level3_when_level1_active(case):
         np.testing.assert_allclose(L1 @ N3, 0.0, atol=EXACT)
         leak.append(np.abs(L2 @ N3).max())
         non_idem.append(np.abs(N3 @ N3 - N3).max())
-        moved.append(max(np.abs(probe(x, {n: random_override(rng, h, n)})["acc"][1] - out["acc"][1]).max()
-                         for n in third))
+        moved.append(
+            max(np.abs(probe(x, {n: random_override(rng, h, n)})["acc"][1] - out["acc"][1]).max() for n in third)
+        )
     # nonzero at every state (round-off is ~1e-15), and large at typical ones
     assert min(leak) > 1e-6 and np.median(leak) > 1e-2
     assert min(non_idem) > 1e-9 and max(non_idem) > 1e-2
@@ -590,8 +610,14 @@ def test_augmented_with_smooth_activation_is_refused():
     rebuild(base, projector="successive")  # fine
     # a smooth task on the last level is never stacked, so it is allowed
     arm = ns.models.planar_arm(3)
-    ns.Hierarchy(arm, [(tasks.end_effector_position(arm), ns.PD(1.0, 1.0)),
-                       (tasks.link_point_obstacle(arm, activation="smooth"), ns.PD(1.0, 1.0))], projector="augmented")
+    ns.Hierarchy(
+        arm,
+        [
+            (tasks.end_effector_position(arm), ns.PD(1.0, 1.0)),
+            (tasks.link_point_obstacle(arm, activation="smooth"), ns.PD(1.0, 1.0)),
+        ],
+        projector="augmented",
+    )
 
 
 # ----------------------------------------------------------------------------- construction errors
@@ -635,6 +661,152 @@ def test_one_compiled_call_evaluates_a_batch():
     batch = fn.map(len(states))
     X = np.array(states).T
     p = h.parameter_vector()
-    U = np.asarray(batch(X, np.zeros((0, len(states))), np.zeros((0, len(states))), np.tile(p[:, None], len(states)))[0])
+    U = np.asarray(
+        batch(X, np.zeros((0, len(states))), np.zeros((0, len(states))), np.tile(p[:, None], len(states)))[0]
+    )
     for i, x in enumerate(states):
         np.testing.assert_allclose(U[:, i], np.asarray(fn(x, [], [], p)[0]).ravel(), atol=1e-13)
+
+
+def test_a_level_must_be_a_pair():
+    uni = ns.models.unicycle()
+    with pytest.raises(ConfigError, match=r"level 1 must be a Level or a \(task, controller\) pair, got 3 elements"):
+        ns.Hierarchy(uni, [(tasks.position(uni), ns.PD(1.0, 1.0), 3)])
+    with pytest.raises(ConfigError, match=r"level 2 must be a Level or a \(task, controller\) pair, got Task"):
+        ns.Hierarchy(uni, [(tasks.position(uni), ns.PD(1.0, 1.0)), tasks.obstacle_distance(uni)])
+
+
+def test_one_external_controller_instance_on_two_levels_is_refused():
+    import casadi as ca
+
+    from nspi_sym.controllers.path_integral import PathIntegral
+
+    uni = ns.models.unicycle()
+    pi = PathIntegral(samples=4, noise_variance=0.1, alpha=1.0, running_cost=ca.SX(0.0))
+    with pytest.raises(ConfigError, match=r"levels 1 and 2 share one PathIntegral instance"):
+        ns.Hierarchy(uni, [(tasks.position(uni), pi), (tasks.obstacle_distance(uni), pi)])
+    shared_pd = ns.PD(1.0, 1.0)  # an inline controller holds no state: sharing it is fine
+    ns.Hierarchy(uni, [(tasks.obstacle_distance(uni), shared_pd), (tasks.position(uni), shared_pd)])
+
+
+# ----------------------------------------------------------------------------- singular points
+def _distance_above_goal(projector, damping):
+    import casadi as ca
+
+    uni = ns.models.unicycle()
+    p = uni.select("position")
+    distance = ns.Task("dist", h=ca.norm_2(p - ca.DM(C)), target=[12.0])
+    goal = tasks.position(uni, goal=[40.0, 0.0])
+    return ns.Hierarchy(uni, [(distance, ns.PD(3.0, 1.0)), (goal, ns.PD(0.04, 0.05))], projector, damping)
+
+
+@pytest.mark.parametrize("projector", ["successive", "augmented"])
+def test_with_the_exact_inverse_a_level_drops_out_where_its_terms_are_undefined(projector):
+    """At the obstacle centre ∂‖p − c‖/∂p = 0/0: the exact inverse counts the NaN row as a zero
+    row, so u is the goal level's alone; ``defined`` flags the level."""
+    import casadi as ca
+
+    h = _distance_above_goal(projector, 0.0)
+    uni = h.system
+    alone = ns.Hierarchy(uni, [(tasks.position(uni, goal=[40.0, 0.0]), ns.PD(0.04, 0.05))])
+    centre = np.array([C[0], C[1], 1.0, 0.3])
+    args = (np.zeros(h.n_mem), np.zeros(h.n_v), h.parameter_vector())
+    u = np.asarray(h.control_function()(centre, *args)[0]).ravel()
+    u_alone = np.asarray(alone.control_function()(centre, np.zeros(0), np.zeros(0), alone.parameter_vector())[0])
+    np.testing.assert_allclose(u, u_alone.ravel(), rtol=1e-12, atol=1e-15)
+    defined = ca.Function("d", h.inputs, [h.defined])
+    np.testing.assert_array_equal(np.asarray(defined(centre, *args)).ravel(), [0.0, 1.0])
+    np.testing.assert_array_equal(np.asarray(defined(centre + [1.0, 0, 0, 0], *args)).ravel(), [1.0, 1.0])
+
+
+def test_with_damping_a_singular_point_stops_the_simulation_and_names_the_level():
+    from nspi_sym.derive import SingularTermsWarning
+
+    h = _distance_above_goal("successive", 0.1)
+    with pytest.warns(SingularTermsWarning, match=r"level 1 \(task 'dist'\) is undefined at t = 0 s"):
+        with pytest.raises(FloatingPointError, match=r"level 1 \('dist'\) had undefined terms on the way"):
+            ns.simulate(h, [C[0], C[1], 1.0, 0.3], 0.05, 0.01)
+
+
+def test_simulate_warns_once_per_level_with_the_state():
+    from nspi_sym.derive import SingularTermsWarning
+
+    setup = scenarios.get("single-agent").build("pd", {"T": 0.05})
+    start = np.array([20.0, 0.0, 0.0, 0.0])  # at the centre, at rest: stays there for a few steps
+    with pytest.warns(SingularTermsWarning) as record:
+        r = ns.simulate(setup.hierarchy, start, 0.05, 0.01)
+    ours = [w for w in record if issubclass(w.category, SingularTermsWarning)]
+    assert len(ours) == 1
+    message = str(ours[0].message)
+    assert "level 1 (task 'obstacle') is undefined at t = 0 s, state [px=20, py=0, s=0, theta=0]" in message
+    assert np.all(np.isfinite(r.x)) and np.all(np.isfinite(r.u))
+
+
+def test_term_functions_warn_at_a_singular_point():
+    from nspi_sym.derive import SingularTermsWarning
+
+    setup = scenarios.get("single-agent").build("pd")
+    terms = setup.hierarchy.levels[0].terms
+    with pytest.warns(SingularTermsWarning, match=r"obstacle_Lambda is undefined \(non-finite\) at x = \[20\.0, 0\.0"):
+        value = terms.Lambda([20.0, 0.0, 1.0, 0.0], terms.params.vector())
+    assert np.all(np.isnan(np.asarray(value)))  # the value itself stays NaN: no number is made up
+
+
+# ----------------------------------------------------------------------------- smooth blend is a contraction
+def _blend_factor(a_values, damping=0.0):
+    """Factor of a smooth level with rows [1, 0], [1, 1e-3] (ẋ = u in the plane) at activations a."""
+    import casadi as ca
+
+    x, u = ca.SX.sym("x", 2), ca.SX.sym("u", 2)
+    plane = ns.ControlAffineSystem(x, u, ca.SX.zeros(2, 1), ca.SX.eye(2), name="plane")
+    a = ns.parameter("a", [0.0, 0.0])
+    task = ns.Task("pair", h=ca.vertcat(x[0], x[0] + 1e-3 * x[1]), target=[0.0, 0.0], activation=a, smooth=True)
+    task.params.add(a)
+    rest = ns.Task("rest", h=x, target=[0.0, 0.0])
+    h = ns.Hierarchy(plane, [(task, ns.PD(1.0)), (rest, ns.PD(1.0))], damping=damping)
+    F = ca.Function("F", h.inputs, [h.levels[0].factor])
+    values = h.parameter_vector({"a": a_values})
+    return np.asarray(F(np.zeros(2), np.zeros(h.n_mem), np.zeros(h.n_v), values))
+
+
+@pytest.mark.parametrize("damping", [0.0, 1e-3])
+def test_smooth_factor_is_a_symmetric_contraction(damping):
+    """The plain blend I − Λ⁺ diag(a) Λ has norm ≈ 500 here; the layer-cake blend is symmetric with
+    eigenvalues in [0, 1], so it never amplifies the lower levels' inputs."""
+    Lam = np.array([[1.0, 0.0], [1.0, 1e-3]])
+    plain = np.eye(2) - np.linalg.pinv(Lam) @ np.diag([1.0, 0.5]) @ Lam
+    assert np.linalg.norm(plain, 2) > 400  # the bug this replaces
+    rng = np.random.default_rng(14)
+    for a in [(1.0, 0.5), (0.5, 1.0), (0.3, 0.3), *rng.uniform(0, 1, (20, 2))]:
+        F = _blend_factor(list(a), damping)
+        np.testing.assert_allclose(F, F.T, atol=1e-12)
+        eig = np.linalg.eigvalsh((F + F.T) / 2)
+        assert eig.min() >= -1e-12 and eig.max() <= 1 + 1e-12, (a, eig)
+
+
+def test_smooth_factor_is_the_projector_at_hard_activations_and_continuous():
+    lam1 = np.array([[1.0, 0.0]])
+    np.testing.assert_allclose(_blend_factor([1.0, 0.0]), np.eye(2) - np.linalg.pinv(lam1) @ lam1, atol=1e-12)
+    lam2 = np.array([[1.0, 1e-3]])
+    np.testing.assert_allclose(_blend_factor([0.0, 1.0]), np.eye(2) - np.linalg.pinv(lam2) @ lam2, atol=1e-9)
+    np.testing.assert_allclose(_blend_factor([1.0, 1.0]), np.zeros((2, 2)), atol=1e-9)
+    np.testing.assert_allclose(_blend_factor([0.0, 0.0]), np.eye(2), atol=1e-15)
+    # continuous where the two activations cross (the order of the layers swaps there)
+    below, above = _blend_factor([0.5 - 1e-9, 0.5]), _blend_factor([0.5 + 1e-9, 0.5])
+    np.testing.assert_allclose(below, above, atol=1e-8)
+
+
+def test_smooth_rows_without_shared_inputs_keep_the_plain_blend():
+    """Two agents' obstacle rows share no input: the blend is I − Λ⁺ diag(a) Λ, as before."""
+    import casadi as ca
+
+    h = rebuild(scenarios.get("two-agents").build("pd", {"activation": "smooth"}).hierarchy)
+    e = h.levels[0]
+    Lam, a = e.terms.expr["Lambda"], e.activation
+    plain = ca.SX.eye(h.system.nu) - ca.mtimes([ns.linalg.pinv(Lam), ca.diag(a), Lam])
+    f = ca.Function("f", h.inputs, [e.factor, plain])
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        x = two_agent_state(rng)
+        new, old = f(x, np.zeros(h.n_mem), np.zeros(h.n_v), h.parameter_vector())
+        np.testing.assert_allclose(np.asarray(new), np.asarray(old), atol=1e-12)

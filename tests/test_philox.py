@@ -97,7 +97,7 @@ def test_rng_option_errors():
 def test_emitter_refuses_two_noise_sources():
     import casadi as ca
 
-    from nspi_sym.lanes import emit_fold_c
+    from nspi_sym.codegen.lanes import emit_fold_c
 
     z, e, c = ca.SX.sym("z", 2), ca.SX.sym("e", 2), ca.SX.sym("c")
     step = ca.Function("s", [z, e, c], [z + c * e])

@@ -41,8 +41,15 @@ import numpy as np
 
 import nspi_sym as ns
 from nspi_sym import tasks
+from nspi_sym.campaigns.scenario import (
+    MAX_WEIGHT,
+    Scenario,
+    ScenarioParam,
+    Setup,
+    level_controller,
+    sampling_parameters,
+)
 from nspi_sym.errors import ConfigError
-from nspi_sym.scenario import Scenario, ScenarioParam, Setup, level_controller, sampling_parameters
 from nspi_sym.tasks.arm import link_point
 
 PARAMETERS = {
@@ -51,27 +58,43 @@ PARAMETERS = {
     "target": ScenarioParam([0.5, 2.2], "end-effector target", "m"),
     "obstacle_a": ScenarioParam([1.72, 1.535], "centre of the first disc of the wall", "m"),
     "obstacle_b": ScenarioParam([1.48, 1.215], "centre of the second disc of the wall", "m"),
-    "obstacle_radius": ScenarioParam(0.15, "radius of each disc", "m"),
-    "safe_distance": ScenarioParam(0.5, "desired distance of a protected point from a disc's centre", "m"),
-    "threshold": ScenarioParam(0.45, "a row is active within this distance (and moving toward the disc)", "m"),
+    "obstacle_radius": ScenarioParam(0.15, "radius of each disc", "m", positive=True),
+    "safe_distance": ScenarioParam(
+        0.5, "desired distance of a protected point from a disc's centre", "m", positive=True
+    ),
+    "threshold": ScenarioParam(
+        0.45, "a row is active within this distance (and moving toward the disc)", "m", positive=True
+    ),
     "activation": ScenarioParam("hard", "obstacle task activation", choices=("hard", "smooth")),
-    "sharpness": ScenarioParam(50.0, "smooth activation: sigmoid sharpness", "1/m"),
-    "obstacle_kp": ScenarioParam(10.0, "obstacle task K_p", "1/s²"),
-    "obstacle_kd": ScenarioParam(5.0, "obstacle task K_d", "1/s"),
-    "goal_kp": ScenarioParam(1.0, "end-effector task K_p (PD)", "1/s²"),
-    "goal_kd": ScenarioParam(2.0, "end-effector task K_d (PD)", "1/s"),
+    "sharpness": ScenarioParam(50.0, "smooth activation: sigmoid sharpness", "1/m", positive=True),
+    "obstacle_kp": ScenarioParam(10.0, "obstacle task K_p", "1/s²", minimum=0.0),
+    "obstacle_kd": ScenarioParam(5.0, "obstacle task K_d", "1/s", minimum=0.0),
+    "goal_kp": ScenarioParam(1.0, "end-effector task K_p (PD)", "1/s²", minimum=0.0),
+    "goal_kd": ScenarioParam(2.0, "end-effector task K_d (PD)", "1/s", minimum=0.0),
     "centering": ScenarioParam([0.0, 0.0, 0.0], "joint centering target", "rad"),
-    "centering_kp": ScenarioParam(1.0, "joint centering K_p", "1/s²"),
-    "centering_kd": ScenarioParam(2.0, "joint centering K_d", "1/s"),
+    "centering_kp": ScenarioParam(1.0, "joint centering K_p", "1/s²", minimum=0.0),
+    "centering_kd": ScenarioParam(2.0, "joint centering K_d", "1/s", minimum=0.0),
     "derivative": ScenarioParam("analytic", "PD error rate", choices=("analytic", "finite_difference")),
-    "damping": ScenarioParam(0.01, "pseudo-inverse damping μ (0 = exact rank-revealing)"),
+    "damping": ScenarioParam(0.01, "pseudo-inverse damping μ (0 = exact rank-revealing)", minimum=0.0),
     "projector": ScenarioParam("successive", "null-space projector", choices=("successive", "augmented")),
-    "cost_weight": ScenarioParam(10.0, "running cost L = w‖p_ee − p_target‖²", "1/(m² s)"),
-    "terminal_weight": ScenarioParam(100.0, "terminal cost φ = w_T‖p_ee − p_target‖² at T", "1/m²"),
-    "clearance_weight": ScenarioParam(0.0, "running cost + w_c Σ max(0, threshold − d)²: rollouts entering an obstacle zone", "1/(m² s)"),
-    "T": ScenarioParam(10.0, "duration", "s"),
-    "dt": ScenarioParam(0.02, "time step Δt (explicit Euler)", "s"),
-    "tolerance": ScenarioParam(0.1, "success: end-effector distance to the target at T within this", "m"),
+    "cost_weight": ScenarioParam(
+        10.0, "running cost L = w‖p_ee − p_target‖²", "1/(m² s)", minimum=0.0, maximum=MAX_WEIGHT
+    ),
+    "terminal_weight": ScenarioParam(
+        100.0, "terminal cost φ = w_T‖p_ee − p_target‖² at T", "1/m²", minimum=0.0, maximum=MAX_WEIGHT
+    ),
+    "clearance_weight": ScenarioParam(
+        0.0,
+        "running cost + w_c Σ max(0, threshold − d)²: rollouts entering an obstacle zone",
+        "1/(m² s)",
+        minimum=0.0,
+        maximum=MAX_WEIGHT,
+    ),
+    "T": ScenarioParam(10.0, "duration", "s", positive=True),
+    "dt": ScenarioParam(0.02, "time step Δt (explicit Euler)", "s", positive=True),
+    "tolerance": ScenarioParam(
+        0.1, "success: end-effector distance to the target at T within this", "m", positive=True
+    ),
     **sampling_parameters(samples=1000, horizon=0),
 }
 
@@ -86,11 +109,19 @@ def build(values: dict, controller: str) -> Setup:
     rows = []
     for point, link in PROTECTED.items():
         for disc in ("a", "b"):
-            rows.append(tasks.link_point_obstacle(
-                system, link=link, centre=values[f"obstacle_{disc}"], radius=values["obstacle_radius"],
-                safe_distance=values["safe_distance"], threshold=values["threshold"], activation=values["activation"],
-                sharpness=values["sharpness"], name=f"{point}_obstacle_{disc}",
-            ))
+            rows.append(
+                tasks.link_point_obstacle(
+                    system,
+                    link=link,
+                    centre=values[f"obstacle_{disc}"],
+                    radius=values["obstacle_radius"],
+                    safe_distance=values["safe_distance"],
+                    threshold=values["threshold"],
+                    activation=values["activation"],
+                    sharpness=values["sharpness"],
+                    name=f"{point}_obstacle_{disc}",
+                )
+            )
     obstacle = ns.stack(rows, name="obstacle")
     ee = tasks.end_effector_position(system, target=values["target"])
     centering = tasks.joint_centering(system, centre=values["centering"])
@@ -104,29 +135,46 @@ def build(values: dict, controller: str) -> Setup:
     intrusion = ca.fmax(0, thresholds - obstacle.h)
     running = w.symbol * ca.sumsqr(error) + w_c.symbol * ca.sumsqr(intrusion)
     ee_ctrl = level_controller(
-        controller, ns.PD(values["goal_kp"], values["goal_kd"], values["derivative"]), values,
-        running_cost=running, terminal_cost=w_T.symbol * ca.sumsqr(error), cost_params=[w, w_T, w_c],
+        controller,
+        ns.PD(values["goal_kp"], values["goal_kd"], values["derivative"]),
+        values,
+        running_cost=running,
+        terminal_cost=w_T.symbol * ca.sumsqr(error),
+        cost_params=[w, w_T, w_c],
     )
-    hierarchy = ns.Hierarchy(system, [
-        (obstacle, ns.PD(values["obstacle_kp"], values["obstacle_kd"], values["derivative"])),
-        (ee, ee_ctrl),
-        (centering, ns.PD(values["centering_kp"], values["centering_kd"], values["derivative"])),
-    ], projector=values["projector"], damping=values["damping"], name="planar_arm")
+    hierarchy = ns.Hierarchy(
+        system,
+        [
+            (obstacle, ns.PD(values["obstacle_kp"], values["obstacle_kd"], values["derivative"])),
+            (ee, ee_ctrl),
+            (centering, ns.PD(values["centering_kp"], values["centering_kd"], values["derivative"])),
+        ],
+        projector=values["projector"],
+        damping=values["damping"],
+        name="planar_arm",
+    )
     points = ca.horzcat(ca.SX.zeros(2, 1), *(link_point(system, k) for k in (1, 2, 3)))
     chain = ca.Function("planar_arm_chain", [system.x], [points], ["x"], ["points"])
     return Setup(
-        hierarchy=hierarchy, x0=np.array(values["start"]), T=values["T"], dt=values["dt"],
-        tolerance=values["tolerance"], goal_level="end_effector",
-        obstacles=[(tuple(values["obstacle_a"]), values["obstacle_radius"]),
-                   (tuple(values["obstacle_b"]), values["obstacle_radius"])],
-        goal=tuple(values["target"]), chain=chain,
+        hierarchy=hierarchy,
+        x0=np.array(values["start"]),
+        T=values["T"],
+        dt=values["dt"],
+        tolerance=values["tolerance"],
+        goal_level="end_effector",
+        obstacles=[
+            (tuple(values["obstacle_a"]), values["obstacle_radius"]),
+            (tuple(values["obstacle_b"]), values["obstacle_radius"]),
+        ],
+        goal=tuple(values["target"]),
+        chain=chain,
     )
 
 
 SCENARIO = Scenario(
     name="planar-arm",
     description="3-link planar arm: wrist and end-effector obstacle avoidance (PD) above end effector to a target "
-                "behind a wall (PD, PI or iLQR) above joint centering (PD)",
+    "behind a wall (PD, PI or iLQR) above joint centering (PD)",
     parameters=PARAMETERS,
     build_fn=build,
 )

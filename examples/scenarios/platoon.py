@@ -6,7 +6,7 @@ method; this scenario is the two-agent example grown to N agents:
 * Level 1, obstacle avoidance per agent (PD, K_p = 3, K_d = 1): σ₁⁽ⁱ⁾ = ‖p⁽ⁱ⁾ − c‖ → 12 m,
   active within 11 m of the centre while the agent moves toward the obstacle.
 * Level 2, the platoon's centroid to the goal: PD (K_p = 0.04, K_d = 0.3), path integral or
-  iLQR with L = w‖σ₂ − p_g‖² and φ = w_T‖σ₂ − p_g‖² (:func:`nspi_sym.scenario.goal_costs`).
+  iLQR with L = w‖σ₂ − p_g‖² and φ = w_T‖σ₂ − p_g‖² (:func:`nspi_sym.campaigns.scenario.goal_costs`).
 * Level 3, formation (PD, K_p = 0.5, K_d = 1), for N ≥ 2: every agent keeps its start offset
   from its predecessor, σ₃ = [p⁽ⁱ⁺¹⁾ − p⁽ⁱ⁾]_{i<N} (2(N−1) rows, ``formation="chain"``,
   :func:`nspi_sym.tasks.neighbour_offsets`), which keeps the spacing l between neighbours. Each
@@ -57,45 +57,82 @@ Compiling this hierarchy takes a few seconds per new N (cached afterwards).
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 
 import nspi_sym as ns
 from nspi_sym import tasks
+from nspi_sym.campaigns.scenario import (
+    MAX_WEIGHT,
+    Scenario,
+    ScenarioParam,
+    Setup,
+    goal_costs,
+    level_controller,
+    sampling_parameters,
+)
 from nspi_sym.errors import ConfigError
-from nspi_sym.scenario import Scenario, ScenarioParam, Setup, goal_costs, level_controller, sampling_parameters
+from nspi_sym.simulate import ResourceUsageWarning
+
+# Building the hierarchy symbolically took 0.32 s for 8 agents, 2.7 s for 32 and 159 s for 128
+# (PD, this machine, 2026-12): about 159 s · (N/128)³.
+MAX_AGENTS = 2_000  # ≈ 8 days of symbolic build
+WARN_AGENTS = 100  # above this, build() warns with its time estimate
 
 PARAMETERS = {
-    "agents": ScenarioParam(8, "number of unicycles N (>= 2)"),
-    "spacing": ScenarioParam(3.0, "distance l between neighbours in the start formation (kept by level 3)", "m"),
+    "agents": ScenarioParam(
+        8, "number of unicycles N (>= 2); the symbolic build takes ≈ 159 s·(N/128)³", maximum=MAX_AGENTS
+    ),
+    "spacing": ScenarioParam(
+        3.0, "distance l between neighbours in the start formation (kept by level 3)", "m", positive=True
+    ),
     "start_front": ScenarioParam([0.0, 0.0], "position of agent 1 (the front of the strip); the others trail it", "m"),
     "start_speed": ScenarioParam(1.0, "initial speed s of every agent (heading east, θ = 0)", "m/s"),
     "goal": ScenarioParam([40.0, 0.0], "goal of the centroid p_g", "m"),
     "obstacle_centre": ScenarioParam([20.0, 0.0], "obstacle centre c", "m"),
-    "obstacle_radius": ScenarioParam(8.0, "obstacle radius r", "m"),
-    "safe_distance": ScenarioParam(12.0, "desired distance σ₁,d from the centre", "m"),
-    "threshold": ScenarioParam(11.0, "obstacle task active within this distance (and moving toward it)", "m"),
+    "obstacle_radius": ScenarioParam(8.0, "obstacle radius r", "m", positive=True),
+    "safe_distance": ScenarioParam(12.0, "desired distance σ₁,d from the centre", "m", positive=True),
+    "threshold": ScenarioParam(
+        11.0, "obstacle task active within this distance (and moving toward it)", "m", positive=True
+    ),
     "activation": ScenarioParam("hard", "obstacle task activation", choices=("hard", "smooth")),
-    "sharpness": ScenarioParam(5.0, "smooth activation: sigmoid sharpness", "1/m"),
-    "approach": ScenarioParam("velocity", "'moving toward the obstacle' judged by the velocity (safe when reversing) "
-                              "or by the heading (the authors' reference code)", choices=("velocity", "heading")),
-    "obstacle_kp": ScenarioParam(3.0, "obstacle task K_p", "1/s²"),
-    "obstacle_kd": ScenarioParam(1.0, "obstacle task K_d", "1/s"),
-    "goal_kp": ScenarioParam(0.04, "centroid task K_p (PD)", "1/s²"),
-    "goal_kd": ScenarioParam(0.3, "centroid task K_d (PD)", "1/s"),
-    "formation": ScenarioParam("chain", "level 3 keeps each agent's start offset from its predecessor (chain, "
-                               "O(N) per step) or from agent 1 (reference, O(N³))", choices=("chain", "reference")),
-    "formation_kp": ScenarioParam(0.5, "formation task K_p", "1/s²"),
-    "formation_kd": ScenarioParam(1.0, "formation task K_d", "1/s"),
+    "sharpness": ScenarioParam(5.0, "smooth activation: sigmoid sharpness", "1/m", positive=True),
+    "approach": ScenarioParam(
+        "velocity",
+        "'moving toward the obstacle' judged by the velocity (safe when reversing) "
+        "or by the heading (the authors' reference code)",
+        choices=("velocity", "heading"),
+    ),
+    "obstacle_kp": ScenarioParam(3.0, "obstacle task K_p", "1/s²", minimum=0.0),
+    "obstacle_kd": ScenarioParam(1.0, "obstacle task K_d", "1/s", minimum=0.0),
+    "goal_kp": ScenarioParam(0.04, "centroid task K_p (PD)", "1/s²", minimum=0.0),
+    "goal_kd": ScenarioParam(0.3, "centroid task K_d (PD)", "1/s", minimum=0.0),
+    "formation": ScenarioParam(
+        "chain",
+        "level 3 keeps each agent's start offset from its predecessor (chain, "
+        "O(N) per step) or from agent 1 (reference, O(N³))",
+        choices=("chain", "reference"),
+    ),
+    "formation_kp": ScenarioParam(0.5, "formation task K_p", "1/s²", minimum=0.0),
+    "formation_kd": ScenarioParam(1.0, "formation task K_d", "1/s", minimum=0.0),
     "derivative": ScenarioParam("analytic", "PD error rate", choices=("analytic", "finite_difference")),
-    "damping": ScenarioParam(0.1, "pseudo-inverse damping μ (0 = exact rank-revealing)"),
+    "damping": ScenarioParam(0.1, "pseudo-inverse damping μ (0 = exact rank-revealing)", minimum=0.0),
     "projector": ScenarioParam("successive", "null-space projector", choices=("successive", "augmented")),
-    "cost_weight": ScenarioParam(0.04, "running cost L = w‖σ₂ − p_g‖²", "1/(m² s)"),
-    "terminal_weight": ScenarioParam(1.0, "terminal cost φ = w_T‖σ₂ − p_g‖² at T", "1/m²"),
-    "clearance_weight": ScenarioParam(0.0, "running cost + w_c Σ max(0, threshold − d_i)²: rollouts entering the obstacle zone", "1/(m² s)"),
-    "T": ScenarioParam(30.0, "duration", "s"),
-    "dt": ScenarioParam(0.1, "time step Δt (explicit Euler)", "s"),
-    "tolerance": ScenarioParam(5.0, "success: centroid distance to goal at T within this", "m"),
+    "cost_weight": ScenarioParam(0.04, "running cost L = w‖σ₂ − p_g‖²", "1/(m² s)", minimum=0.0, maximum=MAX_WEIGHT),
+    "terminal_weight": ScenarioParam(
+        1.0, "terminal cost φ = w_T‖σ₂ − p_g‖² at T", "1/m²", minimum=0.0, maximum=MAX_WEIGHT
+    ),
+    "clearance_weight": ScenarioParam(
+        0.0,
+        "running cost + w_c Σ max(0, threshold − d_i)²: rollouts entering the obstacle zone",
+        "1/(m² s)",
+        minimum=0.0,
+        maximum=MAX_WEIGHT,
+    ),
+    "T": ScenarioParam(30.0, "duration", "s", positive=True),
+    "dt": ScenarioParam(0.1, "time step Δt (explicit Euler)", "s", positive=True),
+    "tolerance": ScenarioParam(5.0, "success: centroid distance to goal at T within this", "m", positive=True),
     **sampling_parameters(samples=2000, noise_variance=1.0, horizon=0, task_space=True),
 }
 
@@ -111,22 +148,38 @@ def build(values: dict, controller: str) -> Setup:
     n = values["agents"]
     if n < 1:
         raise ConfigError(f"platoon: agents={n} must be >= 1")
+    if n > WARN_AGENTS:
+        warnings.warn(
+            f"platoon: building the hierarchy of {n} agents symbolically takes about "
+            f"{159 * (n / 128) ** 3 / 60:.3g} min (≈ N³ growth) before any step is simulated",
+            ResourceUsageWarning,
+            stacklevel=2,
+        )
     if values["spacing"] <= 0:
         raise ConfigError(f"platoon: spacing={values['spacing']} must be > 0 (m)")
     names = [f"agent{i + 1}" for i in range(n)]
     system = ns.compose([ns.models.unicycle() for _ in range(n)], names=names, name=f"platoon{n}")
     obstacle = tasks.obstacle_distance(
-        system, centre=values["obstacle_centre"], radius=values["obstacle_radius"],
-        safe_distance=values["safe_distance"], threshold=values["threshold"], activation=values["activation"],
-        sharpness=values["sharpness"], approach=values["approach"],
+        system,
+        centre=values["obstacle_centre"],
+        radius=values["obstacle_radius"],
+        safe_distance=values["safe_distance"],
+        threshold=values["threshold"],
+        activation=values["activation"],
+        sharpness=values["sharpness"],
+        approach=values["approach"],
     )
     centroid = tasks.centroid(system, goal=values["goal"])
     offsets = start_offsets(n, values["spacing"])
     goal_symbol = centroid.params["centroid.goal"].symbol
     running, terminal, cost_params = goal_costs(centroid.h - goal_symbol, obstacle, values)
     centroid_ctrl = level_controller(
-        controller, ns.PD(values["goal_kp"], values["goal_kd"], values["derivative"]), values,
-        running_cost=running, terminal_cost=terminal, cost_params=cost_params,
+        controller,
+        ns.PD(values["goal_kp"], values["goal_kd"], values["derivative"]),
+        values,
+        running_cost=running,
+        terminal_cost=terminal,
+        cost_params=cost_params,
     )
     levels = [
         (obstacle, ns.PD(values["obstacle_kp"], values["obstacle_kd"], values["derivative"])),
@@ -140,14 +193,21 @@ def build(values: dict, controller: str) -> Setup:
             x1, y1 = offsets[0]
             formation = tasks.formation_offsets(system, [(x - x1, y - y1) for x, y in offsets[1:]], reference=names[0])
         levels.append((formation, ns.PD(values["formation_kp"], values["formation_kd"], values["derivative"])))
-    hierarchy = ns.Hierarchy(system, levels, projector=values["projector"], damping=values["damping"],
-                             name=f"platoon{n}")
+    hierarchy = ns.Hierarchy(
+        system, levels, projector=values["projector"], damping=values["damping"], name=f"platoon{n}"
+    )
     fx, fy = values["start_front"]
     x0 = np.concatenate([[fx + ox, fy + oy, values["start_speed"], 0.0] for ox, oy in offsets])
     return Setup(
-        hierarchy=hierarchy, x0=x0, T=values["T"], dt=values["dt"], tolerance=values["tolerance"],
-        goal_level="centroid", obstacles=[(tuple(values["obstacle_centre"]), values["obstacle_radius"])],
-        goal=tuple(values["goal"]), agent_positions=[system.group_index("position", a) for a in names],
+        hierarchy=hierarchy,
+        x0=x0,
+        T=values["T"],
+        dt=values["dt"],
+        tolerance=values["tolerance"],
+        goal_level="centroid",
+        obstacles=[(tuple(values["obstacle_centre"]), values["obstacle_radius"])],
+        goal=tuple(values["goal"]),
+        agent_positions=[system.group_index("position", a) for a in names],
         spacing_pairs=[(i, i + 1) for i in range(n - 1)],
     )
 
@@ -155,7 +215,7 @@ def build(values: dict, controller: str) -> Setup:
 SCENARIO = Scenario(
     name="platoon",
     description="N unicycles (default 8): per-agent obstacle avoidance (PD) above centroid-to-goal (PD, PI or iLQR) "
-                "above formation keeping (PD)",
+    "above formation keeping (PD)",
     parameters=PARAMETERS,
     build_fn=build,
 )

@@ -14,24 +14,36 @@ import numpy as np
 
 import nspi_sym as ns
 from nspi_sym import tasks
-from nspi_sym.scenario import (Scenario, ScenarioParam, Setup, cost_parameters, goal_costs, hierarchy_parameters,
-                               level_controller, obstacle_parameters, sampling_parameters)
+from nspi_sym.campaigns.scenario import (
+    Scenario,
+    ScenarioParam,
+    Setup,
+    cost_parameters,
+    goal_costs,
+    hierarchy_parameters,
+    level_controller,
+    obstacle_parameters,
+    sampling_parameters,
+)
 
 PARAMETERS = {
-    "start": ScenarioParam([0.0, -7.0, 1.0, 0.0, 0.0, -3.0, 1.0, 0.0],
-                           "initial state [x⁽¹⁾; x⁽²⁾], each [p_x, p_y, s, θ]", "m, m, m/s, rad"),
+    "start": ScenarioParam(
+        [0.0, -7.0, 1.0, 0.0, 0.0, -3.0, 1.0, 0.0],
+        "initial state [x⁽¹⁾; x⁽²⁾], each [p_x, p_y, s, θ]",
+        "m, m, m/s, rad",
+    ),
     "goal": ScenarioParam([40.0, -5.0], "goal of the centroid p_g", "m"),
     **obstacle_parameters(),
     **hierarchy_parameters(),
     **cost_parameters(0.04, "σ₂ − p_g"),
-    "goal_kp": ScenarioParam(0.04, "centroid task K_p (PD)", "1/s²"),
-    "goal_kd": ScenarioParam(0.05, "centroid task K_d (PD)", "1/s"),
-    "spacing": ScenarioParam(4.0, "desired distance l between the agents", "m"),
-    "spacing_kp": ScenarioParam(1.0, "spacing task K_p", "1/s²"),
-    "spacing_kd": ScenarioParam(1.0, "spacing task K_d", "1/s"),
-    "T": ScenarioParam(10.0, "duration", "s"),
-    "dt": ScenarioParam(0.1, "time step Δt (explicit Euler)", "s"),
-    "tolerance": ScenarioParam(5.0, "success: centroid distance to goal at T within this", "m"),
+    "goal_kp": ScenarioParam(0.04, "centroid task K_p (PD)", "1/s²", minimum=0.0),
+    "goal_kd": ScenarioParam(0.05, "centroid task K_d (PD)", "1/s", minimum=0.0),
+    "spacing": ScenarioParam(4.0, "desired distance l between the agents", "m", positive=True),
+    "spacing_kp": ScenarioParam(1.0, "spacing task K_p", "1/s²", minimum=0.0),
+    "spacing_kd": ScenarioParam(1.0, "spacing task K_d", "1/s", minimum=0.0),
+    "T": ScenarioParam(10.0, "duration", "s", positive=True),
+    "dt": ScenarioParam(0.1, "time step Δt (explicit Euler)", "s", positive=True),
+    "tolerance": ScenarioParam(5.0, "success: centroid distance to goal at T within this", "m", positive=True),
     **sampling_parameters(),
 }
 
@@ -39,8 +51,12 @@ PARAMETERS = {
 def build(values: dict, controller: str) -> Setup:
     system = ns.compose([ns.models.unicycle(), ns.models.unicycle()], names=["agent1", "agent2"])
     obstacle = tasks.obstacle_distance(
-        system, centre=values["obstacle_centre"], radius=values["obstacle_radius"],
-        safe_distance=values["safe_distance"], threshold=values["threshold"], activation=values["activation"],
+        system,
+        centre=values["obstacle_centre"],
+        radius=values["obstacle_radius"],
+        safe_distance=values["safe_distance"],
+        threshold=values["threshold"],
+        activation=values["activation"],
         approach=values["approach"],
     )
     centroid = tasks.centroid(system, goal=values["goal"])
@@ -48,17 +64,31 @@ def build(values: dict, controller: str) -> Setup:
     goal_symbol = centroid.params["centroid.goal"].symbol
     running, terminal, cost_params = goal_costs(centroid.h - goal_symbol, obstacle, values)
     centroid_ctrl = level_controller(
-        controller, ns.PD(values["goal_kp"], values["goal_kd"], values["derivative"]), values,
-        running_cost=running, terminal_cost=terminal, cost_params=cost_params,
+        controller,
+        ns.PD(values["goal_kp"], values["goal_kd"], values["derivative"]),
+        values,
+        running_cost=running,
+        terminal_cost=terminal,
+        cost_params=cost_params,
     )
-    hierarchy = ns.Hierarchy(system, [
-        (obstacle, ns.PD(values["obstacle_kp"], values["obstacle_kd"], values["derivative"])),
-        (centroid, centroid_ctrl),
-        (spacing, ns.PD(values["spacing_kp"], values["spacing_kd"], values["derivative"])),
-    ], projector=values["projector"], damping=values["damping"], name="two_agents")
+    hierarchy = ns.Hierarchy(
+        system,
+        [
+            (obstacle, ns.PD(values["obstacle_kp"], values["obstacle_kd"], values["derivative"])),
+            (centroid, centroid_ctrl),
+            (spacing, ns.PD(values["spacing_kp"], values["spacing_kd"], values["derivative"])),
+        ],
+        projector=values["projector"],
+        damping=values["damping"],
+        name="two_agents",
+    )
     return Setup(
-        hierarchy=hierarchy, x0=np.array(values["start"]), T=values["T"], dt=values["dt"],
-        tolerance=values["tolerance"], goal_level="centroid",
+        hierarchy=hierarchy,
+        x0=np.array(values["start"]),
+        T=values["T"],
+        dt=values["dt"],
+        tolerance=values["tolerance"],
+        goal_level="centroid",
         obstacles=[(tuple(values["obstacle_centre"]), values["obstacle_radius"])],
         goal=tuple(values["goal"]),
         agent_positions=[system.group_index("position", a) for a in ("agent1", "agent2")],

@@ -19,7 +19,7 @@ step n (0-based: the n-th call of the controller since its reset) of the level w
 Every number depends on (S, ℓ, n, j, t, i) only, so the noise is the same whatever the number
 of threads, chunks or lanes. :func:`reference_normals` computes it with NumPy's own Philox (a
 trusted implementation of the generator) for tests; C code (``PHILOX_C``) is emitted into the
-lane kernel (:func:`nspi_sym.lanes.emit_fold_c` with ``philox=True``). The transcendental
+lane kernel (:func:`nspi_sym.codegen.lanes.emit_fold_c` with ``philox=True``). The transcendental
 functions come from the C library (glibc's libmvec in nspi_sym's own sampler), so two builds
 agree to a few ulps, not always to the bit.
 """

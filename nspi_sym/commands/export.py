@@ -37,9 +37,25 @@ def register(sub) -> None:
     p.set_defaults(func=main)
 
 
-def main(args) -> int:
-    from nspi_sym.codegen.export import export_scenario
+def export_scenario(scenario: str, controller: str, out_dir, overrides=None):
+    """Export ``scenario`` (a name of :mod:`nspi_sym.scenarios`) with ``controller`` and ``overrides``;
+    returns the project's path."""
+    from nspi_sym.codegen.export import export
 
+    setup = scenarios.get(scenario).build(controller, overrides)
+    return export(
+        setup.hierarchy,
+        controller,
+        out_dir,
+        x0=setup.x0,
+        T=setup.T,
+        dt=setup.dt,
+        params=setup.params,
+        method=setup.method,
+    )
+
+
+def main(args) -> int:
     if args.preset not in PRESETS:
         raise ConfigError(f"--preset {args.preset!r} must be one of {list(PRESETS)}")
     values = {**PRESETS[args.preset], **overrides(args)}

@@ -1,7 +1,7 @@
 """Export a controller designed in nspi_sym as a self-contained C99 project (no Python at run time).
 
     nspi_sym.export(hierarchy, "pd" | "pi" | "ilqr", out_dir, x0=..., T=..., dt=...)
-    nspi export SCENARIO --controller pd|pi|ilqr --out DIR      # the same for a scenario
+    nspi export SCENARIO --controller pd|pi|ilqr --out DIR      # a scenario (nspi_sym.commands.export)
 
 writes the project described in :mod:`.project`; ``make -C DIR`` builds ``DIR/example``, which
 runs the closed loop from x₀ and prints the trajectory as CSV. PD levels are part of the
@@ -55,24 +55,6 @@ def export(
     return write_project(d, level, out_dir)
 
 
-def export_scenario(scenario: str, controller: str, out_dir, overrides=None) -> Path:
-    """Export ``scenario`` (a name of :mod:`nspi_sym.scenarios`) with ``controller`` and ``overrides``."""
-    from ... import scenarios
-
-    setup = scenarios.get(scenario).build(controller, overrides)
-    return export(
-        setup.hierarchy,
-        controller,
-        out_dir,
-        x0=setup.x0,
-        T=setup.T,
-        dt=setup.dt,
-        params=setup.params,
-        method=setup.method,
-        seed=_seed_of(setup.hierarchy),
-    )
-
-
 def _seed_of(hierarchy) -> int:
     """The Philox seed of the hierarchy's PI level, if it has one, else 0."""
     for e in hierarchy.external_levels:
@@ -82,4 +64,4 @@ def _seed_of(hierarchy) -> int:
     return 0
 
 
-__all__ = ["KINDS", "LevelCode", "export", "export_scenario"]
+__all__ = ["KINDS", "LevelCode", "export"]

@@ -2,7 +2,7 @@
 
 The backward pass (Riccati recursion with the adjoint gradient and, with bounds, the box QP)
 and the forward pass (rollout with the feedback law and clamping) are the functions
-:class:`nspi_sym.ilqr.ILQRSolver` compiles, generated here by CasADi's code generator as
+:class:`nspi_sym.controllers.ilqr.ILQRSolver` compiles, generated here by CasADi's code generator as
 ``nspi_gen_ilqr_backward`` and ``nspi_gen_ilqr_forward``. ``templates/nspi_level_ilqr.c`` is
 the loop of :meth:`ILQRSolver.solve` / :meth:`ILQRSolver.iterate`: the same Levenberg–Marquardt
 schedule (initial, factor, minimum, maximum, decrease/increase step), backtracking line
@@ -27,7 +27,7 @@ def _renamed(fn: ca.Function, name: str) -> ca.Function:
 
 
 def ilqr_level(d: Design) -> LevelCode:
-    from ...ilqr import _backward_function, _forward_function
+    from ...controllers.ilqr.passes import backward_function, forward_function
 
     h = d.hierarchy
     level = h.external_levels[0]
@@ -41,8 +41,8 @@ def ilqr_level(d: Design) -> LevelCode:
     prob = policy.problem(d.method)
     H = ctrl.horizon
     box = policy.bounds is not None and ctrl.bounds_mode == "box"
-    backward = _renamed(_backward_function(prob, H, box), "nspi_gen_ilqr_backward")
-    forward = _renamed(_forward_function(prob, H), "nspi_gen_ilqr_forward")
+    backward = _renamed(backward_function(prob, H, box), "nspi_gen_ilqr_backward")
+    forward = _renamed(forward_function(prob, H), "nspi_gen_ilqr_forward")
     nu = h.system.nu
     lo, hi = (np.full(nu, -np.inf), np.full(nu, np.inf)) if policy.bounds is None else policy.bounds
     reg, ls = ctrl.regularisation, ctrl.line_search

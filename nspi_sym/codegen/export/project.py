@@ -29,7 +29,6 @@ import numpy as np
 
 from ...errors import ConfigError
 from ...hierarchy import Hierarchy
-from ...simulate import _number
 from .functions import generate_c, hierarchy_functions, work_sizes
 
 KINDS = ("pd", "pi", "ilqr")
@@ -109,7 +108,7 @@ def check_design(hierarchy, controller: str, *, x0, T, dt, params=None, seed=0, 
             )
     if method not in ("euler", "rk4"):
         raise ConfigError(f"method={method!r} must be 'euler' or 'rk4'")
-    T, dt = _number(T, "T"), _number(dt, "dt")
+    T, dt = _seconds(T, "T"), _seconds(dt, "dt")
     if not (np.isfinite(dt) and dt > 0):
         raise ConfigError(f"dt={dt!r} must be a finite number > 0 (s)")
     if not (np.isfinite(T) and T >= dt):
@@ -127,6 +126,12 @@ def check_design(hierarchy, controller: str, *, x0, T, dt, params=None, seed=0, 
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**64:
         raise ConfigError(f"seed={seed!r} must be an integer in [0, 2⁶⁴)")
     return Design(hierarchy, x, T, dt, p, method, int(seed), n_steps)
+
+
+def _seconds(value, what: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
+        raise ConfigError(f"{what}={value!r} must be a number (s)")
+    return float(value)
 
 
 def model_files(d: Design, level: LevelCode, sizes: dict[str, int]) -> tuple[str, str]:

@@ -1,4 +1,4 @@
-/* nspi_level_ilqr.c: the iLQR level (nspi_sym.ilqr.ILQRPolicy / ILQRSolver.solve).
+/* nspi_level_ilqr.c: the iLQR level (nspi_sym.controllers.ilqr.ILQRPolicy / ILQRSolver.solve).
  *
  * Per control step: start (rollout of the warm start U clamped to the bounds; its cost J),
  * then iterations of: backward pass (μ grows by the factor until Q_uu + μI is definite; stop

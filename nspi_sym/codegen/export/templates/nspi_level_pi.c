@@ -1,4 +1,4 @@
-/* nspi_level_pi.c: the path-integral level (nspi_sym.path_integral with rng="philox").
+/* nspi_level_pi.c: the path-integral level (nspi_sym.controllers.path_integral with rng="philox").
  *
  * Per control step n from state x: H rollout steps (shrinking: N − n; else the fixed horizon)
  * in blocks of NSPI_PI_BLOCK; samples in chunks of NSPI_PI_CHUNK, each chunk rolled out block

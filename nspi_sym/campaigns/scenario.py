@@ -1,0 +1,344 @@
+"""Scenarios: named, parameterised problem set-ups that the CLI and campaigns run.
+
+A :class:`Scenario` declares its parameters (name, default, unit, doc) and a ``build``
+function that turns parameter values and a controller kind ("pd", "pi", "ilqr") into a
+:class:`Setup`: the hierarchy, the start state, the horizon and what counts as success.
+The paper's scenarios live in ``examples/scenarios/`` (installed as ``nspi_sym.scenarios``).
+"""
+
+from __future__ import annotations
+
+import ast
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from ..controllers.ilqr import ILQR
+from ..controllers.path_integral import PathIntegral
+from ..controllers.pd import PD
+from ..errors import ConfigError
+from ..hierarchy import Hierarchy
+from ..params import parameter
+from ..simulate import check_run
+
+CONTROLLERS = ("pd", "pi", "ilqr")
+MAX_WEIGHT = 1e12  # cost weights above this overflow the rollouts' costs (‖e‖² ~ 1e3, summed over 1e5 steps)
+MAX_SAMPLES = 10**9  # 10⁹ rollouts need ≥ 12 GB for their costs and first-step noise alone
+MAX_STEPS = 10**7  # rollout horizons, in steps
+
+
+@dataclass(frozen=True)
+class ScenarioParam:
+    """One scenario parameter: its default (which fixes its type), unit and meaning.
+
+    ``minimum``/``maximum`` bound a number (or every entry of a list) inclusively; ``positive``
+    requires it to be > 0. They are checked with the type, before anything is built.
+    """
+
+    default: object
+    doc: str
+    unit: str = ""
+    choices: tuple | None = None
+    minimum: float | None = None
+    maximum: float | None = None
+    positive: bool = False
+
+    def check(self, name: str, value):
+        """``value`` converted to this parameter's type and checked against its range, or a clear :class:`ConfigError`."""
+        out = self._typed(name, value)
+        numbers = out if isinstance(out, list) else [out] if isinstance(out, (int, float)) else []
+        unit = f" {self.unit}" if self.unit else ""
+        for v in numbers:
+            if isinstance(v, bool):
+                continue
+            if self.positive and not v > 0:
+                raise ConfigError(f"parameter {name!r} = {value!r} must be > 0{unit} ({self.doc})")
+            if self.minimum is not None and v < self.minimum:
+                raise ConfigError(f"parameter {name!r} = {value!r} must be >= {self.minimum:g}{unit} ({self.doc})")
+            if self.maximum is not None and v > self.maximum:
+                raise ConfigError(
+                    f"parameter {name!r} = {value!r} is above its limit {self.maximum:g}{unit} ({self.doc}); "
+                    f"larger values overflow or cannot run on one machine"
+                )
+        return out
+
+    def _typed(self, name: str, value):
+        d = self.default
+        if self.choices is not None and value not in self.choices:
+            raise ConfigError(f"parameter {name!r} = {value!r} must be one of {list(self.choices)}")
+        if isinstance(d, bool):
+            if isinstance(value, bool) or value in (0, 1):
+                return bool(value)
+            raise ConfigError(f"parameter {name!r} must be True or False, got {value!r}")
+        if isinstance(d, int):
+            if isinstance(value, (int, np.integer)) and not isinstance(value, bool):
+                return int(value)
+            if isinstance(value, float) and value.is_integer():
+                return int(value)
+            raise ConfigError(f"parameter {name!r} must be an integer, got {value!r}")
+        if isinstance(d, float):
+            if isinstance(value, (int, float, np.number)) and not isinstance(value, bool) and np.isfinite(value):
+                return float(value)
+            raise ConfigError(f"parameter {name!r} must be a finite number, got {value!r}")
+        if isinstance(d, str):
+            if isinstance(value, str):
+                return value
+            raise ConfigError(f"parameter {name!r} must be a string, got {value!r}")
+        if isinstance(d, (list, tuple)):
+            if not isinstance(value, (list, tuple)) or len(value) != len(d):
+                raise ConfigError(
+                    f"parameter {name!r} must be a list of {len(d)} numbers like {list(d)}, got {value!r}"
+                )
+            try:
+                out = [float(v) for v in value]
+            except (TypeError, ValueError):
+                raise ConfigError(f"parameter {name!r} must be a list of numbers, got {value!r}") from None
+            if not all(np.isfinite(out)):
+                raise ConfigError(f"parameter {name!r} must be finite, got {value!r}")
+            return out
+        return value
+
+
+@dataclass
+class Setup:
+    """Everything needed to simulate one scenario with one controller kind."""
+
+    hierarchy: Hierarchy
+    x0: np.ndarray
+    T: float
+    dt: float
+    tolerance: float  # m: success when the goal task's error at T is within it (and no collision)
+    goal_level: str  # name of the task whose error decides success
+    obstacles: list[tuple[tuple[float, float], float]] = field(default_factory=list)  # (centre, radius), m
+    goal: tuple[float, float] | None = None
+    agent_positions: list[list[int]] = field(default_factory=list)  # state indices of each agent's (px, py)
+    params: dict = field(default_factory=dict)  # hierarchy parameter overrides
+    method: str = "euler"
+    spacing_pairs: list[tuple[int, int]] = field(default_factory=list)  # agent index pairs to report distances of
+    # Optional casadi.Function x -> (2 × P) planar points drawn joined by lines (an arm's base,
+    # joints and end effector) in plots and animations; the path of its last point is drawn.
+    chain: object = None
+
+
+@dataclass
+class Scenario:
+    """A named scenario: ``build(values, controller) -> Setup``."""
+
+    name: str
+    description: str
+    parameters: dict[str, ScenarioParam]
+    build_fn: Callable[[dict, str], Setup]
+
+    def values(self, overrides: Mapping[str, object] | None = None) -> dict:
+        """Defaults with ``overrides`` applied, each checked against its declared type."""
+        overrides = dict(overrides or {})
+        unknown = sorted(set(overrides) - set(self.parameters))
+        if unknown:
+            raise ConfigError(
+                f"scenario {self.name!r} has no parameter(s) {unknown}; valid names: {sorted(self.parameters)}"
+            )
+        out = {
+            k: (list(p.default) if isinstance(p.default, (list, tuple)) else p.default)
+            for k, p in self.parameters.items()
+        }
+        for k, v in overrides.items():
+            out[k] = self.parameters[k].check(k, v)
+        return out
+
+    def build(self, controller: str = "pd", overrides: Mapping[str, object] | None = None) -> Setup:
+        if controller not in CONTROLLERS:
+            raise ConfigError(f"controller {controller!r} is not one of {list(CONTROLLERS)}")
+        setup = self.build_fn(self.values(overrides), controller)
+        # everything a trial needs, checked now: a bad value fails before the first trial starts
+        check_run(setup.hierarchy, setup.x0, setup.T, setup.dt, setup.method, setup.params)
+        return setup
+
+    def describe(self) -> dict:
+        return {
+            "name": self.name,
+            "description": self.description,
+            "parameters": {
+                k: {
+                    "value": p.default if not isinstance(p.default, tuple) else list(p.default),
+                    "unit": p.unit,
+                    "doc": p.doc,
+                }
+                for k, p in self.parameters.items()
+            },
+        }
+
+
+def parse_assignment(text: str) -> tuple[str, object]:
+    """Parse ``NAME=VALUE`` with VALUE a Python literal (number, list, True/False, string).
+
+    Values are read with :func:`ast.literal_eval`, never evaluated as code; a bare word that
+    is not a literal is taken as a string.
+    """
+    if "=" not in text:
+        raise ConfigError(f"--set {text!r}: expected NAME=VALUE, e.g. --set goal=[40,0]")
+    name, raw = text.split("=", 1)
+    name, raw = name.strip(), raw.strip()
+    if not name:
+        raise ConfigError(f"--set {text!r}: the name before '=' is empty")
+    try:
+        value = ast.literal_eval(raw)
+    except (ValueError, SyntaxError):
+        if raw.replace("_", "").replace("-", "").isalnum():
+            value = raw
+        else:
+            raise ConfigError(f"--set {name}: {raw!r} is not a literal (number, list, True/False or a word)") from None
+    return name, value
+
+
+def level_controller(kind: str, pd: PD, values: dict, running_cost: ca.SX, terminal_cost: ca.SX | None, cost_params=()):
+    """The controller of a scenario's optimised level for ``kind``.
+
+    ``pd`` is its PD controller; the path-integral and iLQR controllers minimise the scenario's
+    running cost L(x) and terminal cost φ(x) with the scenario's sampling/solver values
+    (samples, noise_variance, alpha, horizon, importance_sampling, block...).
+    """
+    if kind == "pd":
+        return pd
+    if kind == "pi":
+        return PathIntegral(
+            samples=values["samples"],
+            noise_variance=values["noise_variance"],
+            alpha=values["alpha"],
+            running_cost=running_cost,
+            terminal_cost=terminal_cost,
+            horizon=None if values["horizon"] == 0 else values["horizon"],
+            importance_sampling=values["importance_sampling"],
+            task_space=values.get("task_space", False),
+            params=cost_params,
+            threads=values.get("threads") or None,
+        )
+    if kind == "ilqr":
+        return ILQR(
+            horizon=values["ilqr_horizon"],
+            alpha=values["alpha"],
+            running_cost=running_cost,
+            terminal_cost=terminal_cost,
+            max_iterations=values["ilqr_max_iterations"],
+            params=cost_params,
+            initial_noise=values.get("ilqr_initial_noise", 0.0),
+        )
+    raise ConfigError(f"controller {kind!r} is not one of {list(CONTROLLERS)}")
+
+
+def goal_costs(error: ca.SX, obstacle, values: dict):
+    """Running and terminal costs of a goal level and their parameters.
+
+    L = w ‖e‖² + w_c Σ_i max(0, d_on − d_i)², φ = w_T ‖e‖², with w = ``cost_weight``,
+    w_T = ``terminal_weight`` (the paper's φ = L(x_T) when w_T = w and w_c = 0) and
+    w_c = ``clearance_weight`` penalising rollouts that enter the obstacle task's activation
+    zone (d_i < d_on, the obstacle task's threshold). Returns (L, φ, [parameters]).
+    """
+
+    w = parameter("cost.weight", values["cost_weight"])
+    w_T = parameter("cost.terminal_weight", values["terminal_weight"])
+    w_c = parameter("cost.clearance_weight", values["clearance_weight"])
+    d_on = obstacle.params[f"{obstacle.name}.threshold"].symbol
+    intrusion = ca.fmax(0, d_on - obstacle.h)
+    running = w.symbol * ca.sumsqr(error) + w_c.symbol * ca.sumsqr(intrusion)
+    terminal = w_T.symbol * ca.sumsqr(error)
+    return running, terminal, [w, w_T, w_c]
+
+
+def obstacle_parameters(
+    centre=(20.0, 0.0),
+    radius: float = 8.0,
+    safe_distance: float = 12.0,
+    threshold: float = 10.0,
+    approach: str = "heading",
+    kp: float = 3.0,
+    kd: float = 0.0,
+) -> dict[str, ScenarioParam]:
+    """The obstacle task's parameters (defaults: the paper's scenarios)."""
+    return {
+        "obstacle_centre": ScenarioParam(list(centre), "obstacle centre c", "m"),
+        "obstacle_radius": ScenarioParam(radius, "obstacle radius r", "m", positive=True),
+        "safe_distance": ScenarioParam(safe_distance, "desired distance σ₁,d from the centre", "m", positive=True),
+        "threshold": ScenarioParam(
+            threshold, "obstacle task active within this distance (and moving toward it)", "m", positive=True
+        ),
+        "activation": ScenarioParam("hard", "obstacle task activation", choices=("hard", "smooth")),
+        "approach": ScenarioParam(
+            approach,
+            "'moving toward the obstacle' tested on the heading (reference code) or the velocity (safe when reversing)",
+            choices=("heading", "velocity"),
+        ),
+        "obstacle_kp": ScenarioParam(kp, "obstacle task K_p", "1/s²", minimum=0.0),
+        "obstacle_kd": ScenarioParam(kd, "obstacle task K_d", "1/s", minimum=0.0),
+    }
+
+
+def hierarchy_parameters(damping: float = 0.0) -> dict[str, ScenarioParam]:
+    """How the hierarchy is built: PD error rate, pseudo-inverse damping, projector."""
+    return {
+        "derivative": ScenarioParam("analytic", "PD error rate", choices=("analytic", "finite_difference")),
+        "damping": ScenarioParam(
+            damping, "pseudo-inverse damping μ (0 = exact rank-revealing, the paper's)", minimum=0.0, maximum=1e6
+        ),
+        "projector": ScenarioParam("successive", "null-space projector", choices=("successive", "augmented")),
+    }
+
+
+def cost_parameters(weight: float, error: str = "e") -> dict[str, ScenarioParam]:
+    """The goal level's cost weights used by :func:`goal_costs` (defaults: the paper's φ = L(x_T))."""
+    return {
+        "cost_weight": ScenarioParam(
+            weight, f"running cost L = w‖{error}‖²", "1/(m² s)", minimum=0.0, maximum=MAX_WEIGHT
+        ),
+        "terminal_weight": ScenarioParam(
+            weight,
+            "terminal cost φ = w_T‖e‖² (w_T = cost_weight: the paper's φ = L(x_T))",
+            "1/m²",
+            minimum=0.0,
+            maximum=MAX_WEIGHT,
+        ),
+        "clearance_weight": ScenarioParam(
+            0.0,
+            "running cost + w_c Σ max(0, threshold − d_i)²: rollouts entering the obstacle zone",
+            "1/(m² s)",
+            minimum=0.0,
+            maximum=MAX_WEIGHT,
+        ),
+    }
+
+
+def sampling_parameters(
+    samples: int = 10_000, noise_variance: float = 0.1, alpha: float = 10.0, horizon: int = 0, task_space: bool = False
+) -> dict[str, ScenarioParam]:
+    """The parameters every scenario with a path-integral / iLQR level shares."""
+    return {
+        "samples": ScenarioParam(
+            samples, "path integral: Monte Carlo samples M per control step", minimum=1, maximum=MAX_SAMPLES
+        ),
+        "noise_variance": ScenarioParam(
+            noise_variance, "path integral: noise variance ŝ² (ŝ = diffusion coefficient)", positive=True, maximum=1e6
+        ),
+        "alpha": ScenarioParam(
+            alpha, "control cost weight α of (α/2)‖ũ‖²; λ = α ŝ²", positive=True, maximum=MAX_WEIGHT
+        ),
+        "horizon": ScenarioParam(
+            horizon,
+            "path integral: rollout steps H; 0 = shrinking horizon to T (the paper's)",
+            "steps",
+            minimum=0,
+            maximum=MAX_STEPS,
+        ),
+        "importance_sampling": ScenarioParam(False, "path integral: sample around the warm-started nominal input"),
+        "task_space": ScenarioParam(
+            task_space,
+            "path integral: act only in the row space of the level's task "
+            "(u_k = Λ⁺Λ v), leaving the rest to the levels below",
+        ),
+        "threads": ScenarioParam(0, "path integral: sampler threads (0 = all cores)", minimum=0, maximum=4096),
+        "ilqr_horizon": ScenarioParam(100, "iLQR: receding horizon H", "steps", minimum=1, maximum=MAX_STEPS),
+        "ilqr_max_iterations": ScenarioParam(20, "iLQR: iterations per control step", minimum=1, maximum=100_000),
+        "ilqr_initial_noise": ScenarioParam(
+            0.0, "iLQR: std of the noise in the first initial guess (0 = zeros)", minimum=0.0, maximum=1e6
+        ),
+    }
