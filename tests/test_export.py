@@ -168,6 +168,14 @@ def test_status_codes(pd_project):
     got = np.zeros(2)
     assert lib.lib.nspi_controller_get_param(c, b"goal.goal", _ptr(got), 2) == 0
     np.testing.assert_array_equal(got, [40.0, 0.0])  # the failed calls changed nothing
+    # the scenario's names (nspi show) are aliases of the parameters they set
+    assert lib.lib.nspi_controller_set_param(c, b"goal", _ptr(np.array([30.0, 5.0])), 2) == 0
+    assert lib.lib.nspi_controller_get_param(c, b"goal.goal", _ptr(got), 2) == 0
+    np.testing.assert_array_equal(got, [30.0, 5.0])
+    kp = np.zeros(1)
+    assert lib.lib.nspi_controller_get_param(c, b"obstacle_kp", _ptr(kp), 1) == 0 and kp[0] == 3.0
+    assert lib.lib.nspi_controller_set_param(c, b"samples", _ptr(kp), 1) == -3  # structural: no alias
+    assert lib.lib.nspi_controller_set_param(c, b"goal", _ptr(np.array([40.0, 0.0])), 2) == 0
     status, u = lib.step(c, 0.0, [0.0, np.inf, 1.0, 0.0], 2)
     assert status == -4
     status, _ = lib.step(c, math.nan, [0.0, 0.0, 1.0, 0.0], 2)
@@ -191,6 +199,10 @@ def test_bad_export_arguments(tmp_path):
         export(h, "pd", tmp_path, x0=[0.0, 0.0, 1.0], T=1.0, dt=0.01)
     with pytest.raises(ns.ConfigError, match="unknown parameter"):
         export(h, "pd", tmp_path, x0=setup.x0, T=1.0, dt=0.01, params={"goal.gaol": [1.0, 2.0]})
+    with pytest.raises(ns.ConfigError, match="aliases: 'g' -> 'nope', which is not a parameter"):
+        export(h, "pd", tmp_path, x0=setup.x0, T=1.0, dt=0.01, aliases={"g": "nope"})
+    with pytest.raises(ns.ConfigError, match="'goal.goal' is already the name of another parameter"):
+        export(h, "pd", tmp_path, x0=setup.x0, T=1.0, dt=0.01, aliases={"goal.goal": "obstacle.centre"})
     pi = scenarios.get("single-agent").build("pi").hierarchy
     with pytest.raises(ns.ConfigError, match="controller='pd' but level"):
         export(pi, "pd", tmp_path, x0=setup.x0, T=1.0, dt=0.01)

@@ -9,8 +9,10 @@ parameters. An exported PI level draws the Philox noise of ``PathIntegral(rng="p
 
 from __future__ import annotations
 
+import numpy as np
+
 from nspi_sym import scenarios
-from nspi_sym.errors import ConfigError
+from nspi_sym.errors import ConfigError, NspiError
 
 from ._common import add_set_option, overrides
 
@@ -39,10 +41,12 @@ def register(sub) -> None:
 
 def export_scenario(scenario: str, controller: str, out_dir, overrides=None):
     """Export ``scenario`` (a name of :mod:`nspi_sym.scenarios`) with ``controller`` and ``overrides``;
-    returns the project's path."""
+    returns the project's path. The scenario's parameter names that set one run-time parameter
+    become aliases of it (:func:`scenario_aliases`)."""
     from nspi_sym.codegen.export import export
 
-    setup = scenarios.get(scenario).build(controller, overrides)
+    scen = scenarios.get(scenario)
+    setup = scen.build(controller, overrides)
     return export(
         setup.hierarchy,
         controller,
@@ -52,7 +56,39 @@ def export_scenario(scenario: str, controller: str, out_dir, overrides=None):
         dt=setup.dt,
         params=setup.params,
         method=setup.method,
+        aliases=scenario_aliases(scen, controller, overrides, setup.hierarchy),
     )
+
+
+def scenario_aliases(scen, controller: str, overrides, hierarchy) -> dict[str, str]:
+    """Scenario parameter name -> the hierarchy parameter it sets.
+
+    Each numeric scenario parameter is perturbed (+0.125 on every entry) and the scenario
+    rebuilt: when the hierarchy has the same parameters and exactly one of them changed, to the
+    perturbed value, the scenario name is an alias of that parameter (``goal`` -> ``goal.goal``,
+    ``goal_kp`` -> ``goal.kp``). Parameters that change the structure (activation, horizon,
+    samples, ...) or several values at once have no alias: they need a new export.
+    """
+    values = scen.values(overrides)
+    base = {par.name: par.default for par in hierarchy.params}
+    out = {}
+    for name, spec in scen.parameters.items():
+        value = values[name]
+        if isinstance(spec.default, bool) or not isinstance(spec.default, (float, list, tuple)):
+            continue
+        moved = (np.asarray(value, dtype=float) + 0.125).tolist()
+        try:
+            other = scen.build(controller, {**(overrides or {}), name: moved}).hierarchy
+        except NspiError:
+            continue
+        changed = [par for par in other.params if par.name in base and not np.array_equal(par.default, base[par.name])]
+        if (
+            set(other.params.names) == set(base)
+            and len(changed) == 1
+            and np.array_equal(changed[0].default, np.atleast_1d(moved))
+        ):
+            out[name] = changed[0].name
+    return out
 
 
 def main(args) -> int:

@@ -29,6 +29,7 @@ def export(
     params=None,
     seed: int | None = None,
     method: str = "euler",
+    aliases=None,
 ) -> Path:
     """Write the C project of ``hierarchy`` into ``out_dir`` and return its path.
 
@@ -37,11 +38,13 @@ def export(
     start state), ``T`` and ``dt`` (s; T = N·dt) and ``params`` (overrides by name) become the
     library's defaults (``nspi_options_default``, ``nspi_p_default``); ``seed`` is word 0 of a
     PI level's Philox key (default: the PathIntegral's ``seed``, else 0). ``method``
-    ("euler" or "rk4") is the example's plant integrator.
+    ("euler" or "rk4") is the example's plant integrator. ``aliases`` maps other names (e.g. a
+    scenario's parameter names, as ``nspi show`` lists them) to parameters of the hierarchy;
+    ``nspi_controller_set_param`` accepts both.
     """
     if seed is None and isinstance(hierarchy, Hierarchy):
         seed = _seed_of(hierarchy)
-    d = check_design(hierarchy, controller, x0=x0, T=T, dt=dt, params=params, seed=seed, method=method)
+    d = check_design(hierarchy, controller, x0=x0, T=T, dt=dt, params=params, seed=seed, method=method, aliases=aliases)
     if controller == "pd":
         level = LevelCode()
     elif controller == "pi":

@@ -48,6 +48,7 @@ class Design:
     method: str
     seed: int
     n_steps: int
+    aliases: dict = field(default_factory=dict)  # other name -> hierarchy parameter name (set_param accepts both)
 
 
 @dataclass
@@ -80,7 +81,7 @@ def c_array(values) -> str:
     return "{" + ", ".join(values or ["0.0"]) + "}"
 
 
-def check_design(hierarchy, controller: str, *, x0, T, dt, params=None, seed=0, method="euler") -> Design:
+def check_design(hierarchy, controller: str, *, x0, T, dt, params=None, seed=0, method="euler", aliases=None) -> Design:
     """The checked export arguments (clear :class:`ConfigError` for each bad one)."""
     if not isinstance(hierarchy, Hierarchy):
         raise ConfigError(f"export() needs a Hierarchy, got {type(hierarchy).__name__}")
@@ -125,7 +126,15 @@ def check_design(hierarchy, controller: str, *, x0, T, dt, params=None, seed=0, 
     p = hierarchy.parameter_vector(values)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**64:
         raise ConfigError(f"seed={seed!r} must be an integer in [0, 2⁶⁴)")
-    return Design(hierarchy, x, T, dt, p, method, int(seed), n_steps)
+    aliases = dict(aliases or {})
+    for alias, target in aliases.items():
+        if target not in hierarchy.params:
+            raise ConfigError(
+                f"aliases: {alias!r} -> {target!r}, which is not a parameter; they are {hierarchy.params.names}"
+            )
+        if alias in hierarchy.params and alias != target:
+            raise ConfigError(f"aliases: {alias!r} is already the name of another parameter")
+    return Design(hierarchy, x, T, dt, p, method, int(seed), n_steps, aliases)
 
 
 def _seconds(value, what: str) -> float:
@@ -144,7 +153,7 @@ def model_files(d: Design, level: LevelCode, sizes: dict[str, int]) -> tuple[str
         "NSPI_NMEM": h.n_mem,
         "NSPI_NV": h.n_v,
         "NSPI_NP": h.params.size,
-        "NSPI_NPARAMS": len(h.params),
+        "NSPI_NPARAMS": len(h.params) + sum(a != t for a, t in d.aliases.items()),
         "NSPI_DT": c_double(d.dt),
         "NSPI_T0": "0.0",
         "NSPI_T_FINAL": c_double(d.T),
@@ -180,9 +189,14 @@ def model_files(d: Design, level: LevelCode, sizes: dict[str, int]) -> tuple[str
     ]
     header = "\n".join(lines)
     table, off = [], 0
+    where = {}
     for par in h.params:
         table.append(f"    {{{c_string(par.name)}, {off}, {par.size}}},")
+        where[par.name] = (off, par.size)
         off += par.size
+    for alias, target in d.aliases.items():
+        if alias != target:
+            table.append(f"    {{{c_string(alias)}, {where[target][0]}, {where[target][1]}}},  /* = {target} */")
     if not table:
         table.append('    {"", 0, 0},')
     source = "\n".join(

@@ -6,7 +6,7 @@
  *
  *   nspi_options opt;  nspi_options_default(&opt);
  *   nspi_controller *c = nspi_controller_new(&opt);
- *   nspi_controller_set_param(c, "goal.goal", goal, 2);        // names as in `nspi show`
+ *   nspi_controller_set_param(c, "goal", goal, 2);   // a scenario's name (`nspi show`) or "goal.goal"
  *   while (running) { read x; nspi_controller_step(c, t, x, u); apply u; }
  *   nspi_controller_free(c);
  */
