@@ -165,6 +165,27 @@ class LevelTerms:
     external_slice: slice | None = None  # where its v_k sits in v
 
 
+def _check_metric(metric, system: ControlAffineSystem) -> ca.SX | None:
+    """``metric`` as an SX n_u × n_u matrix of the state and parameters, or a :class:`ConfigError`."""
+    if metric is None:
+        return None
+    if isinstance(metric, ca.MX):
+        raise ConfigError(
+            "metric is an MX expression; give an SX matrix of the system's state (e.g. robot.mass_matrix())"
+        )
+    try:
+        W = ca.SX(metric)
+    except Exception:
+        raise ConfigError(f"metric must be an SX n_u × n_u matrix, got {type(metric).__name__}") from None
+    if W.shape != (system.nu, system.nu):
+        raise ConfigError(
+            f"metric has shape {W.shape}; the system has n_u = {system.nu} inputs, give {system.nu}×{system.nu}"
+        )
+    if ca.depends_on(W, system.u):
+        raise ConfigError("metric depends on the input u; it must be a function of the state (and parameters) only")
+    return W
+
+
 class Hierarchy:
     """A strict-priority task hierarchy on ``system``.
 
@@ -175,6 +196,13 @@ class Hierarchy:
     projector : "successive" (the paper's) or "augmented"; see the module docstring.
     damping : μ ≥ 0 of the damped pseudo-inverse; 0 selects the exact rank-revealing one.
     rank_tol : relative threshold below which a row counts as dependent (rank-revealing form).
+    metric : optional SX n_u × n_u matrix W(x), symmetric positive definite: every pseudo-inverse
+        becomes W⁻¹-weighted, Λ⁺_W = W Λᵀ(Λ W Λᵀ)⁻¹, so each level's input is the one of least
+        uᵀ W⁻¹ u (see :class:`~nspi_sym.linalg.PseudoInverse`). For a torque-controlled robot
+        (Λ = J M⁻¹) pass ``metric=robot.mass_matrix()``: the levels then use Khatib's dynamically
+        consistent inverse and null-space projectors. Without it the torque of least norm drives
+        the light joints of a redundant arm hard (the Panda diverges). Strict priority holds
+        either way.
     """
 
     def __init__(
@@ -185,6 +213,7 @@ class Hierarchy:
         damping: float = 0.0,
         rank_tol: float = 1e-9,
         name: str = "hierarchy",
+        metric: ca.SX | None = None,
     ):
         if not isinstance(system, ControlAffineSystem):
             raise ConfigError(f"system must be a ControlAffineSystem, got {type(system).__name__}")
@@ -194,6 +223,7 @@ class Hierarchy:
             raise ConfigError(f"damping={damping!r} must be a finite number >= 0")
         if not (0 < rank_tol < 1):
             raise ConfigError(f"rank_tol={rank_tol!r} must be in (0, 1)")
+        self.metric = _check_metric(metric, system)
         levels = [_as_level(lv, i) for i, lv in enumerate(levels)]
         if not levels:
             raise ConfigError("a hierarchy needs at least one level")
@@ -210,12 +240,20 @@ class Hierarchy:
             raise ConfigError(f"task names must be unique within a hierarchy, got {names}")
         for lv in levels:
             self.params.merge(lv.task.params)
+        if self.metric is not None:
+            known = {s.element_hash() for s in ca.symvar(system.x)} | {s.element_hash() for s in self.params.symbols()}
+            foreign = [str(s) for s in ca.symvar(self.metric) if s.element_hash() not in known]
+            if foreign:
+                raise ConfigError(
+                    f"metric uses symbols {foreign} that are neither the system's state nor a declared parameter; "
+                    f"build it from the system's symbols (e.g. robot.mass_matrix() of the robot the system came from)"
+                )
         self.levels: list[LevelTerms] = []
         self._build(levels)
 
     # ------------------------------------------------------------------ build
     def _pinv(self, A) -> PseudoInverse:
-        return PseudoInverse(A, self.damping, self.rank_tol)
+        return PseudoInverse(A, self.damping, self.rank_tol, self.metric)
 
     def _build(self, levels: list[Level]) -> None:
         system = self.system

@@ -69,18 +69,32 @@ class PseudoInverse:
 
     ``damping`` = 0: the exact Moore–Penrose inverse by Greville's recursion
     (:func:`pinv_rank_revealing`), which is formed as a matrix.
+
+    ``metric`` = W (n × n, symmetric positive definite, e.g. the mass matrix M(q) of a
+    torque-controlled robot): the W⁻¹-weighted inverse, whose A⁺ b is the least-squares
+    solution of A x = b of least xᵀ W⁻¹ x: A⁺_W = W Aᵀ (A W Aᵀ)⁻¹ for full row rank (with
+    damping W Aᵀ (A W Aᵀ + μ² I)⁻¹; exact, L (A L)⁺ with W = L Lᵀ, rank-revealing). With
+    A = J M⁻¹ and W = M this is Khatib's dynamically consistent inverse, A⁺_M = Jᵀ(J M⁻¹ Jᵀ)⁻¹,
+    and I − A⁺_M A the dynamically consistent null-space projector. A A⁺_W A = A still holds,
+    so strict priority does; I − A⁺_W A is a projector orthogonal in the W⁻¹ inner product.
     """
 
-    def __init__(self, A: ca.SX, damping: float = 0.0, rank_tol: float = 1e-9):
+    def __init__(self, A: ca.SX, damping: float = 0.0, rank_tol: float = 1e-9, metric: ca.SX | None = None):
         self.A = A
         self.damping = float(damping)
+        self.metric = metric
         self._matrix: ca.SX | None = None
         self._factor: list[list[Any]] | None = None
+        # W Aᵀ (n × m), the right factor of every form; W = I without a metric
+        self._WAt = A.T if metric is None else ca.mtimes(metric, A.T)
         if self.damping > 0:
             m = A.size1()
-            self._factor = _cholesky(ca.mtimes(A, A.T) + self.damping**2 * ca.SX.eye(m), self.damping**2)
-        else:
+            self._factor = _cholesky(ca.mtimes(A, self._WAt) + self.damping**2 * ca.SX.eye(m), self.damping**2)
+        elif metric is None:
             self._matrix = pinv_rank_revealing(A, rank_tol)
+        else:  # W = L Lᵀ: A⁺_W = L (A L)⁺, the W⁻¹-weighted minimum-norm least-squares inverse
+            L = _lower_matrix(_cholesky(metric, _TINY))
+            self._matrix = ca.mtimes(L, pinv_rank_revealing(ca.mtimes(A, L), rank_tol))
 
     def apply(self, b: ca.SX) -> ca.SX:
         """A⁺ b for an m × c ``b``."""
@@ -89,7 +103,7 @@ class PseudoInverse:
             return ca.mtimes(self._matrix, b)
         if self.A.size1() == 0:
             return ca.SX(self.A.size2(), b.size2())
-        return ca.mtimes(self.A.T, _cholesky_solve(self._factor, b))
+        return ca.mtimes(self._WAt, _cholesky_solve(self._factor, b))
 
     @property
     def matrix(self) -> ca.SX:
@@ -99,7 +113,7 @@ class PseudoInverse:
                 self._matrix = ca.SX(self.A.size2(), 0)
             else:
                 assert self._factor is not None  # damped form: the factor is built in __init__
-                self._matrix = _cholesky_solve(self._factor, self.A).T
+                self._matrix = _cholesky_solve(self._factor, self._WAt.T).T
         return self._matrix
 
 
@@ -119,6 +133,16 @@ def _cholesky(M: ca.SX, floor: float) -> list[list]:
         for i in range(j + 1, m):
             L[i][j] = (M[i, j] - sum((L[i][k] * L[j][k] for k in range(j)), ca.SX(0))) / L[j][j]
     return L
+
+
+def _lower_matrix(L: list[list]) -> ca.SX:
+    """The rows of :func:`_cholesky`'s factor as an SX lower-triangular matrix."""
+    m = len(L)
+    out = ca.SX(m, m)
+    for i, row in enumerate(L):
+        for j, v in enumerate(row):
+            out[i, j] = v
+    return out
 
 
 def _cholesky_solve(L: list[list], B: ca.SX) -> ca.SX:

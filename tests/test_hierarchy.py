@@ -810,3 +810,37 @@ def test_smooth_rows_without_shared_inputs_keep_the_plain_blend():
         x = two_agent_state(rng)
         new, old = f(x, np.zeros(h.n_mem), np.zeros(h.n_v), h.parameter_vector())
         np.testing.assert_allclose(np.asarray(new), np.asarray(old), atol=1e-12)
+
+
+def test_bad_metric_is_a_clear_error():
+    uni = ns.models.unicycle()
+    goal = tasks.position(uni)
+    with pytest.raises(ConfigError, match=r"metric has shape \(3, 3\); the system has n_u = 2"):
+        ns.Hierarchy(uni, [(goal, ns.PD(1.0))], metric=ca.SX.eye(3))
+    with pytest.raises(ConfigError, match="depends on the input u"):
+        ns.Hierarchy(uni, [(goal, ns.PD(1.0))], metric=ca.diag(1 + uni.u * uni.u))
+    with pytest.raises(ConfigError, match=r"metric uses symbols \['k'\]"):
+        ns.Hierarchy(uni, [(goal, ns.PD(1.0))], metric=ca.SX.sym("k") * ca.SX.eye(2))
+    with pytest.raises(ConfigError, match="MX expression"):
+        ns.Hierarchy(uni, [(goal, ns.PD(1.0))], metric=ca.MX.eye(2))
+
+
+def test_a_constant_metric_reweights_the_inputs_and_keeps_priority():
+    # σ₁ = p_x + p_y on a 2-D double integrator (Λ₁ = [1, 1]); with W = diag(1, 4) the level's
+    # input of least uᵀW⁻¹u is W Λᵀ(ΛWΛᵀ)⁻¹ r = (1, 4)/5 r, not the plain (1, 1)/2 r
+    dbl = ns.models.double_integrator()
+    p = dbl.select("position")
+    sum_task = ns.Task(name="sum", h=p[0] + p[1], target=ca.SX(1.0))
+    lower = tasks.position(dbl, goal=(0.0, 5.0))
+    h = ns.Hierarchy(dbl, [(sum_task, ns.PD(2.0, 1.0)), (lower, ns.PD(1.0, 1.0))], metric=ca.diag(ca.SX([1.0, 4.0])))
+    f = h.function("t", [h.levels[0].u, h.levels[0].Lambda, h.levels[1].N, h.u])
+    x = np.array([0.3, -0.2, 0.1, 0.05])
+    pv = h.parameter_vector()
+    u1, Lam, N2, u = (
+        np.asarray(a).ravel() if i != 2 else np.asarray(a)
+        for i, a in enumerate(f(x, h.initial_memory(x, pv), np.zeros(h.n_v), pv))
+    )
+    r = 2.0 * (1.0 - (0.3 - 0.2)) + 1.0 * (-(0.1 + 0.05))  # K_p σ̃ + K_d dσ̃/dt, δ₁ = 0
+    np.testing.assert_allclose(u1, np.array([1.0, 4.0]) / 5.0 * r, rtol=1e-12)
+    np.testing.assert_allclose(Lam @ N2, 0.0, atol=1e-12)  # the lower level cannot move σ̈₁
+    np.testing.assert_allclose(Lam @ u, r, rtol=1e-12)

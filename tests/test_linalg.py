@@ -241,3 +241,37 @@ def test_damped_apply_keeps_a_banded_solve_linear():
     (a10, m10), (a40, m40) = instructions(10), instructions(40)
     assert a40 / a10 < 4.5  # linear: 4× the rows
     assert m40 / m10 > 10  # the explicit inverse is quadratic
+
+
+def _spd(rng, n):
+    B = rng.normal(size=(n, n))
+    return B @ B.T + n * np.eye(n)
+
+
+@pytest.mark.parametrize("damping", [0.0, 1e-2])
+def test_weighted_inverse_is_the_least_metric_norm_solution(damping):
+    rng = np.random.default_rng(11)
+    A_num, W_num = rng.normal(size=(3, 5)), _spd(rng, 5)
+    A, W = ca.SX.sym("A", 3, 5), ca.SX.sym("W", 5, 5)
+    inv = PseudoInverse(A, damping, metric=W)
+    b = ca.SX.sym("b", 3)
+    f = ca.Function("f", [A, W, b], [inv.matrix, inv.apply(b)])
+    P, x = (np.asarray(v) for v in f(A_num, W_num, np.arange(1.0, 4.0)))
+    expected = W_num @ A_num.T @ np.linalg.inv(A_num @ W_num @ A_num.T + damping**2 * np.eye(3))
+    np.testing.assert_allclose(P, expected, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(x.ravel(), expected @ np.arange(1.0, 4.0), rtol=1e-10, atol=1e-12)
+
+
+def test_weighted_exact_inverse_of_a_rank_deficient_matrix():
+    rng = np.random.default_rng(12)
+    row = rng.normal(size=(1, 4))
+    A_num = np.vstack([row, 2 * row, rng.normal(size=(1, 4))])  # rank 2
+    W_num = _spd(rng, 4)
+    A, W = ca.SX.sym("A", 3, 4), ca.SX.sym("W", 4, 4)
+    P = np.asarray(ca.Function("f", [A, W], [PseudoInverse(A, 0.0, metric=W).matrix])(A_num, W_num))
+    np.testing.assert_allclose(A_num @ P @ A_num, A_num, atol=1e-10)  # a generalised inverse
+    np.testing.assert_allclose(P @ A_num @ P, P, atol=1e-10)  # reflexive
+    proj = P @ A_num  # W⁻¹-orthogonal projector onto the row space: W⁻¹ (P A) symmetric
+    np.testing.assert_allclose(np.linalg.solve(W_num, proj), np.linalg.solve(W_num, proj).T, atol=1e-10)
+    L = np.linalg.cholesky(W_num)  # and it equals L (A L)⁺
+    np.testing.assert_allclose(P, L @ np.linalg.pinv(A_num @ L), atol=1e-10)

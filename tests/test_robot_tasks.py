@@ -290,3 +290,48 @@ def test_smooth_activation_and_approach_off(robot):
     assert np.all((act > 0) & (act < 1)) and smooth.smooth
     always = tasks.collision_distance(system, links=["tool"], activation="always", name="ca")
     assert always.activation is None
+
+
+def _panda_reach(metric: bool):
+    panda = Robot.from_urdf(
+        robot_path("panda_description/urdf/panda.urdf"),
+        locked_joints={"panda_finger_joint1": 0.02, "panda_finger_joint2": 0.02},
+    )
+    system = panda.system("torque")
+    q0 = panda.neutral()
+    hand_at = np.asarray(ca.Function("p", [panda.q], [panda.frame_position("panda_hand")])(q0)).ravel()
+    hand = tasks.frame_position(system, "panda_hand", target=tuple(hand_at + [0.2, 0.2, -0.15]))  # 0.32 m away
+    levels = [(hand, ns.PD(kp=25, kd=10)), (tasks.posture(system), ns.PD(kp=1, kd=2))]
+    h = ns.Hierarchy(system, levels, metric=panda.mass_matrix() if metric else None, name=f"panda_metric_{metric}")
+    return panda, h, np.r_[q0, np.zeros(panda.nv)]
+
+
+@needs_erd
+def test_the_torque_level_needs_the_dynamically_consistent_inverse_on_a_redundant_arm():
+    # The torque of least norm, (J M⁻¹)⁺ r, drives the Panda's light wrist joints without bound;
+    # Khatib's Jᵀ(J M⁻¹ Jᵀ)⁻¹ r (metric = M) reaches the target with moderate joint speeds.
+    panda, plain, x0 = _panda_reach(metric=False)
+    with pytest.raises(FloatingPointError, match="step 168"):
+        ns.simulate(plain, x0, 2.0, 0.002, method="rk4")
+    panda, consistent, x0 = _panda_reach(metric=True)
+    res = ns.simulate(consistent, x0, 2.0, 0.002, method="rk4")
+    assert res.final_errors[0] < 2e-4  # m
+    assert np.abs(res.x[:, panda.nq :]).max() < 5.0  # rad/s
+
+
+@needs_erd
+def test_the_dynamically_consistent_hierarchy_keeps_strict_priority_and_is_khatibs_inverse():
+    panda, h, _ = _panda_reach(metric=True)
+    rng = np.random.default_rng(3)
+    fn = h.function("terms", [h.levels[0].Lambda, h.levels[1].N, h.levels[0].u, h.levels[0].delta])
+    JM = ca.Function("JM", [panda.q], [panda.frame_jacobian("panda_hand")[:3, :], panda.mass_matrix()])
+    p = h.parameter_vector()
+    for _ in range(5):
+        q = panda.neutral() + rng.uniform(-0.4, 0.4, panda.nq)
+        x = np.r_[q, rng.normal(0, 0.5, panda.nv)]
+        Lam, N2, u1, delta = (np.asarray(a) for a in fn(x, h.initial_memory(x, p), np.zeros(h.n_v), p))
+        assert np.abs(Lam @ N2).max() < 1e-9 * max(1.0, np.abs(Lam).max())  # level 2 cannot move level 1
+        J, M = (np.asarray(a) for a in JM(q))
+        r = Lam @ u1  # the level's demanded task acceleration minus δ, as realised
+        khatib = J.T @ np.linalg.solve(J @ np.linalg.solve(M, J.T), r)
+        np.testing.assert_allclose(u1, khatib, rtol=1e-8, atol=1e-10)
