@@ -1,0 +1,34 @@
+"""The README's Python examples run as written (the closed-loop one on a shortened horizon)."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+BLOCKS = re.findall(r"```python\n(.*?)```", README.read_text(encoding="utf-8"), flags=re.S)
+
+
+def test_the_readme_has_its_examples():
+    assert len(BLOCKS) >= 3
+
+
+@pytest.mark.parametrize("index", range(len(BLOCKS)))
+def test_readme_example_runs(index, capsys):
+    code = BLOCKS[index]
+    namespace: dict = {}
+    if "panda_urdf" in code:
+        from test_robots import ROBOTS_DIR
+
+        if ROBOTS_DIR is None:
+            pytest.skip("example-robot-data is not installed")
+        namespace["panda_urdf"] = str(ROBOTS_DIR / "panda_description/urdf/panda.urdf")
+    if "ns.simulate(" in code:
+        if index > 0:  # the closed-loop example continues the first one
+            exec(compile(BLOCKS[0], "README block 0", "exec"), namespace)
+        code = code.replace("T=10", "T=0.03").replace("samples=10_000", "samples=64")
+    exec(compile(code, f"README block {index}", "exec"), namespace)
+    if "print(" in code:
+        assert capsys.readouterr().out.strip()
