@@ -3,7 +3,7 @@ sampler is measured against (and checked to give the same costs).
 
 The rollout is the paper's: obstacle-distance task (PD, hard activation) above the goal task
 (path integral, input ŝ ε/√Δt), the input u = u₁ + N₂ ũ with N₂ = I − Λ₁⁺Λ₁, explicit Euler,
-running cost L = w‖p − p_g‖² after each step and terminal cost φ = L(x_T). Everything is
+running cost L = w‖p − p_g‖² at the start of each step (as iLQR charges it) and terminal cost φ = L(x_T). Everything is
 vectorised over samples; the loop is over time steps only.
 """
 
@@ -48,10 +48,10 @@ def rollout_costs(x0, noise, dt, s_hat, centre, safe_distance, threshold, kp, kd
         proj = lam_a * va + lam_w * vw
         ua = u1a + va - pa * proj
         uw = u1w + vw - pw * proj
+        S += weight * ((px - gx) ** 2 + (py - gy) ** 2) * dt
         px = px + dt * s * c
         py = py + dt * s * sn
         s = s + dt * ua
         th = th + dt * uw
-        S += weight * ((px - gx) ** 2 + (py - gy) ** 2) * dt
     S += weight * ((px - gx) ** 2 + (py - gy) ** 2)
     return S

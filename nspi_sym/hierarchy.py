@@ -82,12 +82,15 @@ class LevelLaw:
     ``u``: the level's input u_k (n_u × 1) before projection. ``parameters``: named parameters
     it introduces (gains). ``memory``/``memory_next``: controller state carried between control
     steps (SX vectors, e.g. the previous error of a finite-difference rate) and its update.
+    ``memory_initial``: the memory at the start as SX of (x, p), one per ``memory`` entry; empty
+    means ``memory_next`` evaluated at the start state.
     """
 
     u: ca.SX
     parameters: list = field(default_factory=list)
     memory: list = field(default_factory=list)
     memory_next: list = field(default_factory=list)
+    memory_initial: list = field(default_factory=list)
 
 
 @dataclass
@@ -165,7 +168,7 @@ class Hierarchy:
         system = self.system
         nu = system.nu
         I = ca.SX.eye(nu)
-        mem_parts, mem_next_parts, v_parts = [], [], []
+        mem_parts, mem_next_parts, mem_initial_parts, v_parts = [], [], [], []
         gains = []
         n_ext = 0
         for k, lv in enumerate(levels):
@@ -206,6 +209,7 @@ class Hierarchy:
                 gains += law.parameters
                 mem_parts += law.memory
                 mem_next_parts += law.memory_next
+                mem_initial_parts += law.memory_initial or law.memory_next
                 entry.u = law.u
             else:
                 raise ConfigError(
@@ -246,6 +250,7 @@ class Hierarchy:
                 entry.N = I - ca.mtimes(inv.matrix, Lbar)
         self.mem = ca.vertcat(*mem_parts) if mem_parts else ca.SX(0, 1)
         self.mem_next = ca.vertcat(*mem_next_parts) if mem_next_parts else ca.SX(0, 1)
+        self._mem_initial = ca.vertcat(*mem_initial_parts) if mem_initial_parts else ca.SX(0, 1)
         self.v = ca.vertcat(*v_parts) if v_parts else ca.SX(0, 1)
         self.u = self._compose_input()
         self.p = self.params.symbol
@@ -344,10 +349,11 @@ class Hierarchy:
         return self.params.vector(values)
 
     def initial_memory(self, x0, p) -> np.ndarray:
-        """PD memory at the start: the current errors, so finite-difference rates start at zero."""
+        """PD memory at the start: the current errors, so finite-difference rates start at zero
+        (or what a level law's ``memory_initial`` says, e.g. zero for the reference code's kick)."""
         if self.n_mem == 0:
             return np.zeros(0)
-        f = ca.Function("mem0", [self.system.x, self.p], [self.mem_next])
+        f = ca.Function("mem0", [self.system.x, self.p], [self._mem_initial])
         return f(x0, p).full().ravel()
 
     def describe(self) -> str:

@@ -43,7 +43,9 @@ def test_run_writes_summary_trajectories_and_prints_a_table(tmp_path, capsys):
     assert "3 trial(s) computed, 0 reused" in stdout
     s = json.loads((out / "summary.json").read_text())
     assert (s["scenario"], s["controller"], s["trials"], s["seed"]) == ("single-agent", "pd", 3, 4)
-    assert s["parameters"]["T"] == 1.0 and s["overrides"] == {"T": 1.0}
+    assert s["parameters"]["T"] == 1.0 and s["overrides"]["T"] == 1.0
+    assert s["preset"]["name"] == "recommended"  # the CLI's default preset, under --set
+    assert s["overrides"] == {**s["preset"]["values"], "T": 1.0}
     assert len(s["final_errors"]) == 3 and s["final_error"]["min"] <= s["final_error"]["max"]
     assert sorted(p.name for p in (out / "trials/pd").glob("*.npz")) == [f"trial-0000{i}.npz" for i in range(3)]
     assert "\r" not in stderr and "trial/s" not in stderr  # no progress bar when not on a terminal

@@ -43,11 +43,14 @@ def _bound(h, x0, T=1.0, dt=0.01, seed=0, **kwargs):
 ACTIVE = np.array([11.0, 1.0, 1.5, 0.1])
 
 
-def brute_force_control(h, x0, noise, dt, s_hat, lam, running, terminal, p, level=1, task_space=False):
+def brute_force_control(
+    h, x0, noise, dt, s_hat, lam, running, terminal, p, level=1, task_space=False, limits=(-np.inf, np.inf)
+):
     """The paper's estimator, written out sample by sample and step by step in NumPy.
 
-    ``task_space``: G̃ = G N_k Λ_k⁺Λ_k, with Λ_k⁺Λ_k from NumPy's pseudo-inverse of the
-    activation-scaled Λ_k at x0."""
+    Each step charges L at its start state (as iLQR does) and applies u clipped to ``limits``
+    (as :func:`nspi_sym.simulate` does). ``task_space``: G̃ = G N_k Λ_k⁺Λ_k, with Λ_k⁺Λ_k
+    from NumPy's pseudo-inverse of the activation-scaled Λ_k at x0."""
     control = h.control_function()
     system = h.system
     xdot = ca.Function("xdot", [system.x, system.u], [system.f + ca.mtimes(system.G, system.u)])
@@ -60,8 +63,9 @@ def brute_force_control(h, x0, noise, dt, s_hat, lam, running, terminal, p, leve
         for t in range(H):
             v = s_hat * noise[j, t] / math.sqrt(dt)
             u, _ = control(x, np.zeros(0), v, p)
-            x = x + dt * xdot(x, u).full().ravel()
+            u = np.clip(u.full().ravel(), *limits)
             S[j] += float(L(x, p)) * dt
+            x = x + dt * xdot(x, u).full().ravel()
         S[j] += float(phi(x, p))
     w = np.exp(-(S - S.min()) / lam)
     u_tilde = s_hat / math.sqrt(dt) * (w @ noise[:, 0, :]) / w.sum()
@@ -92,6 +96,22 @@ def test_estimator_matches_brute_force_numpy(backend):
     np.testing.assert_allclose(u, ref, rtol=1e-7, atol=1e-12)
     # the obstacle task is active here, so the projector is rank deficient: u is in its range
     assert h.diagnostics_function()(ACTIVE, mem, np.zeros(h.n_v), p)[1][0] == 1
+
+
+@pytest.mark.parametrize("backend", ["lanes", "casadi"])
+def test_rollouts_with_input_limits_equal_a_brute_force_clipped_rollout(backend):
+    """With input limits the rollouts clip u like simulate: same costs as clipping by hand."""
+    h, pi, cost = _single_agent(keep_noise=True, backend=backend)
+    T, dt = 0.07, 0.01
+    lo, hi = np.array([-0.4, -0.3]), np.array([0.5, 0.2])
+    policy, p, mem = _bound(h, ACTIVE, T=T, dt=dt, input_limits=(lo, hi))
+    u = policy.command(0, 0.0, ACTIVE, mem)
+    noise = policy.noise[:, :7]
+    ref, S_ref = brute_force_control(h, ACTIVE, noise, dt, pi.noise, pi.lam, cost, cost, p, limits=(lo, hi))
+    np.testing.assert_allclose(policy.S[: pi.samples], S_ref, rtol=1e-10, atol=1e-10)
+    np.testing.assert_allclose(u, ref, rtol=1e-7, atol=1e-12)
+    _, S_free = brute_force_control(h, ACTIVE, noise, dt, pi.noise, pi.lam, cost, cost, p)
+    assert np.max(np.abs(S_free - S_ref)) > 1e-3  # the limits are active: clipping changes the costs
 
 
 def _two_agents(task_space: bool, **pi_kwargs):

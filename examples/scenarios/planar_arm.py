@@ -41,6 +41,8 @@ import numpy as np
 
 import nspi_sym as ns
 from nspi_sym import tasks
+from nspi_sym.campaigns.presets import Preset
+from nspi_sym.campaigns.sampling_options import mppi_parameters
 from nspi_sym.campaigns.scenario import Scenario, ScenarioParam, Setup, level_controller, sampling_parameters
 from nspi_sym.errors import ConfigError
 from nspi_sym.tasks.arm import link_point
@@ -75,6 +77,7 @@ PARAMETERS = {
     "dt": ScenarioParam(0.02, "time step Δt (explicit Euler)", "s"),
     "tolerance": ScenarioParam(0.1, "success: end-effector distance to the target at T within this", "m"),
     **sampling_parameters(samples=1000, horizon=0),
+    **mppi_parameters(goal_weight=10.0, terminal_weight=100.0, horizon=100, margin=0.2),
 }
 
 PROTECTED = {"wrist": 2, "hand": 3}  # point name -> link whose end it is
@@ -150,10 +153,21 @@ def build(values: dict, controller: str) -> Setup:
     )
 
 
+# The scenario defaults are the tested configuration (see the module docstring).
+PRESETS = {
+    "recommended": Preset(
+        "recommended",
+        {},
+        "the scenario defaults: M = 1000, shrinking horizon, terminal weight 100, damping 0.01",
+        {"pi": "8/8 (100 %), nspi compare planar-arm --controllers pd,pi --trials 8 (docs/reports/planar-arm)"},
+    ),
+}
+
 SCENARIO = Scenario(
     name="planar-arm",
     description="3-link planar arm: wrist and end-effector obstacle avoidance (PD) above end effector to a target "
     "behind a wall (PD, PI or iLQR) above joint centering (PD)",
     parameters=PARAMETERS,
     build_fn=build,
+    presets=PRESETS,
 )

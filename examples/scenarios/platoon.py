@@ -62,6 +62,8 @@ import numpy as np
 
 import nspi_sym as ns
 from nspi_sym import tasks
+from nspi_sym.campaigns.presets import Preset
+from nspi_sym.campaigns.sampling_options import mppi_parameters
 from nspi_sym.campaigns.scenario import (
     Scenario,
     ScenarioParam,
@@ -114,6 +116,7 @@ PARAMETERS = {
     "dt": ScenarioParam(0.1, "time step Δt (explicit Euler)", "s"),
     "tolerance": ScenarioParam(5.0, "success: centroid distance to goal at T within this", "m"),
     **sampling_parameters(samples=2000, noise_variance=1.0, horizon=0, task_space=True),
+    **mppi_parameters(samples=2000, goal_weight=0.04, terminal_weight=1.0, horizon=50),
 }
 
 
@@ -185,10 +188,22 @@ def build(values: dict, controller: str) -> Setup:
     )
 
 
+# The scenario defaults are already the tested configuration (task-space PI input, damping 0.1,
+# velocity-based activation test; see the module docstring).
+PRESETS = {
+    "recommended": Preset(
+        "recommended",
+        {},
+        "the scenario defaults: task-space PI input, damping 0.1, velocity test, terminal weight 1",
+        {"pi": "20/20 (100 %), nspi compare platoon --controllers pd,pi --trials 20 (docs/reports/platoon)"},
+    ),
+}
+
 SCENARIO = Scenario(
     name="platoon",
     description="N unicycles (default 8): per-agent obstacle avoidance (PD) above centroid-to-goal (PD, PI or iLQR) "
     "above formation keeping (PD)",
     parameters=PARAMETERS,
     build_fn=build,
+    presets=PRESETS,
 )

@@ -12,6 +12,8 @@ import numpy as np
 
 import nspi_sym as ns
 from nspi_sym import tasks
+from nspi_sym.campaigns.presets import Preset
+from nspi_sym.campaigns.sampling_options import mppi_parameters
 from nspi_sym.campaigns.scenario import (
     Scenario,
     ScenarioParam,
@@ -21,6 +23,7 @@ from nspi_sym.campaigns.scenario import (
     hierarchy_parameters,
     level_controller,
     obstacle_parameters,
+    pd_controller,
     sampling_parameters,
 )
 
@@ -36,6 +39,7 @@ PARAMETERS = {
     "dt": ScenarioParam(0.01, "time step Δt (explicit Euler)", "s"),
     "tolerance": ScenarioParam(5.0, "success: distance to goal at T within this", "m"),
     **sampling_parameters(),
+    **mppi_parameters(goal_weight=0.07, terminal_weight=1.0, horizon=300),
 }
 
 
@@ -56,7 +60,7 @@ def build(values: dict, controller: str) -> Setup:
     running, terminal, cost_params = goal_costs(p - goal_symbol, obstacle, values)
     goal_ctrl = level_controller(
         controller,
-        ns.PD(values["goal_kp"], values["goal_kd"], values["derivative"]),
+        pd_controller(values, values["goal_kp"], values["goal_kd"]),
         values,
         running_cost=running,
         terminal_cost=terminal,
@@ -65,7 +69,7 @@ def build(values: dict, controller: str) -> Setup:
     hierarchy = ns.Hierarchy(
         system,
         [
-            (obstacle, ns.PD(values["obstacle_kp"], values["obstacle_kd"], values["derivative"])),
+            (obstacle, pd_controller(values, values["obstacle_kp"], values["obstacle_kd"])),
             (goal, goal_ctrl),
         ],
         projector=values["projector"],
@@ -85,9 +89,37 @@ def build(values: dict, controller: str) -> Setup:
     )
 
 
+# The project's options for the path-integral level (docs/results.md) with damped inverses:
+# near a standstill with a tangential heading Λ₁ = [n·h, s (n × h)] is nearly singular and the
+# exact inverse can command 10⁹ m/s²; damped (μ = 0.1), ‖Λ⁺‖ ≤ 1/(2μ) = 5.
+RECOMMENDED = {
+    "importance_sampling": True,
+    "terminal_weight": 1.0,
+    "clearance_weight": 100.0,
+    "approach": "velocity",
+    "damping": 0.1,
+}
+
+PRESETS = {
+    "paper": Preset(
+        "paper",
+        {"derivative": "finite_difference", "fd_kick": True},
+        "the paper's settings (M = 10⁴, ŝ² = 0.1, α = 10, shrinking horizon, φ = L(x_T), exact inverses) with "
+        "the authors' reference code's finite-difference PD rate and its first-step kick K_d·e₀/Δt",
+        {"pd": "0/1 (deterministic): ends 34.329 m from the goal, as the reference code (tests/test_presets.py)"},
+    ),
+    "recommended": Preset(
+        "recommended",
+        RECOMMENDED,
+        "importance sampling, terminal weight 1, clearance weight 100, velocity-based activation test, damping 0.1",
+        {},
+    ),
+}
+
 SCENARIO = Scenario(
     name="single-agent",
     description="Paper §V-A: one unicycle, obstacle avoidance (PD) above move-to-goal (PD, PI or iLQR)",
     parameters=PARAMETERS,
     build_fn=build,
+    presets=PRESETS,
 )

@@ -14,6 +14,8 @@ import numpy as np
 
 import nspi_sym as ns
 from nspi_sym import tasks
+from nspi_sym.campaigns.presets import Preset
+from nspi_sym.campaigns.sampling_options import mppi_parameters
 from nspi_sym.campaigns.scenario import (
     Scenario,
     ScenarioParam,
@@ -23,6 +25,7 @@ from nspi_sym.campaigns.scenario import (
     hierarchy_parameters,
     level_controller,
     obstacle_parameters,
+    pd_controller,
     sampling_parameters,
 )
 
@@ -45,6 +48,7 @@ PARAMETERS = {
     "dt": ScenarioParam(0.1, "time step Δt (explicit Euler)", "s"),
     "tolerance": ScenarioParam(5.0, "success: centroid distance to goal at T within this", "m"),
     **sampling_parameters(),
+    **mppi_parameters(goal_weight=0.04, terminal_weight=1.0, horizon=30),
 }
 
 
@@ -65,7 +69,7 @@ def build(values: dict, controller: str) -> Setup:
     running, terminal, cost_params = goal_costs(centroid.h - goal_symbol, obstacle, values)
     centroid_ctrl = level_controller(
         controller,
-        ns.PD(values["goal_kp"], values["goal_kd"], values["derivative"]),
+        pd_controller(values, values["goal_kp"], values["goal_kd"]),
         values,
         running_cost=running,
         terminal_cost=terminal,
@@ -74,9 +78,9 @@ def build(values: dict, controller: str) -> Setup:
     hierarchy = ns.Hierarchy(
         system,
         [
-            (obstacle, ns.PD(values["obstacle_kp"], values["obstacle_kd"], values["derivative"])),
+            (obstacle, pd_controller(values, values["obstacle_kp"], values["obstacle_kd"])),
             (centroid, centroid_ctrl),
-            (spacing, ns.PD(values["spacing_kp"], values["spacing_kd"], values["derivative"])),
+            (spacing, pd_controller(values, values["spacing_kp"], values["spacing_kd"])),
         ],
         projector=values["projector"],
         damping=values["damping"],
@@ -96,9 +100,39 @@ def build(values: dict, controller: str) -> Setup:
     )
 
 
+# The project's options (docs/results.md): importance sampling, terminal and clearance weights,
+# the velocity-based activation test and the task-space PI input, with damped inverses (the exact
+# inverse of a nearly singular Λ₁ near a tangential standstill commands hundreds of m/s²).
+RECOMMENDED = {
+    "importance_sampling": True,
+    "terminal_weight": 1.0,
+    "clearance_weight": 100.0,
+    "approach": "velocity",
+    "task_space": True,
+    "damping": 0.1,
+}
+
+PRESETS = {
+    "paper": Preset(
+        "paper",
+        {},
+        "the paper's settings, the scenario defaults (M = 10⁴, ŝ² = 0.1, α = 10, shrinking horizon, φ = L(x_T), "
+        "analytic PD rate, exact inverses); the reference code covers only the single agent",
+        {},
+    ),
+    "recommended": Preset(
+        "recommended",
+        RECOMMENDED,
+        "importance sampling, terminal weight 1, clearance weight 100, velocity-based activation test, "
+        "task-space PI input, damping 0.1",
+        {},
+    ),
+}
+
 SCENARIO = Scenario(
     name="two-agents",
     description="Paper §V-B: two unicycles, obstacle avoidance (PD) above centroid-to-goal (PD, PI or iLQR) above spacing (PD)",
     parameters=PARAMETERS,
     build_fn=build,
+    presets=PRESETS,
 )

@@ -238,6 +238,7 @@ def _run(spec, root, mode, client, scheduler, workers, quiet, outputs, on_trial)
             progress.close()
         summaries, trials = {}, {}
         info = {"scenario": spec.scenario, "seed": spec.seed, "values": spec.values, "overrides": spec.overrides}
+        info["preset"] = spec.preset
         for c in spec.controllers:
             arrays = [store.load(spec, c, i) for i in range(spec.trials)]
             trials[c] = arrays

@@ -16,7 +16,7 @@ from . import plots
 from .provenance import machine, versions
 from .storage import atomic_write
 from .summary import format_number, summary_rows
-from .trial import build_setup, is_failed
+from .trial import CONTROLLERS, build_setup, is_failed
 
 CSS = """
 body{font-family:system-ui,-apple-system,Segoe UI,Roboto,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
@@ -38,9 +38,40 @@ def reproduce_command(spec) -> str:
     else:
         parts += ["--controllers", ",".join(spec.controllers)]
     parts += ["--trials", str(spec.trials), "--seed", str(spec.seed), "--out", "DIR"]
-    for k, v in spec.overrides.items():
+    preset = (spec.preset or {}).get("name")
+    if spec.preset:
+        source = spec.preset.get("source", "table")
+        parts += ["--preset", source if source not in (None, "table") else preset]
+    assignments = spec.assignments if spec.preset else spec.overrides
+    for k, v in assignments.items():
         parts += ["--set", f"{k}={v!r}" if isinstance(v, str) else f"{k}={v}"]
     return " ".join(shlex.quote(p) if p != "DIR" else p for p in parts)
+
+
+def controller_label(name: str, spec) -> str:
+    """What ran, in words: "the paper's method" only when the paper preset ran unchanged."""
+    doc = CONTROLLERS[name].doc if name in CONTROLLERS else name
+    preset = (spec.preset or {}).get("name", "defaults")
+    if preset == "paper" and not spec.assignments:
+        what = {"pi": "the paper's method", "pd": "the paper's PD baseline"}.get(name, "on the paper's settings")
+        return f"{name}: {doc}; {what} (preset paper)"
+    changed = ", ".join(f"{k}={v!r}" for k, v in spec.overrides.items()) or "none"
+    return f"{name}: {doc}; preset {preset}, values changed from the scenario defaults: {changed}"
+
+
+def preset_paragraph(spec) -> str:
+    """The report header's line on the preset and the ``--set`` values (resolution: defaults < preset < --set)."""
+    p = spec.preset or {}
+    if not p:
+        return "Parameters: the scenario defaults with the values of the table below marked (set)."
+    sets = ", ".join(f"{k}={v!r}" for k, v in spec.assignments.items()) or "none"
+    source = p.get("source")
+    where = f" from {source}" if source not in (None, "table") else ""
+    tuned = f", tuned for {p['controller']}" if p.get("controller") else ""
+    return (
+        f"Preset: {p.get('name')}{where}{tuned} ({p.get('note', '')}); --set on top of it: {sets}. "
+        f"Every resolved value is in the parameter table (defaults < preset < --set)."
+    )
 
 
 def blocks(spec, summaries: dict, figures: list, record: dict) -> list[tuple]:
@@ -59,6 +90,8 @@ def blocks(spec, summaries: dict, figures: list, record: dict) -> list[tuple]:
             f"{first['tolerance']:g} and it never entered an obstacle (minimum clearance ≥ 0).",
         )
     )
+    out.append(("p", preset_paragraph(spec)))
+    out.append(("list", [controller_label(c, spec) for c in spec.controllers]))
     out.append(("h2", "Results"))
     header, rows = summary_rows(summaries)
     out.append(("table", header, rows))
@@ -112,7 +145,8 @@ def blocks(spec, summaries: dict, figures: list, record: dict) -> list[tuple]:
     prow = []
     for k, v in spec.values.items():
         d = desc.get(k, {})
-        mark = " (set)" if k in spec.overrides else ""
+        mark = " (set)" if k in (spec.assignments if spec.preset else spec.overrides) else ""
+        mark = mark or (" (preset)" if k in spec.overrides else "")
         prow.append([k + mark, repr(v), d.get("unit", ""), d.get("doc", "")])
     out.append(("table", ["name", "value", "unit", "meaning"], prow))
     out.append(("h2", "Reproduce"))

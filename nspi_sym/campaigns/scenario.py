@@ -18,11 +18,12 @@ import numpy as np
 from ..controllers.ilqr import ILQR
 from ..controllers.path_integral import PathIntegral
 from ..controllers.pd import PD
+from ..controllers.smoothing import Smoothing
 from ..errors import ConfigError
 from ..hierarchy import Hierarchy
 from ..params import parameter
 
-CONTROLLERS = ("pd", "pi", "ilqr")
+CONTROLLERS = ("pd", "pi", "ilqr")  # the kinds a scenario builds (MPPI runs on a "pd" build's tasks)
 
 
 @dataclass(frozen=True)
@@ -91,6 +92,7 @@ class Setup:
     # Optional casadi.Function x -> (2 × P) planar points drawn joined by lines (an arm's base,
     # joints and end effector) in plots and animations; the path of its last point is drawn.
     chain: object = None
+    values: dict = field(default_factory=dict)  # the scenario values it was built from (set by Scenario.build)
 
 
 @dataclass
@@ -101,6 +103,7 @@ class Scenario:
     description: str
     parameters: dict[str, ScenarioParam]
     build_fn: Callable[[dict, str], Setup]
+    presets: dict = field(default_factory=dict)  # name -> presets.Preset (``paper``, ``recommended``)
 
     def values(self, overrides: Mapping[str, object] | None = None) -> dict:
         """Defaults with ``overrides`` applied, each checked against its declared type."""
@@ -121,7 +124,10 @@ class Scenario:
     def build(self, controller: str = "pd", overrides: Mapping[str, object] | None = None) -> Setup:
         if controller not in CONTROLLERS:
             raise ConfigError(f"controller {controller!r} is not one of {list(CONTROLLERS)}")
-        return self.build_fn(self.values(overrides), controller)
+        values = self.values(overrides)
+        setup = self.build_fn(values, controller)
+        setup.values = values
+        return setup
 
     def describe(self) -> dict:
         return {
@@ -135,6 +141,7 @@ class Scenario:
                 }
                 for k, p in self.parameters.items()
             },
+            "presets": {name: preset.describe() for name, preset in self.presets.items()},
         }
 
 
@@ -179,6 +186,7 @@ def level_controller(kind: str, pd: PD, values: dict, running_cost: ca.SX, termi
             horizon=None if values["horizon"] == 0 else values["horizon"],
             importance_sampling=values["importance_sampling"],
             task_space=values.get("task_space", False),
+            smoothing=smoothing_from(values),
             params=cost_params,
             threads=values.get("threads") or None,
         )
@@ -193,6 +201,14 @@ def level_controller(kind: str, pd: PD, values: dict, running_cost: ca.SX, termi
             initial_noise=values.get("ilqr_initial_noise", 0.0),
         )
     raise ConfigError(f"controller {kind!r} is not one of {list(CONTROLLERS)}")
+
+
+def pd_controller(values: dict, kp, kd) -> PD:
+    """A PD level with the scenario's ``derivative`` and (reference code) ``fd_kick`` values."""
+    start = "zero" if values.get("fd_kick") else "current"
+    if start == "zero" and values["derivative"] != "finite_difference":
+        raise ConfigError("fd_kick=True needs derivative='finite_difference' (the kick is the first finite difference)")
+    return PD(kp, kd, values["derivative"], start)
 
 
 def goal_costs(error: ca.SX, obstacle, values: dict):
@@ -244,6 +260,11 @@ def hierarchy_parameters(damping: float = 0.0) -> dict[str, ScenarioParam]:
     """How the hierarchy is built: PD error rate, pseudo-inverse damping, projector."""
     return {
         "derivative": ScenarioParam("analytic", "PD error rate", choices=("analytic", "finite_difference")),
+        "fd_kick": ScenarioParam(
+            False,
+            "finite-difference rate starts from a previous error of 0, a first-step kick K_d·e₀/Δt "
+            "(the authors' reference code; needs derivative=finite_difference)",
+        ),
         "damping": ScenarioParam(damping, "pseudo-inverse damping μ (0 = exact rank-revealing, the paper's)"),
         "projector": ScenarioParam("successive", "null-space projector", choices=("successive", "augmented")),
     }
@@ -283,4 +304,20 @@ def sampling_parameters(
         "ilqr_horizon": ScenarioParam(100, "iLQR: receding horizon H", "steps"),
         "ilqr_max_iterations": ScenarioParam(20, "iLQR: iterations per control step"),
         "ilqr_initial_noise": ScenarioParam(0.0, "iLQR: std of the noise in the first initial guess (0 = zeros)"),
+        "smoothing": ScenarioParam(
+            "none",
+            "PI and MPPI: smooth the sampled level input before projection (Savitzky–Golay or first-order low-pass)",
+            choices=("none", "savgol", "lowpass"),
+        ),
+        "smoothing_window": ScenarioParam(9, "Savitzky–Golay window (odd)", "steps"),
+        "smoothing_order": ScenarioParam(2, "Savitzky–Golay polynomial order"),
+        "smoothing_beta": ScenarioParam(0.8, "low-pass y_t = β y_{t−1} + (1 − β) s_t"),
     }
+
+
+def smoothing_from(values: dict) -> Smoothing | None:
+    """The :class:`~nspi_sym.controllers.smoothing.Smoothing` the values ask for (None: "none")."""
+    kind = values.get("smoothing", "none")
+    if kind == "none":
+        return None
+    return Smoothing(kind, values["smoothing_window"], values["smoothing_order"], values["smoothing_beta"])

@@ -32,9 +32,11 @@ class CampaignSpec:
     controllers: list[str]
     trials: int
     seed: int
-    overrides: dict = field(default_factory=dict)
+    overrides: dict = field(default_factory=dict)  # preset values with the --set ones on top
     values: dict = field(default_factory=dict)
     key: str = ""
+    preset: dict = field(default_factory=dict)  # presets.preset_record of the preset that ran
+    assignments: dict = field(default_factory=dict)  # the --set values alone
 
     def identity(self) -> dict:
         return {
@@ -55,12 +57,21 @@ class CampaignSpec:
             "overrides": self.overrides,
             "values": self.values,
             "key": self.key,
+            "preset": self.preset,
+            "assignments": self.assignments,
         }
 
 
-def make_spec(kind: str, scenario: str, controllers, trials, seed, overrides: dict | None = None) -> CampaignSpec:
-    """A validated :class:`CampaignSpec`; every mistake is a :class:`ConfigError` naming it."""
+def make_spec(
+    kind: str, scenario: str, controllers, trials, seed, overrides: dict | None = None, preset: str | None = None
+) -> CampaignSpec:
+    """A validated :class:`CampaignSpec`; every mistake is a :class:`ConfigError` naming it.
+
+    ``preset`` (a name of the scenario's presets or a preset file, :mod:`.presets`; None: the
+    scenario's defaults) is applied under ``overrides`` (the ``--set`` values).
+    """
     from .. import scenarios
+    from .presets import apply_preset, preset_record
 
     if kind not in ("run", "compare"):
         raise ConfigError(f"campaign kind {kind!r} must be 'run' or 'compare'")
@@ -70,9 +81,20 @@ def make_spec(kind: str, scenario: str, controllers, trials, seed, overrides: di
     trials = check_trials(trials)
     seed = check_seed(seed)
     scen = scenarios.get(scenario)
-    overrides = dict(overrides or {})
+    assignments = dict(overrides or {})
+    overrides, chosen = apply_preset(scen, preset, assignments)
     values = clean_json(scen.values(overrides))
-    spec = CampaignSpec(kind, scenario, controllers, trials, seed, clean_json(overrides), values)
+    spec = CampaignSpec(
+        kind,
+        scenario,
+        controllers,
+        trials,
+        seed,
+        clean_json(overrides),
+        values,
+        preset=clean_json(preset_record(chosen)),
+        assignments=clean_json(assignments),
+    )
     spec.key = hashlib.sha256(json.dumps(spec.identity(), sort_keys=True).encode()).hexdigest()[:20]
     return spec
 

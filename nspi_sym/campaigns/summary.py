@@ -162,6 +162,7 @@ def summarize(info: dict, controller: str, trials: list[dict]) -> dict:
         "method": info.get("method", "euler"),
         "parameters": info["values"],
         "overrides": info.get("overrides", {}),
+        "preset": info.get("preset"),
     }
     return clean_json(summary)
 

@@ -22,6 +22,7 @@ import numpy as np
 from ..controllers.whole_problem import simulate_whole_problem
 from ..errors import ConfigError
 from ..simulate import simulate
+from .sampling_options import simulate_mppi_setup
 
 
 @dataclass(frozen=True)
@@ -41,7 +42,7 @@ CONTROLLERS: dict[str, ControllerKind] = {
         "pi",
         "pi",
         "nspi_sym.controllers.path_integral",
-        "path integral on the goal level, PD elsewhere (the paper's method)",
+        "path integral on the goal level, PD elsewhere",
     ),
     "ilqr": ControllerKind(
         "ilqr", "ilqr", "nspi_sym.controllers.ilqr", "receding-horizon iLQR on the goal level, PD elsewhere"
@@ -51,6 +52,13 @@ CONTROLLERS: dict[str, ControllerKind] = {
         "ilqr",
         "nspi_sym.controllers.whole_problem",
         "iLQR on the whole problem, no hierarchy (nspi_sym.controllers.whole_problem.simulate_whole_problem)",
+        whole=True,
+    ),
+    "mppi": ControllerKind(
+        "mppi",
+        "pd",
+        "nspi_sym.controllers.mppi",
+        "plain MPPI on the whole system, tasks as costs, no hierarchy (nspi_sym.controllers.mppi)",
         whole=True,
     ),
 }
@@ -69,8 +77,9 @@ def controller_available(name: str) -> tuple[bool, str]:
         if exc.name == kind.module:
             return False, f"controller {name!r} needs {kind.module}, which is not installed in this tree yet"
         raise
-    if kind.whole and not hasattr(module, "simulate_whole_problem"):
-        return False, f"controller {name!r} needs {kind.module}.simulate_whole_problem, which does not exist yet"
+    runner = "simulate_mppi" if name == "mppi" else "simulate_whole_problem"
+    if kind.whole and not hasattr(module, runner):
+        return False, f"controller {name!r} needs {kind.module}.{runner}, which does not exist yet"
     return True, ""
 
 
@@ -113,6 +122,8 @@ def build_setup(scenario: str, controller: str, overrides: dict | None = None):
 def simulate_setup(setup, controller: str, seed: int):
     """Run ``setup`` once with ``controller`` and ``seed``; a :class:`SimulationResult`."""
     kind = CONTROLLERS[controller]
+    if controller == "mppi":
+        return simulate_mppi_setup(setup, seed)
     if kind.whole:
         return simulate_whole_problem(setup, seed=seed)
     return simulate(setup.hierarchy, setup.x0, setup.T, setup.dt, params=setup.params, seed=seed, method=setup.method)

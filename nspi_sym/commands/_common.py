@@ -19,3 +19,22 @@ def add_set_option(parser) -> None:
 def overrides(args) -> dict:
     """The ``--set`` assignments of ``args`` as a dict (later ones win)."""
     return dict(parse_assignment(text) for text in args.overrides)
+
+
+def add_preset_option(parser, default: str = "recommended") -> None:
+    parser.add_argument(
+        "--preset",
+        default=default,
+        metavar="NAME|FILE",
+        help=f"named parameter set of the scenario (paper, recommended, defaults; see nspi show SCENARIO) or a "
+        f"preset JSON file; --set overrides it (default {default})",
+    )
+
+
+def preset_overrides(scenario_name: str, args) -> dict:
+    """The preset's values with the ``--set`` assignments on top (for commands that build one setup)."""
+    from nspi_sym import scenarios
+    from nspi_sym.campaigns.presets import apply_preset
+
+    merged, _ = apply_preset(scenarios.get(scenario_name), args.preset, overrides(args))
+    return merged

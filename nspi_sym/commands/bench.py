@@ -16,7 +16,7 @@ from nspi_sym.controllers.ilqr import ILQR, ILQRPolicy
 from nspi_sym.controllers.ilqr.problem import check_count
 from nspi_sym.errors import ConfigError
 
-from ._common import add_set_option, overrides
+from ._common import add_preset_option, add_set_option, preset_overrides
 
 
 def register(sub) -> None:
@@ -29,6 +29,7 @@ def register(sub) -> None:
     p.add_argument("--state", default=None, help="comma-separated state to start from (default: the scenario's start)")
     p.add_argument("--threads", type=int, default=0, help="sampler threads (0 = all cores)")
     p.add_argument("--json", action="store_true", help="print JSON only")
+    add_preset_option(p)
     add_set_option(p)
     p.set_defaults(func=main)
 
@@ -43,11 +44,15 @@ def main(args) -> int:
             repeat=args.repeat,
             state=state,
             threads=args.threads or None,
-            overrides=overrides(args),
+            overrides=preset_overrides(args.scenario, args),
         )
     else:
         result = bench_ilqr_iter(
-            args.scenario, horizon=args.horizon, repeat=args.repeat, state=state, overrides=overrides(args)
+            args.scenario,
+            horizon=args.horizon,
+            repeat=args.repeat,
+            state=state,
+            overrides=preset_overrides(args.scenario, args),
         )
     print(json.dumps(result, indent=None if args.json else 2))
     return 0

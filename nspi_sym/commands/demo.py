@@ -1,11 +1,13 @@
 """``nspi demo --out DIR``: a reduced comparison of both paper scenarios, in minutes on 2 cores.
 
 Runs ``nspi compare`` on ``two-agents`` and ``single-agent`` with every controller of
-:data:`CONTROLLERS` that is installed (and says which are not), at the reduced settings of
-:data:`DEMO` (fewer trials; the two-agent path integral with the options of docs/results.md), writing
-``DIR/<scenario>/report.html`` etc. Running it again reuses the finished trials; a directory
-holding an older demo's results (other settings) is replaced. The full reproduction is
-``nspi compare two-agents --trials 100 ...`` with the scenario defaults (see the README).
+:data:`CONTROLLERS` that is installed (and says which are not), with fewer trials
+(:data:`DEMO`) and the scenario preset ``--preset`` (default ``recommended``; ``--preset paper``
+for the paper's settings), writing ``DIR/<scenario>/report.html`` etc. The preset's values
+apply to the whole campaign, so PD, PI and iLQR run the same hierarchy (same obstacle and
+spacing levels, same damping and activation test) and differ only in the goal level's
+controller. Running it again reuses the finished trials; a directory holding an older demo's
+results (other settings) is replaced. The full reproduction is in the README.
 """
 
 from __future__ import annotations
@@ -15,18 +17,14 @@ from pathlib import Path
 
 from nspi_sym.errors import ConfigError
 
-CONTROLLERS = ("pd", "pi", "ilqr", "ilqr-whole")
+from ._common import add_preset_option
 
-# The project's options (docs/results.md): importance sampling, terminal and clearance weights,
-# the velocity-based activation test, and (two agents) the task-space PI input.
-OPTIONS = {"importance_sampling": True, "terminal_weight": 1.0, "clearance_weight": 100.0, "approach": "velocity"}
+CONTROLLERS = ("pd", "pi", "ilqr", "ilqr-whole", "mppi")
 
-# scenario -> (trials, overrides). Two agents: M = 10⁴, shrinking horizon, with the options that
-# take the path integral from 19 % to 100 % success over 100 trials with the spacing kept, at 10
-# trials. Single agent: the paper's settings (M = 10⁴, 1000-step shrinking horizon, about 100 s
-# per PI trial), 2 trials, one per core.
+# scenario -> (trials, overrides on top of the preset). Single agent: M = 10⁴ and a 1000-step
+# shrinking horizon, about 100–200 s per PI trial, so 2 trials, one per core.
 DEMO = {
-    "two-agents": (10, {**OPTIONS, "task_space": True}),
+    "two-agents": (10, {}),
     "single-agent": (2, {}),
 }
 
@@ -37,6 +35,7 @@ def register(sub) -> None:
     p.add_argument("--workers", type=int, default=None, metavar="W", help="local worker processes (default: all CPUs)")
     p.add_argument("--force", action="store_true", help="recompute everything instead of reusing finished trials")
     p.add_argument("--quiet", action="store_true", help="no progress bar or progress messages")
+    add_preset_option(p)
     p.set_defaults(func=main)
 
 
@@ -73,14 +72,18 @@ def main(args) -> int:
     reports = []
     t0 = time.time()
     for scenario, (trials, overrides) in DEMO.items():
-        spec = make_spec("compare", scenario, ran, trials, 0, overrides)
+        spec = make_spec("compare", scenario, ran, trials, 0, overrides, preset=args.preset)
         root = out / scenario
         try:
             outcome = run_campaign(spec, root, workers=args.workers, quiet=args.quiet, **_mode(root, spec, args.force))
         except ConfigError as exc:
             raise ConfigError(f"demo {scenario}: {exc}") from None
-        changed = ", ".join(f"{k}={v}" for k, v in overrides.items()) or "the scenario's parameters"
-        print(f"\n== {scenario}: {trials} trials, {changed} ==")
+        changed = ", ".join(f"{k}={v}" for k, v in spec.overrides.items()) or "none"
+        print(f"\n== {scenario}: {trials} trials, preset {spec.preset['name']} (changed: {changed}) ==")
+        print(
+            "pd, pi and ilqr run the same hierarchy (these values on every level); only the goal level's "
+            "controller differs. ilqr-whole and mppi have no hierarchy: the tasks are cost terms."
+        )
         print(format_table(outcome.summaries))
         reports.append(root / "report.html")
     print(f"\ndemo finished in {time.time() - t0:.0f} s; reports:")

@@ -12,7 +12,7 @@ from nspi_sym.campaigns.summary import format_table
 from nspi_sym.campaigns.trial import CONTROLLERS
 from nspi_sym.errors import ConfigError
 
-from ._common import add_set_option, overrides
+from ._common import add_preset_option, add_set_option, overrides
 
 
 def add_campaign_options(p) -> None:
@@ -20,6 +20,7 @@ def add_campaign_options(p) -> None:
     p.add_argument("--trials", type=int, default=1, help="number of trials (seeds) per controller, >= 1")
     p.add_argument("--seed", type=int, default=0, help="campaign seed; trial i uses SeedSequence(seed, spawn_key=(i,))")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created; see --resume/--force)")
+    add_preset_option(p)
     add_set_option(p)
     p.add_argument("--samples", type=int, default=None, metavar="M", help="path integral: samples (= --set samples=M)")
     p.add_argument(
@@ -71,7 +72,9 @@ def run_campaign_from_args(args, kind: str, controllers):
     from nspi_sym.campaigns.engine import run_campaign
     from nspi_sym.campaigns.spec import make_spec
 
-    spec = make_spec(kind, args.scenario, controllers, args.trials, args.seed, campaign_overrides(args))
+    spec = make_spec(
+        kind, args.scenario, controllers, args.trials, args.seed, campaign_overrides(args), preset=args.preset
+    )
     return run_campaign(
         spec,
         args.out,

@@ -6,7 +6,7 @@ min E[φ(x_T) + ∫ (L(x) + α/2 ‖ũ‖²) dt] is estimated from M rollouts of
 dynamics (the paper's eq. (u after discretization)):
 
     ũ_t = (ŝ / √Δt) · 𝒢 G̃ · Σ_j w_j ε_{j,0} / Σ_j w_j,   w_j = exp(−(S_j − min S)/λ),
-    S_j = φ(x_T) + Σ_{i=1}^{τ} L(x_i) Δt,
+    S_j = φ(x_τ) + Σ_{i=0}^{τ−1} L(x_i) Δt   (the iLQR cost's timing: x_i charged over [t_i, t_{i+1}]),
 
 where ε_{j,0} is sample j's first-step noise and 𝒢 = G̃⁽²⁾⁺ (a pseudo-inverse: N_k is rank
 deficient while a higher task is active); 𝒢 G̃⁽²⁾ projects onto the row space of G̃⁽²⁾, the
@@ -50,6 +50,7 @@ from ..codegen.lanes import lane_fold_kernel
 from ..errors import ConfigError, ModelError
 from ..params import ParameterSet
 from .base import ExternalController, Policy, scalar_cost
+from .smoothing import Smoothing
 
 
 class PathIntegral(ExternalController):
@@ -77,6 +78,9 @@ class PathIntegral(ExternalController):
     chunk : samples per compiled call (fixed, so results do not depend on ``threads``).
     keep_noise : keep every rollout's whole noise sequence after each step (``policy.noise``),
         for inspection; always on with importance sampling, which needs it for the update.
+    smoothing : a :class:`~nspi_sym.controllers.smoothing.Smoothing` of the applied sequence
+        (Savitzky–Golay or low-pass), applied to this level's own input before the hierarchy
+        projects it, so strict priority holds; None (default) applies the raw estimate.
     backend : "lanes" (SIMD code over ``lanes`` samples at once, :mod:`nspi_sym.codegen.lanes`),
         "casadi" (CasADi's generated code of the mapped block) or "auto" (lanes when they
         compile). Results are reproducible for a given seed and backend; the backends lay
@@ -102,6 +106,7 @@ class PathIntegral(ExternalController):
         backend: str = "auto",
         lanes: int = 8,
         task_space: bool = False,
+        smoothing: Smoothing | None = None,
     ):
         if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 1:
             raise ConfigError(f"samples={samples!r} must be an integer >= 1 (M, the number of rollouts)")
@@ -162,6 +167,9 @@ class PathIntegral(ExternalController):
         self.backend = backend
         self.lanes = lanes
         self.task_space = bool(task_space)
+        if smoothing is not None and not isinstance(smoothing, Smoothing):
+            raise ConfigError(f"smoothing={smoothing!r} must be None or a nspi_sym.controllers.smoothing.Smoothing")
+        self.smoothing = smoothing
 
     @property
     def noise_variance(self) -> float:
@@ -172,7 +180,8 @@ class PathIntegral(ExternalController):
         return (
             f"PathIntegral(M={self.samples}, ŝ²={self.noise_variance:g}, α={self.alpha:g}, λ={self.lam:g}, "
             f"horizon={hz}, importance_sampling={self.importance_sampling}"
-            + (", task_space=True)" if self.task_space else ")")
+            + (", task_space=True" if self.task_space else "")
+            + (f", smoothing={self.smoothing!r})" if self.smoothing is not None else ")")
         )
 
     def bind(self, hierarchy, level_index: int) -> PathIntegralPolicy:
@@ -231,8 +240,10 @@ class PathIntegralPolicy(Policy):
 
         step(z, ε, ū, mask, mem, v, p, consts, term) -> z⁺ with z = [x; mem; S]: one Euler step of
         the closed loop with this level's input ū + ŝ ε/√Δt (the other external levels held at
-        v), S += mask·(L(x⁺)Δt + importance-sampling correction). final(z, mem, v, p, consts,
-        term) -> z with S += term·φ(x). consts = [Δt, ŝ, α, importance sampling on].
+        v) and the hierarchy's u clipped to [u_min, u_max] as :func:`nspi_sym.simulate` clips it,
+        S += mask·(L(x)Δt + importance-sampling correction): the state at the start of the step
+        is charged, as the iLQR cost Σ_{t<H} L(x_t)Δt + φ(x_H) does. final(z, mem, v, p, consts,
+        term) -> z with S += term·φ(x). consts = [Δt, ŝ, α, importance sampling on, u_min, u_max].
         """
         h, ctrl = self.h, self.ctrl
         x, mem, v, p = h.inputs
@@ -241,9 +252,10 @@ class PathIntegralPolicy(Policy):
         eps = ca.SX.sym("eps", nu)
         ubar = ca.SX.sym("ubar", nu)
         mask = ca.SX.sym("mask")
-        consts = ca.SX.sym("consts", 4)
+        consts = ca.SX.sym("consts", 4 + 2 * nu)
         term = ca.SX.sym("terminal")
         dt, s_hat, alpha, is_on = consts[0], consts[1], consts[2], consts[3]
+        u_min, u_max = consts[4 : 4 + nu], consts[4 + nu : 4 + 2 * nu]
         sl = self.level.external_slice
         v_k = ubar + s_hat * eps / ca.sqrt(dt)
         parts = []
@@ -254,13 +266,13 @@ class PathIntegralPolicy(Policy):
             parts.append(v[sl.stop :])
         v_full = ca.vertcat(*parts)
         xs, ms, S = z[:nx], z[nx : nx + nm], z[nx + nm]
-        u = ca.substitute(h.u, ca.vertcat(x, mem, v), ca.vertcat(xs, ms, v_full))
+        u = ca.fmin(ca.fmax(ca.substitute(h.u, ca.vertcat(x, mem, v), ca.vertcat(xs, ms, v_full)), u_min), u_max)
         mem_next = ca.substitute(h.mem_next, ca.vertcat(x, mem), ca.vertcat(xs, ms))
         xdot = ca.substitute(h.system.f + ca.mtimes(h.system.G, u), x, xs)
         x_next = xs + mask * dt * xdot
-        L_next = ca.substitute(ctrl.running_cost, x, x_next)
+        L_now = ca.substitute(ctrl.running_cost, x, xs)
         correction = is_on * (alpha * s_hat * ca.dot(ubar, eps) * ca.sqrt(dt) + 0.5 * alpha * ca.dot(ubar, ubar) * dt)
-        S_next = S + mask * (L_next * dt + correction)
+        S_next = S + mask * (L_now * dt + correction)
         m_next = ca.if_else(mask > 0, mem_next, ms) if nm else ca.SX(0, 1)
         z_next = ca.cse(ca.vertcat(x_next, m_next, S_next))
         step = ca.Function("pi_step", [z, eps, ubar, mask, mem, v, p, consts, term], [z_next])
@@ -281,7 +293,7 @@ class PathIntegralPolicy(Policy):
             ca.MX.sym("mem", self.n_mem),
             ca.MX.sym("v", h.n_v),
             ca.MX.sym("p", h.params.size),
-            ca.MX.sym("consts", 4),
+            ca.MX.sym("consts", 4 + 2 * nu),
             ca.MX.sym("terminal"),
         ]
         traj = acc(Z0, E, Ub, Mk, *(ca.repmat(c, 1, B) for c in consts))
@@ -334,13 +346,17 @@ class PathIntegralPolicy(Policy):
             if self._lanes is None:
                 bufs["casadi"] = self._kernel.buffer()
             self._scratch.append(bufs)
-        self.consts = np.array([self.dt, ctrl.noise, ctrl.alpha, 1.0 if ctrl.importance_sampling else 0.0])
+        lo, hi = rollout_limits(input_limits, self.nu)
+        self.consts = np.concatenate(
+            [[self.dt, ctrl.noise, ctrl.alpha, 1.0 if ctrl.importance_sampling else 0.0], lo, hi]
+        )
         self._terminal_on, self._terminal_off = np.ones(1), np.zeros(1)  # kept alive: kernels hold raw pointers
         if self._pool is not None:
             self._pool.shutdown()
         self._pool = ThreadPoolExecutor(max_workers=self.threads) if self.threads > 1 else None
         for key in self.stats:
             self.stats[key] = []
+        self._smooth = ctrl.smoothing.start() if ctrl.smoothing is not None else None
 
     def close(self) -> None:
         """Stop the sampler's worker threads (a later reset() starts them again)."""
@@ -400,13 +416,19 @@ class PathIntegralPolicy(Policy):
             noise = self.noise_all[:, : n_blocks * B]
             delta = scale * np.einsum("gtil,gl->ti", noise, w_lane)
             self.nominal[: n_blocks * B] += delta * masks.reshape(-1, 1)
+            if self._smooth is not None:
+                self.nominal[:H] = self._smooth.smooth(self.nominal[:H])
             u_tilde = self.nominal[0].copy()
             self.nominal[:-1] = self.nominal[1:].copy()
             self.nominal[-1] = 0.0
         else:
             u_tilde = scale * np.einsum("gil,gl->i", self.eps0, w_lane)
+            if self._smooth is not None:
+                u_tilde = self._smooth.smooth(u_tilde)[0]
         G2 = self._projector(x, mem, v_now, self.p).full()
         u_tilde = np.linalg.pinv(G2, rcond=1e-10) @ (G2 @ u_tilde)
+        if self._smooth is not None:
+            self._smooth.applied(u_tilde)
         self.stats["ess"].append(ess)
         self.stats["entropy"].append(entropy)
         self.stats["dropped"].append(dropped)
@@ -448,6 +470,16 @@ class PathIntegralPolicy(Policy):
                 z_a, z_b = z_b, z_a
             self.S[k * c : (k + 1) * c] = z_a[:, -1, :].reshape(-1)
         bufs["z_a"], bufs["z_b"] = z_a, z_b
+
+
+def rollout_limits(input_limits, nu: int) -> tuple[np.ndarray, np.ndarray]:
+    """(u_min, u_max) as n_u vectors from the ``input_limits`` that simulate passes (None: ±inf)."""
+    if input_limits is None:
+        return np.full(nu, -np.inf), np.full(nu, np.inf)
+    lo, hi = (np.broadcast_to(np.asarray(b, dtype=float), (nu,)).copy() for b in input_limits)
+    if np.any(np.isnan(lo)) or np.any(np.isnan(hi)) or np.any(lo > hi):
+        raise ConfigError(f"input_limits ({lo.tolist()}, {hi.tolist()}) must be u_min <= u_max without NaN")
+    return lo, hi
 
 
 def normalised_weights(S: np.ndarray, lam: float) -> np.ndarray:

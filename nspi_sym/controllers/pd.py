@@ -12,6 +12,11 @@ error σ̃ as controller memory (Δt is the parameter ``{task}.fd_dt``, set to t
 named parameters ``{task}.kp`` / ``{task}.kd`` (a matrix stored row-major, so overriding it by
 name with a nested list gives that matrix). A first-order task has no ``{task}.kd``: a nonzero
 ``kd`` on it is an error rather than silently ignored.
+
+First step of the finite difference (``fd_start``): "current" (default) starts the previous
+error at the current one, so the first rate is 0; "zero" starts it at 0, as the authors'
+reference code does, so the first step carries a kick of K_d σ̃₀/Δt (single agent: 0.05 · 40 /
+0.01 = 200 m/s² of demanded acceleration; it ends 34.329 m from the goal instead of 34.621 m).
 """
 
 from __future__ import annotations
@@ -29,12 +34,19 @@ class PD:
 
     external = False
 
-    def __init__(self, kp, kd=0.0, derivative: str = "analytic"):
+    def __init__(self, kp, kd=0.0, derivative: str = "analytic", fd_start: str = "current"):
         if derivative not in ("analytic", "finite_difference"):
             raise ConfigError(f"derivative={derivative!r} must be 'analytic' or 'finite_difference'")
+        if fd_start not in ("current", "zero"):
+            raise ConfigError(
+                f"fd_start={fd_start!r} must be 'current' (no first-step kick) or 'zero' (the reference code's kick)"
+            )
+        if fd_start == "zero" and derivative != "finite_difference":
+            raise ConfigError("fd_start='zero' only applies to derivative='finite_difference'; give both or neither")
         self.kp = _gain_value(kp, "kp")
         self.kd = _gain_value(kd, "kd")
         self.derivative = derivative
+        self.fd_start = fd_start
 
     def gain_parameters(self, task_name: str, dim: int) -> tuple[Parameter, Parameter]:
         """Gains as named parameters ``{task}.kp`` / ``{task}.kd``, validated against the task dimension."""
@@ -68,13 +80,15 @@ class PD:
             law.parameters.append(fd_dt)
             law.memory.append(prev)
             law.memory_next.append(err)
+            law.memory_initial.append(ca.SX.zeros(m) if self.fd_start == "zero" else err)
             err_rate = (err - prev) / fd_dt.symbol
         rhs = ca.mtimes(Kp, err) + ca.mtimes(Kd, err_rate) - level.delta
         law.u = inverse.apply(level.activation * rhs)
         return law
 
     def __repr__(self) -> str:
-        return f"PD(kp={self.kp.tolist()}, kd={self.kd.tolist()}, derivative={self.derivative!r})"
+        start = ", fd_start='zero'" if self.fd_start == "zero" else ""
+        return f"PD(kp={self.kp.tolist()}, kd={self.kd.tolist()}, derivative={self.derivative!r}{start})"
 
 
 def _gain_value(value, what: str) -> np.ndarray:

@@ -1,0 +1,148 @@
+"""Named parameter sets of a scenario: ``paper``, ``recommended`` and preset files.
+
+A preset is a partial assignment of a scenario's parameters. Values resolve in the order
+
+    scenario defaults  <  preset  <  ``--set NAME=VALUE``
+
+so a preset changes only what it names and ``--set`` always wins. Every scenario declares
+its presets in a table (``PRESETS`` in ``examples/scenarios/*.py``, given to
+:class:`~nspi_sym.campaigns.scenario.Scenario`): ``paper`` (the paper's settings exactly, for
+the paper's two scenarios) and ``recommended`` (the project's best tested configuration,
+with the success rate it measured per controller, the command and the trial count).
+
+A preset may also be a PATH to a JSON file, as a tuner writes it::
+
+    {"scenario": "two-agents", "controller": "pi" or null, "values": {...}, "note": "..."}
+
+``controller`` names the controller the values were tuned for (null: all). The values are
+scenario parameters, so they apply to every controller of a campaign; the controller is
+recorded with the preset. A file for another scenario is an error.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..errors import ConfigError
+
+DEFAULT_PRESET = "recommended"
+NO_PRESET = "defaults"  # the scenario's own defaults, nothing changed
+
+
+@dataclass(frozen=True)
+class Preset:
+    """A named partial assignment of a scenario's parameters.
+
+    ``measured``: controller -> what this preset measured for it (e.g. "20/20 (100 %), nspi
+    compare ... --trials 20"), shown next to the preset by ``nspi show``.
+    """
+
+    name: str
+    values: dict
+    note: str
+    measured: dict = field(default_factory=dict)
+    controller: str | None = None
+    source: str = "table"  # "table" (the scenario's) or the path of a preset file
+
+    def describe(self) -> dict:
+        return {
+            "values": dict(self.values),
+            "note": self.note,
+            "measured": dict(self.measured),
+            "controller": self.controller,
+            "source": self.source,
+        }
+
+
+def load_preset_file(path, scenario: str) -> Preset:
+    """The preset stored in the JSON file ``path`` (format in the module docstring), for ``scenario``."""
+    p = Path(path)
+    try:
+        data = json.loads(p.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"preset file {str(p)!r} does not exist") from None
+    except (OSError, json.JSONDecodeError) as exc:
+        raise ConfigError(f"preset file {str(p)!r} is not readable JSON: {exc}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"preset file {str(p)!r} must hold a JSON object with 'scenario' and 'values'")
+    unknown = sorted(set(data) - {"scenario", "controller", "values", "note", "measured", "name"})
+    if unknown:
+        raise ConfigError(
+            f"preset file {str(p)!r} has unknown key(s) {unknown}; expected scenario, controller, values, note"
+        )
+    if data.get("scenario") != scenario:
+        raise ConfigError(
+            f"preset file {str(p)!r} is for scenario {data.get('scenario')!r}, not {scenario!r}; "
+            f"use it with that scenario or write one for {scenario!r}"
+        )
+    values = data.get("values")
+    if not isinstance(values, dict):
+        raise ConfigError(f"preset file {str(p)!r}: 'values' must be an object NAME -> VALUE, got {values!r}")
+    controller = data.get("controller")
+    if controller is not None:
+        from .trial import CONTROLLERS
+
+        if controller not in CONTROLLERS:
+            raise ConfigError(
+                f"preset file {str(p)!r}: controller {controller!r} is not one of {list(CONTROLLERS)} (or null)"
+            )
+    note = data.get("note", "")
+    measured = data.get("measured", {})
+    return Preset(
+        name=str(data.get("name") or p.stem),
+        values=dict(values),
+        note=str(note),
+        measured=dict(measured) if isinstance(measured, dict) else {"": str(measured)},
+        controller=controller,
+        source=str(p),
+    )
+
+
+def is_preset_path(name: str) -> bool:
+    """Whether ``name`` is meant as a preset file (a path to a .json file) rather than a table name."""
+    return name.endswith(".json") or "/" in name or "\\" in name
+
+
+def resolve_preset(scenario, name: str | None) -> Preset | None:
+    """The :class:`Preset` called ``name`` of ``scenario`` (a Scenario), a preset file, or None.
+
+    ``None`` or ``"defaults"``: no preset (the scenario's defaults). An unknown name is a
+    :class:`ConfigError` listing the scenario's presets. The preset's values are checked
+    against the scenario's parameters.
+    """
+    if name is None or name == NO_PRESET:
+        return None
+    if not isinstance(name, str) or not name:
+        raise ConfigError(f"preset {name!r} must be a name or a path to a preset JSON file")
+    table = getattr(scenario, "presets", {}) or {}
+    if name in table:
+        preset = table[name]
+    elif is_preset_path(name):
+        preset = load_preset_file(name, scenario.name)
+    else:
+        raise ConfigError(
+            f"scenario {scenario.name!r} has no preset {name!r}; known presets: "
+            f"{[NO_PRESET, *table]} (or a path to a preset JSON file)"
+        )
+    try:
+        scenario.values(preset.values)
+    except ConfigError as exc:
+        raise ConfigError(f"preset {name!r} of scenario {scenario.name!r}: {exc}") from None
+    return preset
+
+
+def preset_record(preset: Preset | None) -> dict:
+    """What summary.json and the report record about the preset that ran."""
+    if preset is None:
+        return {"name": NO_PRESET, "values": {}, "note": "the scenario's defaults", "controller": None}
+    return {"name": preset.name, **preset.describe()}
+
+
+def apply_preset(scenario, name: str | None, overrides: dict | None = None) -> tuple[dict, Preset | None]:
+    """(preset values with ``overrides`` on top, the preset): what a campaign passes to ``Scenario.values``."""
+    preset = resolve_preset(scenario, name)
+    merged = dict(preset.values) if preset is not None else {}
+    merged.update(overrides or {})
+    return merged, preset

@@ -1,0 +1,67 @@
+"""Scenario parameters of the sampling controllers' options: input smoothing and the MPPI baseline.
+
+* smoothing (``smoothing``, its window, order and β; :func:`~.scenario.sampling_parameters`,
+  :func:`~.scenario.smoothing_from`): the same for the path-integral level and for MPPI.
+* :func:`mppi_parameters` / :func:`simulate_mppi_setup`: plain MPPI on the whole system
+  (:mod:`nspi_sym.controllers.mppi`) with the scenario's ``mppi_*`` values: samples, noise
+  variance ŝ², temperature λ, horizon H and the cost weights.
+"""
+
+from __future__ import annotations
+
+from ..controllers.mppi import simulate_mppi
+from ..errors import ConfigError
+from .scenario import ScenarioParam, smoothing_from
+
+
+def mppi_parameters(
+    *,
+    samples: int = 1000,
+    noise_variance: float = 1.0,
+    lam: float = 1.0,
+    horizon: int = 100,
+    goal_weight: float,
+    terminal_weight: float,
+    obstacle_weight: float = 100.0,
+    margin: float = 2.0,
+    task_weight: float = 1.0,
+) -> dict[str, ScenarioParam]:
+    """The ``mppi_*`` parameters of a scenario (the MPPI baseline, no hierarchy)."""
+    return {
+        "mppi_samples": ScenarioParam(samples, "MPPI: samples M per control step"),
+        "mppi_noise_variance": ScenarioParam(noise_variance, "MPPI: noise variance ŝ² of every plant input"),
+        "mppi_lambda": ScenarioParam(lam, "MPPI: temperature λ (control cost weight α = λ/ŝ²)"),
+        "mppi_horizon": ScenarioParam(horizon, "MPPI: receding horizon H", "steps"),
+        "mppi_goal_weight": ScenarioParam(goal_weight, "MPPI: running cost w_g‖σ_d − σ‖² of the goal task"),
+        "mppi_terminal_weight": ScenarioParam(terminal_weight, "MPPI: terminal cost w_T‖σ_d − σ‖² of the goal task"),
+        "mppi_obstacle_weight": ScenarioParam(
+            obstacle_weight, "MPPI: collision penalty w_o Σ max(0, margin − clearance)²"
+        ),
+        "mppi_margin": ScenarioParam(
+            margin, "MPPI: the collision penalty starts this far from an obstacle surface", "m"
+        ),
+        "mppi_task_weight": ScenarioParam(task_weight, "MPPI: w_t‖σ_d − σ‖² of every other task (spacing, formation)"),
+    }
+
+
+def simulate_mppi_setup(setup, seed: int):
+    """Closed-loop MPPI on ``setup`` with the ``mppi_*`` and smoothing values it was built from."""
+    values = getattr(setup, "values", None) or {}
+    missing = [k for k in ("mppi_samples", "mppi_noise_variance", "mppi_lambda", "mppi_horizon") if k not in values]
+    if missing:
+        raise ConfigError(f"scenario has no MPPI parameters {missing}; add **mppi_parameters(...) to its PARAMETERS")
+    return simulate_mppi(
+        setup,
+        seed=seed,
+        samples=values["mppi_samples"],
+        noise_variance=values["mppi_noise_variance"],
+        lam=values["mppi_lambda"],
+        horizon=values["mppi_horizon"],
+        goal_weight=values["mppi_goal_weight"],
+        terminal_weight=values["mppi_terminal_weight"],
+        obstacle_weight=values["mppi_obstacle_weight"],
+        margin=values["mppi_margin"],
+        task_weight=values["mppi_task_weight"],
+        smoothing=smoothing_from(values),
+        threads=values.get("threads") or None,
+    )

@@ -1,0 +1,145 @@
+"""Presets: resolution (defaults < preset < --set), recording, files, errors, labels, the paper's PD."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from nspi_sym import cli, scenarios
+from nspi_sym.campaigns.engine import run_campaign
+from nspi_sym.campaigns.presets import apply_preset, load_preset_file, resolve_preset
+from nspi_sym.campaigns.report import controller_label, reproduce_command
+from nspi_sym.campaigns.spec import make_spec
+from nspi_sym.errors import ConfigError
+from nspi_sym.simulate import simulate
+
+
+def nspi(capsys, *argv):
+    code = cli.main(list(argv))
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+@pytest.mark.parametrize("name", scenarios.names())
+def test_every_scenario_has_a_recommended_preset_with_valid_values(name):
+    scen = scenarios.get(name)
+    preset = resolve_preset(scen, "recommended")
+    values = scen.values(preset.values)
+    for k, v in preset.values.items():
+        assert values[k] == v
+    if name in ("single-agent", "two-agents"):
+        assert "paper" in scen.presets
+
+
+def test_recommended_preset_resolves_and_is_recorded_in_the_spec():
+    spec = make_spec("run", "two-agents", ["pd"], 1, 0, preset="recommended")
+    assert spec.values["task_space"] is True and spec.values["importance_sampling"] is True
+    assert spec.values["damping"] == 0.1
+    assert spec.preset["name"] == "recommended" and spec.preset["values"]["task_space"] is True
+    assert spec.assignments == {}
+    plain = make_spec("run", "two-agents", ["pd"], 1, 0)
+    assert plain.values["task_space"] is False and plain.preset["name"] == "defaults"
+    assert plain.key != spec.key  # other values, another campaign
+
+
+def test_set_beats_the_preset():
+    spec = make_spec("run", "two-agents", ["pd"], 1, 0, {"damping": 0.0, "samples": 64}, preset="recommended")
+    assert spec.values["damping"] == 0.0  # --set over the preset's 0.1
+    assert spec.values["task_space"] is True  # the rest of the preset stays
+    assert spec.assignments == {"damping": 0.0, "samples": 64}
+    cmd = reproduce_command(spec)
+    assert "--preset recommended" in cmd and "--set damping=0.0" in cmd and "task_space" not in cmd
+
+
+def test_unknown_preset_is_a_clear_error_listing_the_known_ones():
+    with pytest.raises(ConfigError, match=r"no preset 'fast'; known presets: \['defaults', 'paper', 'recommended'\]"):
+        make_spec("run", "single-agent", ["pd"], 1, 0, preset="fast")
+
+
+def test_a_preset_file_loads_and_is_checked(tmp_path):
+    path = tmp_path / "tuned.json"
+    path.write_text(
+        json.dumps(
+            {"scenario": "two-agents", "controller": "pi", "values": {"samples": 500, "alpha": 5.0}, "note": "tuner"}
+        )
+    )
+    scen = scenarios.get("two-agents")
+    merged, preset = apply_preset(scen, str(path), {"alpha": 7.0})
+    assert merged == {"samples": 500, "alpha": 7.0}
+    assert preset.controller == "pi" and preset.note == "tuner" and preset.source == str(path)
+    spec = make_spec("run", "two-agents", ["pi"], 1, 0, preset=str(path))
+    assert spec.values["samples"] == 500 and spec.preset["source"] == str(path)
+    assert f"--preset {path}" in reproduce_command(spec)
+    with pytest.raises(ConfigError, match="is for scenario 'two-agents', not 'single-agent'"):
+        load_preset_file(path, "single-agent")
+    path.write_text(json.dumps({"scenario": "two-agents", "values": {"no_such": 1}}))
+    with pytest.raises(ConfigError, match="no parameter"):
+        resolve_preset(scen, str(path))
+    path.write_text(json.dumps({"scenario": "two-agents", "values": {}, "controller": "magic"}))
+    with pytest.raises(ConfigError, match="controller 'magic'"):
+        resolve_preset(scen, str(path))
+    with pytest.raises(ConfigError, match="does not exist"):
+        resolve_preset(scen, str(tmp_path / "missing.json"))
+
+
+def test_campaign_summary_and_report_record_the_preset(tmp_path):
+    spec = make_spec("run", "single-agent", ["pd"], 1, 0, {"T": 0.2}, preset="recommended")
+    outcome = run_campaign(spec, tmp_path / "c", workers=1, quiet=True)
+    summary = json.loads((tmp_path / "c" / "summary.json").read_text())
+    assert summary["preset"]["name"] == "recommended"
+    assert summary["parameters"]["clearance_weight"] == 100.0 and summary["parameters"]["T"] == 0.2
+    report = (tmp_path / "c" / "report.md").read_text()
+    assert "Preset: recommended" in report and "--set on top of it: T=0.2" in report
+    assert "clearance_weight (preset)" in report and "T (set)" in report
+    assert "paper's method" not in report
+    assert outcome.summary["preset"]["values"]["damping"] == 0.1
+
+
+def test_labels_say_paper_only_when_the_paper_preset_ran_unchanged():
+    paper = make_spec("compare", "two-agents", ["pd", "pi"], 1, 0, preset="paper")
+    assert "the paper's method (preset paper)" in controller_label("pi", paper)
+    changed = make_spec("compare", "two-agents", ["pd", "pi"], 1, 0, {"samples": 10}, preset="paper")
+    assert "paper's method" not in controller_label("pi", changed)
+    recommended = make_spec("compare", "two-agents", ["pd", "pi"], 1, 0, preset="recommended")
+    label = controller_label("pi", recommended)
+    assert "paper" not in label and "preset recommended" in label and "task_space=True" in label
+
+
+def test_cli_defaults_to_recommended_and_show_lists_presets(capsys):
+    code, out, _ = nspi(capsys, "show", "two-agents", "--json")
+    info = json.loads(out)
+    assert code == 0 and set(info["presets"]) == {"paper", "recommended"}
+    assert info["presets"]["recommended"]["values"]["task_space"] is True
+    assert info["preset"]["name"] == "defaults" and info["parameters"]["task_space"]["value"] is False
+    code, out, _ = nspi(capsys, "show", "two-agents", "--preset", "recommended", "--set", "damping=0.2", "--json")
+    info = json.loads(out)
+    assert info["parameters"]["task_space"]["value"] is True and info["parameters"]["damping"]["value"] == 0.2
+    code, out, _ = nspi(capsys, "show", "single-agent")
+    assert "paper:" in out and "recommended:" in out and "measured, pd" in out
+    parser = cli.build_parser()
+    for argv in (["run", "two-agents", "--out", "x"], ["compare", "two-agents", "--out", "x"], ["demo"]):
+        assert parser.parse_args(argv).preset == "recommended"
+    assert parser.parse_args(["bench", "pi-step", "--preset", "paper"]).preset == "paper"
+
+
+def _pd_final_distance(overrides):
+    s = scenarios.get("single-agent").build("pd", overrides)
+    r = simulate(s.hierarchy, s.x0, s.T, s.dt, params=s.params)
+    return float(np.linalg.norm(r.x[-1, :2] - np.array([40.0, 0.0]))), r.min_clearance
+
+
+def test_paper_preset_reproduces_the_reference_code_with_its_first_step_kick():
+    """The authors' MATLAB PD run in Octave: 34.329 m, 0.086 m clearance with their kick;
+    34.621222108784 m (finite difference) and 34.598951653834 m (analytic) without it."""
+    paper = resolve_preset(scenarios.get("single-agent"), "paper").values
+    assert paper["fd_kick"] is True
+    dist, clearance = _pd_final_distance(paper)
+    assert round(dist, 3) == 34.329 and round(clearance, 3) == 0.086
+    dist, _ = _pd_final_distance({"derivative": "finite_difference"})
+    assert abs(dist - 34.621222108784) < 5e-12
+    dist, _ = _pd_final_distance({})
+    assert abs(dist - 34.598951653834) < 5e-12
+    with pytest.raises(ConfigError, match="fd_kick=True needs derivative='finite_difference'"):
+        scenarios.get("single-agent").build("pd", {"fd_kick": True})
