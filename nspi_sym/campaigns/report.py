@@ -94,6 +94,10 @@ def blocks(spec, summaries: dict, figures: list, record: dict) -> list[tuple]:
     out.append(("list", [controller_label(c, spec) for c in spec.controllers]))
     out.append(("h2", "Results"))
     header, rows = summary_rows(summaries)
+    header = [*header, "input rate ‖Δu‖/Δt mean (p95)"]
+    for row, s in zip(rows, summaries.values()):
+        sm = s.get("smoothness") or {}
+        row.append(f"{format_number(sm.get('mean'))} ({format_number(sm.get('p95'))})")
     out.append(("table", header, rows))
     out.append(
         (
@@ -102,7 +106,8 @@ def blocks(spec, summaries: dict, figures: list, record: dict) -> list[tuple]:
             "error is within the tolerance, over the trials that reach it. Minimum clearance: the smallest "
             "distance to an obstacle surface over all trials and times (negative = collision). Control "
             "effort: ∫‖u‖² dt, mean over trials. ms/step: controller wall time per control step, pooled over "
-            "all steps of all trials.",
+            "all steps of all trials. Input rate: ‖u_{t+1} − u_t‖/Δt of the applied input (input units per s), "
+            "pooled over all steps of all trials: lower is smoother.",
         )
     )
     stats_rows = []

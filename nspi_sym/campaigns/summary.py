@@ -92,6 +92,21 @@ def _pooled(arr) -> dict:
     }
 
 
+def input_smoothness(trials: list[dict]) -> dict:
+    """How smooth the applied inputs are: the rates r_t = ‖u_{t+1} − u_t‖/Δt (input units per s)
+    of every step of every trial, pooled; their mean and 95th percentile (None without steps)."""
+    rates = [
+        np.linalg.norm(np.diff(np.asarray(a["u"], dtype=float), axis=0), axis=1) / float(a["dt"])
+        for a in trials
+        if "u" in a and len(a["u"]) > 1
+    ]
+    pooled = np.concatenate(rates) if rates else np.zeros(0)
+    pooled = pooled[np.isfinite(pooled)]
+    if pooled.size == 0:
+        return {"mean": None, "p95": None}
+    return {"mean": float(np.mean(pooled)), "p95": float(np.percentile(pooled, 95))}
+
+
 def is_timing_key(name: str) -> bool:
     """Whether a controller statistic is a wall-time measurement (differs between runs)."""
     base = name.rsplit(".", 1)[-1].lower()
@@ -153,6 +168,7 @@ def summarize(info: dict, controller: str, trials: list[dict]) -> dict:
         "times_to_tolerance": ttt,
         "control_effort": _stats(m["control_effort"] for m in metrics),
         "control_efforts": [m["control_effort"] for m in metrics],
+        "smoothness": input_smoothness(ran),
         "ms_per_step": {k: v for k, v in _pooled(ms).items() if k in ("median", "p95", "mean", "max")},
         "controller_stats": controller_stats,
         "levels": level_names,
