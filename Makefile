@@ -4,7 +4,7 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test lint format bench clean
+.PHONY: install demo demo-paper test lint format bench clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -17,7 +17,10 @@ $(STAMP): $(PY) pyproject.toml
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(PY) -m nspi_sym demo --out demo-out
+	$(PY) -m nspi_sym demo --out demo-out --preset recommended
+
+demo-paper: $(STAMP)
+	$(PY) -m nspi_sym demo --out demo-out-paper --preset paper
 
 test: $(STAMP)
 	$(PY) -m pytest -q -n 2 --dist loadfile

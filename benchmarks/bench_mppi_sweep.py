@@ -16,6 +16,7 @@ Usage: python benchmarks/bench_mppi_sweep.py [--scenarios single-agent,two-agent
 from __future__ import annotations
 
 import argparse
+import json
 import multiprocessing as mp
 import time
 
@@ -27,7 +28,7 @@ LADDERS = {
     "single-agent": {
         "mppi_noise_variance": [0.25, 1.0, 4.0],
         "mppi_lambda": [0.1, 1.0, 10.0],
-        "mppi_horizon": [100, 300, 500],
+        "mppi_horizon": [100, 300],
         "mppi_obstacle_weight": [10.0, 100.0, 1000.0],
         "mppi_margin": [1.0, 2.0, 4.0],
         "mppi_terminal_weight": [0.07, 1.0, 10.0],
@@ -104,13 +105,15 @@ def main() -> None:
     ap.add_argument("--trials", type=int, default=4)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=1)
-    ap.add_argument("--quick", action="store_true", help="only the first two parameters of each ladder")
+    ap.add_argument("--quick", action="store_true", help="only the first two parameters of each ladder (ŝ², λ)")
     args = ap.parse_args()
     from nspi_sym import scenarios
     from nspi_sym.campaigns.spec import trial_seed
 
     seeds = [trial_seed(args.seed, i) for i in range(args.trials)]
-    out = {"trials": args.trials, "seed": args.seed, "method": __doc__.split("\n\n")[1], "scenarios": {}}
+    path = RESULTS / "mppi_sweep.json"
+    out = json.loads(path.read_text()) if path.exists() else {"scenarios": {}}
+    out["method"] = __doc__.split("\n\n")[1]
     ctx = mp.get_context("spawn")
     with ctx.Pool(args.workers) as pool:
         for scenario in args.scenarios.split(","):
@@ -123,9 +126,16 @@ def main() -> None:
                 results = [(v, run(pool, scenario, {**best, name: v}, seeds, cache, rows)) for v in tried]
                 best[name] = max(results, key=lambda vr: score(vr[1]))[0]
             final = run(pool, scenario, best, seeds, cache, rows)
-            out["scenarios"][scenario] = {"best": best, "best_result": final, "rows": rows}
+            out["scenarios"][scenario] = {
+                "trials": args.trials,
+                "seed": args.seed,
+                "swept": [name for name, _ in ladder],
+                "best": best,
+                "best_result": final,
+                "rows": rows,
+            }
             print(f"{scenario}: best {best}: {final['successes']}/{final['trials']}", flush=True)
-    write_results(RESULTS / "mppi_sweep.json", out)
+            write_results(path, out)  # after each scenario: a later run of other scenarios keeps this one
 
 
 if __name__ == "__main__":

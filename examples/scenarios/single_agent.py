@@ -91,13 +91,15 @@ def build(values: dict, controller: str) -> Setup:
 
 # The project's options for the path-integral level (docs/results.md) with damped inverses:
 # near a standstill with a tangential heading Λ₁ = [n·h, s (n × h)] is nearly singular and the
-# exact inverse can command 10⁹ m/s²; damped (μ = 0.1), ‖Λ⁺‖ ≤ 1/(2μ) = 5.
+# exact inverse can command 10⁹ m/s²; damped (μ = 0.1), ‖Λ⁺‖ ≤ 1/(2μ) = 5. Importance sampling
+# needs far fewer samples than the paper's estimator (docs/results.md): M = 2000, 5× fewer.
 RECOMMENDED = {
     "importance_sampling": True,
     "terminal_weight": 1.0,
     "clearance_weight": 100.0,
     "approach": "velocity",
     "damping": 0.1,
+    "samples": 2000,
 }
 
 PRESETS = {

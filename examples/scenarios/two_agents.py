@@ -110,6 +110,9 @@ RECOMMENDED = {
     "approach": "velocity",
     "task_space": True,
     "damping": 0.1,
+    # MPPI: the best of benchmarks/bench_mppi_sweep.py (benchmarks/results/mppi_sweep.json)
+    "mppi_lambda": 0.1,
+    "mppi_horizon": 10,
 }
 
 PRESETS = {

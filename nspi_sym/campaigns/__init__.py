@@ -4,9 +4,11 @@ Along a campaign's data path, each module depending only on those listed before 
 
 * :mod:`.scenario`: :class:`~.scenario.Scenario`, named parameterised set-ups (the paper's
   live in ``examples/scenarios/``, installed as :mod:`nspi_sym.scenarios`);
+* :mod:`.sampling_options`: the MPPI baseline's scenario parameters and runner;
 * :mod:`.json_output`, :mod:`.progress`, :mod:`.provenance`: JSON cleaning, progress bars,
   software versions and machine;
 * :mod:`.trial`: one trial (build, simulate, return its arrays): what a worker runs;
+* :mod:`.presets`: named parameter sets of a scenario (``paper``, ``recommended``, files);
 * :mod:`.spec`: what a campaign computes, its key and its trial seeds;
 * :mod:`.storage`: the directory layout, atomic writes, trial files and manifests;
 * :mod:`.summary`: metrics of a trial, summaries of many, the table;

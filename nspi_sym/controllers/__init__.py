@@ -7,6 +7,9 @@
 * :mod:`.path_integral`: the path-integral controller and its compiled sampler.
 * :mod:`.ilqr`: iLQR (problem, generated passes, solver loop, hierarchy level).
 * :mod:`.whole_problem`: iLQR on the whole problem with the tasks as costs (no hierarchy).
+* :mod:`.smoothing`: Savitzky–Golay / low-pass smoothing of a sampled level input.
+* :mod:`.mppi`: plain MPPI on the whole system with the tasks as costs (no hierarchy), on the
+  path-integral sampler.
 
 May import the core (``nspi_sym.system``, ``.hierarchy``, ``.simulate``, ...) and
 :mod:`nspi_sym.codegen`; never :mod:`nspi_sym.campaigns` or the CLI.
