@@ -100,6 +100,9 @@ RECOMMENDED = {
     "approach": "velocity",
     "damping": 0.1,
     "samples": 2000,
+    # MPPI: the best of benchmarks/bench_mppi_sweep.py (benchmarks/results/mppi_sweep.json)
+    "mppi_noise_variance": 0.25,
+    "mppi_lambda": 0.1,
 }
 
 PRESETS = {

@@ -121,14 +121,22 @@ PRESETS = {
         {},
         "the paper's settings, the scenario defaults (M = 10⁴, ŝ² = 0.1, α = 10, shrinking horizon, φ = L(x_T), "
         "analytic PD rate, exact inverses); the reference code covers only the single agent",
-        {},
+        {"pi": "19/100 (19 %), 51 collided (docs/results.md, recorded with the earlier L(x_{t+1}) cost timing)"},
     ),
     "recommended": Preset(
         "recommended",
         RECOMMENDED,
         "importance sampling, terminal weight 1, clearance weight 100, velocity-based activation test, "
-        "task-space PI input, damping 0.1",
-        {},
+        "task-space PI input, damping 0.1; MPPI λ = 0.1, H = 10",
+        {
+            c: f"{r}, nspi compare two-agents --controllers pd,pi,ilqr,mppi --trials 20 --seed 0 (docs/results.md)"
+            for c, r in (
+                ("pd", "0/20 (0 %), stuck 16.6 m away"),
+                ("pi", "20/20 (100 %), spacing within 1 m in 20/20"),
+                ("ilqr", "20/20 (100 %), spacing within 1 m in 0/20"),
+                ("mppi", "20/20 (100 %), spacing within 1 m in 20/20"),
+            )
+        },
     ),
 }
 
