@@ -41,6 +41,18 @@ LADDERS = {
         "mppi_margin": [1.0, 2.0, 4.0],
         "mppi_terminal_weight": [0.04, 1.0, 10.0],
     },
+    "planar-arm": {
+        "mppi_noise_variance": [0.25, 1.0, 4.0],
+        "mppi_lambda": [0.1, 1.0, 10.0],
+        "mppi_horizon": [50, 100, 200],
+        "mppi_obstacle_weight": [100.0, 1000.0, 10000.0],
+        "mppi_margin": [0.1, 0.2, 0.35],
+        "mppi_terminal_weight": [10.0, 100.0, 1000.0],
+    },
+    "platoon": {
+        "mppi_noise_variance": [0.25, 1.0, 4.0],
+        "mppi_lambda": [0.1, 1.0, 10.0],
+    },
 }
 
 
@@ -106,6 +118,16 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--quick", action="store_true", help="only the first two parameters of each ladder (ŝ², λ)")
+    ap.add_argument(
+        "--try",
+        dest="extra",
+        action="append",
+        default=[],
+        metavar="JSON",
+        help="also evaluate this setting (on top of the scenario defaults), e.g. '{\"mppi_margin\": 0.35}'; "
+        "recorded under 'extra'",
+    )
+    ap.add_argument("--no-sweep", action="store_true", help="evaluate only the --try settings (keep the stored sweep)")
     args = ap.parse_args()
     from nspi_sym import scenarios
     from nspi_sym.campaigns.spec import trial_seed
@@ -120,6 +142,11 @@ def main() -> None:
             defaults = scenarios.get(scenario).values()
             best = {k: defaults[k] for k in LADDERS[scenario]}
             rows, cache = [], {}
+            extra = [run(pool, scenario, json.loads(text), seeds, cache, []) for text in args.extra]
+            if args.no_sweep:
+                out["scenarios"].setdefault(scenario, {})["extra"] = extra
+                write_results(path, out)
+                continue
             ladder = list(LADDERS[scenario].items())[: 2 if args.quick else None]
             for name, ladder_values in ladder:
                 tried = sorted({*ladder_values, best[name]})
@@ -133,6 +160,7 @@ def main() -> None:
                 "best": best,
                 "best_result": final,
                 "rows": rows,
+                "extra": extra,
             }
             print(f"{scenario}: best {best}: {final['successes']}/{final['trials']}", flush=True)
             write_results(path, out)  # after each scenario: a later run of other scenarios keeps this one

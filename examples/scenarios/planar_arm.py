@@ -157,9 +157,17 @@ def build(values: dict, controller: str) -> Setup:
 PRESETS = {
     "recommended": Preset(
         "recommended",
-        {},
-        "the scenario defaults: M = 1000, shrinking horizon, terminal weight 100, damping 0.01",
-        {"pi": "8/8 (100 %), nspi compare planar-arm --controllers pd,pi --trials 8 (docs/reports/planar-arm)"},
+        # MPPI: no setting of benchmarks/bench_mppi_sweep.py reached the target (0/3 in all 17); these
+        # keep it out of the wall (no collision in 3 trials) at the smallest final error
+        {"mppi_obstacle_weight": 1e5, "mppi_margin": 0.35, "mppi_noise_variance": 0.25, "mppi_lambda": 0.1},
+        "the scenario defaults for the hierarchy (M = 1000, shrinking horizon, terminal weight 100, damping 0.01); "
+        "MPPI with a strong collision penalty",
+        {
+            "pd": "0/2, stuck 1.68 m away, nspi compare planar-arm --controllers pd,pi,ilqr,mppi --trials 2 --seed 0",
+            "pi": "2/2, 0.016 m from the target (same command); 8/8 in docs/reports/planar-arm",
+            "ilqr": "2/2, 0.012 m (same command)",
+            "mppi": "0/3, no collision, 0.94 m from the target (benchmarks/results/mppi_sweep.json)",
+        },
     ),
 }
 
