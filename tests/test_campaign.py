@@ -214,6 +214,8 @@ def test_ctrl_c_on_the_command_line_then_resume(reference, tmp_path):
         "16",
         "--seed",
         "0",
+        "--preset",
+        "defaults",  # as the reference campaign below (the CLI's default preset is recommended)
         "--set",
         "T=10.0",
         "--workers",

@@ -193,9 +193,15 @@ def build(values: dict, controller: str) -> Setup:
 PRESETS = {
     "recommended": Preset(
         "recommended",
-        {},
+        # MPPI: the best of benchmarks/bench_mppi_sweep.py --scenarios platoon (ŝ², λ; 0/2 in all five)
+        {"mppi_noise_variance": 0.25, "mppi_lambda": 0.1},
         "the scenario defaults: task-space PI input, damping 0.1, velocity test, terminal weight 1",
-        {"pi": "20/20 (100 %), nspi compare platoon --controllers pd,pi --trials 20 (docs/reports/platoon)"},
+        {
+            "pd": "0/2, stuck 30.5 m away, nspi compare platoon --controllers pd,pi,ilqr,mppi --trials 2 --seed 0",
+            "pi": "2/2 (same command); 20/20 in docs/reports/platoon (earlier cost timing)",
+            "ilqr": "0/2, 31.6 m (same command)",
+            "mppi": "0/2, 31.3 m (benchmarks/results/mppi_sweep.json)",
+        },
     ),
 }
 
