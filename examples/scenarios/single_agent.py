@@ -116,8 +116,14 @@ PRESETS = {
     "recommended": Preset(
         "recommended",
         RECOMMENDED,
-        "importance sampling, terminal weight 1, clearance weight 100, velocity-based activation test, damping 0.1",
-        {},
+        "importance sampling (M = 2000), terminal weight 1, clearance weight 100, velocity-based activation test, "
+        "damping 0.1; MPPI ŝ² = 0.25, λ = 0.1, H = 300",
+        {
+            "pd": "0/20 (0 %), stuck 28.7 m away, nspi compare single-agent --controllers pd,pi,ilqr --trials 20 --seed 0",
+            "pi": "19/20 (95 %), no collision (same command)",
+            "ilqr": "0/20 (0 %), stuck 29.7 m away (same command)",
+            "mppi": "17/20 (85 %), no collision, nspi run single-agent --controller mppi --trials 20 --seed 0",
+        },
     ),
 }
 

@@ -129,12 +129,12 @@ PRESETS = {
         "importance sampling, terminal weight 1, clearance weight 100, velocity-based activation test, "
         "task-space PI input, damping 0.1; MPPI λ = 0.1, H = 10",
         {
-            c: f"{r}, nspi compare two-agents --controllers pd,pi,ilqr,mppi --trials 20 --seed 0 (docs/results.md)"
+            c: f"{r}, nspi compare two-agents --controllers pd,pi,ilqr,mppi --trials 100 --seed 0 (docs/results.md)"
             for c, r in (
-                ("pd", "0/20 (0 %), stuck 16.6 m away"),
-                ("pi", "20/20 (100 %), spacing within 1 m in 20/20"),
-                ("ilqr", "20/20 (100 %), spacing within 1 m in 0/20"),
-                ("mppi", "20/20 (100 %), spacing within 1 m in 20/20"),
+                ("pd", "0/100 (0 %), stuck 16.6 m away"),
+                ("pi", "100/100 (100 %), spacing within 1 m in 97/100"),
+                ("ilqr", "100/100 (100 %), spacing within 1 m in 0/100"),
+                ("mppi", "98/100 (98 %), spacing within 1 m in 100/100"),
             )
         },
     ),
