@@ -143,3 +143,23 @@ def test_paper_preset_reproduces_the_reference_code_with_its_first_step_kick():
     assert abs(dist - 34.598951653834) < 5e-12
     with pytest.raises(ConfigError, match="fd_kick=True needs derivative='finite_difference'"):
         scenarios.get("single-agent").build("pd", {"fd_kick": True})
+
+
+@pytest.mark.parametrize("name", ["single-agent", "two-agents"])
+def test_recommended_keeps_inputs_bounded_near_a_singular_lambda(name):
+    """At a near-tangential standstill inside the activation zone Λ₁ = [n·h, s (n × h)] ≈ 0: the
+    paper's exact inverse commands ~10⁶ m/s², the recommended damped inverse stays bounded."""
+    scen = scenarios.get(name)
+    # 9.5 m from the centre (within the 10 m threshold), heading 1e-6 rad into the obstacle from
+    # tangential, s = 1e-6 m/s
+    agent = [20.0, -9.5, 1e-6, 1e-6]
+    x = agent if name == "single-agent" else agent + [0.0, -30.0, 1.0, 0.0]
+    peaks = {}
+    for preset in ("paper", "recommended"):
+        setup = scen.build("pd", resolve_preset(scen, preset).values)
+        h = setup.hierarchy
+        p = h.parameter_vector({k: setup.dt for k in h.params.names if k.endswith(".fd_dt")})
+        u, _ = h.control_function()(x, h.initial_memory(x, p), np.zeros(h.n_v), p)
+        peaks[preset] = float(np.max(np.abs(u.full())))
+    assert peaks["paper"] > 1e5
+    assert peaks["recommended"] < 100
