@@ -53,5 +53,15 @@ def main(argv=None) -> int:
         return 130
 
 
+def entry() -> None:
+    """The ``nspi`` program: :func:`main`, then exit with its code. Once the command has returned
+    its results are written, so a Ctrl-C or SIGTERM arriving during the interpreter's exit is
+    ignored instead of killing the process with the signal (an exit code of −2 or −15)."""
+    code = main()
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

@@ -137,12 +137,15 @@ class LevelLaw:
     ``u``: the level's input u_k (n_u × 1) before projection. ``parameters``: named parameters
     it introduces (gains). ``memory``/``memory_next``: controller state carried between control
     steps (SX vectors, e.g. the previous error of a finite-difference rate) and its update.
+    ``memory_initial``: the memory at the start as SX of (x, p), one per ``memory`` entry; empty
+    means ``memory_next`` evaluated at the start state.
     """
 
     u: ca.SX
     parameters: list = field(default_factory=list)
     memory: list = field(default_factory=list)
     memory_next: list = field(default_factory=list)
+    memory_initial: list = field(default_factory=list)
 
 
 @dataclass
@@ -261,6 +264,7 @@ class Hierarchy:
         I = ca.SX.eye(nu)
         mem_parts: list[ca.SX] = []
         mem_next_parts: list[ca.SX] = []
+        mem_initial_parts: list[ca.SX] = []
         v_parts: list[ca.SX] = []
         defined_parts: list[ca.SX] = []
         gains = []
@@ -314,6 +318,7 @@ class Hierarchy:
                 gains += law.parameters
                 mem_parts += law.memory
                 mem_next_parts += law.memory_next
+                mem_initial_parts += law.memory_initial or law.memory_next
                 entry.u = law.u
             else:
                 raise ConfigError(
@@ -355,6 +360,7 @@ class Hierarchy:
         self.defined: ca.SX = ca.vertcat(*defined_parts)  # K × 1: 1 where level k's terms are finite
         self.mem: ca.SX = ca.vertcat(*mem_parts) if mem_parts else ca.SX(0, 1)
         self.mem_next: ca.SX = ca.vertcat(*mem_next_parts) if mem_next_parts else ca.SX(0, 1)
+        self._mem_initial: ca.SX = ca.vertcat(*mem_initial_parts) if mem_initial_parts else ca.SX(0, 1)
         self.v: ca.SX = ca.vertcat(*v_parts) if v_parts else ca.SX(0, 1)
         self.u = self._compose_input()
         self.p = self.params.symbol
@@ -455,10 +461,11 @@ class Hierarchy:
         return self.params.vector(values)
 
     def initial_memory(self, x0, p) -> np.ndarray:
-        """PD memory at the start: the current errors, so finite-difference rates start at zero."""
+        """PD memory at the start: the current errors, so finite-difference rates start at zero
+        (or what a level law's ``memory_initial`` says, e.g. zero for the reference code's kick)."""
         if self.n_mem == 0:
             return np.zeros(0)
-        f = ca.Function("mem0", [self.system.x, self.p], [self.mem_next])
+        f = ca.Function("mem0", [self.system.x, self.p], [self._mem_initial])
         return f(x0, p).full().ravel()
 
     def describe(self) -> str:

@@ -323,6 +323,30 @@ def test_ilqr_refuses_initial_noise(tmp_path):
         export(setup.hierarchy, "ilqr", tmp_path, x0=setup.x0, T=setup.T, dt=setup.dt)
 
 
+def test_pi_refuses_smoothing(tmp_path):
+    setup = pi_setup(smoothing="savgol")
+    with pytest.raises(ns.ConfigError, match="smoothing=.*export with smoothing=None"):
+        export(setup.hierarchy, "pi", tmp_path, x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params)
+
+
+def test_pi_rollouts_clip_to_the_exported_input_limits(tmp_path):
+    """With input limits the exported rollouts clip like the Python sampler's (and the plant's)."""
+    setup = pi_setup()
+    h = setup.hierarchy
+    lo, hi = np.array([-0.3, -0.1]), np.array([0.3, 0.1])
+    out = export(h, "pi", tmp_path / "c", x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params)
+    build(out)
+    res = ns.simulate(h, setup.x0, setup.T, setup.dt, params=setup.params, input_limits=(lo, hi))
+    assert np.any(np.isclose(np.abs(res.u), hi))  # the limits bind
+    lib = Library(out / "libnspi_controller.so")
+    c = lib.new(u_min=lo.ctypes.data, u_max=hi.ctypes.data)
+    for i in range(res.u.shape[0]):
+        status, u = lib.step(c, i * setup.dt, res.x[i], h.system.nu)
+        assert status == 0
+        np.testing.assert_allclose(u, res.u[i], rtol=0, atol=1e-9)
+    lib.lib.nspi_controller_free(c)
+
+
 def test_input_limits_option(pd_project):
     """u clipped to [u_min, u_max] after the projection, as simulate(input_limits=...) does."""
     setup = scenarios.get("single-agent").build("pd")

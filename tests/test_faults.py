@@ -162,6 +162,8 @@ def _cli(out: Path, *extra: str, trials: int = 3, T: float = 1.0, workers: int =
         "--out",
         str(out),
         "--quiet",
+        "--preset",
+        "defaults",  # as _spec() (the API's make_spec has no preset by default)
         *extra,
     ]
 

@@ -89,6 +89,7 @@ def test_timing_is_not_part_of_the_deterministic_view(campaign):
     for a in arrays:
         a["controller_ms"] = a["controller_ms"] * 7.0
     info = {"scenario": spec.scenario, "seed": spec.seed, "values": spec.values, "overrides": spec.overrides}
+    info["preset"] = spec.preset
     slower = summarize(info, "pi", arrays)
     assert slower["realtime_factor"]["median_trial"] == pytest.approx(s["realtime_factor"]["median_trial"] / 7)
     assert deterministic_view(slower) == view

@@ -41,6 +41,8 @@ import numpy as np
 
 import nspi_sym as ns
 from nspi_sym import tasks
+from nspi_sym.campaigns.presets import Preset
+from nspi_sym.campaigns.sampling_options import mppi_parameters
 from nspi_sym.campaigns.scenario import (
     MAX_WEIGHT,
     Scenario,
@@ -96,6 +98,7 @@ PARAMETERS = {
         0.1, "success: end-effector distance to the target at T within this", "m", positive=True
     ),
     **sampling_parameters(samples=1000, horizon=0),
+    **mppi_parameters(goal_weight=10.0, terminal_weight=100.0, horizon=100, margin=0.2),
 }
 
 PROTECTED = {"wrist": 2, "hand": 3}  # point name -> link whose end it is
@@ -171,10 +174,29 @@ def build(values: dict, controller: str) -> Setup:
     )
 
 
+# The scenario defaults are the tested configuration (see the module docstring).
+PRESETS = {
+    "recommended": Preset(
+        "recommended",
+        # MPPI: no setting of benchmarks/bench_mppi_sweep.py reached the target (0/3 in all 17); these
+        # keep it out of the wall (no collision in 3 trials) at the smallest final error
+        {"mppi_obstacle_weight": 1e5, "mppi_margin": 0.35, "mppi_noise_variance": 0.25, "mppi_lambda": 0.1},
+        "the scenario defaults for the hierarchy (M = 1000, shrinking horizon, terminal weight 100, damping 0.01); "
+        "MPPI with a strong collision penalty",
+        {
+            "pd": "0/2, stuck 1.68 m away, nspi compare planar-arm --controllers pd,pi,ilqr,mppi --trials 2 --seed 0",
+            "pi": "2/2, 0.016 m from the target (same command); 8/8 in docs/reports/planar-arm",
+            "ilqr": "2/2, 0.012 m (same command)",
+            "mppi": "0/3, no collision, 0.94 m from the target (benchmarks/results/mppi_sweep.json)",
+        },
+    ),
+}
+
 SCENARIO = Scenario(
     name="planar-arm",
     description="3-link planar arm: wrist and end-effector obstacle avoidance (PD) above end effector to a target "
     "behind a wall (PD, PI or iLQR) above joint centering (PD)",
     parameters=PARAMETERS,
     build_fn=build,
+    presets=PRESETS,
 )

@@ -63,6 +63,8 @@ import numpy as np
 
 import nspi_sym as ns
 from nspi_sym import tasks
+from nspi_sym.campaigns.presets import Preset
+from nspi_sym.campaigns.sampling_options import mppi_parameters
 from nspi_sym.campaigns.scenario import (
     MAX_WEIGHT,
     Scenario,
@@ -134,6 +136,7 @@ PARAMETERS = {
     "dt": ScenarioParam(0.1, "time step Δt (explicit Euler)", "s", positive=True),
     "tolerance": ScenarioParam(5.0, "success: centroid distance to goal at T within this", "m", positive=True),
     **sampling_parameters(samples=2000, noise_variance=1.0, horizon=0, task_space=True),
+    **mppi_parameters(samples=2000, goal_weight=0.04, terminal_weight=1.0, horizon=50),
 }
 
 
@@ -212,10 +215,28 @@ def build(values: dict, controller: str) -> Setup:
     )
 
 
+# The scenario defaults are already the tested configuration (task-space PI input, damping 0.1,
+# velocity-based activation test; see the module docstring).
+PRESETS = {
+    "recommended": Preset(
+        "recommended",
+        # MPPI: the best of benchmarks/bench_mppi_sweep.py --scenarios platoon (ŝ², λ; 0/2 in all five)
+        {"mppi_noise_variance": 0.25, "mppi_lambda": 0.1},
+        "the scenario defaults: task-space PI input, damping 0.1, velocity test, terminal weight 1",
+        {
+            "pd": "0/2, stuck 30.5 m away, nspi compare platoon --controllers pd,pi,ilqr,mppi --trials 2 --seed 0",
+            "pi": "2/2 (same command); 20/20 in docs/reports/platoon (earlier cost timing)",
+            "ilqr": "0/2, 31.6 m (same command)",
+            "mppi": "0/2, 31.3 m (benchmarks/results/mppi_sweep.json)",
+        },
+    ),
+}
+
 SCENARIO = Scenario(
     name="platoon",
     description="N unicycles (default 8): per-agent obstacle avoidance (PD) above centroid-to-goal (PD, PI or iLQR) "
     "above formation keeping (PD)",
     parameters=PARAMETERS,
     build_fn=build,
+    presets=PRESETS,
 )

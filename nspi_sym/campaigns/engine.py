@@ -43,7 +43,7 @@ from .storage import (
     read_record,
 )
 from .summary import SUMMARY_FORMAT, summarize
-from .trial import build_setup
+from .trial import build_setup, sampler_hierarchy
 
 
 def prepare_directory(root: Path, spec: CampaignSpec, resume: bool, force: bool, identity: dict | None = None) -> str:
@@ -174,7 +174,11 @@ def run_campaign(
     try:
         # The identity of where the trials run: this machine (local workers inherit its
         # environment) or a Dask worker.
-        identity = dask_identity(client, spec) if client is not None else campaign_identity(setups)
+        identity = (
+            dask_identity(client, spec)
+            if client is not None
+            else campaign_identity({c: sampler_hierarchy(s, c) for c, s in setups.items()})
+        )
         mode = prepare_directory(root, spec, resume, force, identity)
         return _run(spec, root, mode, client, scheduler, workers, quiet, outputs, on_trial, identity)
     finally:
@@ -323,6 +327,7 @@ def _finish(spec, root, store, files, record, started, computed, reused, executo
     """Summary, final campaign.json and report of a campaign whose trials are all stored."""
     summaries, trials = {}, {}
     info = {"scenario": spec.scenario, "seed": spec.seed, "values": spec.values, "overrides": spec.overrides}
+    info["preset"] = spec.preset
     for c in spec.controllers:
         arrays = [store.load(spec, c, i) for i in range(spec.trials)]
         trials[c] = arrays

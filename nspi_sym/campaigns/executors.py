@@ -30,7 +30,7 @@ from concurrent.futures.process import BrokenProcessPool
 from ..codegen.lanes import take_outcomes
 from ..errors import CampaignError, ConfigError, NspiError
 from .provenance import campaign_identity, trial_identity
-from .trial import build_setup, run_trial
+from .trial import build_setup, run_trial, sampler_hierarchy
 
 PR_SET_PDEATHSIG = 1  # linux/prctl.h
 WATCHDOG_PERIOD_S = 0.5
@@ -132,7 +132,7 @@ def execute_pool(tasks, workers: int, on_result) -> None:
 
 def identity_probe(scenario: str, controllers: list[str], overrides: dict) -> dict:
     """The campaign identity where this runs (see :func:`.provenance.campaign_identity`)."""
-    return campaign_identity({c: build_setup(scenario, c, overrides) for c in controllers})
+    return campaign_identity({c: sampler_hierarchy(build_setup(scenario, c, overrides), c) for c in controllers})
 
 
 def dask_identity(client, spec) -> dict:

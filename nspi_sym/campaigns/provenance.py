@@ -88,14 +88,14 @@ def trial_identity(controller: str, outcomes: list[tuple[str, str]]) -> dict:
     return {"sampler": {controller: describe_sampler(outcomes)}, **_static_identity()}
 
 
-def campaign_identity(setups: dict) -> dict:
-    """The identity of a campaign over ``setups`` (controller -> Setup), found in this process by
-    building each path-integral level's sampler exactly as a trial will (compiled libraries
-    come from the cache, so the workers then only load them)."""
+def campaign_identity(hierarchies: dict) -> dict:
+    """The identity of a campaign over ``hierarchies`` (controller -> the hierarchy its trials
+    run, :func:`~nspi_sym.campaigns.trial.sampler_hierarchy`), found in this process by building
+    each path-integral level's sampler exactly as a trial will (compiled libraries come from the
+    cache, so the workers then only load them)."""
     sampler = {}
-    for controller, setup in setups.items():
+    for controller, h in hierarchies.items():
         take_outcomes()
-        h = setup.hierarchy
         for level in getattr(h, "external_levels", []):
             if isinstance(level.controller, PathIntegral):
                 level.controller.bind(h, level.index)

@@ -33,7 +33,7 @@ KERNEL = "nspi_pi_fold"
 
 
 def pi_level(d: Design) -> LevelCode:
-    from ...controllers.path_integral import PathIntegralPolicy
+    from ...controllers.pi_sampler import PathIntegralPolicy
 
     h = d.hierarchy
     level = h.external_levels[0]
@@ -41,6 +41,11 @@ def pi_level(d: Design) -> LevelCode:
     if d.method != "euler":
         raise ConfigError(
             f"method={d.method!r}: PathIntegral rollouts use explicit Euler like the paper; export with method='euler'"
+        )
+    if getattr(ctrl, "smoothing", None) is not None:
+        raise ConfigError(
+            f"smoothing={ctrl.smoothing!r}: the exported PI level applies the raw estimate; export with smoothing=None "
+            f"(--set smoothing=none)"
         )
     policy = PathIntegralPolicy.symbolic(ctrl, h, level.index)
     step, final = policy.rollout_functions()

@@ -39,7 +39,7 @@ struct nspi_level {
     nspi_options opt;
     long n_total;
     int threads;
-    double consts[4];          /* Δt, ŝ, α, importance sampling on */
+    double consts[4 + 2 * NSPI_NU]; /* Δt, ŝ, α, importance sampling on, u_min, u_max (rollouts clip like the plant) */
     double term_on, term_off;
     double *nominal;           /* (N_BLOCKS_MAX·B, n_u) */
     double *masks;             /* N_BLOCKS_MAX·B */
@@ -164,7 +164,7 @@ static void stop_pool(nspi_level *lv) {
 
 nspi_level *nspi_level_new(const nspi_options *opt) {
     nspi_level *lv;
-    int t, threads = 1;
+    int i, t, threads = 1;
     long n_scratch = (long)G_ * B_ * NSPI_NU * L_, n_z = (long)G_ * NZ * L_;
 #ifdef NSPI_THREADS
     threads = opt->threads < N_CHUNKS ? opt->threads : N_CHUNKS;
@@ -180,6 +180,10 @@ nspi_level *nspi_level_new(const nspi_options *opt) {
     }
     lv->consts[0] = opt->dt; lv->consts[1] = NSPI_PI_NOISE; lv->consts[2] = NSPI_PI_ALPHA;
     lv->consts[3] = NSPI_PI_IMPORTANCE_SAMPLING;
+    for (i = 0; i < NSPI_NU; ++i) {
+        lv->consts[4 + i] = opt->u_min ? opt->u_min[i] : -INFINITY;
+        lv->consts[4 + NSPI_NU + i] = opt->u_max ? opt->u_max[i] : INFINITY;
+    }
     lv->term_on = 1.0; lv->term_off = 0.0;
     lv->nominal = (double *)calloc((size_t)N_BLOCKS_MAX * B_ * NSPI_NU, sizeof(double));
     lv->masks = (double *)calloc((size_t)N_BLOCKS_MAX * B_, sizeof(double));
