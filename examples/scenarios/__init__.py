@@ -17,6 +17,7 @@ _MODULES = {
     "two-agents": "two_agents",
     "platoon": "platoon",
     "planar-arm": "planar_arm",
+    "panda-reach": "panda_reach",
 }
 
 

@@ -14,7 +14,7 @@ import numpy as np
 from PIL import Image
 
 from ..errors import ConfigError
-from . import plots
+from . import plots, robot_plots
 from .storage import TrialStore, load_campaign
 from .trial import build_setup, is_failed
 
@@ -38,6 +38,8 @@ def animate_trial(setup, arrays: dict, path, title: str = "", fps: int = 20, max
     """Write the GIF of one trial's ``arrays`` (as stored by a campaign) to ``path``."""
     if fps < 1 or max_frames < 2:
         raise ConfigError(f"fps={fps} must be >= 1 and max_frames={max_frames} >= 2")
+    if robot_plots.is_3d(setup):
+        return robot_plots.animate_trial(setup, arrays, path, title=title, fps=fps, max_frames=max_frames)
     X, t = np.asarray(arrays["x"]), np.asarray(arrays["t"])
     n = len(t)
     dt = float(t[1] - t[0]) if n > 1 else 1.0

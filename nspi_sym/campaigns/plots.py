@@ -13,6 +13,9 @@ figures reproduce the paper's (Section V):
 * :func:`activation`: the fraction of trials in which each set-based task is active over time.
 * :func:`task_errors`: every level's task error over time, mean ± 1 std per controller.
 
+Robots (a ``Setup.chain`` of 3-D points) are drawn in 3-D by :mod:`.robot_plots` (paths, joint
+positions against their limits).
+
 Matplotlib is used through :class:`matplotlib.figure.Figure` and the Agg canvas only, never
 pyplot, so nothing depends on (or changes) a display or the global backend.
 """
@@ -25,6 +28,8 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle
+
+from . import robot_plots
 
 COLORS = {"pd": "tab:red", "pi": "tab:blue", "ilqr": "tab:green", "ilqr-whole": "tab:purple"}
 AGENT_COLORS = [
@@ -138,6 +143,8 @@ def _draw_scene(ax, setup) -> None:
 
 def paths(setup, trials: dict[str, list[dict]], path, title: str = "") -> Path:
     """Paths of every trial, one panel per controller (see the module docstring)."""
+    if robot_plots.is_3d(setup):
+        return robot_plots.paths(setup, trials, path, title)
     names = list(trials)
     multi = len(setup.agent_positions) > 1
     (x0, x1), (y0, y1) = scene_bounds(setup, [a["x"] for arrays in trials.values() for a in arrays])
@@ -329,12 +336,12 @@ def figure_set(
     first = next(iter(summaries.values())) if summaries else {}
     tol = first.get("tolerance")
     goal_level = first.get("goal_level") or "goal"
-    out = [
-        (
-            "paths",
-            paths(setup, trials, directory / "paths.png", title=scenario),
-            "Paths of all trials with the obstacle(s) and the goal.",
-        ),
+    if robot_plots.is_3d(setup):
+        out = robot_plots.figure_set(setup, trials, directory, scenario)
+    else:
+        figure = paths(setup, trials, directory / "paths.png", title=scenario)
+        out = [("paths", figure, "Paths of all trials with the obstacle(s) and the goal.")]
+    out += [
         (
             "goal_distance",
             goal_distance(trials, directory / "goal_distance.png", tol, goal_level),

@@ -91,6 +91,13 @@ class Setup:
     # Optional casadi.Function x -> (2 × P) planar points drawn joined by lines (an arm's base,
     # joints and end effector) in plots and animations; the path of its last point is drawn.
     chain: object = None
+    # 3-D scenes (robots): axis-aligned boxes (centre, half-extents), m, drawn with the paths.
+    boxes: list[tuple[tuple[float, float, float], tuple[float, float, float]]] = field(default_factory=list)
+    # Named casadi.Functions x -> vector of signed margins (negative = violated, e.g. distance to
+    # a joint limit); each becomes the trial metrics min_<name> and <name>_violated.
+    margins: dict = field(default_factory=dict)
+    # (lower, upper, names) of the robot's joint positions, for the joint-limit figure
+    joint_limits: tuple | None = None
 
 
 @dataclass

@@ -13,6 +13,11 @@ Metrics (per trial, then aggregated by :func:`summarize`):
   all trials (median, 95th percentile): a measurement, so it differs from run to run.
 * ``controller_stats``: the per-step statistics the controller reports
   (:attr:`SimulationResult.stats`, e.g. the path integral's effective sample size), pooled.
+* ``min_<name>`` and ``<name>_violated``, for each signed margin ``name`` a scenario declares
+  (``Setup.margins``, stored as ``margin_<name>``, e.g. a robot's distance to its joint limits
+  in rad): the smallest margin over the run and whether it went negative. A violation counts
+  as a failure, as a collision does; summaries give ``min_<name>`` over the trials and the
+  number of violating trials, ``<name>_violations``.
 * ``diverged``: trials whose state became non-finite (``FloatingPointError`` from the
   simulation). Such a trial is stored with its error message and counts as a failure; its
   metrics are ``None`` and it is left out of the means and the figures. Any other exception
@@ -56,14 +61,18 @@ def trial_metrics(arrays: dict) -> dict:
     within = np.flatnonzero(goal_err <= tol)
     ttt = float(t[within[0]]) if within.size else None
     effort = float(np.sum(u * u) * dt)
+    margins = {k[len("margin_") :]: float(np.min(v)) for k, v in arrays.items() if k.startswith("margin_")}
+    violated = any(m < 0 for m in margins.values())
     return {
         "final_error": final,
         "min_clearance": min_clear,
         "collided": bool(collided),
-        "success": bool(final <= tol and not collided),
+        "success": bool(final <= tol and not collided and not violated),
         "time_to_tolerance": ttt,
         "control_effort": effort,
         "diverged": False,
+        **{f"min_{k}": m for k, m in margins.items()},
+        **{f"{k}_violated": bool(m < 0) for k, m in margins.items()},
     }
 
 
@@ -90,6 +99,19 @@ def _pooled(arr) -> dict:
         "p95": float(np.percentile(arr, 95)),
         "max": float(np.max(arr)),
     }
+
+
+def _margin_summary(metrics: list[dict]) -> dict:
+    """``min_<name>`` over the trials, ``min_<name>s`` per trial and ``<name>_violations`` (Setup.margins)."""
+    names = sorted({k[len("min_") :] for m in metrics for k in m if k.startswith("min_") and k != "min_clearance"})
+    out = {}
+    for name in names:
+        values = [m.get(f"min_{name}") for m in metrics]
+        known = [v for v in values if v is not None]
+        out[f"min_{name}"] = min(known) if known else None
+        out[f"min_{name}s"] = values
+        out[f"{name}_violations"] = int(sum(bool(m.get(f"{name}_violated")) for m in metrics))
+    return out
 
 
 def is_timing_key(name: str) -> bool:
@@ -156,6 +178,7 @@ def summarize(info: dict, controller: str, trials: list[dict]) -> dict:
         "ms_per_step": {k: v for k, v in _pooled(ms).items() if k in ("median", "p95", "mean", "max")},
         "controller_stats": controller_stats,
         "levels": level_names,
+        **_margin_summary(metrics),
         "T": float(steps * dt) if trials else None,
         "dt": dt,
         "steps": steps,

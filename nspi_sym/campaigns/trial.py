@@ -134,6 +134,8 @@ def trial_arrays(setup, result) -> dict[str, np.ndarray]:
     out["goal_index"] = np.asarray(goal)
     out["tolerance"] = np.asarray(float(setup.tolerance))
     out["dt"] = np.asarray(float(setup.dt))
+    for name, fn in getattr(setup, "margins", {}).items():  # signed margins of Setup.margins, per state
+        out[f"margin_{name}"] = np.asarray(fn.map(len(result.x))(np.asarray(result.x).T), dtype=float).T
     return out
 
 

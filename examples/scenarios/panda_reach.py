@@ -1,0 +1,249 @@
+"""The Franka Panda reaching past a wall: joint limits > collision > end effector > posture.
+
+The robot is the Panda of ``example-robot-data`` (its URDF, found under the package's cmeel
+share folder without network access; fingers locked at 0), a :class:`nspi_sym.robots.Robot`
+at the ``control`` level (``"torque"`` by default: x = (q, v), u = τ in N·m, so the paper's Λ
+is J M⁻¹), gravity ``gravity`` (m/s², world frame). The hierarchy:
+
+* Level 1, joint limits (PD): for each of the 7 joints two rows, the distances to its lower
+  and upper limit, each active within ``limit_margin`` (a fraction of the joint's range) of
+  its limit while moving toward it, desired: that margin.
+* Level 2, collision avoidance (PD): one row per collision sphere of links 3–7, the hand and
+  the fingers (``SPHERES`` below for the mesh links, the fingers' boxes fitted by
+  :mod:`nspi_sym.robots.spheres`), the clearance σ_i = d(x_i) − r_i (m) to an axis-aligned box
+  (the wall), active within ``threshold`` while approaching it, desired ``safe_distance``.
+* Level 3, the end effector (the ``panda_hand_tcp`` frame) to ``target`` (m): PD, path
+  integral or iLQR with L = w‖p − p_target‖² (+ w_c Σ max(0, threshold − σ_i)²), φ = w_T‖p − p_target‖².
+* Level 4, posture (PD): q → the start configuration, in whatever freedom is left.
+
+Geometry (defaults). The arm starts in the ready pose, hand pointing down, the tool centre
+point at (0.307, 0, 0.487) m; the target is 0.3 m further out at (0.607, 0, 0.487). Between
+them stands a thin wall, an axis-aligned box (``wall_centre``, ``wall_half_extents``) across
+the straight line, larger than the hand. A flat wall in front of a target behind it is a
+stable local minimum of the end-effector distance restricted to the allowed set: sliding
+along the face moves the hand away from the target, so PD on every level stops in front of
+the wall (and the posture task holds the rest of the arm). The way to the target is over
+the top of the wall; the path integral finds it.
+
+Clearance metrics: ``clearance`` (what summary.json calls ``min_clearance``) is the distance
+of the protected spheres to the wall (m, negative inside); the joint-limit margins
+(rad, negative beyond a limit) are a separate metric, :data:`JOINT_MARGIN_METRIC`, carried by
+``Setup.margins``. Links 0–2 (the base and shoulder) are not protected: the wall is out of
+their reach.
+
+Spheres of the mesh links (centre in the link frame (m), radius (m)): fitted offline to the
+package's collision STL meshes (vertices split in 2–3 slabs along the principal axis, one
+minimax sphere per slab, radius rounded up to the mm); every mesh vertex is inside a sphere.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+import nspi_sym as ns
+from nspi_sym import tasks
+from nspi_sym.campaigns.scenario import Scenario, ScenarioParam, Setup, level_controller, sampling_parameters
+from nspi_sym.errors import ConfigError
+from nspi_sym.robots import CONTROL_LEVELS, Robot
+
+URDF = "panda_description/urdf/panda.urdf"
+FINGERS = {"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.0}
+END_EFFECTOR = "panda_hand_tcp"
+READY = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]  # rad, the Panda's usual "ready" pose
+SPHERES = {
+    "panda_link3": [((0.083, 0.043, 0.0), 0.070), ((0.0, 0.0, -0.083), 0.069)],
+    "panda_link4": [((0.001, 0.0, 0.042), 0.071), ((-0.082, 0.084, 0.0), 0.070)],
+    "panda_link5": [((0.001, 0.063, 0.004), 0.069), ((0.0, 0.088, -0.178), 0.029), ((0.001, 0.015, -0.229), 0.078)],
+    "panda_link6": [((0.012, -0.009, 0.002), 0.068), ((0.088, 0.011, 0.0), 0.077)],
+    "panda_link7": [((-0.004, -0.005, 0.073), 0.052), ((0.033, 0.038, 0.074), 0.052)],
+    "panda_hand": [((0.0, -0.07, 0.021), 0.054), ((0.0, -0.001, 0.004), 0.033), ((0.0, 0.065, 0.026), 0.051)],
+}
+PROTECTED = [*SPHERES, "panda_leftfinger", "panda_rightfinger"]
+# the arm drawn in plots and animations: the origins of these frames, joined in order
+CHAIN_LINKS = [
+    "panda_link0",
+    "panda_link1",
+    "panda_link3",
+    "panda_link4",
+    "panda_link5",
+    "panda_link7",
+    "panda_hand",
+    END_EFFECTOR,
+]
+JOINT_MARGIN_METRIC = "joint_limit_margin"
+
+
+def robots_directory() -> Path:
+    """The ``robots`` folder that ``example-robot-data`` installs (its cmeel share folder)."""
+    try:
+        import cmeel
+    except ImportError:
+        cmeel = None
+    if cmeel is not None:
+        path = Path(os.path.dirname(cmeel.__file__)).parent / "cmeel.prefix" / "share" / "example-robot-data" / "robots"
+        if path.is_dir():
+            return path
+    raise ConfigError(
+        "panda-reach needs the Franka Panda URDF of the 'example-robot-data' package, which is not installed: "
+        "pip install example-robot-data (a dev dependency of nspi_sym)"
+    )
+
+
+def panda(gravity=(0.0, 0.0, -9.81)) -> Robot:
+    """The Panda of example-robot-data, fingers locked at 0, with ``gravity`` (m/s²)."""
+    return Robot.from_urdf(str(robots_directory() / URDF), locked_joints=FINGERS, gravity=gravity)
+
+
+PARAMETERS = {
+    "control": ScenarioParam("torque", "control level of the robot model (u = τ, q̈ or q̇)", choices=CONTROL_LEVELS),
+    "input_metric": ScenarioParam(
+        "mass",
+        "torque level: input u with τ = L₀u, L₀L₀ᵀ = M(q₀) ('mass'), or u = τ ('identity', unstable null space)",
+        choices=("mass", "identity"),
+    ),
+    "gravity": ScenarioParam([0.0, 0.0, -9.81], "gravity in the world frame", "m/s²"),
+    "start": ScenarioParam(READY, "initial joint positions q₀ (v₀ = 0)", "rad"),
+    "target": ScenarioParam([0.607, 0.0, 0.487], "end-effector (panda_hand_tcp) target", "m"),
+    "wall_centre": ScenarioParam([0.457, 0.0, 0.45], "centre of the wall (an axis-aligned box)", "m"),
+    "wall_half_extents": ScenarioParam([0.02, 0.2, 0.15], "half-extents of the wall along x, y, z", "m"),
+    "safe_distance": ScenarioParam(0.06, "desired clearance of an active sphere from the wall", "m"),
+    "threshold": ScenarioParam(0.05, "a sphere's row is active within this clearance (and approaching)", "m"),
+    "collision_kp": ScenarioParam(100.0, "collision task K_p", "1/s²"),
+    "collision_kd": ScenarioParam(20.0, "collision task K_d", "1/s"),
+    "limit_margin": ScenarioParam(0.05, "joint-limit rows active within this fraction of each joint's range"),
+    "limit_kp": ScenarioParam(100.0, "joint-limit task K_p", "1/s²"),
+    "limit_kd": ScenarioParam(20.0, "joint-limit task K_d", "1/s"),
+    "goal_kp": ScenarioParam(16.0, "end-effector task K_p (PD)", "1/s²"),
+    "goal_kd": ScenarioParam(8.0, "end-effector task K_d (PD)", "1/s"),
+    "posture_kp": ScenarioParam(4.0, "posture task K_p", "1/s²"),
+    "posture_kd": ScenarioParam(4.0, "posture task K_d", "1/s"),
+    "damping": ScenarioParam(0.01, "pseudo-inverse damping μ (0 = exact rank-revealing)"),
+    "projector": ScenarioParam("successive", "null-space projector", choices=("successive", "augmented")),
+    "cost_weight": ScenarioParam(100.0, "running cost L = w‖p − p_target‖²", "1/(m² s)"),
+    "terminal_weight": ScenarioParam(1000.0, "terminal cost φ = w_T‖p − p_target‖²", "1/m²"),
+    "clearance_weight": ScenarioParam(
+        0.0, "running cost + w_c Σ max(0, threshold − σ_i)²: rollouts entering the wall's zone", "1/(m² s)"
+    ),
+    "T": ScenarioParam(4.0, "duration", "s"),
+    "dt": ScenarioParam(0.02, "time step Δt (explicit Euler)", "s"),
+    "tolerance": ScenarioParam(0.02, "success: end-effector distance to the target at T within this", "m"),
+    **sampling_parameters(samples=1000, noise_variance=1.0, alpha=1.0, horizon=50, task_space=True),
+}
+PARAMETERS["importance_sampling"] = ScenarioParam(True, "path integral: sample around the warm-started nominal input")
+PARAMETERS["ilqr_horizon"] = ScenarioParam(50, "iLQR: receding horizon H", "steps")
+
+
+def robot_system(robot: Robot, control: str, metric: str, q0) -> ns.ControlAffineSystem:
+    """The robot at ``control`` level; at the torque level with ``metric="mass"``, τ = L₀ u.
+
+    L₀ is the Cholesky factor of M(q₀) (M(q₀) = L₀L₀ᵀ), so ‖u‖² = τᵀM(q₀)⁻¹τ and the hierarchy's
+    Euclidean pseudo-inverses of Λ = J M⁻¹L₀ are, at q₀, the dynamically consistent ones
+    (τ = Jᵀ(J M⁻¹ Jᵀ)⁻¹ a). ``metric="identity"``: u = τ.
+    """
+    system = robot.system(control)
+    if control != "torque" or metric == "identity":
+        return system
+    M0 = np.asarray(ca.Function("M", [robot.q], [robot.mass_matrix()])(q0), dtype=float)
+    L0 = np.linalg.cholesky(M0)
+    u = ca.SX.sym("u", robot.nv)
+    scaled = ns.ControlAffineSystem(
+        x=system.x,
+        u=u,
+        f=system.f,
+        G=ca.mtimes(system.G, ca.SX(L0)),
+        q=system.q,
+        name=f"{system.name}_mass_metric",
+        params=system.params,
+        groups=system.groups,
+    )
+    scaled.robot, scaled.control, scaled.input_matrix = robot, control, L0
+    return scaled
+
+
+def build(values: dict, controller: str) -> Setup:
+    control = values["control"]
+    robot = panda(values["gravity"])
+    start = np.asarray(values["start"], dtype=float)
+    if start.size != robot.nq:
+        raise ConfigError(f"panda-reach: start has {start.size} values; give {robot.nq} joint positions (rad)")
+    system = robot_system(robot, control, values["input_metric"], start)
+    outside = [
+        n for n, lo, hi, s in zip(robot.joint_names, robot.lower_limits, robot.upper_limits, start) if not lo < s < hi
+    ]
+    if outside:
+        raise ConfigError(f"panda-reach: start is outside the joint limits at {outside}; see `nspi show panda-reach`")
+    if any(e <= 0 for e in values["wall_half_extents"]):
+        raise ConfigError(f"panda-reach: wall_half_extents={values['wall_half_extents']} must be > 0 (m)")
+    pd = lambda kp, kd: ns.PD(kp, kd if control != "velocity" else 0.0)  # noqa: E731
+    limits = tasks.joint_limits(system, margin=values["limit_margin"])
+    collision = tasks.collision_distance(
+        system,
+        links=PROTECTED,
+        spheres=SPHERES,
+        obstacle="box",
+        centre=values["wall_centre"],
+        half_extents=values["wall_half_extents"],
+        safe_distance=values["safe_distance"],
+        threshold=values["threshold"],
+        name="collision",
+    )
+    ee = tasks.frame_position(system, link=END_EFFECTOR, target=values["target"], name="end_effector")
+    posture = tasks.posture(system, centre=start, name="posture")
+    error = ee.h - ee.params["end_effector.target"].symbol
+    w = ns.parameter("cost.weight", values["cost_weight"])
+    w_T = ns.parameter("cost.terminal_weight", values["terminal_weight"])
+    w_c = ns.parameter("cost.clearance_weight", values["clearance_weight"])
+    intrusion = ca.fmax(0, collision.params["collision.threshold"].symbol - collision.h)
+    ee_ctrl = level_controller(
+        controller,
+        pd(values["goal_kp"], values["goal_kd"]),
+        values,
+        running_cost=w.symbol * ca.sumsqr(error) + w_c.symbol * ca.sumsqr(intrusion),
+        terminal_cost=w_T.symbol * ca.sumsqr(error),
+        cost_params=[w, w_T, w_c],
+    )
+    hierarchy = ns.Hierarchy(
+        system,
+        [
+            (limits, pd(values["limit_kp"], values["limit_kd"])),
+            (collision, pd(values["collision_kp"], values["collision_kd"])),
+            (ee, ee_ctrl),
+            (posture, pd(values["posture_kp"], values["posture_kd"])),
+        ],
+        projector=values["projector"],
+        damping=values["damping"],
+        name=f"panda_reach_{control}",
+    )
+    q = robot.q
+    points = ca.horzcat(*(robot.frame_position(link) for link in CHAIN_LINKS))
+    chain = ca.Function("panda_chain", [system.x], [points], ["x"], ["points"])
+    margin = ca.fmin(q - robot.lower_limits, robot.upper_limits - q)
+    margins = {JOINT_MARGIN_METRIC: ca.Function("panda_joint_margin", [system.x], [margin], ["x"], ["margin"])}
+    x0 = start if control == "velocity" else np.concatenate([start, np.zeros(robot.nv)])
+    centre, half = np.asarray(values["wall_centre"]), np.asarray(values["wall_half_extents"])
+    return Setup(
+        hierarchy=hierarchy,
+        x0=x0,
+        T=values["T"],
+        dt=values["dt"],
+        tolerance=values["tolerance"],
+        goal_level="end_effector",
+        goal=tuple(values["target"]),
+        chain=chain,
+        boxes=[(tuple(centre), tuple(half))],
+        margins=margins,
+        joint_limits=(robot.lower_limits, robot.upper_limits, robot.joint_names),
+    )
+
+
+SCENARIO = Scenario(
+    name="panda-reach",
+    description="Franka Panda (torque level): joint limits > collision spheres vs a wall (PD) > end effector to a "
+    "target behind the wall (PD, PI or iLQR) > posture (PD)",
+    parameters=PARAMETERS,
+    build_fn=build,
+)
