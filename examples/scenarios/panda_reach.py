@@ -8,9 +8,8 @@ is J M⁻¹), gravity ``gravity`` (m/s², world frame). The hierarchy:
 * Level 1, joint limits (PD): for each of the 7 joints two rows, the distances to its lower
   and upper limit, each active within ``limit_margin`` (a fraction of the joint's range) of
   its limit while moving toward it, desired: that margin.
-* Level 2, collision avoidance (PD): one row per collision sphere of links 3–7, the hand and
-  the fingers (``SPHERES`` below for the mesh links, the fingers' boxes fitted by
-  :mod:`nspi_sym.robots.spheres`), the clearance σ_i = d(x_i) − r_i (m) to an axis-aligned box
+* Level 2, collision avoidance (PD): one row per collision sphere of the forearm (links 5–7),
+  the hand and the fingers (``SPHERES`` below, 12 spheres), the clearance σ_i = d(x_i) − r_i (m) to an axis-aligned box
   (the wall), active within ``threshold`` while approaching it, desired ``safe_distance``.
 * Level 3, the end effector (the ``panda_hand_tcp`` frame) to ``target`` (m): PD, path
   integral or iLQR with L = w‖p − p_target‖² (+ w_c Σ max(0, threshold − σ_i)²), φ = w_T‖p − p_target‖².
@@ -28,12 +27,15 @@ the top of the wall; the path integral finds it.
 Clearance metrics: ``clearance`` (what summary.json calls ``min_clearance``) is the distance
 of the protected spheres to the wall (m, negative inside); the joint-limit margins
 (rad, negative beyond a limit) are a separate metric, :data:`JOINT_MARGIN_METRIC`, carried by
-``Setup.margins``. Links 0–2 (the base and shoulder) are not protected: the wall is out of
-their reach.
+``Setup.margins``. Links 0–4 (base, shoulder, upper arm, elbow) are not protected: they stay
+behind and above the wall (the measured clearances are of the protected spheres only).
 
 Spheres of the mesh links (centre in the link frame (m), radius (m)): fitted offline to the
 package's collision STL meshes (vertices split in 2–3 slabs along the principal axis, one
 minimax sphere per slab, radius rounded up to the mm); every mesh vertex is inside a sphere.
+Each finger gets one sphere that contains the 28 spheres :mod:`nspi_sym.robots.spheres` fits
+to its four boxes: each row costs a δ of about 2700 operations in every rollout step, and the
+level's damped inverse is an m × m factorisation (70 rows made the step 400 000 operations).
 """
 
 from __future__ import annotations
@@ -55,14 +57,15 @@ FINGERS = {"panda_finger_joint1": 0.0, "panda_finger_joint2": 0.0}
 END_EFFECTOR = "panda_hand_tcp"
 READY = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]  # rad, the Panda's usual "ready" pose
 SPHERES = {
-    "panda_link3": [((0.083, 0.043, 0.0), 0.070), ((0.0, 0.0, -0.083), 0.069)],
-    "panda_link4": [((0.001, 0.0, 0.042), 0.071), ((-0.082, 0.084, 0.0), 0.070)],
     "panda_link5": [((0.001, 0.063, 0.004), 0.069), ((0.0, 0.088, -0.178), 0.029), ((0.001, 0.015, -0.229), 0.078)],
     "panda_link6": [((0.012, -0.009, 0.002), 0.068), ((0.088, 0.011, 0.0), 0.077)],
     "panda_link7": [((-0.004, -0.005, 0.073), 0.052), ((0.033, 0.038, 0.074), 0.052)],
     "panda_hand": [((0.0, -0.07, 0.021), 0.054), ((0.0, -0.001, 0.004), 0.033), ((0.0, 0.065, 0.026), 0.051)],
+    # one sphere around each finger's four collision boxes (their 28 fitted spheres each)
+    "panda_leftfinger": [((0.0, 0.0134, 0.0276), 0.034)],
+    "panda_rightfinger": [((0.0, -0.0134, 0.0276), 0.034)],
 }
-PROTECTED = [*SPHERES, "panda_leftfinger", "panda_rightfinger"]
+PROTECTED = list(SPHERES)
 # the arm drawn in plots and animations: the origins of these frames, joined in order
 CHAIN_LINKS = [
     "panda_link0",

@@ -1,0 +1,122 @@
+"""One path-integral control step on ``panda-reach``, compiled sampler vs a Python + Pinocchio loop.
+
+Ours: the scenario's PI level (M = ``--samples`` rollouts of H = ``--horizon`` steps of the whole
+four-level hierarchy, ``--threads`` sampler threads, the scenario's importance sampling),
+bound and reset at the start state; the median over ``--steps`` consecutive control steps of
+``policy.command`` (rollouts, weights, update), after one warm-up step.
+
+Reference (:mod:`panda_reference`): the same rollouts in a Python loop over samples and steps
+that calls Pinocchio (``crba``, frame kinematics and Jacobians, ``aba``) and NumPy for the
+hierarchy's algebra. Its cost of ``--check`` rollouts, with the noise the compiled sampler
+drew and the nominal input it used, must equal the sampler's S_j to 1e-8 (relative, scaled
+by max(|S|, 1)). Its time per control step is the mean time per rollout × M (a full M-sample
+Python step would take minutes).
+
+Needs ``pip install pin example-robot-data`` (dev dependencies); without them it says so and
+exits with status 0.
+
+    python benchmarks/bench_panda_pi_step.py [--samples 1000 --horizon 50 --threads 2 --steps 5 --check 4]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+import numpy as np
+from results_io import RESULTS, write_results
+
+TOL = 1e-8
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--samples", type=int, default=1000)
+    ap.add_argument("--horizon", type=int, default=50)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--steps", type=int, default=5, help="timed control steps (after one warm-up)")
+    ap.add_argument("--check", type=int, default=4, help="rollouts recomputed by the reference")
+    ap.add_argument("--out", default=str(RESULTS / "panda_pi_step.json"))
+    args = ap.parse_args(argv)
+    try:
+        import pinocchio as pin
+    except ImportError:
+        print("bench_panda_pi_step: pinocchio is not installed (pip install pin); skipping")
+        return 0
+    from panda_reference import PandaReachReference
+
+    from nspi_sym.campaigns.trial import build_setup
+    from nspi_sym.scenarios import panda_reach
+
+    overrides = {"samples": args.samples, "horizon": args.horizon, "threads": args.threads}
+    setup = build_setup("panda-reach", "pi", overrides)
+    values = panda_reach.SCENARIO.values(overrides)
+    h = setup.hierarchy
+    level = next(e for e in h.levels if e.external_slice is not None)
+    ctrl = level.controller
+    policy = ctrl.bind(h, level.index)
+    p = h.params.vector(setup.params)
+    n_steps = int(round(setup.T / setup.dt))
+    policy.reset(x0=setup.x0, mem=np.zeros(h.n_mem), t0=0.0, T=setup.T, dt=setup.dt, p=p, rng=np.random.default_rng(0))
+
+    times = []
+    for k in range(args.steps + 1):
+        nominal = policy.nominal.copy()  # the nominal input of this step's rollouts
+        t0 = time.perf_counter()
+        policy.command(k, k * setup.dt, setup.x0, np.zeros(h.n_mem))
+        times.append(time.perf_counter() - t0)
+    policy.close()
+    ours_ms = float(np.median(times[1:]) * 1e3)
+    # the last step's rollouts, recomputed by the reference from the same noise and nominal input
+    full = pin.buildModelFromUrdf(str(panda_reach.robots_directory() / panda_reach.URDF))
+    model = pin.buildReducedModel(full, [full.getJointId(j) for j in panda_reach.FINGERS], pin.neutral(full))
+    spheres = [(link, c, r) for link, items in panda_reach.SPHERES.items() for c, r in items]
+    ref = PandaReachReference(model, setup, values, spheres, panda_reach.END_EFFECTOR)
+    L = policy.L
+    H = args.horizon
+    noise = policy.noise_all  # (groups, steps, n_u, lanes), float32 normals
+    worst, ref_times = 0.0, []
+    for j in np.linspace(0, args.samples - 1, args.check).astype(int):
+        eps = np.asarray(noise[j // L, :H, : h.system.nu, j % L], dtype=float)
+        t0 = time.perf_counter()
+        S_ref = ref.rollout_cost(setup.x0, eps, nominal[:H], setup.dt, ctrl.noise, ctrl.alpha, ctrl.importance_sampling)
+        ref_times.append(time.perf_counter() - t0)
+        S = float(policy.S[j])
+        worst = max(worst, abs(S_ref - S) / max(abs(S), 1.0))
+    ref_ms = float(np.mean(ref_times) * args.samples * 1e3)
+    result = {
+        "scenario": "panda-reach",
+        "samples": args.samples,
+        "horizon": H,
+        "threads": args.threads,
+        "backend": policy.backend,
+        "ms_per_step_median": ours_ms,
+        "ms_per_step_all": [t * 1e3 for t in times],
+        "reference": {
+            "what": "Python loop per sample and step: pin.crba, frame kinematics, pin.aba; NumPy hierarchy",
+            "ms_per_rollout_mean": float(np.mean(ref_times) * 1e3),
+            "ms_per_step_extrapolated": ref_ms,
+            "rollouts_checked": args.check,
+        },
+        "rollout_cost_max_relative_difference": worst,
+        "speedup_vs_reference": ref_ms / ours_ms,
+        "targets": {"ms_per_step_max": 50.0, "speedup_min": 10.0, "cost_difference_max": TOL},
+        "pass": bool(ours_ms <= 50.0 and ref_ms / ours_ms >= 10.0 and worst <= TOL),
+        "steps_in_trial": n_steps,
+        "load": os.getloadavg(),
+    }
+    write_results(args.out, result)
+    print(
+        f"panda-reach PI step, M = {args.samples}, H = {H}, {args.threads} threads: {ours_ms:.1f} ms (median); "
+        f"Python + Pinocchio reference {ref_ms:.0f} ms ({ref_ms / ours_ms:.0f}x); rollout costs agree to {worst:.1e}"
+    )
+    if worst > TOL:
+        print(f"bench_panda_pi_step: rollout costs differ by {worst:.2e} > {TOL:g}", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
