@@ -5,7 +5,8 @@ One rollout step of the path integral's end-effector level, written out by hand:
 aligned) and classical accelerations at q̈ = 0, and the forward dynamics (``aba``); NumPy does
 the task algebra of :mod:`nspi_sym.hierarchy` for the four levels of ``panda-reach``:
 
-* every task's σ, J, δ = J a₀ + J̇v (a₀ = q̈ at u = 0) and Λ = J M⁻¹ L₀ (τ = L₀ u);
+* every task's σ, J, δ = J a₀ + J̇v (a₀ = q̈ at u = 0) and Λ = J M⁻¹ L₀ (τ = L₀ u + g(q), the
+  scenario's gravity compensation, g from ``computeGeneralizedGravity``);
 * hard activations a = [threshold − σ > 0]·[σ̇ < 0] (joint limits, collision spheres);
 * PD levels u_k = Λ_a⁺ (a ⊙ (K_p σ̃ − K_d σ̇ − δ)), damped inverses Λ_a⁺ = Λ_aᵀ(Λ_aΛ_aᵀ + μ²I)⁻¹;
 * the end-effector level's input u₃ = Λ₃⁺Λ₃ v (task space), v = ū + ŝ ε/√Δt;
@@ -63,6 +64,7 @@ class PandaReachReference:
         h = setup.hierarchy
         robot = h.system.robot
         self.L0 = np.asarray(h.system.input_matrix, dtype=float)
+        self.gravity_compensation = bool(h.system.gravity_compensation)
         self.lo, self.hi = robot.lower_limits, robot.upper_limits
         self.values = values
         self.mu = values["damping"]
@@ -136,7 +138,8 @@ class PandaReachReference:
         M = pin.crba(model, data, q)
         M = np.triu(M) + np.triu(M, 1).T
         Minv_L0 = np.linalg.solve(M, self.L0)
-        a0 = pin.aba(model, data, q, v, np.zeros(n))
+        tau_g = pin.computeGeneralizedGravity(model, data, q) if self.gravity_compensation else np.zeros(n)
+        a0 = pin.aba(model, data, q, v, tau_g)
         levels, _ = self.levels(q, v, Minv_L0, a0)
         gains = [(val["limit_kp"], val["limit_kd"]), (val["collision_kp"], val["collision_kd"]), None,
                  (val["posture_kp"], val["posture_kd"])]  # fmt: skip
@@ -151,7 +154,7 @@ class PandaReachReference:
         u = us[-1]
         for k in range(len(us) - 2, -1, -1):
             u = us[k] + u - damped_solve(lams[k], lams[k] @ u, self.mu)
-        qdd = pin.aba(model, data, q, v, self.L0 @ u)
+        qdd = pin.aba(model, data, q, v, self.L0 @ u + tau_g)
         return np.concatenate([q + dt * v, v + dt * qdd])
 
     def ee_position(self, q):

@@ -40,6 +40,7 @@ level's damped inverse is an m × m factorisation (70 rows made the step 400 000
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from pathlib import Path
 
@@ -108,6 +109,9 @@ PARAMETERS = {
         "torque level: input u with τ = L₀u, L₀L₀ᵀ = M(q₀) ('mass'), or u = τ ('identity', unstable null space)",
         choices=("mass", "identity"),
     ),
+    "gravity_compensation": ScenarioParam(
+        True, "torque level: τ = L₀u + g(q), gravity compensated as by the Panda's controller"
+    ),
     "gravity": ScenarioParam([0.0, 0.0, -9.81], "gravity in the world frame", "m/s²"),
     "start": ScenarioParam(READY, "initial joint positions q₀ (v₀ = 0)", "rad"),
     "target": ScenarioParam([0.607, 0.0, 0.487], "end-effector (panda_hand_tcp) target", "m"),
@@ -134,36 +138,45 @@ PARAMETERS = {
     "T": ScenarioParam(4.0, "duration", "s"),
     "dt": ScenarioParam(0.02, "time step Δt (explicit Euler)", "s"),
     "tolerance": ScenarioParam(0.02, "success: end-effector distance to the target at T within this", "m"),
-    **sampling_parameters(samples=1000, noise_variance=1.0, alpha=1.0, horizon=50, task_space=True),
+    **sampling_parameters(samples=1000, noise_variance=0.09, alpha=1.0, horizon=50, task_space=True),
 }
 PARAMETERS["importance_sampling"] = ScenarioParam(True, "path integral: sample around the warm-started nominal input")
 PARAMETERS["ilqr_horizon"] = ScenarioParam(50, "iLQR: receding horizon H", "steps")
 
 
-def robot_system(robot: Robot, control: str, metric: str, q0) -> ns.ControlAffineSystem:
-    """The robot at ``control`` level; at the torque level with ``metric="mass"``, τ = L₀ u.
+def robot_system(robot: Robot, control: str, metric: str, q0, gravity_compensation: bool) -> ns.ControlAffineSystem:
+    """The robot at ``control`` level; at the torque level τ = L₀ u (+ g(q)).
 
-    L₀ is the Cholesky factor of M(q₀) (M(q₀) = L₀L₀ᵀ), so ‖u‖² = τᵀM(q₀)⁻¹τ and the hierarchy's
-    Euclidean pseudo-inverses of Λ = J M⁻¹L₀ are, at q₀, the dynamically consistent ones
-    (τ = Jᵀ(J M⁻¹ Jᵀ)⁻¹ a). ``metric="identity"``: u = τ.
+    ``metric="mass"``: L₀ is the Cholesky factor of M(q₀) (M(q₀) = L₀L₀ᵀ), so ‖u‖² = τᵀM(q₀)⁻¹τ and
+    the hierarchy's Euclidean pseudo-inverses of Λ = J M⁻¹L₀ are, at q₀, the dynamically
+    consistent ones (τ = Jᵀ(J M⁻¹ Jᵀ)⁻¹ a); ``"identity"``: L₀ = I. ``gravity_compensation``: the
+    commanded torque is added to g(q), as the Panda's own controller does (libfranka's torque
+    commands exclude gravity): f = (v, −M⁻¹(b − g)).
     """
     system = robot.system(control)
-    if control != "torque" or metric == "identity":
+    if control != "torque":
         return system
-    M0 = np.asarray(ca.Function("M", [robot.q], [robot.mass_matrix()])(q0), dtype=float)
-    L0 = np.linalg.cholesky(M0)
+    L0 = np.eye(robot.nv)
+    if metric == "mass":
+        M0 = np.asarray(ca.Function("M", [robot.q], [robot.mass_matrix()])(q0), dtype=float)
+        L0 = np.linalg.cholesky(M0)
+    f = system.f
+    if gravity_compensation:
+        g = ca.substitute(robot.bias_forces(), robot.v, ca.SX.zeros(robot.nv))
+        f = f + ca.mtimes(system.G, g)
     u = ca.SX.sym("u", robot.nv)
     scaled = ns.ControlAffineSystem(
         x=system.x,
         u=u,
-        f=system.f,
+        f=f,
         G=ca.mtimes(system.G, ca.SX(L0)),
         q=system.q,
-        name=f"{system.name}_mass_metric",
+        name=f"{system.name}_{metric}{'_gc' if gravity_compensation else ''}",
         params=system.params,
         groups=system.groups,
     )
     scaled.robot, scaled.control, scaled.input_matrix = robot, control, L0
+    scaled.gravity_compensation = gravity_compensation
     return scaled
 
 
@@ -173,7 +186,7 @@ def build(values: dict, controller: str) -> Setup:
     start = np.asarray(values["start"], dtype=float)
     if start.size != robot.nq:
         raise ConfigError(f"panda-reach: start has {start.size} values; give {robot.nq} joint positions (rad)")
-    system = robot_system(robot, control, values["input_metric"], start)
+    system = robot_system(robot, control, values["input_metric"], start, values["gravity_compensation"])
     outside = [
         n for n, lo, hi, s in zip(robot.joint_names, robot.lower_limits, robot.upper_limits, start) if not lo < s < hi
     ]
@@ -182,7 +195,8 @@ def build(values: dict, controller: str) -> Setup:
     if any(e <= 0 for e in values["wall_half_extents"]):
         raise ConfigError(f"panda-reach: wall_half_extents={values['wall_half_extents']} must be > 0 (m)")
     pd = lambda kp, kd: ns.PD(kp, kd if control != "velocity" else 0.0)  # noqa: E731
-    limits = tasks.joint_limits(system, margin=values["limit_margin"])
+    # the joint margins (rad) are their own metric (Setup.margins), not a clearance (m)
+    limits = dataclasses.replace(tasks.joint_limits(system, margin=values["limit_margin"]), clearance=None)
     collision = tasks.collision_distance(
         system,
         links=PROTECTED,
