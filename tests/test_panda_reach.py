@@ -38,7 +38,7 @@ def interpreted():
 
 @pytest.fixture(scope="module")
 def pd_setup():
-    return build_setup("panda-reach", "pd", {"T": 2.0})
+    return build_setup("panda-reach", "pd", {"T": 3.0})
 
 
 @pytest.fixture(scope="module")

@@ -2,27 +2,33 @@
 
 The robot is the Panda of ``example-robot-data`` (its URDF, found under the package's cmeel
 share folder without network access; fingers locked at 0), a :class:`nspi_sym.robots.Robot`
-at the ``control`` level (``"torque"`` by default: x = (q, v), u = τ in N·m, so the paper's Λ
-is J M⁻¹), gravity ``gravity`` (m/s², world frame). The hierarchy:
+at the ``control`` level, gravity ``gravity`` (m/s², world frame). At the torque level (the
+default) x = (q, v) and the input u drives the joint torques through τ = L₀u + g(q): L₀L₀ᵀ =
+M(q₀) (``input_metric="mass"``, see :func:`robot_system`) and g(q) the gravity torques, added
+as the Panda's own controller does (``gravity_compensation``); Λ = J M⁻¹L₀, the paper's
+operational-space form. The hierarchy:
 
-* Level 1, joint limits (PD): for each of the 7 joints two rows, the distances to its lower
-  and upper limit, each active within ``limit_margin`` (a fraction of the joint's range) of
-  its limit while moving toward it, desired: that margin.
-* Level 2, collision avoidance (PD): one row per collision sphere of the forearm (links 5–7),
-  the hand and the fingers (``SPHERES`` below, 12 spheres), the clearance σ_i = d(x_i) − r_i (m) to an axis-aligned box
-  (the wall), active within ``threshold`` while approaching it, desired ``safe_distance``.
-* Level 3, the end effector (the ``panda_hand_tcp`` frame) to ``target`` (m): PD, path
-  integral or iLQR with L = w‖p − p_target‖² (+ w_c Σ max(0, threshold − σ_i)²), φ = w_T‖p − p_target‖².
-* Level 4, posture (PD): q → the start configuration, in whatever freedom is left.
+* Level 1, joint limits (PD, K_p = 400, K_d = 40): for each of the 7 joints two rows, the
+  distances to its lower and upper limit, each active within ``limit_margin`` (a fraction of
+  the joint's range) of its limit while moving toward it, desired: that margin.
+* Level 2, collision avoidance (PD, K_p = 100, K_d = 20): one row per collision sphere of the
+  forearm (links 5–7), the hand and the fingers (``SPHERES`` below, 12 spheres), the clearance
+  σ_i = d(x_i) − r_i (m) to an axis-aligned box (the wall), active within ``threshold`` while
+  approaching it, desired ``safe_distance``.
+* Level 3, the end effector (the ``panda_hand_tcp`` frame) to ``target`` (m): PD (K_p = 16,
+  K_d = 8), path integral or iLQR with L = w‖p − p_target‖² (+ w_c Σ max(0, threshold − σ_i)²),
+  φ = w_T‖p − p_target‖².
+* Level 4, posture (PD, K_p = K_d = 4): q → the start configuration, in what freedom is left.
 
-Geometry (defaults). The arm starts in the ready pose, hand pointing down, the tool centre
-point at (0.307, 0, 0.487) m; the target is 0.3 m further out at (0.607, 0, 0.487). Between
-them stands a thin wall, an axis-aligned box (``wall_centre``, ``wall_half_extents``) across
-the straight line, larger than the hand. A flat wall in front of a target behind it is a
-stable local minimum of the end-effector distance restricted to the allowed set: sliding
-along the face moves the hand away from the target, so PD on every level stops in front of
-the wall (and the posture task holds the rest of the arm). The way to the target is over
-the top of the wall; the path integral finds it.
+Geometry (defaults). The arm starts at rest in the ready pose, hand pointing down, the tool
+centre point at (0.307, 0, 0.487) m; the target is 0.3 m further out at (0.607, 0, 0.487).
+Between them stands a wall, an axis-aligned box 4 cm thick, 30 cm wide and 16 cm high
+(``wall_centre``, ``wall_half_extents``), across the straight line and wider than the hand.
+A flat face in front of a target behind it is a stable local minimum of the end-effector
+distance within the allowed set (sliding along the face moves the hand away from the
+target), so PD on every level stops in front of the wall. The way to the target is over the
+top; the path integral (M = 1000, H = 50 steps = 1 s, importance sampling, task-space input,
+ŝ² = 0.09, α = 10, w = 100, w_T = 1000) finds it. Δt = 0.02 s, T = 4 s.
 
 Clearance metrics: ``clearance`` (what summary.json calls ``min_clearance``) is the distance
 of the protected spheres to the wall (m, negative inside); the joint-limit margins
@@ -116,14 +122,14 @@ PARAMETERS = {
     "start": ScenarioParam(READY, "initial joint positions q₀ (v₀ = 0)", "rad"),
     "target": ScenarioParam([0.607, 0.0, 0.487], "end-effector (panda_hand_tcp) target", "m"),
     "wall_centre": ScenarioParam([0.457, 0.0, 0.45], "centre of the wall (an axis-aligned box)", "m"),
-    "wall_half_extents": ScenarioParam([0.02, 0.2, 0.15], "half-extents of the wall along x, y, z", "m"),
+    "wall_half_extents": ScenarioParam([0.02, 0.15, 0.08], "half-extents of the wall along x, y, z", "m"),
     "safe_distance": ScenarioParam(0.06, "desired clearance of an active sphere from the wall", "m"),
     "threshold": ScenarioParam(0.05, "a sphere's row is active within this clearance (and approaching)", "m"),
     "collision_kp": ScenarioParam(100.0, "collision task K_p", "1/s²"),
     "collision_kd": ScenarioParam(20.0, "collision task K_d", "1/s"),
-    "limit_margin": ScenarioParam(0.05, "joint-limit rows active within this fraction of each joint's range"),
-    "limit_kp": ScenarioParam(100.0, "joint-limit task K_p", "1/s²"),
-    "limit_kd": ScenarioParam(20.0, "joint-limit task K_d", "1/s"),
+    "limit_margin": ScenarioParam(0.1, "joint-limit rows active within this fraction of each joint's range"),
+    "limit_kp": ScenarioParam(400.0, "joint-limit task K_p", "1/s²"),
+    "limit_kd": ScenarioParam(40.0, "joint-limit task K_d", "1/s"),
     "goal_kp": ScenarioParam(16.0, "end-effector task K_p (PD)", "1/s²"),
     "goal_kd": ScenarioParam(8.0, "end-effector task K_d (PD)", "1/s"),
     "posture_kp": ScenarioParam(4.0, "posture task K_p", "1/s²"),
@@ -138,7 +144,7 @@ PARAMETERS = {
     "T": ScenarioParam(4.0, "duration", "s"),
     "dt": ScenarioParam(0.02, "time step Δt (explicit Euler)", "s"),
     "tolerance": ScenarioParam(0.02, "success: end-effector distance to the target at T within this", "m"),
-    **sampling_parameters(samples=1000, noise_variance=0.09, alpha=1.0, horizon=50, task_space=True),
+    **sampling_parameters(samples=1000, noise_variance=0.09, alpha=10.0, horizon=50, task_space=True),
 }
 PARAMETERS["importance_sampling"] = ScenarioParam(True, "path integral: sample around the warm-started nominal input")
 PARAMETERS["ilqr_horizon"] = ScenarioParam(50, "iLQR: receding horizon H", "steps")
