@@ -11,7 +11,8 @@ the task algebra of :mod:`nspi_sym.hierarchy` for the four levels of ``panda-rea
 * PD levels u_k = Λ_a⁺ (a ⊙ (K_p σ̃ − K_d σ̇ − δ)), damped inverses Λ_a⁺ = Λ_aᵀ(Λ_aΛ_aᵀ + μ²I)⁻¹;
 * the end-effector level's input u₃ = Λ₃⁺Λ₃ v (task space), v = ū + ŝ ε/√Δt;
 * the successive composition u = u₁ + F₁(u₂ + F₂(u₃ + F₃ u₄)), F_k w = w − Λ_k⁺(Λ_k w);
-* the Euler step and the rollout cost S = Σ_t (L(x_{t+1}) Δt + α ŝ ū_t·ε_t √Δt + ½ α‖ū_t‖² Δt) + φ(x_H).
+* the Euler step and the rollout cost S = Σ_t (L(x_{t+1}) Δt + α ŝ ū_t·ε_t √Δt + ½ α‖ū_t‖² Δt) + φ(x_H),
+  L = w‖p − p*‖² + w_v‖ṗ‖² + w_c Σ max(0, threshold − σ_i)², φ = w_T‖p − p*‖² + w_Tv‖ṗ‖².
 
 A collision sphere (centre c in its link's frame, radius r) has world centre x = p + R c,
 velocity J_x v with J_x = J_lin − [R c]× J_ang, and acceleration at q̈ = 0
@@ -157,10 +158,6 @@ class PandaReachReference:
         qdd = pin.aba(model, data, q, v, self.L0 @ u + tau_g)
         return np.concatenate([q + dt * v, v + dt * qdd])
 
-    def ee_position(self, q):
-        pin.framesForwardKinematics(self.model, self.data, q)
-        return self.data.oMf[self.ee].translation.copy()
-
     def clearances(self, q):
         pin.framesForwardKinematics(self.model, self.data, q)
         out = []
@@ -169,15 +166,29 @@ class PandaReachReference:
             out.append(box_distance(x, *self.box)[0] - r)
         return np.array(out)
 
+    def ee_state(self, x):
+        """End-effector position and velocity (m, m/s, world axes) at x = (q, v)."""
+        n = self.model.nq
+        pin.forwardKinematics(self.model, self.data, x[:n], x[n:])
+        pin.updateFramePlacements(self.model, self.data)
+        velocity = pin.getFrameVelocity(self.model, self.data, self.ee, LWA).linear.copy()
+        return self.data.oMf[self.ee].translation.copy(), velocity
+
     def running_cost(self, x):
         val = self.values
-        e = self.ee_position(x[: self.model.nq]) - self.target
+        p, pdot = self.ee_state(x)
+        e = p - self.target
         intrusion = np.maximum(0.0, val["threshold"] - self.clearances(x[: self.model.nq]))
-        return val["cost_weight"] * (e @ e) + val["clearance_weight"] * (intrusion @ intrusion)
+        return (
+            val["cost_weight"] * (e @ e)
+            + val["velocity_weight"] * (pdot @ pdot)
+            + val["clearance_weight"] * (intrusion @ intrusion)
+        )
 
     def terminal_cost(self, x):
-        e = self.ee_position(x[: self.model.nq]) - self.target
-        return self.values["terminal_weight"] * (e @ e)
+        p, pdot = self.ee_state(x)
+        e = p - self.target
+        return self.values["terminal_weight"] * (e @ e) + self.values["terminal_velocity_weight"] * (pdot @ pdot)
 
     def rollout_cost(self, x0, eps, ubar, dt, s_hat, alpha, importance_sampling):
         """S of one rollout: noise ``eps`` (H × n_u), nominal ``ubar`` (H × n_u)."""

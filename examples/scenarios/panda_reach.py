@@ -138,6 +138,8 @@ PARAMETERS = {
     "projector": ScenarioParam("successive", "null-space projector", choices=("successive", "augmented")),
     "cost_weight": ScenarioParam(100.0, "running cost L = w‖p − p_target‖²", "1/(m² s)"),
     "terminal_weight": ScenarioParam(1000.0, "terminal cost φ = w_T‖p − p_target‖²", "1/m²"),
+    "velocity_weight": ScenarioParam(0.0, "running cost + w_v‖ṗ‖², ṗ the end-effector velocity", "s/m²"),
+    "terminal_velocity_weight": ScenarioParam(0.0, "terminal cost + w_Tv‖ṗ‖²", "s²/m²"),
     "clearance_weight": ScenarioParam(
         0.0, "running cost + w_c Σ max(0, threshold − σ_i)²: rollouts entering the wall's zone", "1/(m² s)"
     ),
@@ -217,17 +219,20 @@ def build(values: dict, controller: str) -> Setup:
     ee = tasks.frame_position(system, link=END_EFFECTOR, target=values["target"], name="end_effector")
     posture = tasks.posture(system, centre=start, name="posture")
     error = ee.h - ee.params["end_effector.target"].symbol
+    speed = ca.mtimes(ca.jacobian(ee.h, robot.q), robot.v) if control != "velocity" else ca.SX.zeros(3, 1)
     w = ns.parameter("cost.weight", values["cost_weight"])
     w_T = ns.parameter("cost.terminal_weight", values["terminal_weight"])
+    w_v = ns.parameter("cost.velocity_weight", values["velocity_weight"])
+    w_Tv = ns.parameter("cost.terminal_velocity_weight", values["terminal_velocity_weight"])
     w_c = ns.parameter("cost.clearance_weight", values["clearance_weight"])
     intrusion = ca.fmax(0, collision.params["collision.threshold"].symbol - collision.h)
     ee_ctrl = level_controller(
         controller,
         pd(values["goal_kp"], values["goal_kd"]),
         values,
-        running_cost=w.symbol * ca.sumsqr(error) + w_c.symbol * ca.sumsqr(intrusion),
-        terminal_cost=w_T.symbol * ca.sumsqr(error),
-        cost_params=[w, w_T, w_c],
+        running_cost=w.symbol * ca.sumsqr(error) + w_v.symbol * ca.sumsqr(speed) + w_c.symbol * ca.sumsqr(intrusion),
+        terminal_cost=w_T.symbol * ca.sumsqr(error) + w_Tv.symbol * ca.sumsqr(speed),
+        cost_params=[w, w_T, w_v, w_Tv, w_c],
     )
     hierarchy = ns.Hierarchy(
         system,
