@@ -308,3 +308,18 @@ def test_a_diverging_trial_is_a_stored_failure_not_an_endless_crash(tmp_path):
     assert "diverged (FloatingPointError" in (tmp_path / "div/report.md").read_text()
     again = run_campaign(diverging, tmp_path / "div", workers=1, quiet=True, resume=True)
     assert again.computed == 0  # stored as done: resuming does not rerun a deterministic divergence
+
+
+def test_the_summary_names_the_commit_it_ran_on(tmp_path):
+    import subprocess
+
+    root = Path(__file__).resolve().parents[1]
+    head = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True)
+    out = run_campaign(spec(trials=1), tmp_path / "s", workers=1, quiet=True, outputs=False)
+    stored = summary(tmp_path / "s")
+    if head.returncode != 0:
+        pytest.skip("not a git checkout")
+    assert stored["source"]["commit"] == head.stdout.strip() == out.summary["source"]["commit"]
+    assert isinstance(stored["source"]["dirty"], bool)
+    assert json.loads((tmp_path / "s" / "campaign.json").read_text())["source"] == stored["source"]
+    assert "source" not in deterministic_view(stored)

@@ -29,7 +29,7 @@ from .interrupts import Interrupts
 from .json_output import clean_json, dumps
 from .outdir import check_out_directory
 from .progress import Progress
-from .provenance import campaign_identity, identity_differences, machine, versions
+from .provenance import campaign_identity, identity_differences, machine, source_revision, versions
 from .record import FILES_FILE, FileList, owned_files, remove_owned
 from .report import write_report
 from .spec import FORMAT, CampaignSpec, describe_difference, trial_seed
@@ -219,6 +219,7 @@ def _run(spec, root, mode, client, scheduler, workers, quiet, outputs, on_trial,
                 "identity": identity,
                 "versions": versions(),
                 "machine": machine(),
+                "source": source_revision(),
             }
         )
         with interrupts.held():
@@ -333,6 +334,8 @@ def _finish(spec, root, store, files, record, started, computed, reused, executo
         trials[c] = arrays
         summaries[c] = summarize(info, c, arrays)
         summaries[c]["trial_seeds"] = [store.seed(c, i) for i in range(spec.trials)]  # the seeds that ran
+    for s in summaries.values():
+        s["source"] = record.get("source")  # the commit the trials ran on (provenance, not a result)
     if spec.kind == "run":
         summary = summaries[spec.controllers[0]]
     else:
@@ -342,6 +345,7 @@ def _finish(spec, root, store, files, record, started, computed, reused, executo
                 "scenario": spec.scenario,
                 "trials": spec.trials,
                 "seed": spec.seed,
+                "source": record.get("source"),
                 "controllers": summaries,
             }
         )

@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import os
 import platform
+import subprocess
 import sys
+from pathlib import Path
 
 import casadi
 import numpy as np
@@ -43,6 +45,26 @@ def versions() -> dict:
     except ImportError:  # pragma: no cover - scipy is a dependency
         pass
     return out
+
+
+def source_revision() -> dict:
+    """The source the package runs from: ``commit`` (the git commit of its checkout, None when it
+    is not one, e.g. an installed wheel) and ``dirty`` (uncommitted changes to tracked files)."""
+    root = Path(__file__).resolve().parents[2]
+    try:
+        commit = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10, check=True
+        ).stdout.strip()
+        status = subprocess.run(
+            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout
+    except (OSError, subprocess.SubprocessError):
+        return {"commit": None, "dirty": None}
+    return {"commit": commit or None, "dirty": bool(status.strip())}
 
 
 def machine() -> dict:

@@ -211,16 +211,17 @@ def summarize(info: dict, controller: str, trials: list[dict]) -> dict:
 
 
 def deterministic_view(summary: dict) -> dict:
-    """``summary`` without its wall-time measurements (``ms_per_step``, :data:`TIMING_FIELDS`, timing statistics).
+    """``summary`` without its wall-time measurements (``ms_per_step``, :data:`TIMING_FIELDS`, timing
+    statistics) and its provenance (``source``, the commit the trials ran on).
 
     Everything left is a function of the scenario, the parameters and the seeds only, so it is
     identical between runs, worker counts, schedulers and interrupted-then-resumed campaigns.
     """
     if "controllers" in summary and isinstance(summary["controllers"], dict):
-        out = {k: v for k, v in summary.items() if k != "controllers"}
+        out = {k: v for k, v in summary.items() if k not in ("controllers", "source")}
         out["controllers"] = {c: deterministic_view(s) for c, s in summary["controllers"].items()}
         return out
-    out = {k: v for k, v in summary.items() if k not in ("ms_per_step", *TIMING_FIELDS)}
+    out = {k: v for k, v in summary.items() if k not in ("ms_per_step", "source", *TIMING_FIELDS)}
     if "controller_stats" in out:
         out["controller_stats"] = {k: v for k, v in out["controller_stats"].items() if not is_timing_key(k)}
     return out
