@@ -1,10 +1,9 @@
 """``nspi export SCENARIO --controller pd|pi|ilqr [--preset P] [--set ...] --out DIR``: a C project.
 
 Writes the self-contained C99 project of :mod:`nspi_sym.codegen.export` (``make -C DIR``
-builds ``DIR/example``, which prints the closed loop as CSV). ``--preset options`` applies the
-project's options of docs/results.md (importance sampling, terminal weight 1, clearance weight
-100, velocity-based activation test, task-space PI input); ``--set`` overrides scenario
-parameters. An exported PI level draws the Philox noise of ``PathIntegral(rng="philox")``.
+builds ``DIR/example``, which prints the closed loop as CSV). ``--preset`` picks the scenario's
+parameter set as for ``nspi run`` (default ``recommended``; ``paper`` for the paper's settings,
+or a preset file); ``--set`` overrides scenario parameters. An exported PI level draws the Philox noise of ``PathIntegral(rng="philox")``.
 """
 
 from __future__ import annotations
@@ -12,28 +11,16 @@ from __future__ import annotations
 import numpy as np
 
 from nspi_sym import scenarios
-from nspi_sym.errors import ConfigError, NspiError
+from nspi_sym.errors import NspiError
 
-from ._common import add_set_option, overrides
-
-# docs/results.md, "with the project's options"
-PRESETS = {
-    "paper": {},
-    "options": {
-        "importance_sampling": True,
-        "terminal_weight": 1.0,
-        "clearance_weight": 100.0,
-        "approach": "velocity",
-        "task_space": True,
-    },
-}
+from ._common import add_preset_option, add_set_option, preset_overrides
 
 
 def register(sub) -> None:
     p = sub.add_parser("export", help="write a scenario's controller as a self-contained C project")
     p.add_argument("scenario", help=f"one of {scenarios.names()}")
     p.add_argument("--controller", required=True, choices=("pd", "pi", "ilqr"), help="the controller to export")
-    p.add_argument("--preset", default="paper", help=f"parameter preset, one of {list(PRESETS)} (default: paper)")
+    add_preset_option(p)
     add_set_option(p)
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
     p.set_defaults(func=main)
@@ -92,9 +79,6 @@ def scenario_aliases(scen, controller: str, overrides, hierarchy) -> dict[str, s
 
 
 def main(args) -> int:
-    if args.preset not in PRESETS:
-        raise ConfigError(f"--preset {args.preset!r} must be one of {list(PRESETS)}")
-    values = {**PRESETS[args.preset], **overrides(args)}
-    out = export_scenario(args.scenario, args.controller, args.out, values)
+    out = export_scenario(args.scenario, args.controller, args.out, preset_overrides(args.scenario, args))
     print(f"wrote {out}/; build with `make -C {out}` and run `{out}/example` (CSV on standard output)")
     return 0
