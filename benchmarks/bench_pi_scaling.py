@@ -65,14 +65,17 @@ def main() -> None:
             flush=True,
         )
     per_agent = [r["median_ms"] / r["agents"] for r in rows]
-    # growth exponent b of time ∝ N^b, least squares in log-log over the sizes N ≥ 4 (N = 1 is
-    # mostly the fixed cost of a step: noise set-up, weights, Python)
-    big = [r for r in rows if r["agents"] >= 4]
-    exponent = (
-        float(np.polyfit(np.log([r["agents"] for r in big]), np.log([r["median_ms"] for r in big]), 1)[0])
-        if len(big) >= 2
-        else None
-    )
+    # growth exponent b of time ∝ N^b, least squares in log-log over the sizes N ≥ n_min: over
+    # N ≥ 4 (N = 1 is mostly the fixed cost of a step: noise set-up, weights, Python) and over
+    # N ≥ 8, where the fixed cost no longer flattens the fit
+
+    def growth(n_min: int) -> float | None:
+        big = [r for r in rows if r["agents"] >= n_min]
+        if len(big) < 2:
+            return None
+        return float(np.polyfit(np.log([r["agents"] for r in big]), np.log([r["median_ms"] for r in big]), 1)[0])
+
+    exponent, exponent_8 = growth(4), growth(8)
     result = {
         "machine": {"platform": platform.platform(), "cpus": os.cpu_count()},
         "settings": {
@@ -84,9 +87,12 @@ def main() -> None:
         "rows": rows,
         "ms_per_agent": per_agent,
         "growth_exponent": exponent,
-        "at_most_linear": bool(exponent <= 1.1) if exponent is not None else None,
-        "note": "growth_exponent: b of a least-squares fit median_ms ∝ N^b over N >= 4; at_most_linear: b <= 1.1 "
-        "(medians of one run on a shared machine)",
+        "growth_exponent_from_8": exponent_8,
+        "at_most_linear": bool(max(e for e in (exponent, exponent_8) if e is not None) <= 1.1)
+        if exponent is not None
+        else None,
+        "note": "growth_exponent(_from_8): b of a least-squares fit median_ms ∝ N^b over N >= 4 (>= 8); "
+        "at_most_linear: both b <= 1.1 (medians of one run on a shared machine)",
     }
     suffix = "" if args.formation == "chain" else f"_{args.formation}"
     print(

@@ -85,3 +85,26 @@ def test_timing_keys():
         and summary.is_timing_key("wall_s")
     )
     assert not summary.is_timing_key("goal.ess") and not summary.is_timing_key("iterations")
+
+
+def test_final_spacing_is_summarised_from_the_final_positions():
+    base = {
+        "t": np.array([0.0, 0.1]),
+        "u": np.zeros((1, 2)),
+        "errors": np.array([[1.0], [0.5]]),
+        "clearance": np.array([[3.0], [2.0]]),
+        "goal_index": np.asarray(0),
+        "tolerance": np.asarray(5.0),
+        "dt": np.asarray(0.1),
+        "controller_ms": np.array([1.0]),
+        "level_names": np.asarray(["goal"]),
+        "spacing_desired": np.asarray(4.0),
+    }
+    trials = [dict(base, final_spacings=np.array([d])) for d in (4.2, 5.5, 1.0)]
+    assert [summary.trial_metrics(a)["final_spacing_error"] for a in trials] == pytest.approx([0.2, 1.5, 3.0])
+    info = {"scenario": "two-agents", "seed": 0, "values": {}}
+    s = summary.summarize(info, "pd", trials)
+    assert s["final_spacing_within"] == {"0.5 m": 1, "1 m": 1, "2 m": 2}
+    assert "final_spacing_within" not in summary.summarize(
+        info, "pd", [{k: v for k, v in base.items() if k != "spacing_desired"}]
+    )

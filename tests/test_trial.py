@@ -43,3 +43,13 @@ def test_run_trial_equals_a_direct_simulation():
     assert list(out["arrays"]["level_names"]) == ["obstacle", "goal"]
     assert int(out["arrays"]["goal_index"]) == 1
     assert out["arrays"]["x"].shape == (201, 4)
+
+
+def test_a_two_agent_trial_stores_its_final_spacing():
+    result = trial.run_trial(
+        {"scenario": "two-agents", "controller": "pd", "overrides": {"T": 0.5}, "index": 0, "trial_seed": 1}
+    )
+    a = result["arrays"]
+    x = a["x"][-1]
+    assert a["final_spacings"] == pytest.approx([np.hypot(x[0] - x[4], x[1] - x[5])])
+    assert float(a["spacing_desired"]) == 4.0

@@ -66,6 +66,10 @@ def trial_metrics(arrays: dict) -> dict:
     effort = float(np.sum(u * u) * dt)
     margins = {k[len("margin_") :]: float(np.min(v)) for k, v in arrays.items() if k.startswith("margin_")}
     violated = any(m < 0 for m in margins.values())
+    spacing = {}
+    if "final_spacings" in arrays and "spacing_desired" in arrays:  # the worst pair's |d − l| at T (m)
+        gaps = np.abs(np.asarray(arrays["final_spacings"], dtype=float) - float(arrays["spacing_desired"]))
+        spacing = {"final_spacing_error": float(np.max(gaps)) if gaps.size else None}
     return {
         "final_error": final,
         "min_clearance": min_clear,
@@ -76,6 +80,7 @@ def trial_metrics(arrays: dict) -> dict:
         "diverged": False,
         **{f"min_{k}": m for k, m in margins.items()},
         **{f"{k}_violated": bool(m < 0) for k, m in margins.items()},
+        **spacing,
     }
 
 
@@ -117,6 +122,19 @@ def input_smoothness(trials: list[dict]) -> dict:
     if pooled.size == 0:
         return {"mean": None, "p95": None}
     return {"mean": float(np.mean(pooled)), "p95": float(np.percentile(pooled, 95))}
+
+
+def _spacing_summary(metrics: list[dict]) -> dict:
+    """The final spacing error |d − l| (m, worst pair) per trial and how many trials end within
+    0.5, 1 and 2 m of the desired spacing l (scenarios with ``spacing`` and spacing pairs)."""
+    errors = [m.get("final_spacing_error") for m in metrics]
+    if all(e is None for e in errors):
+        return {}
+    known = [e for e in errors if e is not None]
+    return {
+        "final_spacing_errors": errors,
+        "final_spacing_within": {f"{tol:g} m": int(sum(e <= tol for e in known)) for tol in (0.5, 1.0, 2.0)},
+    }
 
 
 def _margin_summary(metrics: list[dict]) -> dict:
@@ -199,6 +217,7 @@ def summarize(info: dict, controller: str, trials: list[dict]) -> dict:
         "controller_stats": controller_stats,
         "levels": level_names,
         **_margin_summary(metrics),
+        **_spacing_summary(metrics),
         "T": float(steps * dt) if trials else None,
         "dt": dt,
         "steps": steps,

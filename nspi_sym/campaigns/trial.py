@@ -153,6 +153,12 @@ def trial_arrays(setup, result) -> dict[str, np.ndarray]:
     out["dt"] = np.asarray(float(setup.dt))
     for name, fn in getattr(setup, "margins", {}).items():  # signed margins of Setup.margins, per state
         out[f"margin_{name}"] = np.asarray(fn.map(len(result.x))(np.asarray(result.x).T), dtype=float).T
+    desired = (getattr(setup, "values", None) or {}).get("spacing")
+    if setup.spacing_pairs and isinstance(desired, (int, float)) and not isinstance(desired, bool):
+        x_final = np.asarray(result.x)[-1]
+        xy = [x_final[list(idx)] for idx in setup.agent_positions]
+        out["final_spacings"] = np.asarray([np.linalg.norm(xy[i] - xy[j]) for i, j in setup.spacing_pairs])
+        out["spacing_desired"] = np.asarray(float(desired))
     return out
 
 
