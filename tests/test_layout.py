@@ -232,6 +232,9 @@ def test_every_package_is_installed():
     config = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
     listed = set(config["tool"]["setuptools"]["packages"])
     packages = {name for name, path in MODULES.items() if path.name == "__init__.py"}
+    data = {"nspi_sym.codegen.export.templates"}  # folders of data files (C sources), no Python
+    assert all((SOURCES["nspi_sym"] / Path(*d.split(".")[1:])).is_dir() for d in data)
+    listed -= data
     assert packages == listed, (
         f"pyproject packages differ: missing {sorted(packages - listed)}, extra {sorted(listed - packages)}"
     )
