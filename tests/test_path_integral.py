@@ -384,8 +384,10 @@ def brute_force_importance_sampling(h, x0, noise, nominal, dt, pi, p, level, tas
         for t in range(H):
             v = nominal[t] + s_hat * noise[j, t] / math.sqrt(dt)
             u, _ = control(x, np.zeros(0), v, p)
-            S[j] += float(L(x, p)) * dt  # the state at the start of the step, as iLQR charges it
+            x_start = x
             x = x + dt * xdot(x, u).full().ravel()
+            # cost_timing "start": the state at the start of the step, as iLQR; "end": after it
+            S[j] += float(L(x_start if pi.cost_timing == "start" else x, p)) * dt
             S[j] += alpha * s_hat * float(nominal[t] @ noise[j, t]) * math.sqrt(dt)
             S[j] += 0.5 * alpha * float(nominal[t] @ nominal[t]) * dt
         S[j] += float(phi(x, p))
@@ -444,6 +446,21 @@ def test_importance_sampling_matches_brute_force_at_every_step(task_space, backe
                 )
             ).ravel()
         )
+
+
+@pytest.mark.parametrize("backend", ["lanes", "casadi"])
+def test_the_papers_cost_timing_charges_the_state_after_each_step(backend):
+    h, pi, _ = _single_agent(importance_sampling=True, backend=backend, cost_timing="end")
+    x0, T, dt = ACTIVE, 0.07, 0.01
+    policy, p, mem = _bound(h, x0, T=T, dt=dt)
+    H = int(round(T / dt))
+    policy.nominal[:H] = np.random.default_rng(5).normal(0.0, 0.3, (H, h.system.nu))
+    nominal = policy.nominal.copy()
+    policy.command(0, 0.0, np.asarray(x0, dtype=float), mem)
+    S_ref, _, _ = brute_force_importance_sampling(h, x0, policy.noise[:, :H], nominal, dt, pi, p, 1, False)
+    np.testing.assert_allclose(policy.S[: pi.samples], S_ref, rtol=1e-12 if backend == "casadi" else 1e-8)
+    with pytest.raises(ConfigError, match="cost_timing='middle' must be one of"):
+        PathIntegral(samples=10, noise_variance=0.1, alpha=10.0, running_cost=ca.SX(0), cost_timing="middle")
 
 
 def test_closed_loop_pi_gets_past_the_obstacle_in_seconds():

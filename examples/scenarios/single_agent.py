@@ -108,7 +108,7 @@ RECOMMENDED = {
 PRESETS = {
     "paper": Preset(
         "paper",
-        {"derivative": "finite_difference", "fd_kick": True},
+        {"derivative": "finite_difference", "fd_kick": True, "cost_timing": "end"},
         "the paper's settings (M = 10⁴, ŝ² = 0.1, α = 10, shrinking horizon, φ = L(x_T), exact inverses) with "
         "the authors' reference code's finite-difference PD rate and its first-step kick K_d·e₀/Δt",
         {"pd": "0/1 (deterministic): ends 34.329 m from the goal, as the reference code (tests/test_presets.py)"},

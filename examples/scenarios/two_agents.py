@@ -118,7 +118,7 @@ RECOMMENDED = {
 PRESETS = {
     "paper": Preset(
         "paper",
-        {},
+        {"cost_timing": "end"},
         "the paper's settings, the scenario defaults (M = 10⁴, ŝ² = 0.1, α = 10, shrinking horizon, φ = L(x_T), "
         "analytic PD rate, exact inverses); the reference code covers only the single agent",
         {"pi": "19/100 (19 %), 51 collided (docs/results.md, recorded with the earlier L(x_{t+1}) cost timing)"},

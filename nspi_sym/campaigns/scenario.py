@@ -225,6 +225,7 @@ def level_controller(kind: str, pd: PD, values: dict, running_cost: ca.SX, termi
             importance_sampling=values["importance_sampling"],
             task_space=values.get("task_space", False),
             smoothing=smoothing_from(values),
+            cost_timing=values.get("cost_timing", "start"),
             params=cost_params,
             threads=values.get("threads") or None,
         )
@@ -357,6 +358,12 @@ def sampling_parameters(
             maximum=MAX_STEPS,
         ),
         "importance_sampling": ScenarioParam(False, "path integral: sample around the warm-started nominal input"),
+        "cost_timing": ScenarioParam(
+            "start",
+            "path integral: which states the running cost charges, 'start' L(x_t) for t < H (as iLQR and MPPI) or "
+            "'end' L(x_{t+1}) (the paper's Σ_{i=1}^τ L(x_i))",
+            choices=("start", "end"),
+        ),
         "task_space": ScenarioParam(
             task_space,
             "path integral: act only in the row space of the level's task "

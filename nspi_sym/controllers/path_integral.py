@@ -44,6 +44,9 @@ from .smoothing import Smoothing
 
 __all__ = ["PathIntegral", "PathIntegralPolicy", "normalised_weights", "rollout_limits"]
 
+# which states the running cost charges over a horizon of H steps: "start", L(x_t) for t < H
+# (the iLQR and MPPI cost's timing); "end", L(x_{t+1}) for t < H (the paper's Σ_{i=1}^{τ} L(x_i))
+COST_TIMINGS = ("start", "end")
 MAX_NOISE_VARIANCE = 1e100  # beyond this, squared rollout states overflow float64
 
 
@@ -75,6 +78,8 @@ class PathIntegral(ExternalController):
     smoothing : a :class:`~nspi_sym.controllers.smoothing.Smoothing` of the applied sequence
         (Savitzky–Golay or low-pass), applied to this level's own input before the hierarchy
         projects it, so strict priority holds; None (default) applies the raw estimate.
+    cost_timing : "start" (default) charges L(x_t) for t < H, as the iLQR and MPPI costs do;
+        "end" charges L(x_{t+1}), the paper's S ≈ φ(x_T) + Σ_{i=1}^{τ} L(x_i) Δt (the ``paper`` presets).
     backend : "lanes" (SIMD code over ``lanes`` samples at once, :mod:`nspi_sym.codegen.lanes`),
         "casadi" (CasADi's generated code of the mapped block) or "auto" (lanes when they
         compile). Results are reproducible for a given seed and backend; the backends lay
@@ -108,6 +113,7 @@ class PathIntegral(ExternalController):
         rng: str = "numpy",
         seed: int | None = None,
         smoothing: Smoothing | None = None,
+        cost_timing: str = "start",
     ):
         if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 1:
             raise ConfigError(f"samples={samples!r} must be an integer >= 1 (M, the number of rollouts)")
@@ -173,6 +179,9 @@ class PathIntegral(ExternalController):
         self.backend = backend
         self.lanes = lanes
         self.task_space = bool(task_space)
+        if cost_timing not in COST_TIMINGS:
+            raise ConfigError(f"cost_timing={cost_timing!r} must be one of {list(COST_TIMINGS)}")
+        self.cost_timing = cost_timing
         if rng not in ("numpy", "philox"):
             raise ConfigError(f"rng={rng!r} must be 'numpy' or 'philox'")
         if rng == "philox" and backend == "casadi":

@@ -101,8 +101,9 @@ class PathIntegralPolicy(Policy):
         step(z, ε, ū, mask, mem, v, p, consts, term) -> z⁺ with z = [x; mem; S]: one Euler step of
         the closed loop with this level's input ū + ŝ ε/√Δt (the other external levels held at
         v) and the hierarchy's u clipped to [u_min, u_max] as :func:`nspi_sym.simulate` clips it,
-        S += mask·(L(x)Δt + importance-sampling correction): the state at the start of the step
-        is charged, as the iLQR cost Σ_{t<H} L(x_t)Δt + φ(x_H) does. final(z, mem, v, p, consts,
+        S += mask·(L(x)Δt + importance-sampling correction), with x the state at the start of the
+        step (``cost_timing="start"``, as the iLQR cost Σ_{t<H} L(x_t)Δt + φ(x_H)) or at its end
+        (``"end"``, the paper's Σ_{i=1}^{τ} L(x_i)Δt). final(z, mem, v, p, consts,
         term) -> z with S += term·φ(x). consts = [Δt, ŝ, α, importance sampling on, u_min, u_max].
         """
         h, ctrl = self.h, self.ctrl
@@ -130,9 +131,9 @@ class PathIntegralPolicy(Policy):
         mem_next = ca.substitute(h.mem_next, ca.vertcat(x, mem), ca.vertcat(xs, ms))
         xdot = ca.substitute(h.system.f + ca.mtimes(h.system.G, u), x, xs)
         x_next = xs + mask * dt * xdot
-        L_now = ca.substitute(ctrl.running_cost, x, xs)
+        L_charged = ca.substitute(ctrl.running_cost, x, xs if ctrl.cost_timing == "start" else x_next)
         correction = is_on * (alpha * s_hat * ca.dot(ubar, eps) * ca.sqrt(dt) + 0.5 * alpha * ca.dot(ubar, ubar) * dt)
-        S_next = S + mask * (L_now * dt + correction)
+        S_next = S + mask * (L_charged * dt + correction)
         m_next = ca.if_else(mask > 0, mem_next, ms) if nm else ca.SX(0, 1)
         z_next = ca.cse(ca.vertcat(x_next, m_next, S_next))
         step = ca.Function("pi_step", [z, eps, ubar, mask, mem, v, p, consts, term], [z_next])
