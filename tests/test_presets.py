@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -110,7 +111,7 @@ def test_labels_say_paper_only_when_the_paper_preset_ran_unchanged():
 def test_cli_defaults_to_recommended_and_show_lists_presets(capsys):
     code, out, _ = nspi(capsys, "show", "two-agents", "--json")
     info = json.loads(out)
-    assert code == 0 and set(info["presets"]) == {"paper", "recommended"}
+    assert code == 0 and set(info["presets"]) == {"paper", "realtime", "recommended"}
     assert info["presets"]["recommended"]["values"]["task_space"] is True
     assert info["preset"]["name"] == "defaults" and info["parameters"]["task_space"]["value"] is False
     code, out, _ = nspi(capsys, "show", "two-agents", "--preset", "recommended", "--set", "damping=0.2", "--json")
@@ -163,3 +164,15 @@ def test_recommended_keeps_inputs_bounded_near_a_singular_lambda(name):
         peaks[preset] = float(np.max(np.abs(u.full())))
     assert peaks["paper"] > 1e5
     assert peaks["recommended"] < 100
+
+
+def test_the_realtime_preset_is_the_tuners_point():
+    # the two-agent realtime preset is nspi tune's stored best point, plus the recommended MPPI values
+    stored = json.loads(
+        (Path(__file__).resolve().parents[1] / "benchmarks/results/tuned/two-agents-ms.json").read_text()
+    )
+    preset = resolve_preset(scenarios.get("two-agents"), "realtime")
+    assert {k: preset.values[k] for k in stored["values"]} == stored["values"]
+    assert (
+        resolve_preset(scenarios.get("two-agents"), "recommended").values["mppi_lambda"] == preset.values["mppi_lambda"]
+    )

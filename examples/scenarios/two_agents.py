@@ -115,13 +115,46 @@ RECOMMENDED = {
     "mppi_horizon": 10,
 }
 
+# nspi tune's best point for ms per step at full success (benchmarks/results/tuned/two-agents-ms.json)
+REALTIME = {
+    "importance_sampling": True,
+    "approach": "velocity",
+    "task_space": True,
+    "damping": 0.0,
+    "samples": 208,
+    "horizon": 17,
+    "noise_variance": 0.019756923454607455,
+    "alpha": 10.589919319176943,
+    "cost_weight": 0.40497421085920826,
+    "terminal_weight": 0.6627729819867056,
+    "clearance_weight": 74.0862417523037,
+    "mppi_lambda": 0.1,
+    "mppi_horizon": 10,
+}
+RATES_REALTIME = {
+    "pi": "100/100 on seeds 1 (100 trials), p95 step 8.9 ms against Δt = 100 ms, at the earlier cost timing "
+    "(benchmarks/results/tuned/two-agents-ms-check100-summary.json)",
+}
+
 PRESETS = {
     "paper": Preset(
         "paper",
         {"cost_timing": "end"},
         "the paper's settings, the scenario defaults (M = 10⁴, ŝ² = 0.1, α = 10, shrinking horizon, φ = L(x_T), "
         "analytic PD rate, exact inverses); the reference code covers only the single agent",
-        {"pi": "19/100 (19 %), 51 collided (docs/results.md, recorded with the earlier L(x_{t+1}) cost timing)"},
+        {
+            "pi": "9/100 (9 %), 57 collided: nspi compare two-agents --preset paper --controllers pd,pi,ilqr,ilqr-whole "
+            "--trials 100 --seed 0 (docs/reproduction/two-agents/summary.json; 19/100 at the previous stop's code)"
+        },
+    ),
+    "realtime": Preset(
+        "realtime",
+        REALTIME,
+        "found by nspi tune two-agents --controller pi --budget 12 --trials-per-point 3 --objective ms_per_step "
+        "--seed 0 --startup-points 6 --set importance_sampling=True --set approach=velocity --set task_space=True "
+        "--set damping=0.0 --range samples=128:2048 --range horizon=10:60 --workers 1 "
+        "(benchmarks/results/tuned/two-agents-ms.json): M = 208, receding H = 17; MPPI as recommended",
+        RATES_REALTIME,
     ),
     "recommended": Preset(
         "recommended",
