@@ -132,8 +132,15 @@ REALTIME = {
     "mppi_horizon": 10,
 }
 RATES_REALTIME = {
-    "pi": "100/100 on seeds 1 (100 trials), p95 step 8.9 ms against Δt = 100 ms, at the earlier cost timing "
-    "(benchmarks/results/tuned/two-agents-ms-check100-summary.json)",
+    c: f"{r}, nspi compare two-agents --preset realtime --controllers pi,mppi --trials 100 --seed 0 --workers 1 "
+    "(docs/reproduction/two-agents-realtime/summary.json)"
+    for c, r in (
+        (
+            "pi",
+            "100/100, no collision, p95 step 0.86 ms against Δt = 100 ms, no deadline missed; spacing lost (0/100 within 1 m)",
+        ),
+        ("mppi", "98/100, no collision, p95 step 1.63 ms, no deadline missed"),
+    )
 }
 
 PRESETS = {
