@@ -15,7 +15,7 @@ Along a campaign's data path, each module depending only on those listed before 
 * :mod:`.storage`: the directory layout, atomic writes, trial files and manifests;
 * :mod:`.timing`: real-time factor and deadline misses of stored trials;
 * :mod:`.summary`: metrics of a trial, summaries of many, the table;
-* :mod:`.plots`, :mod:`.report`, :mod:`.animate`: figures, report.md/report.html, GIFs;
+* :mod:`.plots`, :mod:`.robot_plots`, :mod:`.report`, :mod:`.animate`, :mod:`.gif`: figures, report.md/report.html, GIFs;
 * :mod:`.executors`: this process, local worker processes or a Dask cluster;
 * :mod:`.engine`: :func:`~.engine.run_campaign`, scheduling, resume, outputs;
 * :mod:`.tuning`: :func:`~.tuning.run_tuning`, an Optuna search whose points are campaigns.

@@ -15,6 +15,7 @@ from PIL import Image
 
 from ..errors import ConfigError
 from . import plots, robot_plots
+from .gif import write_gif
 from .record import FileList
 from .storage import TrialStore, load_campaign
 from .trial import build_setup, is_failed
@@ -118,18 +119,7 @@ def animate_trial(setup, arrays: dict, path, title: str = "", fps: int = 20, max
             fig.draw_artist(a)
         return Image.fromarray(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
 
-    # One palette for all frames, from the last one (it shows every path): quantising each
-    # frame on its own costs most of the time and makes colours flicker.
-    palette = render(frames[-1]).quantize(colors=128, method=Image.Quantize.MEDIANCUT)
-    images = [render(k).quantize(palette=palette, dither=Image.Dither.NONE) for k in frames]
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    images[0].save(
-        tmp, format="GIF", save_all=True, append_images=images[1:], duration=max(20, int(1000 / fps)), loop=0
-    )
-    tmp.replace(path)
-    return path
+    return write_gif(render, frames, path, fps)
 
 
 def animate_campaign(

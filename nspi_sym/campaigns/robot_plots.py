@@ -25,6 +25,7 @@ from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 from PIL import Image
 
 from ..errors import ConfigError
+from .gif import write_gif
 
 COLORS = {"pd": "tab:red", "pi": "tab:blue", "ilqr": "tab:green", "ilqr-whole": "tab:purple"}
 DPI = 110
@@ -225,13 +226,4 @@ def animate_trial(setup, arrays: dict, path, title: str = "", fps: int = 20, max
         fig.canvas.draw()
         return Image.fromarray(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
 
-    palette = render(frames[-1]).quantize(colors=128, method=Image.Quantize.MEDIANCUT)
-    images = [render(k).quantize(palette=palette, dither=Image.Dither.NONE) for k in frames]
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    images[0].save(
-        tmp, format="GIF", save_all=True, append_images=images[1:], duration=max(20, int(1000 / fps)), loop=0
-    )
-    tmp.replace(path)
-    return path
+    return write_gif(render, frames, path, fps)
