@@ -310,20 +310,37 @@ class PathIntegralPolicy(Policy):
         bufs = self._scratch[worker]
         noise, z_a, z_b = bufs["noise"], bufs["z_a"], bufs["z_b"]
         flat_noise = noise.reshape(-1)
+        tables = None
+        if self._lanes is not None:
+            # One validated pointer table per call; per block only the entries that change are
+            # rewritten (as integers): building a table costs ~20 µs of GIL-held Python per
+            # kernel call, which serialised the threads.
+            first = (z_a, noise, nominal_blocks[0], mask_blocks[0], mem, v_now, self.p, self.consts, self._terminal_off)
+            tables = self._lanes.pointers(first), self._lanes.pointers((z_b,))
+            za_addr, zb_addr = z_a.ctypes.data, z_b.ctypes.data
+            nominal_addr = [a.ctypes.data for a in nominal_blocks]
+            mask_addr = [a.ctypes.data for a in mask_blocks]
+            term_addr = self._terminal_off.ctypes.data, self._terminal_on.ctypes.data
         for k in range(worker, self.n_chunks, self.threads):
             rng = self.rngs[k]
             groups = slice(k * G, (k + 1) * G)
             z_a[:] = z0[None, :, None]
             for b in range(n_blocks):
-                term = self._terminal_on if b == n_blocks - 1 else self._terminal_off
-                inputs = (z_a, noise, nominal_blocks[b], mask_blocks[b], mem, v_now, self.p, self.consts, term)
-                if self.philox:
-                    bufs["ctl"][2:] = step, k * c, b * B
-                    self._lanes(self._lanes.pointers(inputs), self._lanes.pointers((z_b,)), G, B, bufs["ctl"])
-                elif self._lanes is not None:
-                    rng.random(out=flat_noise, dtype=np.float32)  # uniforms; normals after the call
-                    self._lanes(self._lanes.pointers(inputs), self._lanes.pointers((z_b,)), G, B)
+                if tables is not None:
+                    arg_table, res_table = tables
+                    arg_table[0], res_table[0] = za_addr, zb_addr
+                    arg_table[2], arg_table[3] = nominal_addr[b], mask_addr[b]
+                    arg_table[8] = term_addr[b == n_blocks - 1]
+                    if self.philox:
+                        bufs["ctl"][2:] = step, k * c, b * B
+                        self._lanes(arg_table, res_table, G, B, bufs["ctl"])
+                    else:
+                        rng.random(out=flat_noise, dtype=np.float32)  # uniforms; normals after the call
+                        self._lanes(arg_table, res_table, G, B)
+                    za_addr, zb_addr = zb_addr, za_addr
                 else:
+                    term = self._terminal_on if b == n_blocks - 1 else self._terminal_off
+                    inputs = (z_a, noise, nominal_blocks[b], mask_blocks[b], mem, v_now, self.p, self.consts, term)
                     rng.standard_normal(out=flat_noise)
                     buf, trigger = bufs["casadi"]
                     for i, arr in enumerate(inputs):
