@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from nspi_sym.campaigns.spec import check_trials, trial_seed
+from nspi_sym.campaigns.spec import check_trials, describe_difference, make_spec, trial_seed
 from nspi_sym.errors import ConfigError
 
 TINY = {"T": 2.0}  # single-agent, 200 Euler steps
@@ -30,3 +30,15 @@ def test_bad_seed_is_a_clear_error(bad):
 def test_trials_must_be_a_positive_integer(bad):
     with pytest.raises(ConfigError, match="trials"):
         check_trials(bad)
+
+
+def test_a_changed_preset_is_named_with_the_flags_that_restore_it():
+    stored = make_spec("run", "two-agents", ["pi"], 2, 0, {"T": 2.0}, preset="paper").to_json()
+    asked = make_spec("run", "two-agents", ["pi"], 2, 0, {}, preset="recommended")
+    message = describe_difference(stored, asked)
+    assert "importance_sampling: False vs True" in message
+    assert message.endswith("it was started with --preset paper --set T=2.0; pass the same")
+    same_preset = make_spec("run", "two-agents", ["pi"], 2, 0, {"T": 3.0}, preset="paper")
+    assert "started with --preset paper --set T=2.0" in describe_difference(stored, same_preset)
+    unchanged = make_spec("run", "two-agents", ["pi"], 5, 0, {"T": 2.0}, preset="paper")
+    assert describe_difference(stored, unchanged) == "trials 2 vs 5"

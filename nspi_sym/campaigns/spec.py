@@ -115,6 +115,12 @@ def describe_difference(old: dict, spec: CampaignSpec) -> str:
         diffs.append(f"controllers {old.get('controllers')} vs {spec.controllers}")
     if old.get("trials") != spec.trials:
         diffs.append(f"trials {old.get('trials')} vs {spec.trials}")
+    old_preset = (old.get("preset") or {}).get("name")
+    old_sets = old.get("assignments") or {}
+    if changed and (old_preset != spec.preset.get("name") or old_sets != spec.assignments):
+        # the usual cause: resuming without the --preset/--set the campaign was started with
+        sets = " ".join(f"--set {k}={json.dumps(v)}" for k, v in sorted(old_sets.items()))
+        diffs.append(f"it was started with --preset {old_preset}" + (f" {sets}" if sets else "") + "; pass the same")
     return "; ".join(diffs) if diffs else "nothing"
 
 
