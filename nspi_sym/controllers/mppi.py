@@ -177,6 +177,17 @@ def simulate_mppi(
         seed=seed,
         input_limits=input_limits,
     )
+    return scenario_result(setup, result)
+
+
+def scenario_result(setup, result: SimulationResult, prefix: str = "mppi") -> SimulationResult:
+    """``result``, a run of a one-level hierarchy on ``setup``'s plant (as MPPI's), with the
+    errors, activations and clearances of ``setup``'s own hierarchy along its states.
+
+    So a controller of the whole plant (this MPPI, or another MPPI implementation driven
+    through :func:`~nspi_sym.simulate`) is judged by the same diagnostics as every hierarchy
+    controller. ``stats`` keys ``{goal}.{name}`` become ``{prefix}.{name}``.
+    """
     full = setup.hierarchy
     p_full = full.parameter_vector(
         {
@@ -192,7 +203,9 @@ def simulate_mppi(
     activation = np.array([r[1].full().ravel() for r in rows])
     clearance = np.array([r[2].full().ravel() for r in rows]).reshape(len(rows), -1)
     goal_name = setup.goal_level
-    stats = {f"mppi.{k.split('.', 1)[1] if k.startswith(goal_name + '.') else k}": v for k, v in result.stats.items()}
+    stats = {
+        f"{prefix}.{k.split('.', 1)[1] if k.startswith(goal_name + '.') else k}": v for k, v in result.stats.items()
+    }
     return SimulationResult(
         t=result.t,
         x=result.x,
