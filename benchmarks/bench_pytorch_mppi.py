@@ -50,16 +50,13 @@ spell of the shared machine hits both. ms per step is the time of command + plan
 trial; timings on a loaded machine are noisy: compare within a run. Threads: our sampler's
 ``threads`` and ``torch.set_num_threads`` get the same number.
 
-``--sweep``: also a small sweep of pytorch_mppi's noise ŝ², λ and H (one at a time from the
-matched settings), reported with its best, as benchmarks/results/mppi_sweep.json does for ours.
-
 Optional dependencies (not needed by the package or its tests): install PyTorch first as the
 CPU build ``pip install torch==2.13.0`` (any other version may pull a multi-GB CUDA build),
 then ``pip install -e ".[peers]"`` (pytorch-mppi==0.9.1). Without them the script says so and
 exits with status 0.
 
-    python benchmarks/bench_pytorch_mppi.py [--trials 10] [--seed 0] [--threads 1] [--sweep]
-        [--sweep-trials 3] [--out benchmarks/results/pytorch_mppi.json]
+    python benchmarks/bench_pytorch_mppi.py [--trials 10] [--seed 0] [--threads 1]
+        [--out benchmarks/results/pytorch_mppi.json]
 """
 
 from __future__ import annotations
@@ -79,8 +76,6 @@ from nspi_sym.controllers.base import ExternalController, Policy
 from nspi_sym.errors import ConfigError
 
 SCENARIO, PRESET = "single-agent", "recommended"
-# pytorch_mppi's ladders for --sweep (the matched value is always included)
-SWEEP = {"noise_variance": [0.1, 1.0], "lam": [0.01, 1.0], "horizon": [100, 200]}
 PEER_ARGUMENTS = {
     "noise_sigma": "(ŝ²/Δt) I, float64",
     "num_samples": "M",
@@ -406,13 +401,11 @@ def main(argv=None) -> int:
     ap.add_argument("--trials", type=int, default=10, help="closed-loop trials per controller")
     ap.add_argument("--seed", type=int, default=0, help="campaign seed: trial i uses trial_seed(seed, i)")
     ap.add_argument("--threads", type=int, default=1, help="our sampler's threads = torch.set_num_threads")
-    ap.add_argument("--sweep", action="store_true", help="also sweep pytorch_mppi's ŝ², λ, H (module docstring)")
-    ap.add_argument("--sweep-trials", type=int, default=3, help="trials per setting of the sweep")
     ap.add_argument("--out", default=str(RESULTS / "pytorch_mppi.json"))
     args = ap.parse_args(argv)
-    for name in ("trials", "threads", "sweep_trials"):
+    for name in ("trials", "threads"):
         if getattr(args, name) < 1:
-            ap.error(f"--{name.replace('_', '-')}={getattr(args, name)} must be an integer >= 1")
+            ap.error(f"--{name}={getattr(args, name)} must be an integer >= 1")
     try:
         import torch
         from pytorch_mppi import MPPI
@@ -477,54 +470,10 @@ def main(argv=None) -> int:
         "mppi": summarise(rows["mppi"]),
         "pytorch_mppi": summarise(rows["pytorch_mppi"]),
     }
-    if args.sweep:
-        out["pytorch_mppi_sweep"] = sweep(setup, problem, seeds, rows["pytorch_mppi"], args, torch, MPPI)
     write_results(args.out, out)
     for name in rows:
         print(f"{name}: {_line(out[name])}")
     return 0
-
-
-def sweep(setup, problem: Problem, seeds, matched_rows, args, torch, mppi_class) -> dict:
-    """pytorch_mppi with one of ŝ², λ, H changed at a time (:data:`SWEEP`) on the first
-    ``--sweep-trials`` seeds; the matched setting's rows are the main run's (same seeds)."""
-    from nspi_sym.campaigns.spec import trial_seed
-
-    n = args.sweep_trials
-    sweep_seeds = seeds[:n] if n <= len(seeds) else [trial_seed(args.seed, i) for i in range(n)]
-    matched = matched_rows[:n]
-    for i in range(len(matched), n):
-        matched.append(
-            {
-                "index": i,
-                "trial_seed": sweep_seeds[i],
-                **run_trial(setup, problem, "pytorch_mppi", sweep_seeds[i], torch, mppi_class),
-            }
-        )
-    settings = [({}, summarise(matched))]
-    for name, ladder in SWEEP.items():
-        for value in ladder:
-            pr = dataclasses.replace(problem, **{name: value})
-            trial_rows = []
-            for i, seed in enumerate(sweep_seeds):
-                r = run_trial(setup, pr, "pytorch_mppi", seed, torch, mppi_class)
-                trial_rows.append({"index": i, "trial_seed": seed, **r})
-                print(f"sweep {name}={value} trial {i}: {_line(r)}", flush=True)
-            settings.append(({name: value}, summarise(trial_rows)))
-    rows = [
-        {"changed": changed, **{k: v for k, v in res.items() if k != "per_trial"}, "per_trial": res["per_trial"]}
-        for changed, res in settings
-    ]
-    best = max(
-        rows, key=lambda r: (r["successes"], -(r["final_error_mean"] if r["final_error_mean"] is not None else np.inf))
-    )
-    return {
-        "trials": n,
-        "ladders": SWEEP,
-        "rows": rows,
-        "best": best["changed"],
-        "best_result": {k: v for k, v in best.items() if k != "per_trial"},
-    }
 
 
 def _line(r: dict) -> str:
