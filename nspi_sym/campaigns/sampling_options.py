@@ -4,14 +4,15 @@
   :func:`~.scenario.smoothing_from`): the same for the path-integral level and for MPPI.
 * :func:`mppi_parameters` / :func:`simulate_mppi_setup`: plain MPPI on the whole system
   (:mod:`nspi_sym.controllers.mppi`) with the scenario's ``mppi_*`` values: samples, noise
-  variance ŝ², temperature λ, horizon H and the cost weights.
+  variance ŝ², temperature λ (or the adaptive temperature's ``mppi_ess_target``), horizon H and
+  the cost weights.
 """
 
 from __future__ import annotations
 
 from ..controllers.mppi import mppi_hierarchy, simulate_mppi
 from ..errors import ConfigError
-from .scenario import ScenarioParam, smoothing_from
+from .scenario import ScenarioParam, ess_target_from, ess_target_parameter, smoothing_from
 
 
 def mppi_parameters(
@@ -25,6 +26,7 @@ def mppi_parameters(
     obstacle_weight: float = 100.0,
     margin: float = 2.0,
     task_weight: float = 1.0,
+    ess_target: float = 0.0,
 ) -> dict[str, ScenarioParam]:
     """The ``mppi_*`` parameters of a scenario (the MPPI baseline, no hierarchy)."""
     return {
@@ -41,6 +43,7 @@ def mppi_parameters(
             margin, "MPPI: the collision penalty starts this far from an obstacle surface", "m"
         ),
         "mppi_task_weight": ScenarioParam(task_weight, "MPPI: w_t‖σ_d − σ‖² of every other task (spacing, formation)"),
+        "mppi_ess_target": ess_target_parameter(ess_target, "MPPI"),
     }
 
 
@@ -63,6 +66,7 @@ def mppi_options(setup) -> dict:
         "task_weight": values["mppi_task_weight"],
         "smoothing": smoothing_from(values),
         "threads": values.get("threads") or None,
+        "ess_target": ess_target_from(values, "mppi_ess_target"),
     }
 
 

@@ -228,6 +228,7 @@ def level_controller(kind: str, pd: PD, values: dict, running_cost: ca.SX, termi
             cost_timing=values.get("cost_timing", "start"),
             params=cost_params,
             threads=values.get("threads") or None,
+            ess_target=ess_target_from(values, "ess_target"),
         )
     if kind == "ilqr":
         return ILQR(
@@ -358,6 +359,7 @@ def sampling_parameters(
             maximum=MAX_STEPS,
         ),
         "importance_sampling": ScenarioParam(False, "path integral: sample around the warm-started nominal input"),
+        "ess_target": ess_target_parameter(0.0, "path integral"),
         "cost_timing": ScenarioParam(
             "start",
             "path integral: which states the running cost charges, 'start' L(x_t) for t < H (as iLQR and MPPI) or "
@@ -384,6 +386,22 @@ def sampling_parameters(
         "smoothing_order": ScenarioParam(2, "Savitzky–Golay polynomial order"),
         "smoothing_beta": ScenarioParam(0.8, "low-pass y_t = β y_{t−1} + (1 − β) s_t"),
     }
+
+
+def ess_target_parameter(default: float, who: str) -> ScenarioParam:
+    """A sampler's adaptive temperature: the ESS held, as a fraction of M (0 = off, λ fixed)."""
+    return ScenarioParam(
+        default,
+        f"{who}: adaptive temperature, λ_t chosen each step so that the weights' effective sample size is "
+        f"this fraction of M, in (0, 1]; 0 = off (λ fixed; a departure from λ = αŝ² when on)",
+        minimum=0.0,
+        maximum=1.0,
+    )
+
+
+def ess_target_from(values: dict, name: str) -> float | None:
+    """The ``ess_target`` of a sampler from the scenario value ``name`` (0 or absent: None, off)."""
+    return values.get(name) or None
 
 
 def smoothing_from(values: dict) -> Smoothing | None:

@@ -53,18 +53,20 @@ TUNE_FORMAT = 1
 
 @dataclass(frozen=True)
 class Dimension:
-    """One searched parameter: a scenario parameter's name, its kind and range."""
+    """One searched parameter: a scenario parameter's name, its kind and range (or its choices)."""
 
     name: str
-    kind: str  # "int", "float" or "bool"
+    kind: str  # "int", "float", "bool" or "choice" (one of ``choices``)
     low: float = 0.0
     high: float = 1.0
     log: bool = False
+    choices: tuple = ()
 
     def bounded(self, low, high) -> Dimension:
         """This dimension with the range [low, high] (from ``--range``), checked."""
-        if self.kind == "bool":
-            raise ConfigError(f"--range {self.name}: a True/False parameter has no range; fix it with --set instead")
+        if self.kind in ("bool", "choice"):
+            what = "a True/False parameter" if self.kind == "bool" else f"a choice among {list(self.choices)}"
+            raise ConfigError(f"--range {self.name}: {what} has no range; fix it with --set instead")
         low, high = float(low), float(high)
         if not (np.isfinite(low) and np.isfinite(high) and low < high):
             raise ConfigError(f"--range {self.name}={low:g}:{high:g}: need finite LOW < HIGH")
@@ -77,6 +79,8 @@ class Dimension:
     def suggest(self, trial):
         if self.kind == "bool":
             return trial.suggest_categorical(self.name, [False, True])
+        if self.kind == "choice":
+            return trial.suggest_categorical(self.name, list(self.choices))
         if self.kind == "int":
             return trial.suggest_int(self.name, int(self.low), int(self.high), log=self.log)
         return trial.suggest_float(self.name, self.low, self.high, log=self.log)
@@ -84,6 +88,8 @@ class Dimension:
     def describe(self) -> str:
         if self.kind == "bool":
             return f"{self.name} ∈ {{False, True}}"
+        if self.kind == "choice":
+            return f"{self.name} ∈ {{{', '.join(format(c, 'g') for c in self.choices)}}}"
         return f"{self.name} ∈ [{self.low:g}, {self.high:g}]" + (" (log)" if self.log else "")
 
 
@@ -92,6 +98,7 @@ _COSTS = (
     Dimension("terminal_weight", "float", 0.01, 10.0, log=True),
     Dimension("clearance_weight", "float", 0.0, 200.0),
 )
+ESS_TARGETS = (0.0, 0.01, 0.03, 0.1, 0.3)
 # Per controller, the scenario parameters searched (those a scenario does not have are skipped;
 # those fixed with --set are not searched). Damping μ changes the compiled hierarchy, so every
 # new value costs a compilation (seconds); fix it with --set damping=0.0 for quick runs.
@@ -102,6 +109,8 @@ SEARCH_SPACE: dict[str, tuple[Dimension, ...]] = {
         Dimension("noise_variance", "float", 0.01, 1.0, log=True),
         Dimension("alpha", "float", 0.1, 100.0, log=True),  # λ = α ŝ²
         Dimension("importance_sampling", "bool"),
+        # adaptive temperature: ESS held at this fraction of M; 0 = off (λ = α ŝ²)
+        Dimension("ess_target", "choice", choices=ESS_TARGETS),
         *_COSTS,
         Dimension("damping", "float", 0.0, 0.05),
     ),

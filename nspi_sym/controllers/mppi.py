@@ -19,7 +19,13 @@ with x_{t+1} = x_t + Δt (f + G clip(ū_t + ŝ ε_{j,t}/√Δt)) (the plant's cl
 one-level :class:`~nspi_sym.Hierarchy` whose only level is the goal task with a
 :class:`~nspi_sym.controllers.path_integral.PathIntegral` controller has N = I and u = v, and
 its rollouts are rollouts of the plain plant. Receding horizon H, the nominal warm-started
-by shifting one step. :func:`simulate_mppi` runs it in closed loop and returns a
+by shifting one step.
+
+Adaptive temperature (``ess_target=q`` in (0, 1], default None = off): the weights use, at
+each step, the λ_t at which their effective sample size is q·M
+(:func:`~nspi_sym.controllers.pi_sampler.temperature_for_ess`), w_j ∝ exp(−(S_j − min S)/λ_t);
+the control-cost terms of S_j keep the configured λ (α = λ/ŝ²), so λ_t only tempers the
+softmax (see :mod:`~nspi_sym.controllers.path_integral`). :func:`simulate_mppi` runs it in closed loop and returns a
 :class:`~nspi_sym.SimulationResult` whose errors, activations and clearances are the
 scenario hierarchy's diagnostics, so campaigns compare it with every other controller.
 """
@@ -96,12 +102,14 @@ def mppi_hierarchy(
     threads: int | None = None,
     smoothing=None,
     keep_noise: bool = False,
+    ess_target: float | None = None,
     **weights,
 ) -> tuple[Hierarchy, PathIntegral]:
     """The one-level hierarchy on ``setup``'s plant whose rollouts MPPI samples, and its controller.
 
     ``weights``: the five of :data:`WEIGHTS` (see :func:`mppi_costs`). ``smoothing``: a
     :class:`~nspi_sym.controllers.smoothing.Smoothing` of the applied sequence, or None.
+    ``ess_target``: None (λ fixed) or the adaptive temperature's ESS as a fraction of M in (0, 1].
     """
     missing = sorted(set(WEIGHTS) - set(weights))
     unknown = sorted(set(weights) - set(WEIGHTS))
@@ -125,6 +133,7 @@ def mppi_hierarchy(
         threads=threads,
         keep_noise=keep_noise,
         smoothing=smoothing,
+        ess_target=ess_target,
     )
     h = Hierarchy(setup.hierarchy.system, [(goal.task, controller)], name=f"{setup.hierarchy.name}_mppi")
     return h, controller
@@ -147,10 +156,12 @@ def simulate_mppi(
     input_limits=None,
     threads: int | None = None,
     T: float | None = None,
+    ess_target: float | None = None,
 ) -> SimulationResult:
     """Closed-loop MPPI on ``setup`` (see the module docstring); ``T`` overrides the setup's duration (s).
 
-    ``stats`` holds the sampler's per-step statistics as ``mppi.ess``, ``mppi.rollout_ms``, ...
+    ``stats`` holds the sampler's per-step statistics as ``mppi.ess``, ``mppi.lam`` (the
+    temperature used: λ, or λ_t with ``ess_target``), ``mppi.rollout_ms``, ...
     """
     h, _ = mppi_hierarchy(
         setup,
@@ -160,6 +171,7 @@ def simulate_mppi(
         horizon=horizon,
         threads=threads,
         smoothing=smoothing,
+        ess_target=ess_target,
         goal_weight=goal_weight,
         terminal_weight=terminal_weight,
         obstacle_weight=obstacle_weight,

@@ -23,6 +23,17 @@ dP/dQ = exp(−Σ (ū_t/ŝ)·ε_t √Δt − ½ Σ ‖ū_t/ŝ‖² Δt), so the 
 
 and the update is ū_t ← ū_t + (ŝ/√Δt) Σ_j w_j ε_{j,t} / Σ_j w_j for every t of the horizon.
 
+Adaptive temperature (``ess_target=q``, a departure from the paper's λ = α ŝ²): at each control
+step the weights use the λ_t at which the effective sample size ESS(λ) = (Σ_j w_j)²/Σ_j w_j² of
+the weights equals q·M (:func:`~nspi_sym.controllers.pi_sampler.temperature_for_ess`: bisection
+on log λ, λ_t within a factor √(1 + 10⁻³) of the root; ESS is non-decreasing in λ). Only the
+temperature of the softmax changes: the costs S_j, and with importance sampling S̃_j, keep the
+configured α, whose correction α ŝ ū·ε √Δt + (α/2)‖ū‖²Δt is the control cost (α/2)‖ū + ŝε/√Δt‖²Δt
+of the sampled input less its noise-only part (α/2)‖ŝε/√Δt‖²Δt. So w_j = exp(−(S̃_j − min S̃)/λ_t):
+at λ_t = α ŝ² this is Girsanov's exact reweighting, otherwise the correction enters the exponent
+with α/λ_t instead of 1/ŝ², i.e. the weights are the Gibbs weights at temperature λ_t of the
+objective with control cost α. The update and ũ are unchanged (they use the weights only).
+
 Horizons: ``horizon=None`` is the paper's shrinking horizon (each step rolls out from t to
 the final time T); an integer H is a fixed receding horizon (MPPI-style).
 
@@ -39,10 +50,10 @@ import numpy as np
 from ..errors import ConfigError
 from ..params import ParameterSet
 from .base import ExternalController, scalar_cost
-from .pi_sampler import PathIntegralPolicy, normalised_weights, rollout_limits
+from .pi_sampler import PathIntegralPolicy, normalised_weights, rollout_limits, temperature_for_ess
 from .smoothing import Smoothing
 
-__all__ = ["PathIntegral", "PathIntegralPolicy", "normalised_weights", "rollout_limits"]
+__all__ = ["PathIntegral", "PathIntegralPolicy", "normalised_weights", "rollout_limits", "temperature_for_ess"]
 
 # which states the running cost charges over a horizon of H steps: "start", L(x_t) for t < H
 # (the iLQR and MPPI cost's timing); "end", L(x_{t+1}) for t < H (the paper's Σ_{i=1}^{τ} L(x_i))
@@ -69,6 +80,10 @@ class PathIntegral(ExternalController):
         Λ_μ⁺Λ_k v), as a PD level's u_k = Λ_k⁺(…) is; the estimator uses G̃ = G N_k ∂u_k/∂v.
         The paper's ũ also has components that do not move σ_k; they only disturb the levels
         below (two agents: the spacing drifts). Default False (the paper's).
+    ess_target : None (default: λ fixed at α ŝ², the paper's) or q in (0, 1]: adaptive temperature,
+        λ_t chosen each step so that the weights' effective sample size is q·M (see the module
+        doc; the importance-sampling correction keeps the configured α). Recorded per step in
+        ``stats["lam"]`` (λ_t; λ when off) and ``stats["ess"]``.
     params : extra parameters the costs use (e.g. a cost weight), as Parameters.
     threads : sampler threads (default: all cores).
     block : B, rollout steps folded into one compiled call.
@@ -114,6 +129,7 @@ class PathIntegral(ExternalController):
         seed: int | None = None,
         smoothing: Smoothing | None = None,
         cost_timing: str = "start",
+        ess_target: float | None = None,
     ):
         if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 1:
             raise ConfigError(f"samples={samples!r} must be an integer >= 1 (M, the number of rollouts)")
@@ -194,6 +210,16 @@ class PathIntegral(ExternalController):
         if smoothing is not None and not isinstance(smoothing, Smoothing):
             raise ConfigError(f"smoothing={smoothing!r} must be None or a nspi_sym.controllers.smoothing.Smoothing")
         self.smoothing = smoothing
+        if ess_target is not None and (
+            isinstance(ess_target, bool)
+            or not isinstance(ess_target, (int, float, np.number))
+            or not (math.isfinite(ess_target) and 0 < ess_target <= 1)
+        ):
+            raise ConfigError(
+                f"ess_target={ess_target!r} must be None (λ = α ŝ² fixed) or a number in (0, 1] "
+                f"(the effective sample size to hold, as a fraction of samples M)"
+            )
+        self.ess_target = None if ess_target is None else float(ess_target)
 
     @property
     def noise_variance(self) -> float:
@@ -205,6 +231,7 @@ class PathIntegral(ExternalController):
             f"PathIntegral(M={self.samples}, ŝ²={self.noise_variance:g}, α={self.alpha:g}, λ={self.lam:g}, "
             f"horizon={hz}, importance_sampling={self.importance_sampling}"
             + (", task_space=True" if self.task_space else "")
+            + (f", ess_target={self.ess_target:g}" if self.ess_target is not None else "")
             + (f", smoothing={self.smoothing!r})" if self.smoothing is not None else ")")
         )
 

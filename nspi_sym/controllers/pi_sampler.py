@@ -64,7 +64,15 @@ class PathIntegralPolicy(Policy):
         self.nx, self.nu = system.nx, system.nu
         self.n_mem = hierarchy.n_mem
         self.nz = self.nx + self.n_mem + 1
-        self.stats = {"ess": [], "entropy": [], "dropped": [], "min_cost": [], "rollout_ms": [], "horizon": []}
+        self.stats = {
+            "ess": [],
+            "lam": [],
+            "entropy": [],
+            "dropped": [],
+            "min_cost": [],
+            "rollout_ms": [],
+            "horizon": [],
+        }
         v_k = hierarchy.v[self.level.external_slice]
         G_tilde = ca.mtimes([system.G, self.level.N, ca.jacobian(self.level.u, v_k)])  # G N_k ∂u_k/∂v_k
         self.G2 = G_tilde[system.actuated_rows(), :]
@@ -269,7 +277,10 @@ class PathIntegralPolicy(Policy):
                 f"all {M} rollout costs are non-finite at t = {t:g} s; the dynamics or the cost diverge "
                 f"within the horizon (reduce the noise, the horizon or dt)"
             )
-        w = normalised_weights(S, ctrl.lam)
+        lam = ctrl.lam
+        if ctrl.ess_target is not None:  # adaptive temperature: ESS(λ_t) = ess_target·M
+            lam = temperature_for_ess(S, ctrl.ess_target * M, lam_default=ctrl.lam)
+        w = normalised_weights(S, lam)
         ess = 1.0 / float(np.sum(w**2))
         nz = w[w > 0]
         entropy = float(-np.sum(nz * np.log(nz)))
@@ -295,6 +306,7 @@ class PathIntegralPolicy(Policy):
         if self._smooth is not None:
             self._smooth.applied(u_tilde)
         self.stats["ess"].append(ess)
+        self.stats["lam"].append(lam)
         self.stats["entropy"].append(entropy)
         self.stats["dropped"].append(dropped)
         self.stats["min_cost"].append(float(np.min(S[finite])))
@@ -363,3 +375,71 @@ def normalised_weights(S: np.ndarray, lam: float) -> np.ndarray:
     shifted = np.where(finite, S - np.min(S[finite]), np.inf)
     w = np.exp(-shifted / lam)
     return w / np.sum(w)
+
+
+ESS_RTOL = 1e-3  # temperature_for_ess: the returned λ is within a factor √(1 + rtol) of the exact root
+_LOW_GAP = 700.0  # λ_lo = (smallest positive cost gap)/700: the other weights are ≤ e⁻⁷⁰⁰ ≈ 1e-304
+_HIGH_GAP = 1e9  # λ_hi = (largest cost gap)·1e9: every weight is ≥ exp(−1e-9), ESS = n to float64
+_LOG_LAM_MIN = math.log(np.finfo(float).tiny)  # the bracket stays within the positive normal floats
+_LOG_LAM_MAX = math.log(np.finfo(float).max)
+
+
+def effective_sample_size(S: np.ndarray, lam: float) -> float:
+    """ESS(λ) = (Σ_j w_j)² / Σ_j w_j² of w_j = exp(−(S_j − min S)/λ); non-finite costs count as w_j = 0."""
+    w = normalised_weights(S, lam)
+    return 1.0 / float(np.sum(w**2))
+
+
+def temperature_for_ess(S: np.ndarray, target: float, *, lam_default: float, rtol: float = ESS_RTOL) -> float:
+    """The temperature λ at which the softmax weights of the costs ``S`` have ESS(λ) = ``target``.
+
+    With d_j = S_j − min S ≥ 0 over the n finite costs (non-finite ones get weight 0, as in
+    :func:`normalised_weights`), ESS(λ) = (Σ e^{−d_j/λ})² / Σ e^{−2d_j/λ} is the exponential of
+    the order-2 Rényi entropy of the Gibbs distribution at temperature λ, which does not decrease
+    with λ: it rises from n₀ = #{d_j = 0} (λ → 0⁺, the best rollouts alone) to n (λ → ∞, uniform).
+    The root is bracketed by λ_lo = g_min/700 and λ_hi = g_max·10⁹ (g_min, g_max the smallest and
+    largest positive gap d_j), where ESS equals n₀ and n to float64 precision, and found by
+    bisection on log λ until λ_hi/λ_lo ≤ 1 + ``rtol`` (the bracket is clipped to the positive
+    normal floats); the geometric midpoint is returned, so
+    λ is within a factor √(1 + rtol) of the exact root (about 15–25 evaluations of ESS).
+
+    Limits: ``target`` (a sample count, e.g. a fraction of M times M) is met as closely as the
+    costs allow: at or below n₀ the result is λ_lo, at or above n it is λ_hi (nearly uniform
+    weights). When the weights do not depend on λ at all (every finite cost equal, in
+    particular a single finite cost) the result is ``lam_default``. If no cost is finite this
+    raises :class:`FloatingPointError`, as :func:`normalised_weights` does. Units: λ has the
+    units of the costs.
+    """
+    S = np.asarray(S, dtype=float)
+    finite = np.isfinite(S)
+    if not finite.any():
+        raise FloatingPointError("every rollout cost is non-finite; no temperature can be formed")
+    if not (math.isfinite(target) and target > 0):
+        raise ConfigError(f"target={target!r} must be a finite number of samples > 0 (the desired ESS)")
+    if not (math.isfinite(rtol) and rtol > 0):
+        raise ConfigError(f"rtol={rtol!r} must be a finite number > 0 (relative tolerance on λ)")
+    d = S[finite] - np.min(S[finite])
+    gaps = d[d > 0]
+    if gaps.size == 0:
+        return float(lam_default)
+    n0, n = d.size - gaps.size, d.size
+    log_lo = max(math.log(float(np.min(gaps))) - math.log(_LOW_GAP), _LOG_LAM_MIN)
+    log_hi = min(math.log(float(np.max(gaps))) + math.log(_HIGH_GAP), _LOG_LAM_MAX)
+
+    def ess_at(log_lam: float) -> float:
+        with np.errstate(over="ignore", under="ignore"):
+            w = np.exp(-gaps * np.exp(-log_lam))  # gaps > 0, so an infinite 1/λ gives w = 0, never NaN
+        return (n0 + float(np.sum(w))) ** 2 / (n0 + float(np.sum(w * w)))
+
+    if target <= n0 or target <= ess_at(log_lo):
+        return math.exp(log_lo)
+    if target >= n or target >= ess_at(log_hi):
+        return math.exp(log_hi)
+    step = math.log1p(rtol)
+    while log_hi - log_lo > step:
+        mid = 0.5 * (log_lo + log_hi)
+        if ess_at(mid) < target:
+            log_lo = mid
+        else:
+            log_hi = mid
+    return math.exp(0.5 * (log_lo + log_hi))

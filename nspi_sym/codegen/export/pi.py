@@ -47,6 +47,11 @@ def pi_level(d: Design) -> LevelCode:
             f"smoothing={ctrl.smoothing!r}: the exported PI level applies the raw estimate; export with smoothing=None "
             f"(--set smoothing=none)"
         )
+    if getattr(ctrl, "ess_target", None) is not None:
+        raise ConfigError(
+            f"ess_target={ctrl.ess_target!r}: the exported PI level uses the fixed λ = αŝ²; export with "
+            f"ess_target=None (--set ess_target=0)"
+        )
     policy = PathIntegralPolicy.symbolic(ctrl, h, level.index)
     step, final = policy.rollout_functions()
     lanes = ctrl.lanes
