@@ -166,6 +166,15 @@ def test_recommended_keeps_inputs_bounded_near_a_singular_lambda(name):
     assert peaks["recommended"] < 100
 
 
+def test_the_single_agent_realtime_preset_is_the_tuners_point():
+    stored = json.loads(
+        (Path(__file__).resolve().parents[1] / "benchmarks/results/tuned/single-agent-ms.json").read_text()
+    )
+    preset = resolve_preset(scenarios.get("single-agent"), "realtime")
+    assert {k: preset.values[k] for k in stored["values"]} == stored["values"]
+    assert preset.values["ess_target"] == 0.1 and preset.values["mppi_horizon"] == 300
+
+
 def test_the_realtime_preset_is_the_tuners_point():
     # the two-agent realtime preset is nspi tune's stored best point, plus the recommended MPPI values
     stored = json.loads(

@@ -105,6 +105,31 @@ RECOMMENDED = {
     "mppi_lambda": 0.1,
 }
 
+RATES_REALTIME: dict[str, str] = {}  # filled in from the 100-trial validation
+
+# nspi tune's best point for ms per step at full success (benchmarks/results/tuned/single-agent-ms.json);
+# it holds the weights' ESS at 10 % of M (adaptive temperature) rather than λ = αŝ². MPPI: the
+# recommended M = 1000, H = 300 takes 12 ms a step, over Δt = 10 ms; M = 128 with H = 300 and
+# the same adaptive temperature, the best of hand probes (benchmarks/results/tuned/single-agent-mppi-probes.json).
+REALTIME = {
+    "importance_sampling": True,
+    "approach": "velocity",
+    "damping": 0.1,
+    "samples": 254,
+    "horizon": 33,
+    "noise_variance": 0.393087708617581,
+    "alpha": 1.0544801510585955,
+    "ess_target": 0.1,
+    "cost_weight": 0.06088037611218275,
+    "terminal_weight": 0.3229273864464801,
+    "clearance_weight": 101.05083377520512,
+    "mppi_samples": 128,
+    "mppi_horizon": 300,
+    "mppi_noise_variance": 0.25,
+    "mppi_lambda": 0.1,
+    "mppi_ess_target": 0.1,
+}
+
 PRESETS = {
     "paper": Preset(
         "paper",
@@ -112,6 +137,15 @@ PRESETS = {
         "the paper's settings (M = 10⁴, ŝ² = 0.1, α = 10, shrinking horizon, φ = L(x_T), exact inverses) with "
         "the authors' reference code's finite-difference PD rate and its first-step kick K_d·e₀/Δt",
         {"pd": "0/1 (deterministic): ends 34.329 m from the goal, as the reference code (tests/test_presets.py)"},
+    ),
+    "realtime": Preset(
+        "realtime",
+        REALTIME,
+        "found by nspi tune single-agent --controller pi --budget 30 --trials-per-point 6 --objective ms_per_step "
+        "--seed 0 --startup-points 10 --set importance_sampling=True --set approach=velocity --set damping=0.1 "
+        "--range samples=100:2000 --range horizon=20:200 --workers 1 (benchmarks/results/tuned/single-agent-ms.json): "
+        "M = 254, receding H = 33, ESS held at 0.1·M; MPPI M = 128, H = 300, ESS held at 0.1·M",
+        RATES_REALTIME,
     ),
     "recommended": Preset(
         "recommended",
