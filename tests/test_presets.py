@@ -55,7 +55,7 @@ def test_set_beats_the_preset():
 
 
 def test_unknown_preset_is_a_clear_error_listing_the_known_ones():
-    with pytest.raises(ConfigError, match=r"no preset 'fast'; known presets: \['defaults', 'paper', 'recommended'\]"):
+    with pytest.raises(ConfigError, match=r"no preset 'fast'; known presets: \['defaults', 'paper', 'realtime', 'recommended'\]"):
         make_spec("run", "single-agent", ["pd"], 1, 0, preset="fast")
 
 
