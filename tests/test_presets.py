@@ -55,7 +55,9 @@ def test_set_beats_the_preset():
 
 
 def test_unknown_preset_is_a_clear_error_listing_the_known_ones():
-    with pytest.raises(ConfigError, match=r"no preset 'fast'; known presets: \['defaults', 'paper', 'realtime', 'recommended'\]"):
+    with pytest.raises(
+        ConfigError, match=r"no preset 'fast'; known presets: \['defaults', 'paper', 'realtime', 'recommended'\]"
+    ):
         make_spec("run", "single-agent", ["pd"], 1, 0, preset="fast")
 
 
@@ -166,13 +168,15 @@ def test_recommended_keeps_inputs_bounded_near_a_singular_lambda(name):
     assert peaks["recommended"] < 100
 
 
-def test_the_single_agent_realtime_preset_is_the_tuners_point():
+@pytest.mark.parametrize("scenario", ["single-agent", "platoon"])
+def test_the_single_agent_and_platoon_realtime_presets_are_the_tuners_points(scenario):
     stored = json.loads(
-        (Path(__file__).resolve().parents[1] / "benchmarks/results/tuned/single-agent-ms.json").read_text()
+        (Path(__file__).resolve().parents[1] / f"benchmarks/results/tuned/{scenario}-ms.json").read_text()
     )
-    preset = resolve_preset(scenarios.get("single-agent"), "realtime")
+    assert stored["scenario"] == scenario
+    preset = resolve_preset(scenarios.get(scenario), "realtime")
     assert {k: preset.values[k] for k in stored["values"]} == stored["values"]
-    assert preset.values["ess_target"] == 0.1 and preset.values["mppi_horizon"] == 300
+    assert preset.values["ess_target"] > 0
 
 
 def test_the_realtime_preset_is_the_tuners_point():

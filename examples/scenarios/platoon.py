@@ -215,9 +215,38 @@ def build(values: dict, controller: str) -> Setup:
     )
 
 
+# nspi tune's best point for ms per step at full success (benchmarks/results/tuned/platoon-ms.json): a
+# receding horizon of 42 steps and M = 132 instead of the shrinking horizon and M = 2000, the
+# weights' ESS held at 3 % of M (adaptive temperature) rather than λ = αŝ²; the task-space input,
+# damping 0.1 and the velocity test are the scenario defaults. MPPI as recommended (it fails here).
+REALTIME = {
+    "importance_sampling": False,
+    "damping": 0.1,
+    "samples": 132,
+    "horizon": 42,
+    "noise_variance": 2.0981710601411705,
+    "alpha": 23.766447692149864,
+    "ess_target": 0.03,
+    "cost_weight": 0.7097762421544872,
+    "terminal_weight": 0.3368461075624869,
+    "clearance_weight": 110.49739546783044,
+    "mppi_noise_variance": 0.25,
+    "mppi_lambda": 0.1,
+}
+RATES_REALTIME: dict[str, str] = {}  # filled in from the 100-trial validation
+
 # The scenario defaults are already the tested configuration (task-space PI input, damping 0.1,
 # velocity-based activation test; see the module docstring).
 PRESETS = {
+    "realtime": Preset(
+        "realtime",
+        REALTIME,
+        "found by nspi tune platoon --controller pi --budget 16 --trials-per-point 4 --objective ms_per_step --seed 0 "
+        "--startup-points 6 --set importance_sampling=False --set damping=0.1 --range samples=100:1000 "
+        "--range horizon=30:150 --range noise_variance=0.25:4 --range terminal_weight=0.3:10 --workers 1 "
+        "(benchmarks/results/tuned/platoon-ms.json): M = 132, receding H = 42, ESS held at 0.03·M; MPPI as recommended",
+        RATES_REALTIME,
+    ),
     "recommended": Preset(
         "recommended",
         # MPPI: the best of benchmarks/bench_mppi_sweep.py --scenarios platoon (ŝ², λ; 0/2 in all five)
