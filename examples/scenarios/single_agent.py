@@ -105,7 +105,14 @@ RECOMMENDED = {
     "mppi_lambda": 0.1,
 }
 
-RATES_REALTIME: dict[str, str] = {}  # filled in from the 100-trial validation
+RATES_REALTIME = {
+    c: f"{r}, nspi compare single-agent --preset realtime --controllers pi,mppi --trials 100 --seed 0 --workers 1 "
+    "(docs/reproduction/single-agent-realtime/summary.json)"
+    for c, r in (
+        ("pi", "100/100, no collision, p95 step 5.23 ms against Δt = 10 ms, 232 of 100 000 steps over Δt"),
+        ("mppi", "100/100, no collision, p95 step 7.77 ms against Δt = 10 ms, 1468 of 100 000 steps over Δt"),
+    )
+}
 
 # nspi tune's best point for ms per step at full success (benchmarks/results/tuned/single-agent-ms.json);
 # it holds the weights' ESS at 10 % of M (adaptive temperature) rather than λ = αŝ². MPPI: the
