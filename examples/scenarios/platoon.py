@@ -233,7 +233,11 @@ REALTIME = {
     "mppi_noise_variance": 0.25,
     "mppi_lambda": 0.1,
 }
-RATES_REALTIME: dict[str, str] = {}  # filled in from the 100-trial validation
+RATES_REALTIME = {
+    "pi": "100/100, no collision, final error 0.09 ± 0.05 m, spacing within 1 m in 100/100, p95 step 13.0 ms against "
+    "Δt = 100 ms, 1 of 30 000 steps over Δt, nspi compare platoon --preset realtime --controllers pi --trials 100 "
+    "--seed 0 --workers 1 (docs/reproduction/platoon-realtime/summary.json)"
+}
 
 # The scenario defaults are already the tested configuration (task-space PI input, damping 0.1,
 # velocity-based activation test; see the module docstring).
