@@ -217,7 +217,10 @@ def test_cli_export(tmp_path, capsys):
     _, rows = run_example(tmp_path / "c")
     assert rows.shape[0] == 51
     assert main(["export", "single-agent", "--controller", "pd", "--preset", "nope", "--out", str(tmp_path / "d")]) == 2
-    assert "has no preset 'nope'; known presets: ['defaults', 'paper', 'recommended']" in capsys.readouterr().err
+    assert (
+        "has no preset 'nope'; known presets: ['defaults', 'paper', 'realtime', 'recommended']"
+        in capsys.readouterr().err
+    )
 
 
 @pytest.mark.skipif(shutil.which("cmake") is None, reason="needs cmake")
