@@ -55,7 +55,9 @@ def test_set_beats_the_preset():
 
 
 def test_unknown_preset_is_a_clear_error_listing_the_known_ones():
-    with pytest.raises(ConfigError, match=r"no preset 'fast'; known presets: \['defaults', 'paper', 'recommended'\]"):
+    with pytest.raises(
+        ConfigError, match=r"no preset 'fast'; known presets: \['defaults', 'paper', 'realtime', 'recommended'\]"
+    ):
         make_spec("run", "single-agent", ["pd"], 1, 0, preset="fast")
 
 
@@ -164,6 +166,17 @@ def test_recommended_keeps_inputs_bounded_near_a_singular_lambda(name):
         peaks[preset] = float(np.max(np.abs(u.full())))
     assert peaks["paper"] > 1e5
     assert peaks["recommended"] < 100
+
+
+@pytest.mark.parametrize("scenario", ["single-agent", "platoon"])
+def test_the_single_agent_and_platoon_realtime_presets_are_the_tuners_points(scenario):
+    stored = json.loads(
+        (Path(__file__).resolve().parents[1] / f"benchmarks/results/tuned/{scenario}-ms.json").read_text()
+    )
+    assert stored["scenario"] == scenario
+    preset = resolve_preset(scenarios.get(scenario), "realtime")
+    assert {k: preset.values[k] for k in stored["values"]} == stored["values"]
+    assert preset.values["ess_target"] > 0
 
 
 def test_the_realtime_preset_is_the_tuners_point():
