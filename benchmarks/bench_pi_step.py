@@ -32,6 +32,89 @@ X_START = np.array([0.0, 0.0, 1.0, 0.0])
 X_ACTIVE = np.array([11.0, 1.0, 1.5, 0.1])  # obstacle task active: the projector is rank deficient
 
 
+# CasADi SX operations by what they cost on a vector unit
+_OP_CLASSES = {
+    "memory": ("OP_INPUT", "OP_OUTPUT", "OP_CONST"),
+    "divide": ("OP_DIV",),
+    "sqrt": ("OP_SQRT",),
+    "transcendental": (
+        "OP_SIN",
+        "OP_COS",
+        "OP_TAN",
+        "OP_EXP",
+        "OP_LOG",
+        "OP_POW",
+        "OP_CONSTPOW",
+        "OP_ATAN",
+        "OP_ATAN2",
+        "OP_TANH",
+        "OP_SINH",
+        "OP_COSH",
+        "OP_ASIN",
+        "OP_ACOS",
+        "OP_ERF",
+    ),
+    "select": (
+        "OP_IF_ELSE_ZERO",
+        "OP_LT",
+        "OP_LE",
+        "OP_EQ",
+        "OP_NE",
+        "OP_NOT",
+        "OP_AND",
+        "OP_OR",
+        "OP_FMIN",
+        "OP_FMAX",
+        "OP_SIGN",
+        "OP_FABS",
+        "OP_FLOOR",
+        "OP_CEIL",
+        "OP_COPYSIGN",
+        "OP_FMOD",
+    ),
+}
+# Box–Muller per pair of normals (the lane kernel's transform): log, sqrt, sin, cos and ~4 arithmetic ops
+BOX_MULLER_PER_PAIR = {"transcendental": 3, "sqrt": 1, "arithmetic": 4}
+
+
+def instruction_profile(*functions: ca.Function) -> dict:
+    """SX instructions of ``functions`` by class (arithmetic = every operation not in another
+    class: add, sub, mul, neg, sq, twice, fma ...); the lane kernel runs each instruction as one
+    vector operation over its lanes."""
+    names = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
+    counts = dict.fromkeys([*_OP_CLASSES, "arithmetic"], 0)
+    for fn in functions:
+        for k in range(fn.n_instructions()):
+            name = names.get(fn.instruction_id(k), "?")
+            cls = next((c for c, ops in _OP_CLASSES.items() if name in ops), "arithmetic")
+            counts[cls] += 1
+    counts["total"] = sum(counts.values())
+    return counts
+
+
+def vector_peak(threads: int, lanes: int = 8, ports: int = 2) -> dict:
+    """The machine's vector peak as lane operations per second: ``threads`` cores × clock (MHz
+    from /proc/cpuinfo, as the virtual machine reports it) × ``lanes`` doubles × ``ports`` vector
+    units issuing one operation a cycle each (two 512-bit FMA ports on AVX-512 Xeons)."""
+    mhz = None
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("cpu MHz"):
+                mhz = float(line.split(":")[1])
+                break
+    except OSError:
+        pass
+    if mhz is None:
+        return {"lane_ops_per_s": None, "note": "no clock in /proc/cpuinfo"}
+    return {
+        "lane_ops_per_s": threads * mhz * 1e6 * lanes * ports,
+        "mhz": mhz,
+        "lanes": lanes,
+        "ports": ports,
+        "threads": threads,
+    }
+
+
 def _median_ms(fn, repeat):
     fn()
     times = []
@@ -67,12 +150,13 @@ def main() -> None:
     }
 
     # 1. the compiled sampler, all cores and one thread, from the start and from an active state
-    for label, threads, x0 in (
-        ("compiled", None, X_START),
-        ("compiled_1thread", 1, X_START),
-        ("compiled_active", None, X_ACTIVE),
+    for label, threads, x0, rng in (
+        ("compiled", None, X_START, "numpy"),
+        ("compiled_1thread", 1, X_START, "numpy"),
+        ("compiled_active", None, X_ACTIVE, "numpy"),
+        ("compiled_philox", None, X_START, "philox"),  # normals drawn in the kernel (other numbers)
     ):
-        pi.threads = threads
+        pi.threads, pi.rng = threads, rng
         policy = pi.bind(h, level.index)
         mem = h.initial_memory(x0, p)
         policy.reset(x0=x0, mem=mem, t0=0.0, T=setup.T, dt=setup.dt, p=p, rng=np.random.default_rng(0))
@@ -82,11 +166,12 @@ def main() -> None:
             "p95_ms": p95,
             "sample_steps_per_s": M * H / (med / 1e3),
             "threads": policy.threads,
+            "rng": rng,
         }
         print(f"{label:18s} median {med:8.2f} ms  p95 {p95:8.2f} ms  ({policy.threads} threads)")
 
     # 2. same costs: compiled vs NumPy on the same noise
-    pi.threads, pi.keep_noise = None, True
+    pi.threads, pi.keep_noise, pi.rng = None, True, "numpy"
     policy = pi.bind(h, level.index)
     mem = h.initial_memory(X_ACTIVE, p)
     policy.reset(x0=X_ACTIVE, mem=mem, t0=0.0, T=setup.T, dt=setup.dt, p=p, rng=np.random.default_rng(1))
@@ -140,10 +225,40 @@ def main() -> None:
     results["casadi_map_numpy"] = {"median_ms": med10 * H / min(H, 10), "note": "10 steps timed, scaled to H"}
     print(f"{'casadi_map_numpy':18s} median {med10 * H / min(H, 10):8.2f} ms (10 steps timed, scaled)")
 
+    # 5. work per sample-step and the fraction of the vector peak it reaches
+    step_fn, final_fn = pi.bind(h, level.index).rollout_functions()
+    profile = instruction_profile(step_fn)
+    pairs = -(-h.system.nu // 2)
+    for cls, n in BOX_MULLER_PER_PAIR.items():
+        profile[f"noise_{cls}"] = pairs * n
+    per_step_ops = profile["total"] + pairs * sum(BOX_MULLER_PER_PAIR.values())
+    results["work_per_sample_step"] = {
+        **profile,
+        "lane_operations": per_step_ops,
+        "note": "SX instructions of the closed-loop rollout step (each one vector operation over the lanes) "
+        "plus the Box–Muller transform of its noise; the terminal cost runs once per rollout",
+    }
+    for label in ("compiled", "compiled_1thread"):
+        peak = vector_peak(results[label]["threads"])
+        achieved = results[label]["sample_steps_per_s"] * per_step_ops
+        results[label]["lane_ops_per_s"] = achieved
+        results[label]["fraction_of_vector_peak"] = (
+            achieved / peak["lane_ops_per_s"] if peak["lane_ops_per_s"] else None
+        )
+        results[label]["vector_peak"] = peak
+        print(
+            f"{label:18s} {achieved / 1e9:.1f} G lane-ops/s = {results[label]['fraction_of_vector_peak']:.1%} of peak"
+        )
+    results["load_average_1min"] = os.getloadavg()[0]
+
     c = results["compiled"]["median_ms"]
     results["ratio_numpy_over_compiled"] = results["numpy_reference"]["median_ms"] / c
     results["ratio_casadi_map_over_compiled"] = results["casadi_map_numpy"]["median_ms"] / c
-    results["targets"] = {"median_ms<=25": c <= 25.0, "numpy_ratio>=4": results["ratio_numpy_over_compiled"] >= 4}
+    results["targets"] = {
+        "median_ms<=25": c <= 25.0,
+        "median_ms<=10": c <= 10.0,
+        "numpy_ratio>=4": results["ratio_numpy_over_compiled"] >= 4,
+    }
     print(
         f"ratios: NumPy/compiled {results['ratio_numpy_over_compiled']:.1f}x, "
         f"CasADi-map/compiled {results['ratio_casadi_map_over_compiled']:.1f}x"

@@ -1,0 +1,39 @@
+"""The work model of benchmarks/bench_pi_step.py: instruction classes and the vector peak."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import casadi as ca
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import bench_pi_step as bench  # noqa: E402
+
+
+def test_instructions_are_counted_by_class():
+    x, y = ca.SX.sym("x"), ca.SX.sym("y")
+    f = ca.Function("f", [x, y], [x / y + ca.sin(x) * y, ca.sqrt(ca.fmax(x, 2.0))])
+    counts = bench.instruction_profile(f)
+    # inputs x, y, constant 2, two outputs; /, sin, sqrt, fmax; * and +
+    assert counts == {
+        "memory": 5,
+        "divide": 1,
+        "sqrt": 1,
+        "transcendental": 1,
+        "select": 1,
+        "arithmetic": 2,
+        "total": 11,
+    }
+    assert f.n_instructions() == counts["total"]
+    assert bench.instruction_profile(f, f)["divide"] == 2
+
+
+def test_vector_peak_scales_with_threads_lanes_and_ports():
+    one = bench.vector_peak(1)
+    if one["lane_ops_per_s"] is None:
+        pytest.skip("this machine reports no clock in /proc/cpuinfo")
+    two = bench.vector_peak(2, lanes=16, ports=1)
+    assert one["lane_ops_per_s"] == one["mhz"] * 1e6 * 8 * 2
+    assert two["lane_ops_per_s"] == 2 * one["mhz"] * 1e6 * 16
