@@ -3,7 +3,8 @@ step's wall time (median, p95, max), the real-time factor (median and worst tria
 misses (steps slower than Δt) and the success rate, from a campaign run with ``--workers 1``
 (one trial at a time in this process; :mod:`nspi_sym.campaigns.timing`).
 
-Cases are (scenario, controller, ``--set`` values); the built-in ones are :data:`CASES`, and
+Cases are (scenario, controller, ``--set`` values, preset name or None); the built-in ones are
+:data:`CASES` (the scenarios' ``realtime`` presets among them), and
 ``--preset PATH`` adds the best point of an ``nspi tune`` run (its ``best-preset.json``). The
 machine's 1-minute load average is recorded before and after each case: other programs share
 the cores, and their load inflates the step times. Writes benchmarks/results/realtime.json.
@@ -32,29 +33,46 @@ from nspi_sym.campaigns.tuning import load_preset
 OPTIONS = {"importance_sampling": True, "terminal_weight": 1.0, "clearance_weight": 100.0, "approach": "velocity"}
 CASES = {
     # Nav2's benchmark size (2048 samples × 100 steps) with the project's options, Δt = 10 ms.
-    "single-agent/options-2048x100": ("single-agent", "pi", {**OPTIONS, "samples": 2048, "horizon": 100}),
+    "single-agent/options-2048x100": ("single-agent", "pi", {**OPTIONS, "samples": 2048, "horizon": 100}, None),
     # The options of docs/results.md on two agents (M = 10⁴, shrinking horizon), Δt = 100 ms.
-    "two-agents/options": ("two-agents", "pi", {**OPTIONS, "task_space": True}),
+    "two-agents/options": ("two-agents", "pi", {**OPTIONS, "task_space": True}, None),
     "two-agents/options-2048x30": (
         "two-agents",
         "pi",
         {**OPTIONS, "task_space": True, "samples": 2048, "horizon": 30},
+        None,
     ),
+    # the scenarios' realtime presets (nspi show SCENARIO), as validated in docs/reproduction/*-realtime
+    **{
+        f"{scenario}/realtime-{controller}": (scenario, controller, {}, "realtime")
+        for scenario, controller in (
+            ("single-agent", "pi"),
+            ("single-agent", "mppi"),
+            ("two-agents", "pi"),
+            ("two-agents", "mppi"),
+            ("platoon", "pi"),
+        )
+    },
 }
 
 
-def run_case(name: str, scenario: str, controller: str, values: dict, trials: int, seed: int, root: Path) -> dict:
+def run_case(
+    name: str, scenario: str, controller: str, values: dict, preset: str | None, trials: int, seed: int, root: Path
+) -> dict:
     load_before = os.getloadavg()[0]
-    spec = make_spec("run", scenario, [controller], trials, seed, values)
+    spec = make_spec("run", scenario, [controller], trials, seed, values, preset=preset)
     outcome = run_campaign(spec, root / name.replace("/", "__"), workers=1, quiet=True, outputs=False)
     s = outcome.summary
     ms, rf, dm = s["ms_per_step"], s["realtime_factor"], s["deadline_misses"]
     dt_ms = 1e3 * s["dt"]
-    sets = " ".join(f"--set {shlex.quote(f'{k}={v}')}" for k, v in values.items())
+    sets = " ".join(
+        [*(["--preset", preset] if preset else []), *(f"--set {shlex.quote(f'{k}={v}')}" for k, v in values.items())]
+    )
     row = {
         "scenario": scenario,
         "controller": controller,
         "values": values,
+        "preset": preset,
         "command": f"nspi run {scenario} --controller {controller} --trials {trials} --seed {seed} --workers 1 --out DIR {sets}",
         "trials": trials,
         "dt_ms": dt_ms,
@@ -91,7 +109,7 @@ def main() -> None:
         cases[name] = CASES[name]
     for path in args.preset:
         scenario, controller, values = load_preset(path)
-        cases[f"{scenario}/preset:{Path(path).stem}"] = (scenario, controller, values)
+        cases[f"{scenario}/preset:{Path(path).stem}"] = (scenario, controller, values, None)
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(args.out or tmp)
         rows = {name: run_case(name, *case, args.trials, args.seed, root) for name, case in cases.items()}
