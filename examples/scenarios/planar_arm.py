@@ -184,10 +184,11 @@ PRESETS = {
         "the scenario defaults for the hierarchy (M = 1000, shrinking horizon, terminal weight 100, damping 0.01); "
         "MPPI with a strong collision penalty",
         {
-            "pd": "0/2, stuck 1.68 m away, nspi compare planar-arm --controllers pd,pi,ilqr,mppi --trials 2 --seed 0",
-            "pi": "2/2, 0.016 m from the target (same command); 8/8 in docs/reports/planar-arm",
-            "ilqr": "2/2, 0.012 m (same command)",
-            "mppi": "0/3, no collision, 0.94 m from the target (benchmarks/results/mppi_sweep.json)",
+            "pd": "0/20, stuck 1.68 m away, nspi compare planar-arm --controllers pd,pi,ilqr,mppi --trials 20 --seed 0 "
+            "(docs/reproduction/recommended/arm/summary.json)",
+            "pi": "19/20, 0.018 m from the target, one trial touched the wall (same command)",
+            "ilqr": "20/20, 0.012 m (same command)",
+            "mppi": "0/20, no collision, 0.92 m from the target (same command)",
         },
     ),
 }

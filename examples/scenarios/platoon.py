@@ -257,10 +257,12 @@ PRESETS = {
         {"mppi_noise_variance": 0.25, "mppi_lambda": 0.1},
         "the scenario defaults: task-space PI input, damping 0.1, velocity test, terminal weight 1",
         {
-            "pd": "0/2, stuck 30.5 m away, nspi compare platoon --controllers pd,pi,ilqr,mppi --trials 2 --seed 0",
-            "pi": "2/2 (same command); 20/20 in docs/reports/platoon (earlier cost timing)",
-            "ilqr": "0/2, 31.6 m (same command)",
-            "mppi": "0/2, 31.3 m (benchmarks/results/mppi_sweep.json)",
+            "pd": "0/20, stuck 30.9 m away, nspi compare platoon --controllers pd,pi,mppi --trials 20 --seed 0 "
+            "(docs/reproduction/recommended/platoon/summary.json)",
+            "pi": "20/20, 1.17 ± 0.22 m, spacing within 1 m in all (same command)",
+            "ilqr": "0/20, 32.2 m, nspi run platoon --controller ilqr --trials 20 --seed 0 "
+            "(docs/reproduction/recommended/platoon-ilqr/summary.json)",
+            "mppi": "0/20, 29.9-31.8 m (same command as pd)",
         },
     ),
 }
