@@ -326,7 +326,7 @@ class PathIntegralPolicy(Policy):
         if self._lanes is not None:
             # One validated pointer table per call; per block only the entries that change are
             # rewritten (as integers): building a table costs ~20 µs of GIL-held Python per
-            # kernel call, which serialised the threads.
+            # kernel call, during which no other thread can start its next call.
             first = (z_a, noise, nominal_blocks[0], mask_blocks[0], mem, v_now, self.p, self.consts, self._terminal_off)
             tables = self._lanes.pointers(first), self._lanes.pointers((z_b,))
             za_addr, zb_addr = z_a.ctypes.data, z_b.ctypes.data
