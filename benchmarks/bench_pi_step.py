@@ -149,14 +149,19 @@ def main() -> None:
         },
     }
 
-    # 1. the compiled sampler, all cores and one thread, from the start and from an active state
-    for label, threads, x0, rng in (
-        ("compiled", None, X_START, "numpy"),
-        ("compiled_1thread", 1, X_START, "numpy"),
-        ("compiled_active", None, X_ACTIVE, "numpy"),
-        ("compiled_philox", None, X_START, "philox"),  # normals drawn in the kernel (other numbers)
+    # 1. the compiled sampler, all cores and one thread, from the start and from an active state;
+    # float32 rollouts (PathIntegral(precision="float32")), also with two vectors per lane loop
+    for label, threads, x0, rng, precision, lanes in (
+        ("compiled", None, X_START, "numpy", "float64", 8),
+        ("compiled_1thread", 1, X_START, "numpy", "float64", 8),
+        ("compiled_active", None, X_ACTIVE, "numpy", "float64", 8),
+        ("compiled_philox", None, X_START, "philox", "float64", 8),  # normals drawn in the kernel (other numbers)
+        ("compiled_float32", None, X_START, "numpy", "float32", 8),
+        ("compiled_float32_1thread", 1, X_START, "numpy", "float32", 8),
+        ("compiled_float32_lanes16", None, X_START, "numpy", "float32", 16),
+        ("compiled_float32_lanes16_1thread", 1, X_START, "numpy", "float32", 16),
     ):
-        pi.threads, pi.rng = threads, rng
+        pi.threads, pi.rng, pi.precision, pi.lanes = threads, rng, precision, lanes
         policy = pi.bind(h, level.index)
         mem = h.initial_memory(x0, p)
         policy.reset(x0=x0, mem=mem, t0=0.0, T=setup.T, dt=setup.dt, p=p, rng=np.random.default_rng(0))
@@ -167,17 +172,22 @@ def main() -> None:
             "sample_steps_per_s": M * H / (med / 1e3),
             "threads": policy.threads,
             "rng": rng,
+            "precision": precision,
+            "lanes": lanes,
         }
-        print(f"{label:18s} median {med:8.2f} ms  p95 {p95:8.2f} ms  ({policy.threads} threads)")
+        print(f"{label:32s} median {med:8.2f} ms  p95 {p95:8.2f} ms  ({policy.threads} threads)")
 
-    # 2. same costs: compiled vs NumPy on the same noise
-    pi.threads, pi.keep_noise, pi.rng = None, True, "numpy"
-    policy = pi.bind(h, level.index)
-    mem = h.initial_memory(X_ACTIVE, p)
-    policy.reset(x0=X_ACTIVE, mem=mem, t0=0.0, T=setup.T, dt=setup.dt, p=p, rng=np.random.default_rng(1))
-    policy.command(0, 0.0, X_ACTIVE, mem)
-    noise = policy.noise[:, :H].astype(np.float64)  # float32 draws, used in double precision
-    pi.keep_noise = False
+    # 2. same costs: compiled vs NumPy on the same noise (float64 and float32 rollouts)
+    pi.threads, pi.keep_noise, pi.rng, pi.lanes = None, True, "numpy", 8
+    costs = {}
+    for precision in ("float64", "float32"):
+        pi.precision = precision
+        policy = pi.bind(h, level.index)
+        mem = h.initial_memory(X_ACTIVE, p)
+        policy.reset(x0=X_ACTIVE, mem=mem, t0=0.0, T=setup.T, dt=setup.dt, p=p, rng=np.random.default_rng(1))
+        policy.command(0, 0.0, X_ACTIVE, mem)
+        costs[precision] = policy.noise[:, :H].astype(np.float64), policy.S[:M].copy()  # float32 draws
+    pi.keep_noise, pi.precision = False, "float64"
     kw = dict(
         dt=setup.dt,
         s_hat=pi.noise,
@@ -189,10 +199,11 @@ def main() -> None:
         goal=(40.0, 0.0),
         weight=0.07,
     )
-    S_np = rollout_costs(X_ACTIVE, noise, **kw)
-    rel = float(np.max(np.abs(S_np - policy.S[:M]) / np.maximum(1.0, np.abs(S_np))))
-    results["costs_max_rel_diff"] = rel
-    print(f"compiled vs NumPy costs: max relative difference {rel:.2e}")
+    for precision, (noise, S) in costs.items():
+        S_np = rollout_costs(X_ACTIVE, noise, **kw)
+        rel = float(np.max(np.abs(S_np - S) / np.maximum(1.0, np.abs(S_np))))
+        results["costs_max_rel_diff" if precision == "float64" else "float32_costs_max_rel_diff"] = rel
+        print(f"compiled ({precision}) vs NumPy costs: max relative difference {rel:.2e}")
 
     # 3. the NumPy reference, a full step: noise, rollouts, weights, input
     rng = np.random.default_rng(0)
@@ -238,8 +249,8 @@ def main() -> None:
         "note": "SX instructions of the closed-loop rollout step (each one vector operation over the lanes) "
         "plus the Box–Muller transform of its noise; the terminal cost runs once per rollout",
     }
-    for label in ("compiled", "compiled_1thread"):
-        peak = vector_peak(results[label]["threads"])
+    for label in ("compiled", "compiled_1thread", "compiled_float32_lanes16", "compiled_float32_lanes16_1thread"):
+        peak = vector_peak(results[label]["threads"], lanes=8 if results[label]["precision"] == "float64" else 16)
         achieved = results[label]["sample_steps_per_s"] * per_step_ops
         results[label]["lane_ops_per_s"] = achieved
         results[label]["fraction_of_vector_peak"] = (
@@ -247,7 +258,7 @@ def main() -> None:
         )
         results[label]["vector_peak"] = peak
         print(
-            f"{label:18s} {achieved / 1e9:.1f} G lane-ops/s = {results[label]['fraction_of_vector_peak']:.1%} of peak"
+            f"{label:32s} {achieved / 1e9:.1f} G lane-ops/s = {results[label]['fraction_of_vector_peak']:.1%} of peak"
         )
     results["load_average_1min"] = os.getloadavg()[0]
 
@@ -258,6 +269,10 @@ def main() -> None:
         "median_ms<=25": c <= 25.0,
         "median_ms<=10": c <= 10.0,
         "numpy_ratio>=4": results["ratio_numpy_over_compiled"] >= 4,
+        "float32_median_ms<=10": min(
+            results["compiled_float32"]["median_ms"], results["compiled_float32_lanes16"]["median_ms"]
+        )
+        <= 10.0,
     }
     print(
         f"ratios: NumPy/compiled {results['ratio_numpy_over_compiled']:.1f}x, "

@@ -332,6 +332,12 @@ def test_pi_refuses_smoothing(tmp_path):
         export(setup.hierarchy, "pi", tmp_path, x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params)
 
 
+def test_pi_refuses_float32_rollouts(tmp_path):
+    setup = pi_setup(precision="float32")
+    with pytest.raises(ns.ConfigError, match="precision='float32'.*export with precision='float64'"):
+        export(setup.hierarchy, "pi", tmp_path, x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params)
+
+
 def test_pi_rollouts_clip_to_the_exported_input_limits(tmp_path):
     """With input limits the exported rollouts clip like the Python sampler's (and the plant's)."""
     setup = pi_setup()

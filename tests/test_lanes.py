@@ -6,7 +6,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from nspi_sym.codegen import lanes
+from nspi_sym.codegen import lane_source, lanes
 from nspi_sym.codegen.lanes import emit_fold_c, lane_fold_kernel
 from nspi_sym.errors import ConfigError
 
@@ -45,16 +45,28 @@ def _reference(step, final, z0, E, K, C):
     return out
 
 
+def _segment(monkeypatch, segment):
+    """Emit bodies in pieces of ``segment`` instructions (the cache key follows)."""
+    monkeypatch.setattr(lane_source, "SEGMENT", segment)
+    monkeypatch.setattr(lanes, "SEGMENT", segment)
+
+
+# float32: inputs rounded to float and ~5 steps of float arithmetic and libmvec's float functions
+FOLD_TOLERANCE = {"float64": 1e-12, "float32": 2e-5}
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
 @pytest.mark.parametrize("segment", [None, 4], ids=["one-function", "split-into-functions"])
-def test_fold_kernel_matches_casadi(segment, monkeypatch):
+def test_fold_kernel_matches_casadi(segment, precision, monkeypatch):
     """Also with the body split into many small C functions (as for large hierarchies)."""
     if segment is not None:
-        monkeypatch.setattr(lanes, "SEGMENT", segment)
+        _segment(monkeypatch, segment)
     step, final = _functions()
     assert step.n_instructions() > 4 * 3 and final.n_instructions() > 4
-    source = emit_fold_c(step, final, L, "k")
+    source = emit_fold_c(step, final, L, "k", precision=precision)
     assert ("k_step_2(" in source and "k_final_1(" in source) == (segment is not None)
-    kern = lane_fold_kernel(step, final, lanes=L)
+    assert ("float w[" in source) == (precision == "float32")
+    kern = lane_fold_kernel(step, final, lanes=L, precision=precision)
     assert kern is not None
     rng = np.random.default_rng(0)
     G, T = 3, 5
@@ -69,30 +81,51 @@ def test_fold_kernel_matches_casadi(segment, monkeypatch):
     args = (z0_l, E_l, np.ascontiguousarray(K), C)
     kern(kern.pointers(args), kern.pointers((out,)), G, T)
     got = out.transpose(0, 2, 1).reshape(G * L, 3)
-    np.testing.assert_allclose(got, _reference(step, final, z0, E, K, C), rtol=1e-12, atol=1e-12)
+    tol = FOLD_TOLERANCE[precision]
+    np.testing.assert_allclose(got, _reference(step, final, z0, E, K, C), rtol=tol, atol=tol)
+    if precision == "float32":  # float arithmetic, not double rounded at the end
+        assert not np.allclose(got, _reference(step, final, z0, E, K, C), rtol=1e-10, atol=1e-10)
 
 
+def test_an_unknown_precision_is_a_clear_error():
+    step, final = _functions()
+    with pytest.raises(ConfigError, match="precision='float16' must be one of"):
+        emit_fold_c(step, final, L, "k", precision="float16")
+
+
+@pytest.mark.parametrize("precision", ["float64", "float32"])
 @pytest.mark.parametrize("segment", [None, 3], ids=["one-function", "split-into-functions"])
-def test_box_muller_writes_back_the_normals_it_used(segment, monkeypatch):
+def test_box_muller_writes_back_the_normals_it_used(segment, precision, monkeypatch):
     if segment is not None:
-        monkeypatch.setattr(lanes, "SEGMENT", segment)
+        _segment(monkeypatch, segment)
     z = ca.SX.sym("z", 2)
     e = ca.SX.sym("e", 3)  # odd count: draws are padded to 4 per step
     c = ca.SX.sym("c", 1)
     step = ca.Function("acc", [z, e, c], [ca.vertcat(z[0] + e[0] + e[1] + e[2], z[1] + e[2] ** 2)])
     final = ca.Function("id", [z, c], [z])
-    kern = lane_fold_kernel(step, final, lanes=L, box_muller=True)
+    kern = lane_fold_kernel(step, final, lanes=L, box_muller=True, precision=precision)
     G, T = 50, 40
     rng = np.random.default_rng(1)
     U = rng.random((G, T, 4, L), dtype=np.float32)
     z0 = np.zeros((G, 2, L))
     out = np.zeros((G, 2, L))
     kern(kern.pointers((z0, U, np.zeros(1))), kern.pointers((out,)), G, T)
+    uniforms = np.random.default_rng(1).random((G, T, 4, L), dtype=np.float32)  # the same draws again
     normals = U[:, :, :3, :].astype(np.float64)  # now the standard normals
-    np.testing.assert_allclose(out[:, 0, :], normals.sum(axis=(1, 2)), rtol=1e-9, atol=1e-9)
-    np.testing.assert_allclose(out[:, 1, :], (normals[:, :, 2, :] ** 2).sum(axis=1), rtol=1e-9)
+    tol = {"float64": 1e-9, "float32": 1e-5}[precision]  # float32: 120 float additions
+    np.testing.assert_allclose(out[:, 0, :], normals.sum(axis=(1, 2)), rtol=tol, atol=tol)
+    np.testing.assert_allclose(out[:, 1, :], (normals[:, :, 2, :] ** 2).sum(axis=1), rtol=tol)
     flat = U.ravel().astype(np.float64)
     assert abs(flat.mean()) < 0.02 and abs(flat.std() - 1) < 0.02  # N(0, 1) draws
+    # Box–Muller of the uniforms in double, rounded to float32 (float32: computed in float, a few ulp)
+    a, b = uniforms[:, :, 0::2].astype(np.float64), uniforms[:, :, 1::2].astype(np.float64)
+    r = np.sqrt(-2 * np.log(1 - a))
+    expected = np.stack([r * np.cos(2 * np.pi * b), r * np.sin(2 * np.pi * b)], axis=3).reshape(G, T, 4, L)
+    if precision == "float64":  # the double value rounded: within one float32 ulp
+        assert np.all(np.abs(U - expected) <= np.spacing(np.abs(expected).astype(np.float32)))
+    else:  # θ = 2πb rounded to float: an absolute error of a few ulp of r
+        r4 = np.repeat(r, 2, axis=2)
+        assert np.all(np.abs(U - expected) <= 8 * np.spacing(np.maximum(r4, 1).astype(np.float32)))
 
 
 def test_unsupported_operation_is_a_clear_error():
@@ -167,12 +200,13 @@ def _every_operation():
     return step, final
 
 
-def test_every_supported_operation_matches_casadi_including_nan_and_signed_zero():
+@pytest.mark.parametrize("precision", ["float64", "float32"])
+def test_every_supported_operation_matches_casadi_including_nan_and_signed_zero(precision):
     step, final = _every_operation()
     used = {step.instruction_id(k) for k in range(step.n_instructions())}
-    emitted = (set(lanes._BINARY) | set(lanes._UNARY)) - {ca.OP_ASSIGN}  # SX functions carry no assignments
+    emitted = (set(lane_source._BINARY) | set(lane_source._UNARY)) - {ca.OP_ASSIGN}  # SX functions carry no assignments
     assert emitted <= used, f"operations not exercised: {sorted(emitted - used)}"
-    kern = lane_fold_kernel(step, final, lanes=L)
+    kern = lane_fold_kernel(step, final, lanes=L, precision=precision)
     assert kern is not None
     n = step.nnz_in(0)
     # lanes: ordinary values of both signs, exact zeros (sign, floor, comparisons), ±0 and NaN
@@ -190,10 +224,32 @@ def test_every_supported_operation_matches_casadi_including_nan_and_signed_zero(
     out = np.zeros((G, n, L))
     kern(kern.pointers((z0_l, E_l, C)), kern.pointers((out,)), G, 1)
     got = out.transpose(0, 2, 1).reshape(G * L, n)
+    if precision == "float32":  # the kernel reads its inputs rounded to float
+        z0, E, C = (a.astype(np.float32).astype(np.float64) for a in (z0, E, C))
     ref = np.array([step(z0[j], E[j, 0], C).full().ravel() for j in range(G * L)])
-    # libmvec's transcendental functions are within 4 ulp of libm's
-    np.testing.assert_allclose(got, ref, rtol=1e-14, atol=1e-15, equal_nan=True)
+    # libmvec's transcendental functions are within 4 ulp of libm's (float: of float's ulp)
+    rtol, atol = (1e-14, 1e-15) if precision == "float64" else (2e-6, 1e-6)
+    np.testing.assert_allclose(got, ref, rtol=rtol, atol=atol, equal_nan=True)
     assert np.array_equal(np.isnan(got), np.isnan(ref))
     assert np.array_equal(np.signbit(got[:, 20]), np.signbit(ref[:, 20]))  # −a keeps the sign of zero
     nan_lane = 5  # a = NaN: if_else(a > 0, log a, b) selects b, and sign(NaN) is NaN
     assert got[nan_lane, 11] == b[nan_lane] and np.isnan(got[nan_lane, 38])
+
+
+def test_float32_rounds_constants_and_overflows_beyond_float_range():
+    z, e, c = ca.SX.sym("z"), ca.SX.sym("e"), ca.SX.sym("c")
+    step = ca.Function("big", [z, e, c], [z * 1e300 + 0.1])
+    final = ca.Function("id", [z, c], [z])
+    results = {}
+    for precision in ("float64", "float32"):
+        kern = lane_fold_kernel(step, final, lanes=L, precision=precision)
+        z0, out = np.full((1, 1, L), 2.0), np.zeros((1, 1, L))
+        kern(kern.pointers((z0, np.zeros((1, 1, 1, L)), np.zeros(1))), kern.pointers((out,)), 1, 1)
+        results[precision] = out[0, 0, 0]
+    assert results["float64"] == 2e300  # (0.1 is below its resolution)
+    assert results["float32"] == np.inf  # float(1e300) is +inf, as C's conversion of the double
+    zero = ca.Function("small", [z, e, c], [z * 0.0 + 0.1])
+    kern = lane_fold_kernel(zero, final, lanes=L, precision="float32")
+    out = np.zeros((1, 1, L))
+    kern(kern.pointers((np.zeros((1, 1, L)), np.zeros((1, 1, 1, L)), np.zeros(1))), kern.pointers((out,)), 1, 1)
+    assert out[0, 0, 0] == float(np.float32(0.1))  # the constant rounded to float, then widened

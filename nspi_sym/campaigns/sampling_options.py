@@ -67,6 +67,7 @@ def mppi_options(setup) -> dict:
         "smoothing": smoothing_from(values),
         "threads": values.get("threads") or None,
         "ess_target": ess_target_from(values, "mppi_ess_target"),
+        "precision": values.get("precision", "float64"),
     }
 
 

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
+from ..codegen.lanes import PRECISIONS
 from ..controllers.ilqr import ILQR
 from ..controllers.path_integral import PathIntegral
 from ..controllers.pd import PD
@@ -229,6 +230,7 @@ def level_controller(kind: str, pd: PD, values: dict, running_cost: ca.SX, termi
             params=cost_params,
             threads=values.get("threads") or None,
             ess_target=ess_target_from(values, "ess_target"),
+            precision=values.get("precision", "float64"),
         )
     if kind == "ilqr":
         return ILQR(
@@ -372,6 +374,12 @@ def sampling_parameters(
             "(u_k = Λ⁺Λ v), leaving the rest to the levels below",
         ),
         "threads": ScenarioParam(0, "path integral: sampler threads (0 = all cores)", minimum=0, maximum=4096),
+        "precision": ScenarioParam(
+            "float64",
+            "PI and MPPI: arithmetic of the compiled rollouts; 'float32' costs about half, its numbers differ "
+            "from float64's by rounding",
+            choices=PRECISIONS,
+        ),
         "ilqr_horizon": ScenarioParam(100, "iLQR: receding horizon H", "steps", minimum=1, maximum=MAX_STEPS),
         "ilqr_max_iterations": ScenarioParam(20, "iLQR: iterations per control step", minimum=1, maximum=100_000),
         "ilqr_initial_noise": ScenarioParam(

@@ -103,6 +103,7 @@ def mppi_hierarchy(
     smoothing=None,
     keep_noise: bool = False,
     ess_target: float | None = None,
+    precision: str = "float64",
     **weights,
 ) -> tuple[Hierarchy, PathIntegral]:
     """The one-level hierarchy on ``setup``'s plant whose rollouts MPPI samples, and its controller.
@@ -110,6 +111,8 @@ def mppi_hierarchy(
     ``weights``: the five of :data:`WEIGHTS` (see :func:`mppi_costs`). ``smoothing``: a
     :class:`~nspi_sym.controllers.smoothing.Smoothing` of the applied sequence, or None.
     ``ess_target``: None (λ fixed) or the adaptive temperature's ESS as a fraction of M in (0, 1].
+    ``precision``: the rollouts' arithmetic, "float64" or "float32" (see
+    :class:`~nspi_sym.controllers.path_integral.PathIntegral`).
     """
     missing = sorted(set(WEIGHTS) - set(weights))
     unknown = sorted(set(weights) - set(WEIGHTS))
@@ -134,6 +137,7 @@ def mppi_hierarchy(
         keep_noise=keep_noise,
         smoothing=smoothing,
         ess_target=ess_target,
+        precision=precision,
     )
     h = Hierarchy(setup.hierarchy.system, [(goal.task, controller)], name=f"{setup.hierarchy.name}_mppi")
     return h, controller
@@ -157,6 +161,7 @@ def simulate_mppi(
     threads: int | None = None,
     T: float | None = None,
     ess_target: float | None = None,
+    precision: str = "float64",
 ) -> SimulationResult:
     """Closed-loop MPPI on ``setup`` (see the module docstring); ``T`` overrides the setup's duration (s).
 
@@ -172,6 +177,7 @@ def simulate_mppi(
         threads=threads,
         smoothing=smoothing,
         ess_target=ess_target,
+        precision=precision,
         goal_weight=goal_weight,
         terminal_weight=terminal_weight,
         obstacle_weight=obstacle_weight,

@@ -47,6 +47,7 @@ import math
 
 import numpy as np
 
+from ..codegen.lanes import PRECISIONS
 from ..errors import ConfigError
 from ..params import ParameterSet
 from .base import ExternalController, scalar_cost
@@ -99,6 +100,15 @@ class PathIntegral(ExternalController):
         "casadi" (CasADi's generated code of the mapped block) or "auto" (lanes when they
         compile). Results are reproducible for a given seed and backend; the backends lay
         the noise out differently, so the same seed gives different draws on each.
+    lanes : L, samples per lane group of the lanes backend (default 8). The noise of sample j
+        depends on L, so the same seed gives other draws for another L.
+    precision : "float64" (default) or "float32": the arithmetic of the lanes backend's rollouts
+        (the weights and the update stay float64). With the same seed and L, float32 rollouts
+        see the float64 run's normals to a few float32 ulp, and their costs differ from float64's
+        by rounding (relative ~1e-6 over 100 steps): nearby numbers, not equal ones. They cost
+        about half (twice the lanes per vector instruction; cheaper division and square root);
+        ``lanes=16`` fills two vectors per instruction and is a little faster still. Needs the
+        lanes backend.
     rng : "numpy" (default: NumPy's streams per chunk) or "philox": the counter-based Philox4x64-10
         stream of :mod:`nspi_sym.codegen.philox`, drawn inside the lane kernel, which exported C
         controllers reproduce (needs the lanes backend).
@@ -130,6 +140,7 @@ class PathIntegral(ExternalController):
         smoothing: Smoothing | None = None,
         cost_timing: str = "start",
         ess_target: float | None = None,
+        precision: str = "float64",
     ):
         if not isinstance(samples, (int, np.integer)) or isinstance(samples, bool) or samples < 1:
             raise ConfigError(f"samples={samples!r} must be an integer >= 1 (M, the number of rollouts)")
@@ -190,10 +201,17 @@ class PathIntegral(ExternalController):
         self.keep_noise = bool(keep_noise)
         if backend not in ("auto", "lanes", "casadi"):
             raise ConfigError(f"backend={backend!r} must be 'auto', 'lanes' or 'casadi'")
-        if not isinstance(lanes, int) or lanes < 1:
+        if precision not in PRECISIONS:
+            raise ConfigError(f"precision={precision!r} must be one of {list(PRECISIONS)}")
+        if precision != "float64" and backend == "casadi":
+            raise ConfigError(
+                f"precision={precision!r} is an option of the lanes backend; use backend='lanes' or 'auto'"
+            )
+        if isinstance(lanes, bool) or not isinstance(lanes, (int, np.integer)) or lanes < 1:
             raise ConfigError(f"lanes={lanes!r} must be an integer >= 1")
         self.backend = backend
-        self.lanes = lanes
+        self.lanes = int(lanes)
+        self.precision = precision
         self.task_space = bool(task_space)
         if cost_timing not in COST_TIMINGS:
             raise ConfigError(f"cost_timing={cost_timing!r} must be one of {list(COST_TIMINGS)}")
@@ -232,6 +250,7 @@ class PathIntegral(ExternalController):
             f"horizon={hz}, importance_sampling={self.importance_sampling}"
             + (", task_space=True" if self.task_space else "")
             + (f", ess_target={self.ess_target:g}" if self.ess_target is not None else "")
+            + (f", precision={self.precision!r}" if self.precision != "float64" else "")
             + (f", smoothing={self.smoothing!r})" if self.smoothing is not None else ")")
         )
 

@@ -82,9 +82,13 @@ class PathIntegralPolicy(Policy):
         self._lanes = None
         self.philox = ctrl.rng == "philox"
         if ctrl.backend in ("auto", "lanes"):
-            self._lanes = lane_fold_kernel(step, final, ctrl.lanes, box_muller=not self.philox, philox=self.philox)
-            if self._lanes is None and (ctrl.backend == "lanes" or self.philox):
-                raise ConfigError(f"{'rng=philox' if self.philox else 'backend=lanes'} needs a C compiler and libmvec")
+            self._lanes = lane_fold_kernel(
+                step, final, ctrl.lanes, box_muller=not self.philox, philox=self.philox, precision=ctrl.precision
+            )
+            if self._lanes is None and (ctrl.backend == "lanes" or self.philox or ctrl.precision != "float64"):
+                needs = "rng=philox" if self.philox else ("backend=lanes" if ctrl.backend == "lanes" else "")
+                needs = needs or f"precision={ctrl.precision!r}"
+                raise ConfigError(f"{needs} needs a C compiler and libmvec (the lanes backend)")
         self.backend = "lanes" if self._lanes is not None else "casadi"
         self.L = ctrl.lanes if self._lanes is not None else 1
         # Lane kernel: NumPy draws float32 uniforms, the kernel turns them into normals (Box–Muller,

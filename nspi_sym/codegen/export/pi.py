@@ -52,6 +52,11 @@ def pi_level(d: Design) -> LevelCode:
             f"ess_target={ctrl.ess_target!r}: the exported PI level uses the fixed λ = αŝ²; export with "
             f"ess_target=None (--set ess_target=0)"
         )
+    if getattr(ctrl, "precision", "float64") != "float64":
+        raise ConfigError(
+            f"precision={ctrl.precision!r}: the exported PI level's rollouts are float64; export with "
+            f"precision='float64' (--set precision=float64)"
+        )
     policy = PathIntegralPolicy.symbolic(ctrl, h, level.index)
     step, final = policy.rollout_functions()
     lanes = ctrl.lanes
