@@ -201,9 +201,20 @@ def main() -> None:
     )
     for precision, (noise, S) in costs.items():
         S_np = rollout_costs(X_ACTIVE, noise, **kw)
-        rel = float(np.max(np.abs(S_np - S) / np.maximum(1.0, np.abs(S_np))))
+        rels = np.abs(S_np - S) / np.maximum(1.0, np.abs(S_np))
+        rel = float(np.max(rels))
         results["costs_max_rel_diff" if precision == "float64" else "float32_costs_max_rel_diff"] = rel
-        print(f"compiled ({precision}) vs NumPy costs: max relative difference {rel:.2e}")
+        # a rollout whose rounding flips an activation (set-based obstacle task) takes another path
+        results[f"{precision}_costs_rel_diff"] = {
+            "median": float(np.median(rels)),
+            "p99.9": float(np.quantile(rels, 0.999)),
+            "max": rel,
+            "rollouts_above_1e-4": int(np.sum(rels > 1e-4)),
+        }
+        print(
+            f"compiled ({precision}) vs NumPy costs: relative difference median {np.median(rels):.1e}, "
+            f"p99.9 {np.quantile(rels, 0.999):.1e}, max {rel:.2e} ({int(np.sum(rels > 1e-4))} rollouts above 1e-4)"
+        )
 
     # 3. the NumPy reference, a full step: noise, rollouts, weights, input
     rng = np.random.default_rng(0)

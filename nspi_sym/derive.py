@@ -20,7 +20,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .errors import DerivationError, ModelError
+from .errors import ConfigError, DerivationError, ModelError
 from .params import ParameterSet
 from .system import ControlAffineSystem
 
@@ -199,13 +199,30 @@ def _pretty(expr: ca.SX) -> str:
     return "[" + ",\n     ".join(rows) + "]"
 
 
-def derive(system: ControlAffineSystem, h, params: ParameterSet | None = None, name: str = "task") -> TaskTerms:
+DERIVATIVE_FORMS = ("jacobian", "directional")
+
+
+def derive(
+    system: ControlAffineSystem,
+    h,
+    params: ParameterSet | None = None,
+    name: str = "task",
+    derivatives: str = "jacobian",
+) -> TaskTerms:
     """Derive J, J̇, Λ, δ of the task map ``h`` (an SX expression of x) on ``system``.
 
     ``params`` declares the symbols other than states that ``h`` may use (a task's obstacle
     centre, goal...). Raises :class:`DerivationError` if h depends on u or if its relative
     degree is not 1 or 2 for every row alike.
+
+    ``derivatives``: how the drift terms of a relative-degree-2 task are formed. "jacobian"
+    (default): δ = (∂L_f h/∂x) f and J̇ = (∂vec J/∂x) f, full Jacobians times f. "directional":
+    the same derivatives along f by one forward sweep (``jtimes``), without forming the Jacobian:
+    for many rows on a large state (a robot's collision spheres) a fraction of the operations.
+    The two agree to rounding (Λ is the same expression either way).
     """
+    if derivatives not in DERIVATIVE_FORMS:
+        raise ConfigError(f"derivatives={derivatives!r} must be one of {list(DERIVATIVE_FORMS)}")
     if not isinstance(system, ControlAffineSystem):
         raise ModelError(f"system must be a ControlAffineSystem, got {type(system).__name__}")
     params = params if params is not None else ParameterSet()
@@ -248,7 +265,8 @@ def derive(system: ControlAffineSystem, h, params: ParameterSet | None = None, n
                 f"so their relative degree is above 2 or undefined (the input never reaches them); "
                 f"choose a task of the configuration that the inputs drive within two derivatives"
             )
-        degree, delta, Lam = 2, ca.mtimes(ca.jacobian(Lf_h, x), f), Lg_Lf_h
+        delta = ca.mtimes(ca.jacobian(Lf_h, x), f) if derivatives == "jacobian" else ca.jtimes(Lf_h, x, f)
+        degree, Lam = 2, Lg_Lf_h
     else:
         first = [i for i, z in enumerate(zero1) if not z]
         rest = [i for i, z in enumerate(zero1) if z]
@@ -266,7 +284,9 @@ def derive(system: ControlAffineSystem, h, params: ParameterSet | None = None, n
         )
 
     J = ca.jacobian(h, system.q)
-    Jdot = ca.reshape(ca.mtimes(ca.jacobian(ca.vec(J), x), f), J.size1(), J.size2())
+    vec_J = ca.vec(J)
+    Jdot_vec = ca.mtimes(ca.jacobian(vec_J, x), f) if derivatives == "jacobian" else ca.jtimes(vec_J, x, f)
+    Jdot = ca.reshape(Jdot_vec, J.size1(), J.size2())
     expr = {
         "h": ca.densify(h),
         "hdot": ca.densify(Lf_h),

@@ -66,7 +66,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .derive import TaskTerms, derive
+from .derive import DERIVATIVE_FORMS, TaskTerms, derive
 from .errors import ConfigError, DerivationError, ModelError
 from .linalg import PseudoInverse, blended_projection
 from .params import ParameterSet
@@ -206,6 +206,9 @@ class Hierarchy:
         consistent inverse and null-space projectors. Without it the torque of least norm drives
         the light joints of a redundant arm hard (the Panda diverges). Strict priority holds
         either way.
+    derivatives : "jacobian" (default) or "directional", how every task's drift terms δ and J̇
+        are formed (see :func:`~nspi_sym.derive.derive`): the same values to rounding;
+        "directional" needs far fewer operations for robot tasks with many rows.
     """
 
     def __init__(
@@ -217,6 +220,7 @@ class Hierarchy:
         rank_tol: float = 1e-9,
         name: str = "hierarchy",
         metric: ca.SX | None = None,
+        derivatives: str = "jacobian",
     ):
         if not isinstance(system, ControlAffineSystem):
             raise ConfigError(f"system must be a ControlAffineSystem, got {type(system).__name__}")
@@ -226,6 +230,9 @@ class Hierarchy:
             raise ConfigError(f"damping={damping!r} must be a finite number >= 0")
         if not (0 < rank_tol < 1):
             raise ConfigError(f"rank_tol={rank_tol!r} must be in (0, 1)")
+        if derivatives not in DERIVATIVE_FORMS:
+            raise ConfigError(f"derivatives={derivatives!r} must be one of {list(DERIVATIVE_FORMS)}")
+        self.derivatives = derivatives
         self.metric = _check_metric(metric, system)
         levels = [_as_level(lv, i) for i, lv in enumerate(levels)]
         if not levels:
@@ -273,7 +280,7 @@ class Hierarchy:
             task, ctrl = lv.task, lv.controller
             assert isinstance(task, Task)  # Level.__post_init__ stacks a list of tasks into one
             try:
-                terms = derive(system, task.h, task.params, name=task.name)
+                terms = derive(system, task.h, task.params, name=task.name, derivatives=self.derivatives)
             except DerivationError as exc:
                 raise DerivationError(f"level {k + 1} (task {task.name!r}): {exc}") from None
             except ModelError as exc:

@@ -46,7 +46,7 @@ import pytest
 
 import nspi_sym
 from nspi_sym import compose, derive, models, tasks
-from nspi_sym.errors import ModelError, NspiError
+from nspi_sym.errors import ConfigError, ModelError, NspiError
 from nspi_sym.robots import Robot
 
 N_STATES = 20
@@ -415,6 +415,29 @@ def test_second_order_terms_are_the_papers_form(case: Case, derived):
         qdot = P_sel @ f
         assert rel_err(terms.delta(x, p), Jdot @ qdot + J @ P_sel @ A @ f) <= 1e-12
         assert rel_err(terms.Lambda(x, p), J @ P_sel @ A @ G) <= 1e-12
+
+
+@pytest.mark.parametrize("case", [c for c in CASES if c.degree == 2], ids=lambda c: c.id)
+def test_directional_derivatives_give_the_same_terms(case: Case, derived):
+    """derivatives="directional" (jtimes along f) equals the Jacobian-times-f form to rounding."""
+    system, task, terms = derived[case.id]
+    directional = derive(system, task.h, task.params, name=task.name, derivatives="directional")
+    assert directional.relative_degree == 2
+    X, P = _sample(case, system, terms, np.random.default_rng(11))
+    for i in range(N_STATES):
+        x, p = X[:, i], P[:, i]
+        for name in ("delta", "Jdot", "Lambda", "J", "hdot"):
+            a, b = np.asarray(getattr(terms, name)(x, p)), np.asarray(getattr(directional, name)(x, p))
+            assert rel_err(b, a) <= 1e-12, f"{case.id}: {name} at state {i}"
+
+
+def test_an_unknown_derivative_form_names_the_argument():
+    system = models.unicycle()
+    task = tasks.position(system)
+    with pytest.raises(ConfigError, match=r"derivatives='forward' must be one of \['jacobian', 'directional'\]"):
+        derive(system, task.h, task.params, derivatives="forward")
+    with pytest.raises(ConfigError, match="derivatives='forward'"):
+        nspi_sym.Hierarchy(system, [(task, nspi_sym.PD(1.0, 1.0))], derivatives="forward")
 
 
 # ----------------------------------------------------------------------------- coverage

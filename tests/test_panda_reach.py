@@ -13,14 +13,18 @@ import casadi as ca
 import numpy as np
 import pytest
 
-pytest.importorskip("example_robot_data")
+from nspi_sym import derive, simulate
+from nspi_sym.campaigns import robot_plots
+from nspi_sym.campaigns.summary import summarize, trial_metrics
+from nspi_sym.campaigns.trial import build_setup, run_trial, simulate_setup, trial_arrays
+from nspi_sym.errors import ConfigError
+from nspi_sym.scenarios import panda_reach
 
-from nspi_sym import derive, simulate  # noqa: E402
-from nspi_sym.campaigns import robot_plots  # noqa: E402
-from nspi_sym.campaigns.summary import summarize, trial_metrics  # noqa: E402
-from nspi_sym.campaigns.trial import build_setup, run_trial, simulate_setup, trial_arrays  # noqa: E402
-from nspi_sym.errors import ConfigError  # noqa: E402
-from nspi_sym.scenarios import panda_reach  # noqa: E402
+# example-robot-data ≥ 6 installs only its share folder (no Python module): look for the URDF itself
+try:
+    panda_reach.robots_directory()
+except ConfigError as exc:
+    pytest.skip(f"{exc}", allow_module_level=True)
 
 LEVELS = ["joint_limits", "collision", "end_effector", "posture"]
 

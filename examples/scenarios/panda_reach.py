@@ -137,6 +137,12 @@ PARAMETERS = {
     "posture_kd": ScenarioParam(4.0, "posture task K_d", "1/s"),
     "damping": ScenarioParam(0.01, "pseudo-inverse damping μ (0 = exact rank-revealing)"),
     "projector": ScenarioParam("successive", "null-space projector", choices=("successive", "augmented")),
+    "derivatives": ScenarioParam(
+        "directional",
+        "how the levels' drift terms δ, J̇ are formed: along f by one forward sweep ('directional', a "
+        "fraction of the operations for the collision spheres) or as full Jacobians times f ('jacobian')",
+        choices=("directional", "jacobian"),
+    ),
     "cost_weight": ScenarioParam(100.0, "running cost L = w‖p − p_target‖²", "1/(m² s)"),
     "terminal_weight": ScenarioParam(1000.0, "terminal cost φ = w_T‖p − p_target‖²", "1/m²"),
     "velocity_weight": ScenarioParam(0.0, "running cost + w_v‖ṗ‖², ṗ the end-effector velocity", "s/m²"),
@@ -245,6 +251,7 @@ def build(values: dict, controller: str) -> Setup:
         ],
         projector=values["projector"],
         damping=values["damping"],
+        derivatives=values["derivatives"],
         name=f"panda_reach_{control}",
     )
     q = robot.q
