@@ -12,6 +12,9 @@ drew and the nominal input it used, must equal the sampler's S_j to 1e-8 (relati
 by max(|S|, 1)). Its time per control step is the mean time per rollout × M (a full M-sample
 Python step would take minutes).
 
+Both precisions of the rollouts are timed (``PathIntegral(precision=...)``): float64, whose costs
+must match the reference to 1e-8, and float32, whose costs differ by float rounding (reported).
+
 Needs ``pip install pin example-robot-data`` (dev dependencies); without them it says so and
 exits with status 0.
 
@@ -50,50 +53,66 @@ def main(argv=None) -> int:
     from nspi_sym.campaigns.trial import build_setup
     from nspi_sym.scenarios import panda_reach
 
-    overrides = {"samples": args.samples, "horizon": args.horizon, "threads": args.threads}
-    setup = build_setup("panda-reach", "pi", overrides)
-    values = panda_reach.SCENARIO.values(overrides)
-    h = setup.hierarchy
-    level = next(e for e in h.levels if e.external_slice is not None)
-    ctrl = level.controller
-    policy = ctrl.bind(h, level.index)
-    p = h.params.vector(setup.params)
-    n_steps = int(round(setup.T / setup.dt))
-    policy.reset(x0=setup.x0, mem=np.zeros(h.n_mem), t0=0.0, T=setup.T, dt=setup.dt, p=p, rng=np.random.default_rng(0))
-
-    times = []
-    for k in range(args.steps + 1):
-        nominal = policy.nominal.copy()  # the nominal input of this step's rollouts
-        t0 = time.perf_counter()
-        policy.command(k, k * setup.dt, setup.x0, np.zeros(h.n_mem))
-        times.append(time.perf_counter() - t0)
-    policy.close()
-    ours_ms = float(np.median(times[1:]) * 1e3)
-    # the last step's rollouts, recomputed by the reference from the same noise and nominal input
     full = pin.buildModelFromUrdf(str(panda_reach.robots_directory() / panda_reach.URDF))
     model = pin.buildReducedModel(full, [full.getJointId(j) for j in panda_reach.FINGERS], pin.neutral(full))
     spheres = [(link, c, r) for link, items in panda_reach.SPHERES.items() for c, r in items]
-    ref = PandaReachReference(model, setup, values, spheres, panda_reach.END_EFFECTOR)
-    L = policy.L
     H = args.horizon
-    noise = policy.noise_all  # (groups, steps, n_u, lanes), float32 normals
-    worst, ref_times = 0.0, []
-    for j in np.linspace(0, args.samples - 1, args.check).astype(int):
-        eps = np.asarray(noise[j // L, :H, : h.system.nu, j % L], dtype=float)
-        t0 = time.perf_counter()
-        S_ref = ref.rollout_cost(setup.x0, eps, nominal[:H], setup.dt, ctrl.noise, ctrl.alpha, ctrl.importance_sampling)
-        ref_times.append(time.perf_counter() - t0)
-        S = float(policy.S[j])
-        worst = max(worst, abs(S_ref - S) / max(abs(S), 1.0))
+    runs = {}
+    for precision in ("float64", "float32"):
+        overrides = {"samples": args.samples, "horizon": H, "threads": args.threads, "precision": precision}
+        setup = build_setup("panda-reach", "pi", overrides)
+        values = panda_reach.SCENARIO.values(overrides)
+        h = setup.hierarchy
+        level = next(e for e in h.levels if e.external_slice is not None)
+        ctrl = level.controller
+        policy = ctrl.bind(h, level.index)
+        p = h.params.vector(setup.params)
+        n_steps = int(round(setup.T / setup.dt))
+        mem0 = np.zeros(h.n_mem)
+        policy.reset(x0=setup.x0, mem=mem0, t0=0.0, T=setup.T, dt=setup.dt, p=p, rng=np.random.default_rng(0))
+        times = []
+        for k in range(args.steps + 1):
+            nominal = policy.nominal.copy()  # the nominal input of this step's rollouts
+            t0 = time.perf_counter()
+            policy.command(k, k * setup.dt, setup.x0, mem0)
+            times.append(time.perf_counter() - t0)
+        policy.close()
+        # the last step's rollouts, recomputed by the reference from the same noise and nominal input
+        ref = PandaReachReference(model, setup, values, spheres, panda_reach.END_EFFECTOR)
+        L = policy.L
+        noise = policy.noise_all  # (groups, steps, n_u, lanes), float32 normals
+        worst, ref_times = 0.0, []
+        for j in np.linspace(0, args.samples - 1, args.check).astype(int):
+            eps = np.asarray(noise[j // L, :H, : h.system.nu, j % L], dtype=float)
+            t0 = time.perf_counter()
+            S_ref = ref.rollout_cost(
+                setup.x0, eps, nominal[:H], setup.dt, ctrl.noise, ctrl.alpha, ctrl.importance_sampling, ctrl.cost_timing
+            )
+            ref_times.append(time.perf_counter() - t0)
+            S = float(policy.S[j])
+            worst = max(worst, abs(S_ref - S) / max(abs(S), 1.0))
+        runs[precision] = {
+            "ms_per_step_median": float(np.median(times[1:]) * 1e3),
+            "ms_per_step_all": [t * 1e3 for t in times],
+            "rollout_cost_max_relative_difference": worst,
+            "ref_times": ref_times,
+            "backend": policy.backend,
+        }
+    ours_ms = runs["float64"]["ms_per_step_median"]
+    worst = runs["float64"]["rollout_cost_max_relative_difference"]
+    ref_times = runs["float64"].pop("ref_times") + runs["float32"].pop("ref_times")
+    f32_ms = runs["float32"]["ms_per_step_median"]
     ref_ms = float(np.mean(ref_times) * args.samples * 1e3)
     result = {
         "scenario": "panda-reach",
         "samples": args.samples,
         "horizon": H,
         "threads": args.threads,
-        "backend": policy.backend,
+        "backend": runs["float64"]["backend"],
         "ms_per_step_median": ours_ms,
-        "ms_per_step_all": [t * 1e3 for t in times],
+        "ms_per_step_all": runs["float64"]["ms_per_step_all"],
+        "float32": {**runs["float32"], "speedup_vs_reference": ref_ms / f32_ms},
+        "derivatives": values["derivatives"],
         "reference": {
             "what": "Python loop per sample and step: pin.crba, frame kinematics, pin.aba; NumPy hierarchy",
             "ms_per_rollout_mean": float(np.mean(ref_times) * 1e3),
@@ -104,13 +123,16 @@ def main(argv=None) -> int:
         "speedup_vs_reference": ref_ms / ours_ms,
         "targets": {"ms_per_step_max": 50.0, "speedup_min": 10.0, "cost_difference_max": TOL},
         "pass": bool(ours_ms <= 50.0 and ref_ms / ours_ms >= 10.0 and worst <= TOL),
+        "pass_float32": bool(f32_ms <= 50.0 and ref_ms / f32_ms >= 10.0),
         "steps_in_trial": n_steps,
         "load": os.getloadavg(),
     }
     write_results(args.out, result)
     print(
         f"panda-reach PI step, M = {args.samples}, H = {H}, {args.threads} threads: {ours_ms:.1f} ms (median); "
-        f"Python + Pinocchio reference {ref_ms:.0f} ms ({ref_ms / ours_ms:.0f}x); rollout costs agree to {worst:.1e}"
+        f"Python + Pinocchio reference {ref_ms:.0f} ms ({ref_ms / ours_ms:.0f}x); rollout costs agree to {worst:.1e}; "
+        f"float32 rollouts {f32_ms:.1f} ms, costs within "
+        f"{runs['float32']['rollout_cost_max_relative_difference']:.1e} of the reference"
     )
     if worst > TOL:
         print(f"bench_panda_pi_step: rollout costs differ by {worst:.2e} > {TOL:g}", file=sys.stderr)

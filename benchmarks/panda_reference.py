@@ -190,12 +190,16 @@ class PandaReachReference:
         e = p - self.target
         return self.values["terminal_weight"] * (e @ e) + self.values["terminal_velocity_weight"] * (pdot @ pdot)
 
-    def rollout_cost(self, x0, eps, ubar, dt, s_hat, alpha, importance_sampling):
-        """S of one rollout: noise ``eps`` (H × n_u), nominal ``ubar`` (H × n_u)."""
+    def rollout_cost(self, x0, eps, ubar, dt, s_hat, alpha, importance_sampling, cost_timing="start"):
+        """S of one rollout: noise ``eps`` (H × n_u), nominal ``ubar`` (H × n_u); ``cost_timing``
+        "start" charges L(x_t) for t < H, "end" L(x_{t+1}) (as ``PathIntegral(cost_timing=...)``)."""
         x, S = np.asarray(x0, dtype=float).copy(), 0.0
         for t in range(eps.shape[0]):
+            if cost_timing == "start":
+                S += self.running_cost(x) * dt
             x = self.step(x, ubar[t] + s_hat * eps[t] / np.sqrt(dt), dt)
-            S += self.running_cost(x) * dt
+            if cost_timing == "end":
+                S += self.running_cost(x) * dt
             if importance_sampling:
                 S += alpha * s_hat * (ubar[t] @ eps[t]) * np.sqrt(dt) + 0.5 * alpha * (ubar[t] @ ubar[t]) * dt
         return S + self.terminal_cost(x)
