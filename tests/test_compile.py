@@ -29,6 +29,7 @@ import pytest
 
 from nspi_sym import BatchEvaluator, BufferedCall, compile_function, derive, models, tasks
 from nspi_sym.codegen import compile as compile_mod
+from nspi_sym.codegen.compile import DEFAULT_FLAGS
 from nspi_sym.errors import CompileError, ConfigError
 
 N = 10_000
@@ -484,3 +485,29 @@ def test_cache_key_follows_the_toolchain(monkeypatch):
     assert "|" in compile_mod.toolchain_identity(compile_mod.find_compiler())
     monkeypatch.setattr(compile_mod, "toolchain_identity", lambda compiler: "cc|gcc 99.1|x86_64 avx512f")
     assert compile_mod.function_key(fn, compile_mod.DEFAULT_FLAGS) != key
+
+
+def test_large_generated_c_is_built_at_o1_and_the_rule_is_in_the_key(empty_cache, monkeypatch):
+    """C above LARGE_SOURCE_BYTES is compiled with -O1 (GCC's -O3 time grows superlinearly)."""
+    assert compile_mod.build_flags(compile_mod.DEFAULT_FLAGS, compile_mod.LARGE_SOURCE_BYTES) == DEFAULT_FLAGS
+    big = compile_mod.build_flags(compile_mod.DEFAULT_FLAGS, compile_mod.LARGE_SOURCE_BYTES + 1)
+    assert big == compile_mod.LARGE_SOURCE_FLAGS and big[0] == "-O1" and set(big[1:]) == set(DEFAULT_FLAGS[1:])
+    custom = ("-O2",)
+    assert compile_mod.build_flags(custom, 10**9) == custom  # flags a caller chose are kept
+    fn = _fresh_function(7.25)
+    key = compile_mod.function_key(fn, DEFAULT_FLAGS)
+    monkeypatch.setattr(compile_mod, "LARGE_SOURCE_BYTES", 100)
+    assert compile_mod.function_key(fn, DEFAULT_FLAGS) != key  # another rule, another library
+    commands = []
+    real_run = compile_mod.subprocess.run
+
+    def run(cmd, *args, **kwargs):
+        commands.append(cmd)
+        return real_run(cmd, *args, **kwargs)
+
+    monkeypatch.setattr(compile_mod.subprocess, "run", run)
+    compiled = compile_function(fn)
+    assert [c for c in commands if "-shared" in c][0][1] == "-O1"
+    x = np.array([0.3, -1.2, 2.0])
+    for a, b in zip(compiled(x), fn(x)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-15)

@@ -19,7 +19,13 @@ from pathlib import Path
 import casadi
 import numpy as np
 
-from ..codegen.compile import DEFAULT_FLAGS, find_compiler, toolchain_identity
+from ..codegen.compile import (
+    DEFAULT_FLAGS,
+    LARGE_SOURCE_BYTES,
+    LARGE_SOURCE_FLAGS,
+    find_compiler,
+    toolchain_identity,
+)
 from ..codegen.lanes import LANE_FLAGS, take_outcomes
 from ..controllers.path_integral import PathIntegral
 
@@ -98,7 +104,11 @@ def describe_sampler(outcomes: list[tuple[str, str]]) -> str | None:
 
 def _static_identity() -> dict:
     return {
-        "compiler_flags": {"functions": list(DEFAULT_FLAGS), "lanes": list(LANE_FLAGS)},
+        "compiler_flags": {
+            "functions": list(DEFAULT_FLAGS),
+            f"functions_above_{LARGE_SOURCE_BYTES}_bytes_of_C": list(LARGE_SOURCE_FLAGS),
+            "lanes": list(LANE_FLAGS),
+        },
         "toolchain": toolchain_identity(find_compiler()),
         "casadi": casadi.__version__,
         "numpy": np.__version__,

@@ -40,6 +40,11 @@ from ..errors import CompileError, ConfigError
 from . import cache
 
 DEFAULT_FLAGS = ("-O3", "-march=native", "-fno-math-errno", "-fno-trapping-math")
+# GCC's -O3 time grows faster than linearly with a function's size: the 9.8 MB of C of iLQR's
+# backward pass on panda-reach takes minutes and ~9 GB. Generated C above LARGE_SOURCE_BYTES
+# is built with -O1 instead (3x faster to compile; runtime within ~5 % on panda-reach's code).
+LARGE_SOURCE_BYTES = 4_000_000
+LARGE_SOURCE_FLAGS = ("-O1", "-march=native", "-fno-math-errno", "-fno-trapping-math")
 AUTO_CHUNK_MIN = 1024  # samples per chunk chosen by BatchEvaluator(chunk=None): at least ...
 AUTO_CHUNK_MAX = 8192  # ... and at most
 _warned_no_compiler = False
@@ -95,6 +100,8 @@ def function_key(fn: ca.Function, flags) -> str:
     h = hashlib.sha256()
     h.update(fn.serialize().encode())
     h.update(repr(tuple(flags)).encode())
+    if tuple(flags) == DEFAULT_FLAGS:  # the size rule decides the flags actually used
+        h.update(repr((LARGE_SOURCE_BYTES, LARGE_SOURCE_FLAGS)).encode())
     h.update(ca.__version__.encode())
     h.update(toolchain_identity(find_compiler()).encode())
     return h.hexdigest()[:24]
@@ -141,6 +148,7 @@ def _build(fn: ca.Function, cname: str, lib: Path, compiler: str, flags, verbose
         gen.generate(tmp + os.sep)
         src = os.path.join(tmp, f"{cname}.c")
         out = os.path.join(tmp, f"{cname}.so")
+        flags = build_flags(flags, os.path.getsize(src))
         cmd = [compiler, *flags, "-fPIC", "-shared", src, "-o", out, "-lm"]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0 and "-march=native" in flags:
@@ -156,6 +164,14 @@ def _build(fn: ca.Function, cname: str, lib: Path, compiler: str, flags, verbose
             print(f"compiled {fn.name()} -> {lib}")
         cache.publish(Path(out), lib)  # atomic: readers see the old file, the new one, never half of one
     return True
+
+
+def build_flags(flags, source_bytes: int) -> tuple[str, ...]:
+    """The flags a library of ``source_bytes`` of C is built with: ``LARGE_SOURCE_FLAGS`` in place
+    of the default ones above ``LARGE_SOURCE_BYTES``, otherwise ``flags`` as given."""
+    if tuple(flags) == DEFAULT_FLAGS and source_bytes > LARGE_SOURCE_BYTES:
+        return LARGE_SOURCE_FLAGS
+    return tuple(flags)
 
 
 class BufferedCall:
