@@ -7,8 +7,6 @@ The full campaign (20 trials) is ``nspi compare panda-reach --controllers pd,pi,
 
 from __future__ import annotations
 
-import os
-
 import casadi as ca
 import numpy as np
 import pytest
@@ -29,15 +27,7 @@ except ConfigError as exc:
 LEVELS = ["joint_limits", "collision", "end_effector", "posture"]
 
 
-@pytest.fixture(scope="module", autouse=True)
-def interpreted():
-    old = os.environ.get("NSPI_SYM_NO_COMPILE")
-    os.environ["NSPI_SYM_NO_COMPILE"] = "1"
-    yield
-    if old is None:
-        del os.environ["NSPI_SYM_NO_COMPILE"]
-    else:
-        os.environ["NSPI_SYM_NO_COMPILE"] = old
+pytestmark = pytest.mark.usefixtures("interpreted")  # tests/conftest.py: CasADi's interpreter
 
 
 @pytest.fixture(scope="module")
@@ -70,6 +60,21 @@ def test_hierarchy_levels_and_derived_terms(pd_setup):
     ref = np.asarray(fn(x0[:7], x0[7:]), dtype=float)
     np.testing.assert_allclose(Lam, ref, rtol=1e-9, atol=1e-9)
     assert terms.relative_degree == 2
+
+
+def test_directional_derivatives_give_the_jacobian_forms_closed_loop(pd_setup):
+    """panda-reach forms δ, J̇ along f (jtimes); the closed loop equals the Jacobian form's to rounding."""
+    assert pd_setup.hierarchy.derivatives == "directional"
+    other = build_setup("panda-reach", "pd", {"T": 3.0, "derivatives": "jacobian"}).hierarchy
+    h = pd_setup.hierarchy
+    rng = np.random.default_rng(5)
+    lo, hi, _ = pd_setup.joint_limits
+    p = h.params.vector(pd_setup.params)
+    xdot = [ca.Function("xdot", hh.inputs, [hh.xdot]) for hh in (h, other)]
+    for _ in range(5):  # random joint positions within the limits, random velocities
+        x = np.r_[rng.uniform(lo, hi), rng.normal(0.0, 1.0, 7)]
+        a, b = (np.asarray(f(x, np.zeros(hh.n_mem), np.zeros(hh.n_v), p)).ravel() for f, hh in zip(xdot, (h, other)))
+        np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-9)
 
 
 def test_start_is_clear_and_the_chain_ends_at_the_tool_centre_point(pd_setup):

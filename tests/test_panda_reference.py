@@ -7,7 +7,6 @@ timings, with importance sampling on a non-zero nominal input.
 
 from __future__ import annotations
 
-import os
 import sys
 from pathlib import Path
 
@@ -28,16 +27,7 @@ except ConfigError as exc:
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from panda_reference import PandaReachReference  # noqa: E402
 
-
-@pytest.fixture(scope="module", autouse=True)
-def interpreted():
-    old = os.environ.get("NSPI_SYM_NO_COMPILE")
-    os.environ["NSPI_SYM_NO_COMPILE"] = "1"
-    yield
-    if old is None:
-        del os.environ["NSPI_SYM_NO_COMPILE"]
-    else:
-        os.environ["NSPI_SYM_NO_COMPILE"] = old
+pytestmark = pytest.mark.usefixtures("interpreted")  # tests/conftest.py: CasADi's interpreter
 
 
 @pytest.mark.parametrize("cost_timing", ["start", "end"])

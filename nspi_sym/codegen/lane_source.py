@@ -158,33 +158,31 @@ def _segments(
     return "\n".join(defs), calls
 
 
+def _declarations(real: str, suffix: str) -> str:
+    """C declarations of the math functions for ``real`` ("double", or "float" with suffix "f")."""
+    simd = "\n".join(
+        f'__attribute__((simd("notinbranch"), const)) {real} {f}{suffix}({real});'
+        for f in SIMD_MATH
+        if f not in ("pow", "atan2")
+    )
+    simd += f'\n__attribute__((simd("notinbranch"), const)) {real} pow{suffix}({real}, {real});'
+    simd += f'\n__attribute__((simd("notinbranch"), const)) {real} atan2{suffix}({real}, {real});'
+    r, f = real, suffix
+    simd += f"""
+{r} sqrt{f}({r}); {r} fabs{f}({r}); {r} copysign{f}({r}, {r}); {r} fmod{f}({r}, {r});
+{r} floor{f}({r}); {r} ceil{f}({r});"""
+    return simd
+
+
 def _header(portable: bool = False, work: str = "double") -> str:
     """Declarations: libmvec's SIMD variants (declared const so the lane loop stays vectorisable).
 
     ``portable``: only with ``NSPI_LIBMVEC`` defined; otherwise ``<math.h>`` (any C library).
     ``work="float"`` adds the float variants (sinf, ...) and their blend.
     """
-    simd = "\n".join(
-        f'__attribute__((simd("notinbranch"), const)) double {f}(double);'
-        for f in SIMD_MATH
-        if f not in ("pow", "atan2")
-    )
-    simd += '\n__attribute__((simd("notinbranch"), const)) double pow(double, double);'
-    simd += '\n__attribute__((simd("notinbranch"), const)) double atan2(double, double);'
-    simd += """
-double sqrt(double); double fabs(double); double copysign(double, double); double fmod(double, double);
-double floor(double); double ceil(double);"""
+    simd = _declarations("double", "")
     if work == "float":
-        simd += "\n" + "\n".join(
-            f'__attribute__((simd("notinbranch"), const)) float {f}f(float);'
-            for f in SIMD_MATH
-            if f not in ("pow", "atan2")
-        )
-        simd += '\n__attribute__((simd("notinbranch"), const)) float powf(float, float);'
-        simd += '\n__attribute__((simd("notinbranch"), const)) float atan2f(float, float);'
-        simd += """
-float sqrtf(float); float fabsf(float); float copysignf(float, float); float fmodf(float, float);
-float floorf(float); float ceilf(float);"""
+        simd += "\n" + _declarations("float", "f")
     if portable:
         simd = f"#if defined(NSPI_LIBMVEC)\n{simd}\n#else\n#include <math.h>\n#endif"
     return (
