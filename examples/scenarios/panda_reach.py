@@ -276,18 +276,28 @@ def build(values: dict, controller: str) -> Setup:
     )
 
 
+# Found by 2–10-trial explorations with --set on seeds 0–2 (docs/panda-reach.md, "Finding a setting
+# that settles"): the posture level only damps the null space (K_p = 0; pulling back to the start
+# pose drags the forearm onto the wall), the path-integral level holds its weights' ESS at 0.1·M,
+# charges entering the wall's zone and the end effector's speed, and acts in the whole input space;
+# T = 5 s leaves time to settle after the collision rows' jolt on arrival.
+RECOMMENDED = {
+    "posture_kp": 0.0,
+    "posture_kd": 60.0,
+    "ess_target": 0.1,
+    "clearance_weight": 1000.0,
+    "velocity_weight": 1.0,
+    "task_space": False,
+    "T": 5.0,
+}
+
 PRESETS = {
     "recommended": Preset(
         "recommended",
+        RECOMMENDED,
+        "posture level as null-space damping (K_p = 0, K_d = 60); PI with ESS held at 0.1·M, clearance weight 1000, "
+        "speed weight 1, input in the whole input space (M = 1000, H = 50); T = 5 s",
         {},
-        "the scenario defaults (mass-scaled torque input with gravity compensation, M = 1000, H = 50); no tested "
-        "setting of the path-integral level settles at the target yet (docs/panda-reach.md)",
-        {
-            "pd": "0/20, stuck 0.254 m in front of the wall, nspi compare panda-reach --controllers pd,pi --trials 20 "
-            "--seed 0 (docs/reports/panda-reach/summary.json)",
-            "pi": "0/20 within 2 cm at T: over the wall in every trial, 0.150 ± 0.042 m at T; one trial touched the "
-            "wall and one crossed a joint limit (same command)",
-        },
     ),
 }
 
