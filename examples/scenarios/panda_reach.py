@@ -279,8 +279,9 @@ def build(values: dict, controller: str) -> Setup:
 # Found by 2–10-trial explorations with --set on seeds 0–2 (docs/panda-reach.md, "Finding a setting
 # that settles"): the posture level only damps the null space (K_p = 0; pulling back to the start
 # pose drags the forearm onto the wall), the path-integral level holds its weights' ESS at 0.1·M,
-# charges entering the wall's zone and the end effector's speed, and acts in the whole input space;
-# T = 5 s leaves time to settle after the collision rows' jolt on arrival.
+# charges entering the wall's zone and the end effector's speed, and acts in the whole input space.
+# A longer T does not help: the end effector drifts off again (20 trials, T = 5 s: 16/20 within
+# 2 cm at 4 s, 10/20 at 5 s; docs/reports/panda-reach-T5/).
 RECOMMENDED = {
     "posture_kp": 0.0,
     "posture_kd": 60.0,
@@ -288,7 +289,6 @@ RECOMMENDED = {
     "clearance_weight": 1000.0,
     "velocity_weight": 1.0,
     "task_space": False,
-    "T": 5.0,
 }
 
 PRESETS = {
@@ -296,7 +296,7 @@ PRESETS = {
         "recommended",
         RECOMMENDED,
         "posture level as null-space damping (K_p = 0, K_d = 60); PI with ESS held at 0.1·M, clearance weight 1000, "
-        "speed weight 1, input in the whole input space (M = 1000, H = 50); T = 5 s",
+        "speed weight 1, input in the whole input space (M = 1000, H = 50)",
         {},
     ),
 }
