@@ -9,7 +9,7 @@ Cases are (scenario, controller, ``--set`` values, preset name or None); the bui
 machine's 1-minute load average is recorded before and after each case: other programs share
 the cores, and their load inflates the step times. Writes benchmarks/results/realtime.json.
 
-Usage: python benchmarks/bench_realtime.py [--trials N] [--cases a,b] [--preset PATH ...] [--out DIR]
+Usage: python benchmarks/bench_realtime.py [--trials N] [--cases a,b] [--preset PATH ...] [--out DIR] [--results FILE]
 """
 
 from __future__ import annotations
@@ -51,6 +51,7 @@ CASES = {
             ("two-agents", "pi"),
             ("two-agents", "mppi"),
             ("platoon", "pi"),
+            ("panda-reach", "pi"),
         )
     },
 }
@@ -101,6 +102,7 @@ def main() -> None:
     ap.add_argument("--cases", default=",".join(CASES), help=f"comma-separated, from {list(CASES)}")
     ap.add_argument("--preset", action="append", default=[], metavar="PATH", help="an nspi tune best-preset.json")
     ap.add_argument("--out", default=None, metavar="DIR", help="keep the campaigns here (default: a temporary dir)")
+    ap.add_argument("--results", default=str(RESULTS / "realtime.json"), metavar="FILE", help="the results file")
     args = ap.parse_args()
     cases = {}
     for name in [c for c in args.cases.split(",") if c]:
@@ -122,7 +124,7 @@ def main() -> None:
         ),
         "cases": rows,
     }
-    write_results(RESULTS / "realtime.json", results)
+    write_results(Path(args.results), results)
 
 
 if __name__ == "__main__":

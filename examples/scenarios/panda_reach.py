@@ -291,7 +291,16 @@ RECOMMENDED = {
     "task_space": False,
 }
 
+REALTIME = {**RECOMMENDED, "precision": "float32", "samples": 640}
+
 PRESETS = {
+    "realtime": Preset(
+        "realtime",
+        REALTIME,
+        "the recommended setting with float32 rollouts and M = 640, for the 20 ms control period "
+        "(M chosen from the measured 24 ms float32 step at M = 1000: benchmarks/results/panda_pi_step.json)",
+        {},
+    ),
     "recommended": Preset(
         "recommended",
         RECOMMENDED,
