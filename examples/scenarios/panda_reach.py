@@ -276,10 +276,11 @@ def build(values: dict, controller: str) -> Setup:
     )
 
 
-# Found by 2–10-trial explorations with --set on seeds 0–2 (docs/panda-reach.md, "Finding a setting
+# Found by 4–10-trial explorations with --set on seeds 0–2 (docs/panda-reach.md, "Finding a setting
 # that settles"): the posture level only damps the null space (K_p = 0; pulling back to the start
 # pose drags the forearm onto the wall), the path-integral level holds its weights' ESS at 0.1·M,
-# charges entering the wall's zone and the end effector's speed, and acts in the whole input space.
+# charges entering the wall's zone and the end effector's speed, acts in the whole input space and
+# samples with ŝ² = 0.02 (with 0.09 the averaged noise makes the hand wander near the target).
 # A longer T does not help: the end effector drifts off again (20 trials, T = 5 s: 16/20 within
 # 2 cm at 4 s, 10/20 at 5 s; docs/reports/panda-reach-T5/).
 RECOMMENDED = {
@@ -289,6 +290,7 @@ RECOMMENDED = {
     "clearance_weight": 1000.0,
     "velocity_weight": 1.0,
     "task_space": False,
+    "noise_variance": 0.02,
 }
 
 REALTIME = {**RECOMMENDED, "precision": "float32", "samples": 640}
@@ -305,7 +307,7 @@ PRESETS = {
         "recommended",
         RECOMMENDED,
         "posture level as null-space damping (K_p = 0, K_d = 60); PI with ESS held at 0.1·M, clearance weight 1000, "
-        "speed weight 1, input in the whole input space (M = 1000, H = 50)",
+        "speed weight 1, input in the whole input space, ŝ² = 0.02 (M = 1000, H = 50)",
         {},
     ),
 }
