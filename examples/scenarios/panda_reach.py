@@ -293,14 +293,14 @@ RECOMMENDED = {
     "noise_variance": 0.02,
 }
 
-REALTIME = {**RECOMMENDED, "precision": "float32", "samples": 640}
+REALTIME = {**RECOMMENDED, "precision": "float32", "samples": 384}
 
 PRESETS = {
     "realtime": Preset(
         "realtime",
         REALTIME,
-        "the recommended setting with float32 rollouts and M = 640, for the 20 ms control period "
-        "(M chosen from the measured 24 ms float32 step at M = 1000: benchmarks/results/panda_pi_step.json)",
+        "the recommended setting with float32 rollouts and M = 384, for the 20 ms control period "
+        "(M = 640 measured 20/20 with a p95 step of 31.2 ms, so M scaled by 20/31)",
         {},
     ),
     "recommended": Preset(
@@ -308,7 +308,14 @@ PRESETS = {
         RECOMMENDED,
         "posture level as null-space damping (K_p = 0, K_d = 60); PI with ESS held at 0.1·M, clearance weight 1000, "
         "speed weight 1, input in the whole input space, ŝ² = 0.02 (M = 1000, H = 50)",
-        {},
+        {
+            "pd": "0/20, stalls 0.241 m in front of the wall, nspi compare panda-reach --controllers pd,pi --trials 20 "
+            "--seed 0 (docs/reports/panda-reach/summary.json)",
+            "pi": "20/20 within 2 cm at T, 0.0082 ± 0.0016 m, min clearance 0.038 m, no joint-limit violation "
+            "(same command)",
+            "ilqr": "0/20, stalls 0.252 m away, nspi run panda-reach --controller ilqr --trials 20 --seed 0 "
+            "(docs/reports/panda-reach-ilqr/summary.json)",
+        },
     ),
 }
 
