@@ -83,3 +83,14 @@ def test_the_scenario_parameter_reaches_pi_and_mppi():
     assert h.external_levels[0].controller.precision == "float32"
     for name in scenarios.names():
         assert "precision" in scenarios.get(name).parameters, name
+
+
+def test_the_tuner_searches_the_precision_as_a_choice():
+    from nspi_sym.campaigns.tuning import make_tune_spec
+
+    spec = make_tune_spec("single-agent", "pi", 2, fixed={"damping": 0.0})
+    dim = next(d for d in spec.space if d.name == "precision")
+    assert dim.kind == "choice" and set(dim.choices) == {"float64", "float32"}
+    assert dim.describe() == "precision ∈ {float64, float32}"
+    fixed = make_tune_spec("single-agent", "pi", 2, fixed={"damping": 0.0, "precision": "float64"})
+    assert "precision" not in {d.name for d in fixed.space}

@@ -38,6 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..codegen.lanes import PRECISIONS
 from ..errors import ConfigError
 from .json_output import clean_json, dumps
 from .progress import Progress
@@ -89,7 +90,8 @@ class Dimension:
         if self.kind == "bool":
             return f"{self.name} ∈ {{False, True}}"
         if self.kind == "choice":
-            return f"{self.name} ∈ {{{', '.join(format(c, 'g') for c in self.choices)}}}"
+            shown = (format(c, "g") if isinstance(c, (int, float)) else str(c) for c in self.choices)
+            return f"{self.name} ∈ {{{', '.join(shown)}}}"
         return f"{self.name} ∈ [{self.low:g}, {self.high:g}]" + (" (log)" if self.log else "")
 
 
@@ -111,6 +113,8 @@ SEARCH_SPACE: dict[str, tuple[Dimension, ...]] = {
         Dimension("importance_sampling", "bool"),
         # adaptive temperature: ESS held at this fraction of M; 0 = off (λ = α ŝ²)
         Dimension("ess_target", "choice", choices=ESS_TARGETS),
+        # float32 rollouts: about half the step time, numbers nearby (not equal) to float64's
+        Dimension("precision", "choice", choices=PRECISIONS),
         *_COSTS,
         Dimension("damping", "float", 0.0, 0.05),
     ),
@@ -422,7 +426,9 @@ def _run_point(spec, root, study, optuna, index, workers, scheduler, on_trial) -
 
 
 def _fmt(v) -> str:
-    return "–" if v is None else format(v, ".4g")
+    if v is None:
+        return "–"
+    return format(v, ".4g") if isinstance(v, (int, float)) else str(v)
 
 
 def write_preset(root: Path, spec: TuneSpec, best: dict, command: str) -> Path:
