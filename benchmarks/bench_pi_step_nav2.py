@@ -1,5 +1,6 @@
 """One path-integral control step at Nav2's benchmark size (M = 2048, H = 100), single agent,
-at 1 and 2 sampler threads (``nspi bench pi-step``), next to Nav2's published figure.
+at 1 and 2 sampler threads (``nspi bench pi-step``), with float64 and float32 rollouts
+(``PathIntegral(precision=...)``), next to Nav2's published figure.
 
 Context, not a same-machine claim: MPPI-Generic's published comparison times Nav2's CPU MPPI
 controller at 2048 samples × 100 steps in 6.74 ms on an i9-13900K (9.50 ms on a Ryzen 5 5600X),
@@ -38,12 +39,20 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3, help="rounds per thread count, interleaved")
     args = ap.parse_args()
     load_before = os.getloadavg()[0]
-    rounds: dict[int, list[dict]] = {1: [], 2: []}
-    for _ in range(args.rounds):  # interleaved, so a load change affects both thread counts alike
-        for threads in (1, 2):
-            r = bench_pi_step("single-agent", samples=2048, horizon=100, repeat=args.repeat, threads=threads)
-            rounds[threads].append(r)
-            print(f"threads {threads}: median {r['median_ms']:.2f} ms, p95 {r['p95_ms']:.2f} ms")
+    configs = [(threads, precision) for precision in ("float64", "float32") for threads in (1, 2)]
+    rounds: dict[tuple[int, str], list[dict]] = {c: [] for c in configs}
+    for _ in range(args.rounds):  # interleaved, so a load change affects every configuration alike
+        for threads, precision in configs:
+            r = bench_pi_step(
+                "single-agent",
+                samples=2048,
+                horizon=100,
+                repeat=args.repeat,
+                threads=threads,
+                overrides={"precision": precision},
+            )
+            rounds[threads, precision].append(r)
+            print(f"{precision} threads {threads}: median {r['median_ms']:.2f} ms, p95 {r['p95_ms']:.2f} ms")
     results = {
         "scenario": "single-agent",
         "samples": 2048,
@@ -55,9 +64,9 @@ def main() -> None:
         "note": "the machine was shared with other jobs (see load_average_1min); times are upper bounds",
         "nav2_published": NAV2,
     }
-    for threads, rs in rounds.items():
+    for (threads, precision), rs in rounds.items():
         med = float(np.median([r["median_ms"] for r in rs]))
-        results[f"threads_{threads}"] = {
+        results[f"threads_{threads}" if precision == "float64" else f"float32_threads_{threads}"] = {
             "median_ms": med,  # median over rounds of each round's median
             "best_round_median_ms": float(min(r["median_ms"] for r in rs)),
             "p95_ms": float(np.median([r["p95_ms"] for r in rs])),
