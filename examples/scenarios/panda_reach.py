@@ -309,12 +309,11 @@ PRESETS = {
         "posture level as null-space damping (K_p = 0, K_d = 60); PI with ESS held at 0.1·M, clearance weight 1000, "
         "speed weight 1, input in the whole input space, ŝ² = 0.02 (M = 1000, H = 50)",
         {
-            "pd": "0/20, stalls 0.241 m in front of the wall, nspi compare panda-reach --controllers pd,pi --trials 20 "
-            "--seed 0 (docs/reports/panda-reach/summary.json)",
+            "pd": "0/20, stalls 0.241 m in front of the wall, nspi compare panda-reach --controllers pd,pi,ilqr "
+            "--trials 20 --seed 0 (docs/reports/panda-reach/summary.json)",
             "pi": "20/20 within 2 cm at T, 0.0082 ± 0.0016 m, min clearance 0.038 m, no joint-limit violation "
             "(same command)",
-            "ilqr": "0/20, stalls 0.252 m away, nspi run panda-reach --controller ilqr --trials 20 --seed 0 "
-            "(docs/reports/panda-reach-ilqr/summary.json)",
+            "ilqr": "0/20, stalls 0.252 m away (same command)",
         },
     ),
 }
