@@ -44,18 +44,15 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(RESULTS / "panda_pi_step.json"))
     args = ap.parse_args(argv)
     try:
-        import pinocchio as pin
+        import pinocchio  # noqa: F401  (the reference needs it)
     except ImportError:
         print("bench_panda_pi_step: pinocchio is not installed (pip install pin); skipping")
         return 0
-    from panda_reference import PandaReachReference
+    from panda_reference import panda_reach_reference
 
     from nspi_sym.campaigns.trial import build_setup
     from nspi_sym.scenarios import panda_reach
 
-    full = pin.buildModelFromUrdf(str(panda_reach.robots_directory() / panda_reach.URDF))
-    model = pin.buildReducedModel(full, [full.getJointId(j) for j in panda_reach.FINGERS], pin.neutral(full))
-    spheres = [(link, c, r) for link, items in panda_reach.SPHERES.items() for c, r in items]
     H = args.horizon
     runs = {}
     for precision in ("float64", "float32"):
@@ -78,7 +75,7 @@ def main(argv=None) -> int:
             times.append(time.perf_counter() - t0)
         policy.close()
         # the last step's rollouts, recomputed by the reference from the same noise and nominal input
-        ref = PandaReachReference(model, setup, values, spheres, panda_reach.END_EFFECTOR)
+        ref = panda_reach_reference(setup, values)
         L = policy.L
         noise = policy.noise_all  # (groups, steps, n_u, lanes), float32 normals
         worst, ref_times = 0.0, []

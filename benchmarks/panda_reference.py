@@ -9,9 +9,11 @@ the task algebra of :mod:`nspi_sym.hierarchy` for the four levels of ``panda-rea
   scenario's gravity compensation, g from ``computeGeneralizedGravity``);
 * hard activations a = [threshold − σ > 0]·[σ̇ < 0] (joint limits, collision spheres);
 * PD levels u_k = Λ_a⁺ (a ⊙ (K_p σ̃ − K_d σ̇ − δ)), damped inverses Λ_a⁺ = Λ_aᵀ(Λ_aΛ_aᵀ + μ²I)⁻¹;
-* the end-effector level's input u₃ = Λ₃⁺Λ₃ v (task space), v = ū + ŝ ε/√Δt;
+* the end-effector level's input u₃ = Λ₃⁺Λ₃ v (task space, the scenario's default
+  ``task_space=True``), v = ū + ŝ ε/√Δt;
 * the successive composition u = u₁ + F₁(u₂ + F₂(u₃ + F₃ u₄)), F_k w = w − Λ_k⁺(Λ_k w);
-* the Euler step and the rollout cost S = Σ_t (L(x_{t+1}) Δt + α ŝ ū_t·ε_t √Δt + ½ α‖ū_t‖² Δt) + φ(x_H),
+* the Euler step and the rollout cost S = Σ_t (L(x) Δt + α ŝ ū_t·ε_t √Δt + ½ α‖ū_t‖² Δt) + φ(x_H), with
+  x = x_t or x_{t+1} as the sampler's ``cost_timing`` ("start" or "end"),
   L = w‖p − p*‖² + w_v‖ṗ‖² + w_c Σ max(0, threshold − σ_i)², φ = w_T‖p − p*‖² + w_Tv‖ṗ‖².
 
 A collision sphere (centre c in its link's frame, radius r) has world centre x = p + R c,
@@ -57,10 +59,23 @@ def damped_solve(A: np.ndarray, w: np.ndarray, mu: float) -> np.ndarray:
     return A.T @ np.linalg.solve(A @ A.T + mu**2 * np.eye(A.shape[0]), w)
 
 
+def panda_reach_reference(setup, values: dict) -> PandaReachReference:
+    """The reference of a ``panda-reach`` setup built from ``values``: Pinocchio's model of the
+    same URDF with the fingers locked at 0, and the scenario's collision spheres."""
+    from nspi_sym.scenarios import panda_reach
+
+    full = pin.buildModelFromUrdf(str(panda_reach.robots_directory() / panda_reach.URDF))
+    model = pin.buildReducedModel(full, [full.getJointId(j) for j in panda_reach.FINGERS], pin.neutral(full))
+    spheres = [(link, c, r) for link, items in panda_reach.SPHERES.items() for c, r in items]
+    return PandaReachReference(model, setup, values, spheres, panda_reach.END_EFFECTOR)
+
+
 class PandaReachReference:
     """The hierarchy of ``panda-reach`` (torque level, mass metric) evaluated with Pinocchio."""
 
     def __init__(self, model, setup, values: dict, spheres: list[tuple[str, np.ndarray, float]], ee: str):
+        if not values["task_space"]:
+            raise ValueError("the reference implements the task-space input (task_space=True) only")
         self.model, self.data = model, model.createData()
         h = setup.hierarchy
         robot = h.system.robot

@@ -202,6 +202,13 @@ def _pretty(expr: ca.SX) -> str:
 DERIVATIVE_FORMS = ("jacobian", "directional")
 
 
+def check_derivative_form(derivatives) -> str:
+    """``derivatives`` if it is one of :data:`DERIVATIVE_FORMS`, else a :class:`ConfigError`."""
+    if derivatives not in DERIVATIVE_FORMS:
+        raise ConfigError(f"derivatives={derivatives!r} must be one of {list(DERIVATIVE_FORMS)}")
+    return derivatives
+
+
 def derive(
     system: ControlAffineSystem,
     h,
@@ -221,8 +228,7 @@ def derive(
     for many rows on a large state (a robot's collision spheres) a fraction of the operations.
     The two agree to rounding (Λ is the same expression either way).
     """
-    if derivatives not in DERIVATIVE_FORMS:
-        raise ConfigError(f"derivatives={derivatives!r} must be one of {list(DERIVATIVE_FORMS)}")
+    check_derivative_form(derivatives)
     if not isinstance(system, ControlAffineSystem):
         raise ModelError(f"system must be a ControlAffineSystem, got {type(system).__name__}")
     params = params if params is not None else ParameterSet()

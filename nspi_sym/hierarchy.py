@@ -66,7 +66,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .derive import DERIVATIVE_FORMS, TaskTerms, derive
+from .derive import TaskTerms, check_derivative_form, derive
 from .errors import ConfigError, DerivationError, ModelError
 from .linalg import PseudoInverse, blended_projection
 from .params import ParameterSet
@@ -230,9 +230,7 @@ class Hierarchy:
             raise ConfigError(f"damping={damping!r} must be a finite number >= 0")
         if not (0 < rank_tol < 1):
             raise ConfigError(f"rank_tol={rank_tol!r} must be in (0, 1)")
-        if derivatives not in DERIVATIVE_FORMS:
-            raise ConfigError(f"derivatives={derivatives!r} must be one of {list(DERIVATIVE_FORMS)}")
-        self.derivatives = derivatives
+        self.derivatives = check_derivative_form(derivatives)
         self.metric = _check_metric(metric, system)
         levels = [_as_level(lv, i) for i, lv in enumerate(levels)]
         if not levels:

@@ -25,7 +25,7 @@ except ConfigError as exc:
     pytest.skip(f"{exc}", allow_module_level=True)
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-from panda_reference import PandaReachReference  # noqa: E402
+from panda_reference import panda_reach_reference  # noqa: E402
 
 pytestmark = pytest.mark.usefixtures("interpreted")  # tests/conftest.py: CasADi's interpreter
 
@@ -48,10 +48,7 @@ def test_reference_rollout_costs_equal_the_samplers(cost_timing):
     nominal = policy.nominal.copy()
     assert np.any(nominal[:H] != 0)
     policy.command(1, setup.dt, setup.x0, mem0)
-    full = pin.buildModelFromUrdf(str(panda_reach.robots_directory() / panda_reach.URDF))
-    model = pin.buildReducedModel(full, [full.getJointId(j) for j in panda_reach.FINGERS], pin.neutral(full))
-    spheres = [(link, c, r) for link, items in panda_reach.SPHERES.items() for c, r in items]
-    ref = PandaReachReference(model, setup, values, spheres, panda_reach.END_EFFECTOR)
+    ref = panda_reach_reference(setup, values)
     L = policy.L
     for j in range(ctrl.samples):
         eps = np.asarray(policy.noise_all[j // L, :H, : h.system.nu, j % L], dtype=float)

@@ -40,9 +40,9 @@ from ..errors import CompileError, ConfigError
 from . import cache
 
 DEFAULT_FLAGS = ("-O3", "-march=native", "-fno-math-errno", "-fno-trapping-math")
-# GCC's -O3 time grows faster than linearly with a function's size: the 9.8 MB of C of iLQR's
-# backward pass on panda-reach takes minutes and ~9 GB. Generated C above LARGE_SOURCE_BYTES
-# is built with -O1 instead (3x faster to compile; runtime within ~5 % on panda-reach's code).
+# GCC's -O3 time and memory grow faster than linearly with a function's size (iLQR's backward
+# pass on panda-reach is 9.8 MB of C). Generated C above LARGE_SOURCE_BYTES is built with -O1,
+# which compiles such code several times faster.
 LARGE_SOURCE_BYTES = 4_000_000
 LARGE_SOURCE_FLAGS = ("-O1", "-march=native", "-fno-math-errno", "-fno-trapping-math")
 AUTO_CHUNK_MIN = 1024  # samples per chunk chosen by BatchEvaluator(chunk=None): at least ...
