@@ -185,6 +185,37 @@ class ILQR(ExternalController):
         self.initial_noise = checks.non_negative(initial_noise, "initial_noise")
         self.compile = bool(compile)
 
+    def replace(self, **changes) -> ILQR:
+        """A new ILQR with the constructor arguments in ``changes`` and this one's for the rest.
+
+        ``running_cost`` and ``terminal_cost`` carry over without their residual parts, which carry
+        over as ``running_residual`` and ``terminal_residual``; e.g.
+        ``ilqr.replace(running_cost=None, running_residual=r)`` gives the same level with L = ½‖r‖².
+        """
+        current = {
+            "horizon": self.horizon,
+            "alpha": self.alpha,
+            "running_cost": self.running_cost_plain,
+            "terminal_cost": self.terminal_cost_plain,
+            "max_iterations": self.max_iterations,
+            "params": list(self.params),
+            "regularisation": self.regularisation,
+            "line_search": self.line_search,
+            "cost_tolerance": self.cost_tolerance,
+            "gradient_tolerance": self.gradient_tolerance,
+            "bounds": self.bounds,
+            "bounds_mode": self.bounds_mode,
+            "warm_start": self.warm_start,
+            "initial_noise": self.initial_noise,
+            "compile": self.compile,
+            "running_residual": self.running_residual if self.running_residual.numel() else None,
+            "terminal_residual": self.terminal_residual if self.terminal_residual.numel() else None,
+        }
+        unknown = sorted(set(changes) - set(current))
+        if unknown:
+            raise ConfigError(f"ILQR.replace got unknown argument(s) {unknown}; ILQR takes {sorted(current)}")
+        return ILQR(**{**current, **changes})
+
     def bind(self, hierarchy, level_index: int) -> ILQRPolicy:
         return ILQRPolicy(self, hierarchy, level_index)
 
