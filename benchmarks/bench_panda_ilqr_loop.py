@@ -43,7 +43,6 @@ def with_residual_costs(setup):
     """
     import casadi as ca
 
-    import nspi_sym as ns
     from nspi_sym.controllers.ilqr import ILQR
 
     h = setup.hierarchy
@@ -61,24 +60,7 @@ def with_residual_costs(setup):
     w = {name: ca.sqrt(2 * old.params[f"cost.{name}"].symbol) for name in names}
     r = ca.vertcat(w["weight"] * error, w["velocity_weight"] * speed, w["clearance_weight"] * intrusion)
     r_H = ca.vertcat(w["terminal_weight"] * error, w["terminal_velocity_weight"] * speed)
-    new = ILQR(
-        old.horizon,
-        old.alpha,
-        None,
-        None,
-        old.max_iterations,
-        list(old.params),
-        regularisation=old.regularisation,
-        line_search=old.line_search,
-        cost_tolerance=old.cost_tolerance,
-        gradient_tolerance=old.gradient_tolerance,
-        bounds=old.bounds,
-        bounds_mode=old.bounds_mode,
-        warm_start=old.warm_start,
-        initial_noise=old.initial_noise,
-        running_residual=r,
-        terminal_residual=r_H,
-    )
+    new = old.replace(running_cost=None, terminal_cost=None, running_residual=r, terminal_residual=r_H)
     check = ca.Function(
         "check",
         [x, h.p],
@@ -89,18 +71,7 @@ def with_residual_costs(setup):
         xs = setup.x0 + np.concatenate([0.3 * rng.standard_normal(nq), rng.standard_normal(nq)])
         dl, dphi, l = (float(z) for z in check(xs, h.params.vector()))
         assert abs(dl) <= 1e-9 * max(1.0, abs(l)) and abs(dphi) <= 1e-9 * max(1.0, abs(l)), (dl, dphi, l)
-    pairs = [(lv.task, new if i == k else lv.controller) for i, lv in enumerate(levels)]
-    hierarchy = ns.Hierarchy(
-        h.system,
-        pairs,
-        projector=h.projector,
-        damping=h.damping,
-        rank_tol=h.rank_tol,
-        name=h.name,
-        metric=h.metric,
-        derivatives=h.derivatives,
-    )
-    return hierarchy
+    return h.with_controllers({k: new})
 
 
 def run(values: dict, seed: int, residual: bool = False) -> dict:

@@ -420,6 +420,25 @@ class Hierarchy:
                 return e
         raise ConfigError(f"no level with task {name_or_index!r}; tasks are {[e.task.name for e in self.levels]}")
 
+    def with_controllers(self, controllers) -> Hierarchy:
+        """The same hierarchy (system, tasks, projector, damping, metric, ...) rebuilt with the
+        controllers of some levels replaced; ``controllers`` maps a level's task name or index to
+        its new controller, e.g. ``h.with_controllers({"goal": PD(2.0, 3.0)})``."""
+        new = {}
+        for key, controller in dict(controllers).items():
+            level = self.level(key)
+            new[next(k for k, e in enumerate(self.levels) if e is level)] = controller
+        return Hierarchy(
+            self.system,
+            [(e.task, new.get(k, e.controller)) for k, e in enumerate(self.levels)],
+            projector=self.projector,
+            damping=self.damping,
+            rank_tol=self.rank_tol,
+            name=self.name,
+            metric=self.metric,
+            derivatives=self.derivatives,
+        )
+
     @property
     def inputs(self) -> list[ca.SX]:
         """The symbolic inputs of every hierarchy function: x, mem, v, p."""

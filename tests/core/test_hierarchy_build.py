@@ -1,5 +1,5 @@
-"""Building a hierarchy: construction errors, one compiled call over a batch, and the singular
-points where a level's terms are undefined (dropped, stopped or warned about).
+"""Building a hierarchy: construction errors, one compiled call over a batch, rebuilding with new
+controllers, and the singular points where a level's terms are undefined (dropped, stopped or warned about).
 """
 
 from __future__ import annotations
@@ -81,6 +81,28 @@ def test_one_external_controller_instance_on_two_levels_is_refused():
         ns.Hierarchy(uni, [(tasks.position(uni), pi), (tasks.obstacle_distance(uni), pi)])
     shared_pd = ns.PD(1.0, 1.0)  # an inline controller holds no state: sharing it is fine
     ns.Hierarchy(uni, [(tasks.obstacle_distance(uni), shared_pd), (tasks.position(uni), shared_pd)])
+
+
+def test_with_controllers_rebuilds_with_the_levels_new_controllers():
+    """h.with_controllers({...}) equals the hierarchy built anew with those controllers."""
+    h = two_agents(projector="augmented", damping=0.01)
+    names = [e.task.name for e in h.levels]
+    new = {names[1]: ns.PD(2.0, 3.0), 2: ns.PD(0.5, 0.7)}
+    rebuilt = h.with_controllers(new)
+    assert (rebuilt.projector, rebuilt.damping, rebuilt.name) == ("augmented", 0.01, h.name)
+    assert [e.controller for e in rebuilt.levels] == [h.levels[0].controller, new[names[1]], new[2]]
+    expected = ns.Hierarchy(
+        h.system,
+        [(e.task, c) for e, c in zip(h.levels, [e.controller for e in rebuilt.levels])],
+        projector="augmented",
+        damping=0.01,
+    )
+    for x in active_states("two", n=3, seed=5):
+        u = [np.asarray(g.control_function()(x, [], [], g.parameter_vector())[0]) for g in (rebuilt, expected, h)]
+        np.testing.assert_array_equal(u[0], u[1])
+        assert not np.allclose(u[0], u[2])
+    with pytest.raises(ConfigError, match="no level with task 'nope'"):
+        h.with_controllers({"nope": ns.PD(1.0)})
 
 
 # ----------------------------------------------------------------------------- singular points
