@@ -428,16 +428,9 @@ class Hierarchy:
         for key, controller in dict(controllers).items():
             level = self.level(key)
             new[next(k for k, e in enumerate(self.levels) if e is level)] = controller
-        return Hierarchy(
-            self.system,
-            [(e.task, new.get(k, e.controller)) for k, e in enumerate(self.levels)],
-            projector=self.projector,
-            damping=self.damping,
-            rank_tol=self.rank_tol,
-            name=self.name,
-            metric=self.metric,
-            derivatives=self.derivatives,
-        )
+        options = ("projector", "damping", "rank_tol", "name", "metric", "derivatives")
+        levels = [(e.task, new.get(k, e.controller)) for k, e in enumerate(self.levels)]
+        return Hierarchy(self.system, levels, **{name: getattr(self, name) for name in options})
 
     @property
     def inputs(self) -> list[ca.SX]:

@@ -90,6 +90,7 @@ def test_with_controllers_rebuilds_with_the_levels_new_controllers():
     new = {names[1]: ns.PD(2.0, 3.0), 2: ns.PD(0.5, 0.7)}
     rebuilt = h.with_controllers(new)
     assert (rebuilt.projector, rebuilt.damping, rebuilt.name) == ("augmented", 0.01, h.name)
+    assert (rebuilt.rank_tol, rebuilt.derivatives, rebuilt.metric) == (h.rank_tol, h.derivatives, h.metric)
     assert [e.controller for e in rebuilt.levels] == [h.levels[0].controller, new[names[1]], new[2]]
     expected = ns.Hierarchy(
         h.system,
