@@ -4,10 +4,15 @@ Rendered with Matplotlib (Agg canvas, no display; the static scene is drawn once
 the moving artists per frame) and written as a GIF with Pillow. Long runs are subsampled to at most
 ``max_frames`` frames; the GIF plays in real time at ``fps`` frames per second unless that would
 need more frames than allowed, in which case it plays faster (the title shows the time).
+
+With plant options (``plant``, ``plant.*``) the trial is run again on that plant, with the
+campaign's other values and the trial's seed, and the animation draws the plant's true state
+(a MuJoCo run: MuJoCo's trajectory, not the design model's prediction).
 """
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -17,8 +22,9 @@ from ..errors import ConfigError
 from . import plots, robot_plots
 from .gif import write_gif
 from .record import FileList
+from .spec import trial_seed
 from .storage import TrialStore, load_campaign
-from .trial import build_setup, is_failed
+from .trial import build_setup, is_failed, simulate_setup, trial_arrays
 
 
 def _heading_indices(setup) -> list[int | None]:
@@ -122,12 +128,28 @@ def animate_trial(setup, arrays: dict, path, title: str = "", fps: int = 20, max
     return write_gif(render, frames, path, fps)
 
 
-def animate_campaign(
-    root, trial: int, controller: str | None = None, out=None, fps: int = 20, max_frames: int = 150
-) -> Path:
-    """GIF of trial ``trial`` of ``controller`` (default: the campaign's first) in campaign ``root``."""
-    root = Path(root)
-    spec, _ = load_campaign(root)
+LOOP_OPTIONS = ("plant", "controller.delay_compensation")  # besides plant.<name>
+
+
+def plant_options(values: dict | None) -> dict:
+    """``values`` checked to be options of the loop only (``plant``, ``plant.<name>``,
+    ``controller.delay_compensation``), or a clear error."""
+    values = dict(values or {})
+    other = sorted(k for k in values if k not in LOOP_OPTIONS and not k.startswith("plant."))
+    if other:
+        raise ConfigError(
+            f"nspi animate re-runs a stored trial on another plant and takes only plant options (--plant, --set "
+            f"plant.NAME=VALUE, --set controller.delay_compensation=True), not {other}: they change the "
+            f"controller's problem; run a campaign with them instead"
+        )
+    return values
+
+
+def trial_on_plant(root, spec, trial: int, controller: str | None = None, plant: dict | None = None):
+    """(setup, arrays, controller) of trial ``trial`` of ``controller`` (default: the campaign's
+    first) in campaign ``root`` (its ``spec``): the stored arrays, or, with ``plant`` options, the
+    trial run again on that plant (the campaign's other values, the trial's seed)."""
+    plant = plant_options(plant)
     if controller is None:
         controller = spec.controllers[0]
     elif controller not in spec.controllers:
@@ -136,15 +158,41 @@ def animate_campaign(
         raise ConfigError(
             f"--trial {trial!r} must be an integer from 0 to {spec.trials - 1} (the campaign has {spec.trials})"
         )
-    arrays = TrialStore(root).load(spec, controller, trial)
-    if is_failed(arrays):
+    if not plant:
+        arrays = TrialStore(root).load(spec, controller, trial)
+        if is_failed(arrays):
+            raise ConfigError(
+                f"trial {trial} of {controller!r} diverged ({arrays['error']}); it has no trajectory to animate"
+            )
+        return build_setup(spec.scenario, "pd", spec.overrides), arrays, controller
+    setup = build_setup(spec.scenario, controller, {**spec.overrides, **plant})
+    try:
+        result = simulate_setup(setup, controller, trial_seed(spec.seed, trial))
+    except FloatingPointError as exc:
         raise ConfigError(
-            f"trial {trial} of {controller!r} diverged ({arrays['error']}); it has no trajectory to animate"
-        )
-    setup = build_setup(spec.scenario, "pd", spec.overrides)
-    path = Path(out) if out else root / "animations" / f"{controller}-trial-{trial:05d}.gif"
+            f"trial {trial} of {controller!r} diverged on the plant {plant} ({exc}); it has no trajectory to animate"
+        ) from None
+    return setup, trial_arrays(setup, result), controller
+
+
+def plant_tag(plant: dict) -> str:
+    """A file-name tag of plant options: ``{"plant": "mujoco", "plant.delay": 1}`` -> ``mujoco_delay=1``."""
+    parts = [str(v) if k == "plant" else f"{k.split('.', 1)[-1]}={v}" for k, v in sorted(plant.items())]
+    return re.sub(r"[^A-Za-z0-9._=+-]", "-", "_".join(parts))
+
+
+def animate_campaign(
+    root, trial: int, controller: str | None = None, out=None, fps: int = 20, max_frames: int = 150, plant=None
+) -> Path:
+    """GIF of trial ``trial`` of ``controller`` (default: the campaign's first) in campaign ``root``;
+    with ``plant`` options the trial is run again on that plant (:func:`trial_on_plant`)."""
+    root = Path(root)
+    spec, _ = load_campaign(root)
+    setup, arrays, controller = trial_on_plant(root, spec, trial, controller, plant)
+    name, title = f"{controller}-trial-{trial:05d}", f"{spec.scenario}, {controller}, trial {trial}"
+    if plant:
+        name, title = f"{name}-{plant_tag(plant)}", f"{title}, {plant_tag(plant)}"
+    path = Path(out) if out else root / "animations" / f"{name}.gif"
     if not out:
         FileList(root).add(path)  # the campaign's own file: --force may delete it
-    return animate_trial(
-        setup, arrays, path, title=f"{spec.scenario}, {controller}, trial {trial}", fps=fps, max_frames=max_frames
-    )
+    return animate_trial(setup, arrays, path, title=title, fps=fps, max_frames=max_frames)
