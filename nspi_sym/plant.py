@@ -193,7 +193,27 @@ def _state_indices(system: ControlAffineSystem, key: str) -> list[int]:
     )
 
 
-class Disturbed:
+class Wrapped:
+    """A plant in a loop that changes what passes between it and the controller: the wrapped
+    ``plant``'s ``system``, true ``state`` and ``info``, closed with it."""
+
+    def __init__(self, plant: Plant):
+        self.plant = plant
+        self.system = plant.system
+
+    @property
+    def state(self) -> np.ndarray:
+        return self.plant.state
+
+    @property
+    def info(self) -> dict[str, Any]:
+        return self.plant.info
+
+    def close(self) -> None:
+        self.plant.close()
+
+
+class Disturbed(Wrapped):
     """A plant seen through an imperfect loop: measurement noise, a delay, actuator saturation.
 
     * ``noise``: the measurement is y = x + s ⊙ n, n ~ N(0, I) drawn from ``seed`` (s: see
@@ -210,22 +230,13 @@ class Disturbed:
     """
 
     def __init__(self, plant: Plant, *, noise=None, delay: int = 0, saturation=None, seed=0):
-        self.plant = plant
-        self.system = plant.system
+        super().__init__(plant)
         self.std = noise_vector(self.system, noise)
         self.delay = checks.integer(delay, "delay", minimum=0, hint=" (whole control periods)")
         self.saturation = None if saturation is None else _saturation(self.system, saturation)
         self.seed = seed
         self._queue: list[np.ndarray] = []
         self._rng = np.random.default_rng(seed)
-
-    @property
-    def state(self) -> np.ndarray:
-        return self.plant.state
-
-    @property
-    def info(self) -> dict[str, Any]:
-        return self.plant.info
 
     def _measure(self, x: np.ndarray) -> np.ndarray:
         if not self.std.any():
@@ -245,9 +256,6 @@ class Disturbed:
         x = self.plant.step(applied, dt)
         return self._measure(x)
 
-    def close(self) -> None:
-        self.plant.close()
-
     def identity(self) -> dict[str, Any]:
         return {
             **self.plant.identity(),
@@ -255,6 +263,72 @@ class Disturbed:
             "delay_steps": self.delay,
             "saturation": None if self.saturation is None else [s.tolist() for s in self.saturation],
         }
+
+
+class Predicted(Wrapped):
+    """A delayed loop with the delay compensated: the controller is handed the design model's
+    prediction of the state at the time its next input will act (a Smith predictor).
+
+    With k control periods between measurement and actuation (``Disturbed(..., delay=k)``, or
+    a robot's own latency), the input computed at t_i acts over [t_{i+k}, t_{i+k+1}). The
+    inputs u_{i−k}, …, u_{i−1} that act before it are already sent; ``Predicted`` keeps them
+    and returns, instead of the measurement y_i,
+
+        x̂_{i+k} = F(… F(F(y_i, u_{i−k}), u_{i−k+1}) …, u_{i−1}),
+
+    F the design model's step over Δt (``model``: a :class:`DesignPlant` of the plant's system
+    by default, ``method`` its integrator), so the controller plans from the state its input
+    will meet. Before the first k commands the actuator holds zero, as :class:`Disturbed`'s
+    does, so the prediction at reset rolls y_0 through k zero inputs. On the design model with
+    the same integrator the prediction is exact and the loop is the undelayed one started at
+    x_k, shifted by k periods; off it, the prediction error of k periods is what the
+    controller cannot see.
+
+    ``plant``: the delayed plant; ``delay``: k ≥ 0 control periods; ``dt``: the control period
+    (s), which every ``step(u, dt)`` must use; ``state``/``info``: the plant's.
+    """
+
+    def __init__(self, plant: Plant, delay: int, dt: float, *, model: Plant | None = None, method: str = "euler"):
+        super().__init__(plant)
+        self.delay = checks.integer(delay, "delay", minimum=0, hint=" (whole control periods to predict over)")
+        self.dt = checks.positive(dt, "dt")
+        self.model = DesignPlant(self.system, method) if model is None else model
+        if (self.model.system.nx, self.model.system.nu) != (self.system.nx, self.system.nu):
+            raise ConfigError(
+                f"Predicted: the model's system {self.model.system.name!r} ({self.model.system.nx} states, "
+                f"{self.model.system.nu} inputs) does not match the plant's {self.system.name!r} ({self.system.nx} "
+                f"states, {self.system.nu} inputs); give a model of the same system"
+            )
+        self._sent: list[np.ndarray] = []
+
+    def _predict(self, y: np.ndarray) -> np.ndarray:
+        if not self.delay or not np.isfinite(y).all():
+            return y  # nothing to predict over; a non-finite state is the loop's to report
+        self.model.reset(y)
+        for u in self._sent:
+            x = self.model.step(u, self.dt)
+        if not np.isfinite(x).all():
+            raise FloatingPointError(
+                f"the state predicted over the delay of {self.delay} period(s) became non-finite: {x.tolist()} "
+                f"(from the measurement {y.tolist()})"
+            )
+        return x
+
+    def reset(self, x0) -> np.ndarray:
+        self._sent = [np.zeros(self.system.nu) for _ in range(self.delay)]
+        return self._predict(self.plant.reset(x0))
+
+    def step(self, u, dt: float) -> np.ndarray:
+        if dt != self.dt:
+            raise ConfigError(f"Predicted steps with the control period dt={self.dt} it predicts over, not {dt}")
+        u = check_input(self.system, u, finite=False)
+        y = self.plant.step(u, dt)
+        if self.delay:
+            self._sent = [*self._sent[1:], u]
+        return self._predict(y)
+
+    def identity(self) -> dict[str, Any]:
+        return {**self.plant.identity(), "predicted_steps": self.delay, "predictor": self.model.identity()}
 
 
 def _saturation(system: ControlAffineSystem, value) -> tuple[np.ndarray, np.ndarray]:

@@ -8,6 +8,9 @@ measurement noise can be set; every scenario has ``plant``, ``plant.delay``,
 disturbance a trial runs :func:`nspi_sym.simulate`'s own closed loop, the numbers of every
 earlier release; otherwise the plant is wrapped in :class:`~nspi_sym.plant.Disturbed`, its noise
 seeded from the trial's seed (a stream of its own, independent of the controllers').
+``controller.delay_compensation`` puts the controller's predictor over ``plant.delay`` periods
+in the loop (:class:`~nspi_sym.plant.Predicted`): the controller then acts on the design
+model's prediction of the state its input will meet.
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ConfigError
-from ..plant import DesignPlant, Disturbed, Plant
+from ..plant import DesignPlant, Disturbed, Plant, Predicted
 
 PLANT_STREAM = 0x706C616E74  # "plant": the noise stream's key next to the trial seed
 
@@ -49,7 +52,10 @@ def trial_plant(setup, seed: int | None) -> Plant | None:
     if not extra:
         return base
     stream = np.random.SeedSequence([0 if seed is None else int(seed), PLANT_STREAM])
-    return Disturbed(base, seed=stream, **extra)
+    plant: Plant = Disturbed(base, seed=stream, **extra)
+    if (setup.values or {}).get("controller.delay_compensation") and extra.get("delay"):
+        plant = Predicted(plant, extra["delay"], setup.dt, method=setup.method)
+    return plant
 
 
 def describe_plant(setup) -> dict:
