@@ -70,7 +70,7 @@ from .derive import TaskTerms, check_derivative_form, derive
 from .errors import ConfigError, DerivationError, ModelError
 from .linalg import PseudoInverse, blended_projection
 from .params import ParameterSet
-from .system import ControlAffineSystem
+from .system import ControlAffineSystem, size_of
 from .task import Task, stack
 
 
@@ -400,13 +400,8 @@ class Hierarchy:
         return u
 
     # ------------------------------------------------------------------ sizes
-    @property
-    def n_mem(self) -> int:
-        return int(self.mem.numel())
-
-    @property
-    def n_v(self) -> int:
-        return int(self.v.numel())
+    n_mem = size_of("mem")
+    n_v = size_of("v")
 
     @property
     def external_levels(self) -> list[LevelTerms]:

@@ -27,6 +27,11 @@ class Agent:
     input: slice
 
 
+def size_of(name: str) -> property:
+    """A read-only property: the number of entries of the SX attribute ``name``, an int."""
+    return property(lambda self: int(getattr(self, name).numel()), doc=f"Number of entries of ``{name}``.")
+
+
 def _as_sx(value, what: str) -> ca.SX:
     if isinstance(value, ca.MX):
         raise ModelError(f"{what} is an MX expression; declare the system with casadi.SX symbols")
@@ -151,17 +156,9 @@ class ControlAffineSystem:
         self.agents = list(agents) if agents else [Agent(name, slice(0, nx), slice(0, nu))]
 
     # ------------------------------------------------------------------ sizes
-    @property
-    def nx(self) -> int:
-        return int(self.x.numel())
-
-    @property
-    def nu(self) -> int:
-        return int(self.u.numel())
-
-    @property
-    def nq(self) -> int:
-        return int(self.q.numel())
+    nx = size_of("x")
+    nu = size_of("u")
+    nq = size_of("q")
 
     # ------------------------------------------------------------------ access
     @property

@@ -32,7 +32,7 @@ import casadi as ca
 import numpy as np
 
 from nspi_sym.errors import ModelError
-from nspi_sym.system import ControlAffineSystem
+from nspi_sym.system import ControlAffineSystem, size_of
 
 from . import dynamics
 from .kinematics import world_placements
@@ -128,13 +128,8 @@ class FloatingBaseRobot(Robot):
         self._base_nu, self._base_omega = vb[0:3], vb[3:6]
 
     # ------------------------------------------------------------------ coordinates
-    @property
-    def nv(self) -> int:
-        return int(self.v.numel())
-
-    @property
-    def n_joints(self) -> int:
-        return int(self.q_joints.numel())
+    nv = size_of("v")
+    n_joints = size_of("q_joints")
 
     @property
     def coordinate_names(self) -> list[str]:
@@ -193,25 +188,10 @@ class FloatingBaseRobot(Robot):
             self._frames = world_placements(self.description, coords, root=(self._base_R, self._base_p))
         return self._frames
 
-    def _velocities(self) -> dict:
-        """World angular velocity and origin velocity of every link frame, from the moving base."""
-        if "vel" not in self._cache:
-            frames = self._placements()
-            speeds = {j.name: vj for j, vj in zip(self._movable, self._v_full)}
-            R = self._base_R
-            out = {self.description.root: (ca.mtimes(R, self._base_omega), ca.mtimes(R, self._base_nu))}
-            for joint in self.description.joints:
-                w, pd = out[joint.parent]
-                pd = pd + ca.cross(w, frames[joint.child][1] - frames[joint.parent][1])
-                if joint.movable:
-                    a = ca.mtimes(frames[joint.child][0], ca.SX(joint.axis.reshape(3, 1))) * speeds[joint.name]
-                    if joint.type == "prismatic":
-                        pd = pd + a
-                    else:
-                        w = w + a
-                out[joint.child] = (w, pd)
-            self._cache["vel"] = out
-        return self._cache["vel"]
+    def _root_velocity(self) -> tuple[ca.SX, ca.SX]:
+        """(R ω, R ν): the moving base's angular and origin velocity in world axes."""
+        R = self._base_R
+        return ca.mtimes(R, self._base_omega), ca.mtimes(R, self._base_nu)
 
     def _base_columns(self, point: ca.SX) -> ca.SX:
         """6 × 6: (ṗ; ω) in world axes of a point fixed to the base, per unit base rate (ν, ω)."""

@@ -33,7 +33,7 @@ import numpy as np
 
 from nspi_sym.errors import ModelError
 from nspi_sym.params import Parameter, ParameterSet
-from nspi_sym.system import ControlAffineSystem
+from nspi_sym.system import ControlAffineSystem, size_of
 
 from . import dynamics
 from .com import center_of_mass_terms
@@ -179,9 +179,7 @@ class Robot:
         return cls(description, gravity=gravity, mimic=mimic)
 
     # ------------------------------------------------------------------ joints
-    @property
-    def nq(self) -> int:
-        return int(self.q.numel())
+    nq = size_of("q")
 
     @property
     def nv(self) -> int:
@@ -277,12 +275,17 @@ class Robot:
             self._cache[key] = J if self.mimic == "independent" else ca.mtimes(J, ca.SX(self._S))
         return self._cache[key]
 
+    def _root_velocity(self) -> tuple[ca.SX, ca.SX]:
+        """(ω, ṗ) of the root link frame in world axes: at rest for a fixed base."""
+        return ca.SX.zeros(3, 1), ca.SX.zeros(3, 1)
+
     def _velocities(self) -> dict:
-        """World angular velocity ω and origin velocity ṗ of every link frame (tree recursion)."""
+        """World angular velocity ω and origin velocity ṗ of every link frame (tree recursion from
+        :meth:`_root_velocity`)."""
         if "vel" not in self._cache:
             frames = self._placements()
             speeds = {j.name: vj for j, vj in zip(self._movable, self._v_full)}
-            out = {self.description.root: (ca.SX.zeros(3, 1), ca.SX.zeros(3, 1))}
+            out = {self.description.root: self._root_velocity()}
             for joint in self.description.joints:
                 w, pd = out[joint.parent]
                 pd = pd + ca.cross(w, frames[joint.child][1] - frames[joint.parent][1])
