@@ -19,6 +19,7 @@ from .errors import ConfigError
 __all__ = [
     "choice",
     "finite_number",
+    "in_range",
     "integer",
     "is_integer",
     "is_number",
@@ -68,11 +69,44 @@ def non_negative(value, name: str, *, owner: str = "", hint: str = "") -> float:
     return float(value)
 
 
-def integer(value, name: str, minimum: int = 1, *, owner: str = "", hint: str = "") -> int:
-    """``value`` as an int >= ``minimum``."""
-    if not is_integer(value) or value < minimum:
-        raise ConfigError(f"{owner}{name}={_shown(value)!r} must be an integer >= {minimum}{hint}")
+def integer(
+    value,
+    name: str,
+    minimum: int = 1,
+    *,
+    maximum: int | None = None,
+    odd: bool = False,
+    owner: str = "",
+    hint: str = "",
+) -> int:
+    """``value`` as an int >= ``minimum`` (and <= ``maximum`` if given; odd if ``odd``)."""
+    if (
+        not is_integer(value)
+        or value < minimum
+        or (maximum is not None and value > maximum)
+        or (odd and value % 2 == 0)
+    ):
+        below = "" if maximum is None else f" and <= {maximum}"
+        raise ConfigError(
+            f"{owner}{name}={_shown(value)!r} must be an {'odd ' if odd else ''}integer >= {minimum}{below}{hint}"
+        )
     return int(value)
+
+
+def in_range(
+    value, name: str, lower, upper, *, integer: bool = False, upper_name: str = "", owner: str = "", hint: str = ""
+):
+    """``value`` in the half-open interval [lower, upper): a float, or an int with ``integer``.
+
+    ``upper_name`` names a bound that is another argument (``"window"``): the message then
+    reads "in [0, window) = [0, 9)".
+    """
+    ok = is_integer(value) if integer else is_number(value)
+    if not (ok and lower <= value < upper):
+        span = f"[{lower}, {upper})" if not upper_name else f"[{lower}, {upper_name}) = [{lower}, {upper})"
+        kind = "an integer" if integer else "a number"
+        raise ConfigError(f"{owner}{name}={_shown(value)!r} must be {kind} in {span}{hint}")
+    return int(value) if integer else float(value)
 
 
 def optional_integer(

@@ -23,7 +23,7 @@ from collections import deque
 import numpy as np
 from scipy.signal import savgol_filter
 
-from ..errors import ConfigError
+from .. import checks
 
 KINDS = ("savgol", "lowpass")
 
@@ -32,18 +32,11 @@ class Smoothing:
     """How to smooth the applied sequence (see the module docstring)."""
 
     def __init__(self, kind: str = "savgol", window: int = 9, order: int = 2, beta: float = 0.8):
-        if kind not in KINDS:
-            raise ConfigError(f"smoothing kind={kind!r} must be one of {list(KINDS)}")
-        if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 3 or window % 2 == 0:
-            raise ConfigError(f"smoothing window={window!r} must be an odd integer >= 3 (steps)")
-        if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or not 0 <= order < window:
-            raise ConfigError(f"smoothing order={order!r} must be an integer in [0, window) = [0, {window})")
-        if not (isinstance(beta, (int, float)) and 0 <= beta < 1):
-            raise ConfigError(f"smoothing beta={beta!r} must be a number in [0, 1)")
-        self.kind = kind
-        self.window = int(window)
-        self.order = int(order)
-        self.beta = float(beta)
+        who = "smoothing "
+        self.kind = checks.choice(kind, "kind", KINDS, owner=who)
+        self.window = checks.integer(window, "window", 3, odd=True, owner=who, hint=" (steps)")
+        self.order = checks.in_range(order, "order", 0, self.window, integer=True, upper_name="window", owner=who)
+        self.beta = checks.in_range(beta, "beta", 0, 1, owner=who)
 
     def __repr__(self) -> str:
         if self.kind == "savgol":

@@ -28,12 +28,32 @@ def test_integers_and_choices():
     for bad in (0, True, 2.0, "3"):
         with pytest.raises(ConfigError, match=r"n=.* must be an integer >= 1"):
             checks.integer(bad, "n")
+    assert checks.integer(7, "window", 3, odd=True) == 7
+    with pytest.raises(ConfigError, match=r"^window=8 must be an odd integer >= 3 \(steps\)$"):
+        checks.integer(8, "window", 3, odd=True, hint=" (steps)")
+    assert checks.integer(2**64 - 1, "seed", 0, maximum=2**64 - 1) == 2**64 - 1
+    with pytest.raises(
+        ConfigError, match=r"^seed=18446744073709551616 must be an integer >= 0 and <= 18446744073709551615$"
+    ):
+        checks.integer(2**64, "seed", 0, maximum=2**64 - 1)
     assert checks.optional_integer(None, "threads", none="all cores") is None
     with pytest.raises(ConfigError, match=r"threads=0 must be None \(all cores\) or an integer >= 1"):
         checks.optional_integer(0, "threads", none="all cores")
     assert checks.choice("end", "cost_timing", ("start", "end")) == "end"
     with pytest.raises(ConfigError, match=r"cost_timing='middle' must be one of \['start', 'end'\]"):
         checks.choice("middle", "cost_timing", ("start", "end"))
+
+
+def test_ranges():
+    assert checks.in_range(0, "beta", 0, 1) == 0.0 and isinstance(checks.in_range(0, "beta", 0, 1), float)
+    assert checks.in_range(np.int64(4), "order", 0, 5, integer=True) == 4
+    for bad in (1.0, -0.1, float("nan"), True, "0.5"):
+        with pytest.raises(ConfigError, match=r"beta=.* must be a number in \[0, 1\)"):
+            checks.in_range(bad, "beta", 0, 1)
+    with pytest.raises(ConfigError, match=r"^order=5 must be an integer in \[0, window\) = \[0, 5\)$"):
+        checks.in_range(5, "order", 0, 5, integer=True, upper_name="window")
+    with pytest.raises(ConfigError, match=r"order=1\.0 must be an integer"):
+        checks.in_range(1.0, "order", 0, 5, integer=True)
 
 
 def test_vectors():
