@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import checks
 from .codegen.compile import BufferedCall, cache_dir, compile_function
 from .controller import Controller, check_input_limits, check_seed, number, parameter_values
 from .derive import SingularTermsWarning
@@ -83,6 +84,27 @@ class RunPlan:
     seconds: float  # rough estimate of the run's wall time on this machine
 
 
+def check_steps(T, dt, method: str = "euler") -> tuple[float, float, int]:
+    """``(T, dt, N)`` of a run of N steps of ``dt`` over ``T`` (s) by ``method``, checked: T and dt
+    finite numbers > 0, dt <= T, T a whole number N of steps (to 1e-9 relative), N <= ``MAX_STEPS``;
+    else a :class:`ConfigError` naming the value and the fix."""
+    if method not in ("euler", "rk4"):
+        raise ConfigError(f"method={method!r} must be 'euler' or 'rk4'")
+    T = checks.positive(number(T, "T"), "T", hint=" (s)")
+    dt = checks.positive(number(dt, "dt"), "dt", hint=" (s)")
+    if dt > T:
+        raise ConfigError(f"dt={dt} is larger than T={T}; choose dt <= T")
+    steps = T / dt
+    if steps > MAX_STEPS:
+        raise ConfigError(
+            f"T={T:g} s with dt={dt:g} s is {steps:.3g} steps, more than {MAX_STEPS:.0e}; shorten T or enlarge dt"
+        )
+    n_steps = int(round(steps))
+    if abs(n_steps * dt - T) > 1e-9 * T:
+        raise ConfigError(f"T={T!r} is not a whole number of steps dt={dt!r} ({steps:.4g} steps); choose T = N·dt")
+    return T, dt, n_steps
+
+
 def check_run(
     hierarchy: Hierarchy,
     x0,
@@ -103,23 +125,7 @@ def check_run(
     h = hierarchy
     if not isinstance(h, Hierarchy):
         raise ConfigError(f"simulate() needs a Hierarchy, got {type(h).__name__}")
-    if method not in ("euler", "rk4"):
-        raise ConfigError(f"method={method!r} must be 'euler' or 'rk4'")
-    T, dt = number(T, "T"), number(dt, "dt")
-    if not (np.isfinite(T) and T > 0):
-        raise ConfigError(f"T={T!r} must be a finite number > 0 (s)")
-    if not (np.isfinite(dt) and dt > 0):
-        raise ConfigError(f"dt={dt!r} must be a finite number > 0 (s)")
-    if dt > T:
-        raise ConfigError(f"dt={dt} is larger than T={T}; choose dt <= T")
-    steps = T / dt
-    if steps > MAX_STEPS:
-        raise ConfigError(
-            f"T={T:g} s with dt={dt:g} s is {steps:.3g} steps, more than {MAX_STEPS:.0e}; shorten T or enlarge dt"
-        )
-    n_steps = int(round(steps))
-    if abs(n_steps * dt - T) > 1e-9 * T:
-        raise ConfigError(f"T={T!r} is not a whole number of steps dt={dt!r} ({steps:.4g} steps); choose T = N·dt")
+    T, dt, n_steps = check_steps(T, dt, method)
     seed = check_seed(seed)
     x = h.system.check_state(x0, "x0")
     lo, hi = check_input_limits(input_limits, h.system)

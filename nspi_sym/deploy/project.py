@@ -34,8 +34,11 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from .. import checks
+from ..controller import parameter_values
 from ..errors import ConfigError
 from ..hierarchy import Hierarchy
+from ..simulate import check_steps
 from .functions import generate_c, hierarchy_functions, work_sizes
 
 _CORE_TEMPLATES = ("nspi_controller.h", "nspi_controller.c", "nspi_level.h", "main.c")
@@ -94,25 +97,10 @@ def check_design(hierarchy, *, x0, T, dt, params=None, seed=0, method="euler", a
     written is the hierarchy's (:mod:`.levels`)."""
     if not isinstance(hierarchy, Hierarchy):
         raise ConfigError(f"export() needs a Hierarchy, got {type(hierarchy).__name__}")
-    if method not in ("euler", "rk4"):
-        raise ConfigError(f"method={method!r} must be 'euler' or 'rk4'")
-    T, dt = _seconds(T, "T"), _seconds(dt, "dt")
-    if not (np.isfinite(dt) and dt > 0):
-        raise ConfigError(f"dt={dt!r} must be a finite number > 0 (s)")
-    if not (np.isfinite(T) and T >= dt):
-        raise ConfigError(f"T={T!r} must be a finite number >= dt = {dt} (s)")
-    n_steps = round(T / dt)
-    if abs(n_steps * dt - T) > 1e-9 * T:
-        raise ConfigError(f"T={T!r} is not a whole number of steps dt={dt!r}; choose T = N·dt")
+    T, dt, n_steps = check_steps(T, dt, method)
     x = hierarchy.system.check_state(x0, "x0")
-    values = dict(params or {})
-    for e in hierarchy.levels:  # as simulate: the finite-difference step defaults to Δt
-        name = f"{e.task.name}.fd_dt"
-        if name in hierarchy.params and name not in values:
-            values[name] = dt
-    p = hierarchy.parameter_vector(values)
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < 2**64:
-        raise ConfigError(f"seed={seed!r} must be an integer in [0, 2⁶⁴)")
+    p = parameter_values(hierarchy, params, dt)
+    seed = checks.integer(seed, "seed", 0, maximum=2**64 - 1, hint=" (the exported controller's uint64 seed)")
     aliases = dict(aliases or {})
     for alias, target in aliases.items():
         if target not in hierarchy.params:
@@ -133,13 +121,7 @@ def check_design(hierarchy, *, x0, T, dt, params=None, seed=0, method="euler", a
         if math.isnan(lower) or math.isnan(upper) or lower > upper:
             raise ConfigError(f"bounds[{name!r}] = {bound!r}: need lower <= upper (±inf for none)")
         checked[target] = (lower, upper, strict)
-    return Design(hierarchy, x, T, dt, p, method, int(seed), n_steps, aliases, checked)
-
-
-def _seconds(value, what: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
-        raise ConfigError(f"{what}={value!r} must be a number (s)")
-    return float(value)
+    return Design(hierarchy, x, T, dt, p, method, seed, n_steps, aliases, checked)
 
 
 def model_files(d: Design, level: LevelCode, sizes: dict[str, int]) -> tuple[str, str]:
