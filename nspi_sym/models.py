@@ -48,24 +48,29 @@ def kinematic_unicycle(name: str = "kinematic_unicycle") -> ControlAffineSystem:
     )
 
 
+def _second_order(n, what: str, symbols: tuple[str, str, str], first: int, groups, name: str) -> ControlAffineSystem:
+    """n coordinates driven by their accelerations: x = [q; q̇], u = q̈, f = [q̇; 0], G = [0; I], q = q.
+
+    ``what`` names ``n`` in the error; ``symbols`` formats the names of q, q̇ and q̈ from the index
+    (counted from ``first``); ``groups`` names the groups of q and of q̇.
+    """
+    if not isinstance(n, int) or n < 1:
+        raise ModelError(f"{what}={n!r} must be a positive integer")
+    q, dq, ddq = (ca.vertcat(*(ca.SX.sym(fmt.format(i + first)) for i in range(n))) for fmt in symbols)
+    return ControlAffineSystem(
+        x=ca.vertcat(q, dq),
+        u=ddq,
+        f=ca.vertcat(dq, ca.SX.zeros(n, 1)),
+        G=ca.vertcat(ca.SX.zeros(n, n), ca.SX.eye(n)),
+        q=q,
+        name=name,
+        groups={groups[0]: list(range(n)), groups[1]: list(range(n, 2 * n))},
+    )
+
+
 def double_integrator(name: str = "double_integrator", dim: int = 2) -> ControlAffineSystem:
     """Point mass in ``dim`` dimensions: x = [p; v], u = a; ṗ = v, v̇ = a. q = p."""
-    if not isinstance(dim, int) or dim < 1:
-        raise ModelError(f"dim={dim!r} must be a positive integer")
-    p = ca.vertcat(*(ca.SX.sym(f"p{i}") for i in range(dim)))
-    v = ca.vertcat(*(ca.SX.sym(f"v{i}") for i in range(dim)))
-    a = ca.vertcat(*(ca.SX.sym(f"a{i}") for i in range(dim)))
-    f = ca.vertcat(v, ca.SX.zeros(dim, 1))
-    G = ca.vertcat(ca.SX.zeros(dim, dim), ca.SX.eye(dim))
-    return ControlAffineSystem(
-        x=ca.vertcat(p, v),
-        u=a,
-        f=f,
-        G=G,
-        q=p,
-        name=name,
-        groups={"position": list(range(dim)), "velocity": list(range(dim, 2 * dim))},
-    )
+    return _second_order(dim, "dim", ("p{}", "v{}", "a{}"), 0, ("position", "velocity"), name)
 
 
 def planar_arm(n_links: int = 3, lengths=None, name: str = "planar_arm") -> ControlAffineSystem:
@@ -74,22 +79,7 @@ def planar_arm(n_links: int = 3, lengths=None, name: str = "planar_arm") -> Cont
     ``lengths`` (m, default 1 each) are fixed link lengths used by the arm's task maps
     (:mod:`nspi_sym.tasks.arm`). q = θ. Groups: joints, joint_rates.
     """
-    if not isinstance(n_links, int) or n_links < 1:
-        raise ModelError(f"n_links={n_links!r} must be a positive integer")
-    th = ca.vertcat(*(ca.SX.sym(f"q{i + 1}") for i in range(n_links)))
-    dth = ca.vertcat(*(ca.SX.sym(f"dq{i + 1}") for i in range(n_links)))
-    acc = ca.vertcat(*(ca.SX.sym(f"ddq{i + 1}") for i in range(n_links)))
-    f = ca.vertcat(dth, ca.SX.zeros(n_links, 1))
-    G = ca.vertcat(ca.SX.zeros(n_links, n_links), ca.SX.eye(n_links))
-    system = ControlAffineSystem(
-        x=ca.vertcat(th, dth),
-        u=acc,
-        f=f,
-        G=G,
-        q=th,
-        name=name,
-        groups={"joints": list(range(n_links)), "joint_rates": list(range(n_links, 2 * n_links))},
-    )
+    system = _second_order(n_links, "n_links", ("q{}", "dq{}", "ddq{}"), 1, ("joints", "joint_rates"), name)
     lengths = [1.0] * n_links if lengths is None else [float(v) for v in lengths]
     if len(lengths) != n_links or any(v <= 0 for v in lengths):
         raise ModelError(f"lengths={lengths!r} must be {n_links} positive numbers (m)")
