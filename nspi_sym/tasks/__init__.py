@@ -3,7 +3,7 @@
 Installed as :mod:`nspi_sym.tasks`. Every constructor takes the system (and, for a composed
 system, which agents) and returns a :class:`nspi_sym.Task` whose numbers (obstacle centre,
 goal, desired distance...) are named parameters, changeable without re-deriving. The robot
-tasks (:mod:`.frames`, :mod:`.collision`, :mod:`.joint_space`, :mod:`.whole_body`) take a system built by
+tasks (:mod:`.frames`, :mod:`.collision`, :mod:`.joint_space`, :mod:`.whole_body`, :mod:`.contacts`) take a system built by
 :meth:`nspi_sym.robots.Robot.system` and reach the robot through ``system.robot``.
 
 Imports only the core (:mod:`nspi_sym.system`, :mod:`nspi_sym.task`, :mod:`nspi_sym.params`,
@@ -13,6 +13,7 @@ Imports only the core (:mod:`nspi_sym.system`, :mod:`nspi_sym.task`, :mod:`nspi_
 from .activation import hard_activation, smooth_activation
 from .arm import end_effector_position, joint_centering, link_point_obstacle
 from .collision import collision_distance
+from .contacts import contact_frames, support_center
 from .frames import frame_orientation, frame_position, relative_position
 from .heading import heading
 from .joint_space import joint_limits, posture
@@ -26,6 +27,7 @@ __all__ = [
     "center_of_mass",
     "centroid",
     "collision_distance",
+    "contact_frames",
     "end_effector_position",
     "formation_offsets",
     "frame_orientation",
@@ -42,4 +44,5 @@ __all__ = [
     "posture",
     "relative_position",
     "smooth_activation",
+    "support_center",
 ]

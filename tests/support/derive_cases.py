@@ -251,6 +251,15 @@ CASES: list[Case] = [
         Case(tasks.base_orientation, model, r, kwargs={"target": (0.1, -0.2, 0.15)})
         for model, r in (("floating_torque", 2), ("floating_velocity", 1))
     ),
+    # contact frames (a point and a flat one) and the CoM over the mean of three frames, on every robot model
+    *(
+        case
+        for model, r in (("robot_torque", 2), ("robot_velocity", 1), ("floating_torque", 2), ("floating_velocity", 1))
+        for case in (
+            Case(tasks.contact_frames, model, r, kwargs={"contacts": ["tip", ("tool", "flat")]}),
+            Case(tasks.support_center, model, r, kwargs={"feet": ["upper", "tool", "tip"], "target": (0.05, -0.1)}),
+        )
+    ),
 ]
 
 # Public names of nspi_sym.tasks that are not task constructors: they build activation
