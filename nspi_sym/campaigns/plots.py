@@ -25,13 +25,11 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
 from . import robot_plots
+from .figures import COLORS, new_figure, save_png
 
-COLORS = {"pd": "tab:red", "pi": "tab:blue", "ilqr": "tab:green", "ilqr-whole": "tab:purple"}
 AGENT_COLORS = [
     "tab:blue",
     "tab:orange",
@@ -44,24 +42,13 @@ AGENT_COLORS = [
     "tab:cyan",
     "tab:gray",
 ]
-DPI = 110
 
 
 def color(controller: str, i: int = 0) -> str:
     return COLORS.get(controller, AGENT_COLORS[i % len(AGENT_COLORS)])
 
 
-def _figure(width=7.0, height=4.5) -> Figure:
-    fig = Figure(figsize=(width, height), dpi=DPI, layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _save(fig: Figure, path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, format="png", dpi=DPI)
-    return path
+_figure = new_figure  # the name campaigns.animate calls
 
 
 def chain_points(setup, X: np.ndarray) -> np.ndarray | None:
@@ -149,7 +136,7 @@ def paths(setup, trials: dict[str, list[dict]], path, title: str = "") -> Path:
     multi = len(setup.agent_positions) > 1
     (x0, x1), (y0, y1) = scene_bounds(setup, [a["x"] for arrays in trials.values() for a in arrays])
     panel_h = float(np.clip(4.6 * (y1 - y0) / max(x1 - x0, 1e-9), 2.2, 6.5))
-    fig = _figure(4.6 * len(names) + 1.6, panel_h + 0.9)
+    fig = new_figure(4.6 * len(names) + 1.6, panel_h + 0.9)
     axes = fig.subplots(1, len(names), squeeze=False, sharex=True, sharey=True)[0]
     for ax, name in zip(axes, names):
         _draw_scene(ax, setup)
@@ -202,14 +189,14 @@ def paths(setup, trials: dict[str, list[dict]], path, title: str = "") -> Path:
         fig.legend(handles, labels, loc="outside right upper", fontsize=7)
     if title:
         fig.suptitle(title)
-    return _save(fig, path)
+    return save_png(fig, path)
 
 
 def goal_distance(
     trials: dict[str, list[dict]], path, tolerance: float | None = None, goal_level: str = "goal", title: str = ""
 ) -> Path:
     """Mean goal-task error over time, ±1 std band, one line per controller."""
-    fig = _figure()
+    fig = new_figure()
     ax = fig.subplots()
     for name, arrays in trials.items():
         if not arrays:
@@ -228,7 +215,7 @@ def goal_distance(
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title(title or "Distance to the goal over time")
-    return _save(fig, path)
+    return save_png(fig, path)
 
 
 def pair_distances(setup, X: np.ndarray) -> np.ndarray:
@@ -240,7 +227,7 @@ def pair_distances(setup, X: np.ndarray) -> np.ndarray:
 def agent_distance(setup, trials: dict[str, list[dict]], path, desired: float | None = None, title: str = "") -> Path:
     """Distance between agents over time: mean ± 1 std over trials (of the mean over pairs),
     and the mean over trials of the closest pair (dotted) when there are several pairs."""
-    fig = _figure()
+    fig = new_figure()
     ax = fig.subplots()
     n_pairs = len(setup.spacing_pairs)
     for name, arrays in trials.items():
@@ -264,7 +251,7 @@ def agent_distance(setup, trials: dict[str, list[dict]], path, desired: float | 
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title(title or f"Distance between agents ({n_pairs} pair{'s' if n_pairs != 1 else ''}), ±1 std over trials")
-    return _save(fig, path)
+    return save_png(fig, path)
 
 
 def activation(trials: dict[str, list[dict]], path, title: str = "") -> Path:
@@ -273,7 +260,7 @@ def activation(trials: dict[str, list[dict]], path, title: str = "") -> Path:
     Levels that are active all the time (no activation condition) are left out.
     """
     names = list(trials)
-    fig = _figure(7.0, 2.2 + 1.6 * len(names))
+    fig = new_figure(7.0, 2.2 + 1.6 * len(names))
     axes = fig.subplots(len(names), 1, squeeze=False, sharex=True)[:, 0]
     for ax, name in zip(axes, names):
         arrays = trials[name]
@@ -297,14 +284,14 @@ def activation(trials: dict[str, list[dict]], path, title: str = "") -> Path:
     axes[-1].set_xlabel("time (s)")
     if title:
         fig.suptitle(title)
-    return _save(fig, path)
+    return save_png(fig, path)
 
 
 def task_errors(trials: dict[str, list[dict]], path, title: str = "") -> Path:
     """Each level's task error ‖σ_d − σ‖ over time, mean ± 1 std per controller."""
     first = next(iter(trials.values()))[0]
     levels = [str(s) for s in first["level_names"]]
-    fig = _figure(7.0, 1.2 + 2.0 * len(levels))
+    fig = new_figure(7.0, 1.2 + 2.0 * len(levels))
     axes = fig.subplots(len(levels), 1, squeeze=False, sharex=True)[:, 0]
     for k, (ax, lev) in enumerate(zip(axes, levels)):
         for name, arrays in trials.items():
@@ -320,7 +307,7 @@ def task_errors(trials: dict[str, list[dict]], path, title: str = "") -> Path:
     axes[-1].set_xlabel("time (s)")
     if title:
         fig.suptitle(title)
-    return _save(fig, path)
+    return save_png(fig, path)
 
 
 def figure_set(

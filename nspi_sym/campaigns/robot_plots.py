@@ -19,29 +19,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 from PIL import Image
 
 from ..errors import ConfigError
+from .figures import COLORS, new_figure, save_png
 from .gif import write_gif
-
-COLORS = {"pd": "tab:red", "pi": "tab:blue", "ilqr": "tab:green", "ilqr-whole": "tab:purple"}
-DPI = 110
-
-
-def _figure(width: float, height: float, layout: str | None = "constrained") -> Figure:
-    fig = Figure(figsize=(width, height), dpi=DPI, layout=layout)
-    FigureCanvasAgg(fig)
-    return fig
-
-
-def _save(fig: Figure, path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, format="png", dpi=DPI)
-    return path
 
 
 def is_3d(setup) -> bool:
@@ -118,7 +101,7 @@ def paths(setup, trials: dict[str, list[dict]], path, title: str = "") -> Path:
     chains = {name: [chain_points(setup, a["x"]) for a in trials[name]] for name in names}
     every = np.concatenate([c.reshape(-1, 3) for cs in chains.values() for c in cs]) if names else np.zeros((0, 3))
     bounds = scene_bounds(setup, every)
-    fig = _figure(4.8 * len(names) + 0.4, 5.0)
+    fig = new_figure(4.8 * len(names) + 0.4, 5.0)
     for i, name in enumerate(names):
         ax = fig.add_subplot(1, len(names), i + 1, projection="3d")
         _draw_scene(ax, setup)
@@ -139,7 +122,7 @@ def paths(setup, trials: dict[str, list[dict]], path, title: str = "") -> Path:
             ax.legend(fontsize=7, loc="upper left")
     if title:
         fig.suptitle(title)
-    return _save(fig, path)
+    return save_png(fig, path)
 
 
 def joint_positions(setup, trials: dict[str, list[dict]], path, title: str = "") -> Path:
@@ -148,7 +131,7 @@ def joint_positions(setup, trials: dict[str, list[dict]], path, title: str = "")
     n = len(names)
     cols = 2
     rows = (n + cols - 1) // cols
-    fig = _figure(8.0, 1.2 + 1.7 * rows)
+    fig = new_figure(8.0, 1.2 + 1.7 * rows)
     axes = fig.subplots(rows, cols, squeeze=False, sharex=True).ravel()
     for j in range(n):
         ax = axes[j]
@@ -172,7 +155,7 @@ def joint_positions(setup, trials: dict[str, list[dict]], path, title: str = "")
         ax.set_xlabel("time (s)", fontsize=8)
     if title:
         fig.suptitle(title)
-    return _save(fig, path)
+    return save_png(fig, path)
 
 
 def figure_set(setup, trials: dict[str, list[dict]], directory, scenario: str = "") -> list[tuple[str, Path, str]]:
@@ -210,7 +193,7 @@ def animate_trial(setup, arrays: dict, path, title: str = "", fps: int = 20, max
     if frames[-1] != n - 1:
         frames.append(n - 1)
     chain = chain_points(setup, X)
-    fig = _figure(5.6, 5.2, layout=None)
+    fig = new_figure(5.6, 5.2, layout=None)
     ax = fig.add_subplot(projection="3d")
     _draw_scene(ax, setup)
     _axes3d(ax, scene_bounds(setup, chain.reshape(-1, 3)))
