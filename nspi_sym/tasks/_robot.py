@@ -9,6 +9,8 @@ import numpy as np
 
 from nspi_sym.errors import ModelError
 
+from .activation import activation as make_activation
+
 
 def robot_of(system):
     """The :class:`nspi_sym.robots.Robot` behind ``system`` (built by ``Robot.system(...)``)."""
@@ -54,6 +56,15 @@ def has_rates(system) -> bool:
 def rate(system, h: ca.SX) -> ca.SX:
     """ḣ along the drift, (∂h/∂x) f: the rate of h at the current velocity when q̈ = 0."""
     return ca.mtimes(ca.jacobian(h, system.x), system.f)
+
+
+def robot_activation(system, activation: str, h: ca.SX, bound: ca.SX, approach: bool, sharpness) -> ca.SX:
+    """The activation of a robot task's rows h: on where h < ``bound`` and, with ``approach`` (and
+    the joint rates states), where h shrinks along the drift, ḣ = (∂h/∂x) f < 0."""
+    margins = [bound - h]
+    if approach and has_rates(system):
+        margins.append(-rate(system, h))
+    return make_activation(activation, *margins, sharpness=sharpness)
 
 
 ROBOT_APPROACHES = ("velocity", None)

@@ -27,8 +27,7 @@ from nspi_sym.errors import ModelError
 from nspi_sym.params import ParameterSet, parameter
 from nspi_sym.task import Task
 
-from ._robot import approach_test, has_rates, moves, rate, robot_of
-from .activation import activation as make_activation
+from ._robot import approach_test, moves, robot_activation, robot_of
 
 OBSTACLES = ("sphere", "box", "plane")
 
@@ -147,10 +146,7 @@ def collision_distance(
     if not rows:
         raise ModelError(f"collision_distance: no sphere of links {links!r} moves with the joints")
     h = ca.vertcat(*rows)
-    margins = [d_on.symbol - h]
-    if approach and has_rates(system):
-        margins.append(-rate(system, h))
-    act = make_activation(activation, *margins, sharpness=sharpness)
+    act = robot_activation(system, activation, h, d_on.symbol, approach, sharpness)
     return Task(
         name=name,
         h=h,

@@ -14,8 +14,7 @@ from nspi_sym.errors import ModelError
 from nspi_sym.params import ParameterSet, parameter
 from nspi_sym.task import Task
 
-from ._robot import approach_test, has_rates, rate, robot_of
-from .activation import activation as make_activation
+from ._robot import approach_test, robot_activation, robot_of
 from .arm import arm_posture, is_planar_arm
 
 
@@ -70,10 +69,7 @@ def joint_limits(
     h = ca.vertcat(*[e for i in rows_q for e in (hi[i] - q[i], q[i] - lo[i])])
     ranges = ca.SX(np.repeat([hi[i] - lo[i] for i in rows_q], 2))
     target = m.symbol * ranges
-    margins = [target - h]
-    if approach and has_rates(system):
-        margins.append(-rate(system, h))
-    act = make_activation(activation, *margins, sharpness=sharpness)
+    act = robot_activation(system, activation, h, target, approach, sharpness)
     return Task(
         name=name,
         h=h,
