@@ -20,7 +20,7 @@ from __future__ import annotations
 import os
 import time
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -362,18 +362,11 @@ class Loop:
     info: dict
 
     def result(self, h: Hierarchy, params: dict, stats: dict) -> SimulationResult:
-        return SimulationResult(
-            t=np.arange(len(self.x)) * self.dt,
-            x=self.x,
-            u=self.u,
-            errors=self.errors,
-            activation=self.activation,
-            clearance=self.clearance,
-            controller_ms=self.controller_ms,
-            level_names=[e.task.name for e in h.levels],
-            params=params,
-            stats=stats,
-        )
+        """The :class:`SimulationResult` of these arrays (each under its name) on a time grid of ``dt``."""
+        arrays = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("dt", "info")}
+        level_names = [e.task.name for e in h.levels]
+        t = np.arange(len(self.x)) * self.dt
+        return SimulationResult(t=t, level_names=level_names, params=params, stats=stats, **arrays)
 
 
 def closed_loop(ctrl, plant, x0, n_steps: int, dt: float, diagnose, h: Hierarchy, progress=None, reset=None) -> Loop:
