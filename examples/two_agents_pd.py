@@ -58,26 +58,10 @@ def main(argv=None):
         f"agent spacing: {spacing.min():.2f}..{spacing.max():.2f} m (desired {setup.hierarchy.params['spacing.distance'].default[0]:g} m)"
     )
 
-    if args.plot:
-        import matplotlib
+    if args.plot:  # the agents' paths, their centroid, the obstacles and the goal, as nspi run draws them
+        from nspi_sym.campaigns import plots
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        fig, ax = plt.subplots(figsize=(7, 5))
-        (cx, cy), r = setup.obstacles[0]
-        ax.add_patch(plt.Circle((cx, cy), r, color="grey", alpha=0.5))
-        ax.plot(x[:, 0], x[:, 1], label="agent 1")
-        ax.plot(x[:, 4], x[:, 5], label="agent 2")
-        ax.plot(centroid[:, 0], centroid[:, 1], "k--", label="centroid")
-        ax.plot(*setup.goal, "g*", markersize=12, label="goal")
-        ax.set_aspect("equal")
-        ax.set_xlabel("x (m)")
-        ax.set_ylabel("y (m)")
-        ax.legend()
-        fig.tight_layout()
-        fig.savefig(args.plot, dpi=120)
-        print(f"wrote {args.plot}")
+        print(f"wrote {plots.paths(setup, {'pd': [{'x': x}]}, args.plot, title=f'projector {h.projector}')}")
     return result
 
 
