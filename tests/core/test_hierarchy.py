@@ -34,10 +34,13 @@ from support.hierarchy import (
     unicycle_state,
 )
 
+PROJECTORS = pytest.mark.parametrize("projector", ["successive", "augmented"])
+EVERY_CASE = pytest.mark.parametrize("case", ["single", "two", "arm"])
+
 
 # ----------------------------------------------------------------------------- strict priority of level 1
-@pytest.mark.parametrize("projector", ["successive", "augmented"])
-@pytest.mark.parametrize("case", ["single", "two", "arm"])
+@PROJECTORS
+@EVERY_CASE
 def test_level1_acceleration_independent_of_lower_targets_and_gains(case, projector):
     h = BUILD[case](projector=projector)
     probe = Probe(h)
@@ -56,9 +59,9 @@ def test_level1_acceleration_independent_of_lower_targets_and_gains(case, projec
                 assert np.abs(new["u_k"][k] - base["u_k"][k]).max() > 1e-6, n
 
 
-@pytest.mark.parametrize("projector", ["successive", "augmented"])
+@PROJECTORS
 @pytest.mark.parametrize("mu", [0.05, 0.5])
-@pytest.mark.parametrize("case", ["single", "two", "arm"])
+@EVERY_CASE
 def test_level1_damped_leak_within_bound(case, mu, projector):
     """With damping μ: ‖Δ(δ_1 + Λ_1 u)‖ ≤ (μ/2) Σ_{k>1} ‖Δu_k‖ (docs/hierarchy.md)."""
     h = BUILD[case](projector=projector, damping=mu)
@@ -90,8 +93,8 @@ def test_damped_leak_bound_is_attained(mu):
     assert np.linalg.norm(out["L"][0] @ out["N"][1], 2) == pytest.approx(mu / 2, rel=1e-9)
 
 
-@pytest.mark.parametrize("projector", ["successive", "augmented"])
-@pytest.mark.parametrize("case", ["single", "two", "arm"])
+@PROJECTORS
+@EVERY_CASE
 def test_external_input_of_lower_level_does_not_move_level1(case, projector):
     """A PI/iLQR level's free input v_k (any value) leaves δ_1 + Λ_1 u unchanged."""
     ext = {"single": ("goal",), "two": ("centroid",), "arm": ("end_effector",)}[case]
@@ -202,8 +205,8 @@ def test_successive_and_augmented_agree_for_two_levels():
 
 
 # ----------------------------------------------------------------------------- projectors
-@pytest.mark.parametrize("projector", ["successive", "augmented"])
-@pytest.mark.parametrize("case", ["single", "two", "arm"])
+@PROJECTORS
+@EVERY_CASE
 def test_projectors_idempotent_and_annihilate_higher_lambda(case, projector):
     h = BUILD[case](projector=projector)
     probe = Probe(h)
@@ -292,7 +295,7 @@ def _rank_deficient_two_agent_states():
 
 
 @pytest.mark.parametrize("damping", [0.0, 0.1])
-@pytest.mark.parametrize("projector", ["successive", "augmented"])
+@PROJECTORS
 def test_rank_deficient_two_agents_no_nan_and_priority_holds(projector, damping):
     h = two_agents(projector=projector, damping=damping)
     probe = Probe(h)
