@@ -22,7 +22,7 @@ from ..errors import ConfigError
 from . import cache
 from .compile import cache_dir, find_compiler, toolchain_identity
 from .lane_source import PRECISIONS, SEGMENT, SIMD_MATH, emit_fold_c
-from .philox import PHILOX_C
+from .philox import PHILOX4X32_C, PHILOX_C
 
 __all__ = ["LANE_FLAGS", "PRECISIONS", "LaneKernel", "emit_fold_c", "lane_fold_kernel", "lanes_policy", "take_outcomes"]
 
@@ -50,6 +50,7 @@ _loaded: dict[str, ctypes.CDLL] = {}
 class LaneKernel:
     """A compiled lane-parallel fold: ``kernel(args, outs, groups, steps)`` on lane-major arrays.
 
+    ``philox``: the kernel draws its own noise (rng "philox" or "philox4x32") and takes ``ctl``.
     ``args`` and ``outs`` are float64 C-contiguous arrays (mapped ones of shape (G, n, L) or any
     shape with G·n·L numbers; shared ones of n numbers). The call releases the GIL.
     """
@@ -78,11 +79,25 @@ class LaneKernel:
     def __call__(self, arg_table, res_table, groups: int, steps: int, ctl: np.ndarray | None = None) -> None:
         """``ctl``: the philox kernel's (k₀, k₁, n, j₀, t₀) as a uint64 array (see :func:`emit_fold_c`)."""
         if self.philox:
-            if ctl is None or ctl.dtype != np.uint64 or ctl.size != 5 or not ctl.flags.c_contiguous:
-                raise ConfigError("a philox lane kernel needs ctl: 5 contiguous uint64 (k0, k1, n, j0, t0)")
+            self._check_ctl(ctl)
             self._call(arg_table, res_table, groups, steps, ctl.ctypes.data)
         else:
             self._call(arg_table, res_table, groups, steps)
+
+    def bound(self, ctl: np.ndarray | None = None):
+        """``call(arg_table, res_table, groups, steps)``: this kernel with ``ctl`` checked once and its
+        address bound (the caller keeps ``ctl`` alive and rewrites it in place between calls), for
+        loops that call it hundreds of times a control step."""
+        if not self.philox:
+            return self._call
+        self._check_ctl(ctl)
+        address, call = ctypes.c_void_p(ctl.ctypes.data), self._call
+        return lambda arg_table, res_table, groups, steps: call(arg_table, res_table, groups, steps, address)
+
+    @staticmethod
+    def _check_ctl(ctl) -> None:
+        if ctl is None or ctl.dtype != np.uint64 or ctl.size != 5 or not ctl.flags.c_contiguous:
+            raise ConfigError("a philox lane kernel needs ctl: 5 contiguous uint64 (k0, k1, n, j0, t0)")
 
 
 def lane_fold_kernel(
@@ -92,6 +107,7 @@ def lane_fold_kernel(
     box_muller: bool = False,
     philox: bool = False,
     precision: str = "float64",
+    philox4x32: bool = False,
 ) -> LaneKernel | None:
     """Compile (or load from the cache) the lane-parallel fold of ``step`` then ``final``.
 
@@ -117,6 +133,8 @@ def lane_fold_kernel(
     )
     if philox:  # the generator's C source is part of the emitted code
         h.update(PHILOX_C.encode())
+    if philox4x32:
+        h.update(b"philox4x32" + PHILOX4X32_C.encode())
     if precision != "float64":
         h.update(precision.encode())
     key = h.hexdigest()[:24]
@@ -124,13 +142,15 @@ def lane_fold_kernel(
     with _lock:
         known = _loaded.get(key)
     if known is not None:
-        return _outcome(LaneKernel(known, symbol, lanes, philox), "")
+        return _outcome(LaneKernel(known, symbol, lanes, philox or philox4x32), "")
     lib_path = cache_dir() / f"{symbol}.so"
     failure: list[str] = []
 
     def build() -> bool:
         try:
-            source = emit_fold_c(step, final, lanes, symbol, box_muller, philox, precision=precision)
+            source = emit_fold_c(
+                step, final, lanes, symbol, box_muller, philox, precision=precision, philox4x32=philox4x32
+            )
         except ConfigError as exc:
             failure.append(f"{exc}")
             return False
@@ -160,7 +180,7 @@ def lane_fold_kernel(
         return _outcome(None, f"loading lane code failed ({exc})")
     with _lock:
         _loaded[key] = lib
-    return _outcome(LaneKernel(lib, symbol, lanes, philox), "")
+    return _outcome(LaneKernel(lib, symbol, lanes, philox or philox4x32), "")
 
 
 def lanes_policy() -> tuple[str, str]:

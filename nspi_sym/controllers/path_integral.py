@@ -70,7 +70,7 @@ __all__ = [
 # (the iLQR and MPPI cost's timing); "end", L(x_{t+1}) for t < H (the paper's Σ_{i=1}^{τ} L(x_i))
 COST_TIMINGS = ("start", "end")
 BACKENDS = ("auto", "lanes", "casadi")
-RNGS = ("numpy", "philox")
+RNGS = ("numpy", "philox", "philox4x32")
 MAX_NOISE_VARIANCE = 1e100  # beyond this, squared rollout states overflow float64
 
 
@@ -99,9 +99,10 @@ class Sampler:
     threads : sampler threads; None (default) uses all cores.
     rng : "numpy" (default: NumPy's streams per chunk) or "philox": the counter-based Philox4x64-10
         stream of :mod:`nspi_sym.codegen.philox`, drawn inside the lane kernel, which exported C
-        controllers reproduce (needs the lanes backend).
-    seed : with ``rng="philox"``, word 0 of the Philox key (an integer in [0, 2⁶⁴)); None takes it
-        from the simulation's seed stream.
+        controllers reproduce (needs the lanes backend); or "philox4x32": the Philox4x32-10 stream of
+        that module, drawn in the kernel's vector code (the fastest float64 sampler; not exported).
+    seed : with ``rng="philox"`` or ``"philox4x32"``, the first 64 bits of the Philox key (an
+        integer in [0, 2⁶⁴)); None takes it from the simulation's seed stream.
     block : B, rollout steps folded into one compiled call.
     chunk : samples per compiled call (fixed, so results do not depend on ``threads``).
     keep_noise : keep every rollout's whole noise sequence after each step (``policy.noise``),
@@ -127,10 +128,9 @@ class Sampler:
             )
         self.lanes = checks.integer(self.lanes, "lanes")
         self.threads = checks.optional_integer(self.threads, "threads", none="all cores")
-        if self.rng not in RNGS:
-            raise ConfigError(f"rng={self.rng!r} must be 'numpy' or 'philox'")
-        if self.rng == "philox" and self.backend == "casadi":
-            raise ConfigError("rng='philox' draws its noise in the lane kernel; use backend='lanes' or 'auto'")
+        checks.choice(self.rng, "rng", RNGS)
+        if self.rng != "numpy" and self.backend == "casadi":
+            raise ConfigError(f"rng={self.rng!r} draws its noise in the lane kernel; use backend='lanes' or 'auto'")
         if self.seed is not None and (not checks.is_integer(self.seed) or not 0 <= self.seed < 2**64):
             raise ConfigError(f"seed={self.seed!r} must be None or an integer in [0, 2⁶⁴) (word 0 of the Philox key)")
         self.seed = None if self.seed is None else int(self.seed)

@@ -80,13 +80,19 @@ class PathIntegralPolicy(Policy):
     def _compile(self, step: ca.Function, final: ca.Function) -> None:
         ctrl = self.ctrl
         self._lanes = None
-        self.philox = ctrl.rng == "philox"
+        self.philox = ctrl.rng in ("philox", "philox4x32")  # counter-based noise drawn in the kernel
         if ctrl.backend in ("auto", "lanes"):
             self._lanes = lane_fold_kernel(
-                step, final, ctrl.lanes, box_muller=not self.philox, philox=self.philox, precision=ctrl.precision
+                step,
+                final,
+                ctrl.lanes,
+                box_muller=not self.philox,
+                philox=ctrl.rng == "philox",
+                precision=ctrl.precision,
+                philox4x32=ctrl.rng == "philox4x32",
             )
             if self._lanes is None and (ctrl.backend == "lanes" or self.philox or ctrl.precision != "float64"):
-                needs = "rng=philox" if self.philox else ("backend=lanes" if ctrl.backend == "lanes" else "")
+                needs = f"rng={ctrl.rng}" if self.philox else ("backend=lanes" if ctrl.backend == "lanes" else "")
                 needs = needs or f"precision={ctrl.precision!r}"
                 raise ConfigError(f"{needs} needs a C compiler and libmvec (the lanes backend)")
         self.backend = "lanes" if self._lanes is not None else "casadi"
@@ -94,7 +100,7 @@ class PathIntegralPolicy(Policy):
         # Lane kernel: NumPy draws float32 uniforms, the kernel turns them into normals (Box–Muller,
         # vectorised) and writes them back; ~4x cheaper than NumPy's normals. CasADi backend:
         # NumPy's float64 standard normals.
-        # Philox: the kernel draws float64 normals itself (:mod:`nspi_sym.codegen.philox`).
+        # Philox (4x64 or 4x32): the kernel draws float64 normals itself (:mod:`nspi_sym.codegen.philox`).
         box = self._lanes is not None and not self.philox
         self.noise_dtype = np.float32 if box else np.float64
         self.n_draw = 2 * (-(-self.nu // 2)) if box else self.nu
@@ -338,6 +344,8 @@ class PathIntegralPolicy(Policy):
             nominal_addr = [a.ctypes.data for a in nominal_blocks]
             mask_addr = [a.ctypes.data for a in mask_blocks]
             term_addr = self._terminal_off.ctypes.data, self._terminal_on.ctypes.data
+            ctl = bufs.get("ctl")
+            kernel = self._lanes.bound(ctl)
         for k in range(worker, self.n_chunks, self.threads):
             rng = self.rngs[k]
             groups = slice(k * G, (k + 1) * G)
@@ -349,11 +357,10 @@ class PathIntegralPolicy(Policy):
                     arg_table[2], arg_table[3] = nominal_addr[b], mask_addr[b]
                     arg_table[8] = term_addr[b == n_blocks - 1]
                     if self.philox:
-                        bufs["ctl"][2:] = step, k * c, b * B
-                        self._lanes(arg_table, res_table, G, B, bufs["ctl"])
+                        ctl[2], ctl[3], ctl[4] = step, k * c, b * B
                     else:
                         rng.random(out=flat_noise, dtype=np.float32)  # uniforms; normals after the call
-                        self._lanes(arg_table, res_table, G, B)
+                    kernel(arg_table, res_table, G, B)
                     za_addr, zb_addr = zb_addr, za_addr
                 else:
                     term = self._terminal_on if b == n_blocks - 1 else self._terminal_off
