@@ -199,6 +199,15 @@ def test_no_compile_env_returns_function(monkeypatch, terms_fn):
 # ----------------------------------------------------------------------------- threads
 
 
+def run_threads(worker, n: int) -> None:
+    """``worker(t)`` for t = 0..n-1, each on its own thread, all joined."""
+    threads = [threading.Thread(target=worker, args=(t,)) for t in range(n)]
+    for th in threads:
+        th.start()
+    for th in threads:
+        th.join()
+
+
 def test_threads_share_one_buffered_call(terms_fn, states, reference):
     """4 Python threads call one BufferedCall (each gets its own buffer) on different states at once."""
     fn, params = terms_fn
@@ -215,11 +224,7 @@ def test_threads_share_one_buffered_call(terms_fn, states, reference):
                 if not np.allclose(g, reference[i][k], rtol=1e-12, atol=1e-15):
                     errors.append((t, k, i))
 
-    threads = [threading.Thread(target=worker, args=(t,)) for t in range(4)]
-    for th in threads:
-        th.start()
-    for th in threads:
-        th.join()
+    run_threads(worker, 4)
     assert not errors, errors[:5]
 
 
@@ -256,10 +261,6 @@ def test_threads_share_one_batch_evaluator(terms_fn, states, reference):
                 if not np.allclose(g, reference[i][lo : lo + 1000], rtol=1e-12, atol=1e-15):
                     errors.append((t, rep, i))
 
-    threads = [threading.Thread(target=worker, args=(t,)) for t in range(3)]
-    for th in threads:
-        th.start()
-    for th in threads:
-        th.join()
+    run_threads(worker, 3)
     be.close()
     assert not errors, errors[:5]
