@@ -8,7 +8,10 @@ scenario :class:`~nspi_sym.campaigns.scenario.Setup`, with named weights:
 * the goal task (``setup.goal_level``):   w_g ‖σ_d − σ‖² in L and w_T ‖σ_d − σ‖² in φ;
 * every task with a clearance (obstacle avoidance, the set σ ≥ d): a collision penalty with a
   margin m, w_o Σ_i max(0, m − c_i)², c_i the signed distance to obstacle surface i (m);
-* every other task (spacing, formation, joint centering): w_t ‖σ_d − σ‖².
+* every other set-based task (an activation a, no clearance: joint limits, σ ≥ σ_d): the same
+  weight on its margin, w_o ‖a ⊙ (σ_d − σ)‖², charged only where the hierarchy would act on it
+  (within the margin of a limit, approaching it);
+* every other task (spacing, formation, joint centering, posture): w_t ‖σ_d − σ‖².
 
     S_j = Σ_{t<H} [L(x_t) + λ ū_tᵀΣ⁻¹(ŝ ε_{j,t}/√Δt) + (λ/2) ū_tᵀΣ⁻¹ū_t] Δt + φ(x_H),  Σ = ŝ²I,
     ū_t ← ū_t + (ŝ/√Δt) Σ_j w_j ε_{j,t},  w_j ∝ exp(−(S_j − min S)/λ),
@@ -77,6 +80,8 @@ def mppi_costs(
             continue
         if e.task.clearance is not None:
             L = L + w["obstacle_weight"] * ca.sumsqr(ca.fmax(0, w["margin"] - e.task.clearance))
+        elif e.task.activation is not None:
+            L = L + w["obstacle_weight"] * ca.sumsqr(e.activation * e.error)
         else:
             L = L + w["task_weight"] * ca.sumsqr(e.error)
     used = {s.element_hash() for s in ca.symvar(ca.vertcat(L, phi))}
