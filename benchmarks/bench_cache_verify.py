@@ -58,7 +58,7 @@ def main() -> None:
             {
                 "scenario": "single-agent",
                 "controller": "pi",
-                "overrides": {"samples": 32, "horizon": 5, "T": 1.0},
+                "overrides": {"pi.samples": 32, "pi.horizon": 5, "T": 1.0},
                 "index": 0,
                 "trial_seed": trial_seed(0, 0),
             }

@@ -24,7 +24,7 @@ from results_io import RESULTS, write_results
 
 TARGET = 1.05
 CASES = {
-    "single-agent PI (M = 1000, H = 50)": ("single-agent", "pi", {"samples": 1000, "horizon": 50}),
+    "single-agent PI (M = 1000, H = 50)": ("single-agent", "pi", {"pi.samples": 1000, "pi.horizon": 50}),
     "two-agents PI (recommended)": ("two-agents", "pi", {}),
     "single-agent PD": ("single-agent", "pd", {}),
 }

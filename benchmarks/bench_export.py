@@ -223,8 +223,8 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--repeat", type=int, default=30, help="timed PI steps and iLQR iterations")
     args = ap.parse_args()
-    pi_values = {"samples": 1000, "horizon": 100, "threads": 1}
-    ilqr_values = {"ilqr_horizon": 100, "ilqr_max_iterations": 1}
+    pi_values = {"pi.samples": 1000, "pi.horizon": 100, "sampler.threads": 1}
+    ilqr_values = {"ilqr.horizon": 100, "ilqr.max_iterations": 1}
     results = {"machine": host(versions=True)}
     with tempfile.TemporaryDirectory(prefix="nspi-bench-export-") as tmp:
         root = Path(tmp)

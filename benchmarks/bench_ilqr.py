@@ -66,7 +66,7 @@ def iteration_section(repeat: int) -> dict:
 def lbfgsb_section() -> dict:
     states = [[0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 1.0, 2.5], [5.0, -3.0, 2.0, -2.0], [-10.0, 8.0, 0.0, 1.0]]
     setup = scenarios.get("single-agent").build(
-        "ilqr", {"obstacle_centre": [1000.0, 1000.0], "ilqr_horizon": 100, "ilqr_max_iterations": 200}
+        "ilqr", {"obstacle_centre": [1000.0, 1000.0], "ilqr.horizon": 100, "ilqr.max_iterations": 200}
     )
     out = []
     for state in states:
@@ -124,30 +124,30 @@ def closed_loop_rows(trials: int, pi_trials: int, pi_samples: int, pi_horizon: i
         rows += [
             (sc, "pd", {}, 1, "PD (deterministic)"),
             (sc, "ilqr", {}, 1, "iLQR in hierarchy, H=100, zero initial guess (deterministic)"),
-            (sc, "ilqr", {"ilqr_initial_noise": 0.1}, trials, "iLQR in hierarchy, H=100, initial noise 0.1"),
+            (sc, "ilqr", {"ilqr.initial_noise": 0.1}, trials, "iLQR in hierarchy, H=100, initial noise 0.1"),
             (
                 sc,
                 "ilqr",
-                {"ilqr_initial_noise": 0.1, "activation": "smooth"},
+                {"ilqr.initial_noise": 0.1, "activation": "smooth"},
                 trials,
                 "iLQR in hierarchy, H=100, initial noise 0.1, smooth activation",
             ),
             (sc, "ilqr-whole", {}, 1, "whole-problem iLQR, H=100 (deterministic)"),
-            (sc, "ilqr-whole", {"ilqr_initial_noise": 0.1}, trials, "whole-problem iLQR, H=100, initial noise 0.1"),
+            (sc, "ilqr-whole", {"ilqr.initial_noise": 0.1}, trials, "whole-problem iLQR, H=100, initial noise 0.1"),
         ]
         if sc == "single-agent":
             rows += [
                 (
                     sc,
                     "ilqr",
-                    {"ilqr_initial_noise": 0.1, "ilqr_horizon": 300},
+                    {"ilqr.initial_noise": 0.1, "ilqr.horizon": 300},
                     trials,
                     "iLQR in hierarchy, H=300, initial noise 0.1",
                 ),
                 (
                     sc,
                     "ilqr-whole",
-                    {"ilqr_initial_noise": 0.1, "ilqr_horizon": 300},
+                    {"ilqr.initial_noise": 0.1, "ilqr.horizon": 300},
                     trials,
                     "whole-problem iLQR, H=300, initial noise 0.1",
                 ),
@@ -157,7 +157,7 @@ def closed_loop_rows(trials: int, pi_trials: int, pi_samples: int, pi_horizon: i
                     (
                         sc,
                         "pi",
-                        {"samples": pi_samples, "horizon": pi_horizon},
+                        {"pi.samples": pi_samples, "pi.horizon": pi_horizon},
                         pi_trials,
                         f"PI, M={pi_samples}, receding H={pi_horizon} (reduced from the paper's 10^4, shrinking)",
                     )

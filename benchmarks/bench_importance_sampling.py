@@ -44,7 +44,7 @@ def main() -> None:
     from nspi_sym.campaigns.scenario import parse_assignment
 
     base = dict(parse_assignment(t) for t in (args.overrides if args.overrides is not None else DEFAULT_SET))
-    base["threads"] = 1  # one trial per worker process
+    base["sampler.threads"] = 1  # one trial per worker process
     ladder = [int(v) for v in args.samples.split(",")]
     rows = []
     ctx = mp.get_context("spawn")
@@ -52,7 +52,9 @@ def main() -> None:
         for variant, is_on in (("plain", False), ("importance_sampling", True)):
             for M in ladder:
                 t0 = time.perf_counter()
-                jobs = [({**base, "samples": M, "importance_sampling": is_on}, seed) for seed in range(args.trials)]
+                jobs = [
+                    ({**base, "pi.samples": M, "pi.importance_sampling": is_on}, seed) for seed in range(args.trials)
+                ]
                 ok = pool.map(_trial, jobs)
                 rate = float(np.mean(ok))
                 rows.append(

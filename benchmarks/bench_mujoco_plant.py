@@ -100,15 +100,15 @@ def main(argv=None) -> int:
         "ms_per_physics_step_median": float(np.median(ms)) / substeps,
     }
     if args.steps > 0:
-        overrides = {**panda_reach.RECOMMENDED, "threads": args.threads}
+        overrides = {**panda_reach.RECOMMENDED, "sampler.threads": args.threads}
         pi = build_setup("panda-reach", "pi", overrides)
         plant = panda_plant(pi.hierarchy.system, pi.values, spheres=panda_reach.SPHERES)
         plant_ms, pi_ms, touching = closed_loop(pi, plant, args.steps + 1)
         plant_ms, pi_ms = plant_ms[1:], pi_ms[1:]  # the first step warms up
         result["pi_loop"] = {
             "preset": "recommended",
-            "samples": pi.values["samples"],
-            "horizon": pi.values["horizon"],
+            "pi.samples": pi.values["pi.samples"],
+            "pi.horizon": pi.values["pi.horizon"],
             "threads": args.threads,
             "steps": args.steps,
             "steps_with_contact": int(touching),

@@ -56,7 +56,7 @@ def main() -> None:
         rows = []
         for seed in range(n):
             with ctx.Pool(1) as pool:  # one fresh process per trial: its own peak memory
-                row = pool.map(_trial, [(scenario, seed, {"samples": 10_000, **overrides})])[0]
+                row = pool.map(_trial, [(scenario, seed, {"pi.samples": 10_000, **overrides})])[0]
             rows.append(row)
             print(
                 f"{scenario} seed {seed}: {row['seconds']:.1f} s, final error {row['final_error']:.2f} m, "

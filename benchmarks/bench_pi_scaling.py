@@ -32,7 +32,7 @@ def main() -> None:
     prepared = []
     for n in sizes:
         overrides = {"agents": n, "formation": args.formation}
-        setup = scenarios.get("platoon").build("pi", {**overrides, "samples": 16})
+        setup = scenarios.get("platoon").build("pi", {**overrides, "pi.samples": 16})
         start = time.perf_counter()
         step, info = prepare_pi_step("platoon", samples=args.samples, horizon=args.horizon, overrides=overrides)
         prepared.append(

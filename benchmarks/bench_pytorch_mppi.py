@@ -421,7 +421,7 @@ def main(argv=None) -> int:
     from nspi_sym.campaigns.trial import build_setup
 
     torch.set_num_threads(args.threads)
-    values, _ = apply_preset(scenarios.get(SCENARIO), PRESET, {"threads": args.threads})
+    values, _ = apply_preset(scenarios.get(SCENARIO), PRESET, {"sampler.threads": args.threads})
     setup = build_setup(SCENARIO, "mppi", values)
     problem = problem_from_setup(setup)
     same = check(setup, problem, torch, MPPI)

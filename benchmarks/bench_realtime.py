@@ -29,16 +29,21 @@ from nspi_sym.campaigns.tuning import load_preset
 
 # The project's options (docs/results.md): importance sampling, terminal and clearance weights,
 # velocity-based obstacle activation.
-OPTIONS = {"importance_sampling": True, "terminal_weight": 1.0, "clearance_weight": 100.0, "approach": "velocity"}
+OPTIONS = {
+    "pi.importance_sampling": True,
+    "cost.terminal_weight": 1.0,
+    "cost.clearance_weight": 100.0,
+    "approach": "velocity",
+}
 CASES = {
     # Nav2's benchmark size (2048 samples × 100 steps) with the project's options, Δt = 10 ms.
-    "single-agent/options-2048x100": ("single-agent", "pi", {**OPTIONS, "samples": 2048, "horizon": 100}, None),
+    "single-agent/options-2048x100": ("single-agent", "pi", {**OPTIONS, "pi.samples": 2048, "pi.horizon": 100}, None),
     # The options of docs/results.md on two agents (M = 10⁴, shrinking horizon), Δt = 100 ms.
-    "two-agents/options": ("two-agents", "pi", {**OPTIONS, "task_space": True}, None),
+    "two-agents/options": ("two-agents", "pi", {**OPTIONS, "pi.task_space": True}, None),
     "two-agents/options-2048x30": (
         "two-agents",
         "pi",
-        {**OPTIONS, "task_space": True, "samples": 2048, "horizon": 30},
+        {**OPTIONS, "pi.task_space": True, "pi.samples": 2048, "pi.horizon": 30},
         None,
     ),
     # the scenarios' realtime presets (nspi show SCENARIO), as validated in results/*-realtime

@@ -24,11 +24,11 @@ VARIANTS = {
     "recommended": ("menagerie", {}),
     "drives": ("menagerie", DRIVES),
     "drives, own model": ("design", DRIVES),
-    "drives, alpha 1, own model": ("design", {**DRIVES, "alpha": 1.0}),
-    "drives, alpha 1": ("menagerie", {**DRIVES, "alpha": 1.0}),
-    "alpha 1": ("menagerie", {"alpha": 1.0}),
-    "drives, alpha 1, terminal 5000": ("menagerie", {**DRIVES, "alpha": 1.0, "terminal_weight": 5000.0}),
-    "alpha 1, terminal 5000": ("menagerie", {"alpha": 1.0, "terminal_weight": 5000.0}),
+    "drives, alpha 1, own model": ("design", {**DRIVES, "cost.alpha": 1.0}),
+    "drives, alpha 1": ("menagerie", {**DRIVES, "cost.alpha": 1.0}),
+    "alpha 1": ("menagerie", {"cost.alpha": 1.0}),
+    "drives, alpha 1, terminal 5000": ("menagerie", {**DRIVES, "cost.alpha": 1.0, "cost.terminal_weight": 5000.0}),
+    "alpha 1, terminal 5000": ("menagerie", {"cost.alpha": 1.0, "cost.terminal_weight": 5000.0}),
 }
 
 

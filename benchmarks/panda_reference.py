@@ -74,7 +74,7 @@ class PandaReachReference:
     """The hierarchy of ``panda-reach`` (torque level, mass metric) evaluated with Pinocchio."""
 
     def __init__(self, model, setup, values: dict, spheres: list[tuple[str, np.ndarray, float]], ee: str):
-        if not values["task_space"]:
+        if not values["pi.task_space"]:
             raise ValueError("the reference implements the task-space input (task_space=True) only")
         self.model, self.data = model, model.createData()
         h = setup.hierarchy
@@ -195,15 +195,17 @@ class PandaReachReference:
         e = p - self.target
         intrusion = np.maximum(0.0, val["threshold"] - self.clearances(x[: self.model.nq]))
         return (
-            val["cost_weight"] * (e @ e)
-            + val["velocity_weight"] * (pdot @ pdot)
-            + val["clearance_weight"] * (intrusion @ intrusion)
+            val["cost.weight"] * (e @ e)
+            + val["cost.velocity_weight"] * (pdot @ pdot)
+            + val["cost.clearance_weight"] * (intrusion @ intrusion)
         )
 
     def terminal_cost(self, x):
         p, pdot = self.ee_state(x)
         e = p - self.target
-        return self.values["terminal_weight"] * (e @ e) + self.values["terminal_velocity_weight"] * (pdot @ pdot)
+        return self.values["cost.terminal_weight"] * (e @ e) + self.values["cost.terminal_velocity_weight"] * (
+            pdot @ pdot
+        )
 
     def rollout_cost(self, x0, eps, ubar, dt, s_hat, alpha, importance_sampling, cost_timing="start"):
         """S of one rollout: noise ``eps`` (H × n_u), nominal ``ubar`` (H × n_u); ``cost_timing``

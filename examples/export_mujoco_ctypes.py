@@ -56,7 +56,7 @@ def main(argv=None) -> int:
     overrides = dict(scenarios.get("panda-reach").presets["recommended"].values)
     for name in ("samples", "horizon"):
         if getattr(args, name) is not None:
-            overrides[name] = getattr(args, name)
+            overrides[f"pi.{name}"] = getattr(args, name)
     out = Path(args.out)
     lib_path = out / "libnspi_controller.so"
     if not (args.reuse and lib_path.exists()):
@@ -110,7 +110,7 @@ def main(argv=None) -> int:
     print(
         f"{len(step_ms)} steps of {dt * 1e3:g} ms on the MuJoCo Panda ({args.joint_properties}): end-effector "
         f"distance {distance:.4f} m (tolerance {setup.tolerance:g} m), {touching} steps touching the wall; "
-        f"controller step {np.median(ms):.2f} ms median, {ms.max():.2f} ms max (M = {setup.values['samples']}, "
+        f"controller step {np.median(ms):.2f} ms median, {ms.max():.2f} ms max (M = {setup.values['pi.samples']}, "
         f"{args.threads} thread{'s' if args.threads > 1 else ''})"
     )
     print(f"final end-effector distance: {distance:.6f} m")

@@ -33,7 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 # ----------------------------------------------------------------------------- campaigns
 
-PI = {"T": 1.0, "samples": 32, "horizon": 5}  # stochastic and fast: well under a second per trial
+PI = {"T": 1.0, "pi.samples": 32, "pi.horizon": 5}  # stochastic and fast: well under a second per trial
 
 
 def _spec(trials=3, seed=0, overrides=PI):

@@ -26,9 +26,9 @@ def nspi(capsys, *argv):
 
 EXPORT = ("export", "single-agent", "--controller", "pd", "--set", "T=0.5")
 TUNE_BASE = ("tune", "single-agent", "--controller", "pi", "--budget", "1", "--trials-per-point", "1", "--quiet")
-TUNE_BASE += ("--objective", "final_error", "--set", "T=0.1", "--set", "damping=0.0", "--set", "threads=1")
+TUNE_BASE += ("--objective", "final_error", "--set", "T=0.1", "--set", "damping=0.0", "--set", "sampler.threads=1")
 TUNE_BASE += ("--workers", "1")
-TUNE = (*TUNE_BASE, "--range", "samples=16:32", "--range", "horizon=5:10")
+TUNE = (*TUNE_BASE, "--range", "pi.samples=16:32", "--range", "pi.horizon=5:10")
 
 # ------------------------------------------------------------------------------ export's folder
 
@@ -121,7 +121,7 @@ def test_the_c_api_refuses_what_the_command_line_refuses(tmp_path, capsys):
         return lib.nspi_controller_set_param(c, name, v.ctypes.data, 1)
 
     scen = scenarios.get("single-agent")
-    for name in (b"obstacle_kp", b"cost_weight"):
+    for name in (b"obstacle_kp", b"cost.weight"):
         with pytest.raises(ConfigError):
             scen.values({name.decode(): -1.0})
         assert set_param(name, -5.0) == -8, name
@@ -139,9 +139,9 @@ def test_the_c_api_refuses_what_the_command_line_refuses(tmp_path, capsys):
 @pytest.mark.parametrize(
     ("text", "message"),
     [
-        ("horizon=-5:-1", "parameter 'horizon' = -5 must be >= 0"),
-        ("samples=16:2000000000", "parameter 'samples' = 2000000000 is above its limit"),
-        ("clearance_weight=-5:5", "parameter 'clearance_weight' = -5.0 must be >= 0"),
+        ("pi.horizon=-5:-1", "parameter 'pi.horizon' = -5 must be >= 0"),
+        ("pi.samples=16:2000000000", "parameter 'pi.samples' = 2000000000 is above its limit"),
+        ("cost.clearance_weight=-5:5", "parameter 'cost.clearance_weight' = -5.0 must be >= 0"),
     ],
 )
 def test_a_range_outside_the_parameters_values_is_refused_before_the_first_point(tmp_path, capsys, text, message):

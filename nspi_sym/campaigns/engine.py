@@ -109,8 +109,8 @@ def _tasks(spec: CampaignSpec, todo: list[tuple[str, int]], threads: int | None)
     tasks = []
     for c, i in todo:
         overrides = dict(spec.overrides)
-        if threads is not None and "threads" in spec.values and "threads" not in spec.overrides:
-            overrides["threads"] = threads
+        if threads is not None and "sampler.threads" in spec.values and "sampler.threads" not in spec.overrides:
+            overrides["sampler.threads"] = threads
         tasks.append(
             {
                 "scenario": spec.scenario,

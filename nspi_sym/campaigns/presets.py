@@ -36,6 +36,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from ..errors import ConfigError
+from .parameter_names import canonical
 
 DEFAULT_PRESET = "recommended"
 NO_PRESET = "defaults"  # the scenario's own defaults, nothing changed
@@ -120,6 +121,7 @@ def load_preset_file(path, scenario: str) -> Preset:
     values = data.get("values")
     if not isinstance(values, dict):
         raise ConfigError(f"preset file {str(p)!r}: 'values' must be an object NAME -> VALUE, got {values!r}")
+    values = canonical(values, what=f"preset file {str(p)!r}: parameter")
     controller = data.get("controller")
     if controller is not None:
         from .controllers import CONTROLLERS
@@ -247,5 +249,5 @@ def apply_preset(scenario, name: str | None, overrides: dict | None = None) -> t
     """(preset values with ``overrides`` on top, the preset): what a campaign passes to ``Scenario.values``."""
     preset = resolve_preset(scenario, name)
     merged = dict(preset.values) if preset is not None else {}
-    merged.update(overrides or {})
+    merged.update(scenario.canonical(overrides, merged))
     return merged, preset

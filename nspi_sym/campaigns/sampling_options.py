@@ -3,7 +3,7 @@
 * smoothing (``smoothing``, its window, order and β; :func:`~.scenario.sampling_parameters`,
   :func:`~.scenario.smoothing_from`): the same for the path-integral level and for MPPI.
 * :func:`mppi_parameters` / :func:`simulate_mppi_setup`: plain MPPI on the whole system
-  (:mod:`nspi_sym.controllers.mppi`) with the scenario's ``mppi_*`` values: samples, noise
+  (:mod:`nspi_sym.controllers.mppi`) with the scenario's ``mppi.*`` values: samples, noise
   variance ŝ², temperature λ (or the adaptive temperature's ``mppi_ess_target``), horizon H and
   the cost weights.
 """
@@ -27,7 +27,7 @@ def mppi_parameters(
     *,
     samples: int = 1000,
     noise_variance: float = 1.0,
-    lam: float = 1.0,
+    alpha: float = 1.0,
     horizon: int = 100,
     goal_weight: float,
     terminal_weight: float,
@@ -36,65 +36,71 @@ def mppi_parameters(
     task_weight: float = 1.0,
     ess_target: float = 0.0,
 ) -> dict[str, ScenarioParam]:
-    """The ``mppi_*`` parameters of a scenario (the MPPI baseline, no hierarchy)."""
+    """The ``mppi.*`` parameters of a scenario (the MPPI baseline, no hierarchy).
+
+    MPPI is parameterised as the path-integral level is: noise variance ŝ² and control cost
+    weight α, its temperature λ = α ŝ².
+    """
     return {
-        "mppi_samples": ScenarioParam(samples, "MPPI: samples M per control step", minimum=1, maximum=MAX_SAMPLES),
-        "mppi_noise_variance": ScenarioParam(
+        "mppi.samples": ScenarioParam(samples, "MPPI: samples M per control step", minimum=1, maximum=MAX_SAMPLES),
+        "mppi.noise_variance": ScenarioParam(
             noise_variance, "MPPI: noise variance ŝ² of every plant input", positive=True
         ),
-        "mppi_lambda": ScenarioParam(lam, "MPPI: temperature λ (control cost weight α = λ/ŝ²)", positive=True),
-        "mppi_horizon": ScenarioParam(horizon, "MPPI: receding horizon H", "steps", minimum=1, maximum=MAX_STEPS),
-        "mppi_goal_weight": ScenarioParam(
+        "mppi.alpha": ScenarioParam(
+            alpha, "MPPI: control cost weight α of (α/2)‖ũ‖²; temperature λ = α ŝ²", positive=True, maximum=MAX_WEIGHT
+        ),
+        "mppi.horizon": ScenarioParam(horizon, "MPPI: receding horizon H", "steps", minimum=1, maximum=MAX_STEPS),
+        "mppi.goal_weight": ScenarioParam(
             goal_weight, "MPPI: running cost w_g‖σ_d − σ‖² of the goal task", minimum=0.0, maximum=MAX_WEIGHT
         ),
-        "mppi_terminal_weight": ScenarioParam(
+        "mppi.terminal_weight": ScenarioParam(
             terminal_weight, "MPPI: terminal cost w_T‖σ_d − σ‖² of the goal task", minimum=0.0, maximum=MAX_WEIGHT
         ),
-        "mppi_obstacle_weight": ScenarioParam(
+        "mppi.obstacle_weight": ScenarioParam(
             obstacle_weight,
             "MPPI: collision penalty w_o Σ max(0, margin − clearance)²",
             minimum=0.0,
             maximum=MAX_WEIGHT,
         ),
-        "mppi_margin": ScenarioParam(
+        "mppi.margin": ScenarioParam(
             margin, "MPPI: the collision penalty starts this far from an obstacle surface", "m", minimum=0.0
         ),
-        "mppi_task_weight": ScenarioParam(
+        "mppi.task_weight": ScenarioParam(
             task_weight,
             "MPPI: w_t‖σ_d − σ‖² of every other task (spacing, formation)",
             minimum=0.0,
             maximum=MAX_WEIGHT,
         ),
-        "mppi_ess_target": ess_target_parameter(ess_target, "MPPI"),
+        "mppi.ess_target": ess_target_parameter(ess_target, "MPPI"),
     }
 
 
 def mppi_options(setup) -> dict:
-    """The keyword options of :func:`~nspi_sym.controllers.mppi.simulate_mppi` from the ``mppi_*``
+    """The keyword options of :func:`~nspi_sym.controllers.mppi.simulate_mppi` from the ``mppi.*``
     and smoothing values ``setup`` was built from."""
     values = getattr(setup, "values", None) or {}
-    missing = [k for k in ("mppi_samples", "mppi_noise_variance", "mppi_lambda", "mppi_horizon") if k not in values]
+    missing = [k for k in ("mppi.samples", "mppi.noise_variance", "mppi.alpha", "mppi.horizon") if k not in values]
     if missing:
         raise ConfigError(f"scenario has no MPPI parameters {missing}; add **mppi_parameters(...) to its PARAMETERS")
     return {
-        "samples": values["mppi_samples"],
-        "noise_variance": values["mppi_noise_variance"],
-        "lam": values["mppi_lambda"],
-        "horizon": values["mppi_horizon"],
-        "goal_weight": values["mppi_goal_weight"],
-        "terminal_weight": values["mppi_terminal_weight"],
-        "obstacle_weight": values["mppi_obstacle_weight"],
-        "margin": values["mppi_margin"],
-        "task_weight": values["mppi_task_weight"],
+        "samples": values["mppi.samples"],
+        "noise_variance": values["mppi.noise_variance"],
+        "lam": values["mppi.alpha"] * values["mppi.noise_variance"],
+        "horizon": values["mppi.horizon"],
+        "goal_weight": values["mppi.goal_weight"],
+        "terminal_weight": values["mppi.terminal_weight"],
+        "obstacle_weight": values["mppi.obstacle_weight"],
+        "margin": values["mppi.margin"],
+        "task_weight": values["mppi.task_weight"],
         "smoothing": smoothing_from(values),
-        "threads": values.get("threads") or None,
-        "ess_target": ess_target_from(values, "mppi_ess_target"),
-        "precision": values.get("precision", "float64"),
+        "threads": values.get("sampler.threads") or None,
+        "ess_target": ess_target_from(values, "mppi.ess_target"),
+        "precision": values.get("sampler.precision", "float64"),
     }
 
 
 def simulate_mppi_setup(setup, seed: int, plant=None):
-    """Closed-loop MPPI on ``setup`` with the ``mppi_*`` and smoothing values it was built from,
+    """Closed-loop MPPI on ``setup`` with the ``mppi.*`` and smoothing values it was built from,
     on ``plant`` (None: the design model)."""
     return simulate_mppi(setup, seed=seed, plant=plant, **mppi_options(setup))
 

@@ -26,6 +26,7 @@ from ..errors import ConfigError
 from ..hierarchy import Hierarchy
 from ..params import parameter
 from ..simulate import check_run
+from .parameter_names import canonical
 
 # what a scenario's optimised level can be: PD, path integral or iLQR (level_controller); each
 # controller of nspi_sym.campaigns.controllers.CONTROLLERS names the one it builds
@@ -42,7 +43,7 @@ class ScenarioParam:
     ``minimum``/``maximum`` bound a number (or every entry of a list) inclusively; ``positive``
     requires it to be > 0. They are checked with the type, before anything is built. ``none``:
     the parameter's 0 means "none" (no receding horizon, all cores, no adaptive temperature), and
-    None is accepted as its other spelling (``--set horizon=None``), read as 0, so stored
+    None is accepted as its other spelling (``--set pi.horizon=None``), read as 0, so stored
     campaigns, presets and summaries keep the number.
     """
 
@@ -163,18 +164,31 @@ class Scenario:
     def __post_init__(self):
         self.parameters = {**self.parameters, **plant_parameters(self.noise_groups, ("design", *self.plants))}
 
+    def defaults(self) -> dict:
+        """Every parameter's default value."""
+        return {
+            k: (list(p.default) if isinstance(p.default, (list, tuple)) else p.default)
+            for k, p in self.parameters.items()
+        }
+
+    def canonical(
+        self, overrides: Mapping[str, object] | None, under: Mapping[str, object] | None = None, **kw
+    ) -> dict:
+        """``overrides`` under the current parameter names (:func:`.parameter_names.canonical`), the
+        values ``under`` them (a preset's) and the defaults supplying the ŝ² a deprecated λ needs."""
+        kw.setdefault("what", f"scenario {self.name!r}: parameter")
+        return canonical(overrides, {**self.defaults(), **canonical(under, warn=False)}, **kw)
+
     def values(self, overrides: Mapping[str, object] | None = None) -> dict:
-        """Defaults with ``overrides`` applied, each checked against its declared type."""
-        overrides = dict(overrides or {})
+        """Defaults with ``overrides`` applied, each checked against its declared type (deprecated
+        names are accepted with a warning naming the current one)."""
+        overrides = self.canonical(overrides)
         unknown = sorted(set(overrides) - set(self.parameters))
         if unknown:
             raise ConfigError(
                 f"scenario {self.name!r} has no parameter(s) {unknown}; valid names: {sorted(self.parameters)}"
             )
-        out = {
-            k: (list(p.default) if isinstance(p.default, (list, tuple)) else p.default)
-            for k, p in self.parameters.items()
-        }
+        out = self.defaults()
         for k, v in overrides.items():
             out[k] = self.parameters[k].check(k, v)
         return out
@@ -262,35 +276,37 @@ def level_controller(kind: str, pd: PD, values: dict, running_cost: ca.SX, termi
 
     ``pd`` is its PD controller; the path-integral and iLQR controllers minimise the scenario's
     running cost L(x) and terminal cost φ(x) with the scenario's sampling/solver values
-    (samples, noise_variance, alpha, horizon, importance_sampling, block...).
+    (``pi.*``, ``ilqr.*``, ``sampler.*``, ``smoothing.*`` and the control cost weight ``cost.alpha``).
     """
     if kind == "pd":
         return pd
     if kind == "pi":
         return PathIntegral(
-            samples=values["samples"],
-            noise_variance=values["noise_variance"],
-            alpha=values["alpha"],
+            samples=values["pi.samples"],
+            noise_variance=values["pi.noise_variance"],
+            alpha=values["cost.alpha"],
             running_cost=running_cost,
             terminal_cost=terminal_cost,
-            horizon=None if values["horizon"] == 0 else values["horizon"],
-            importance_sampling=values["importance_sampling"],
-            task_space=values.get("task_space", False),
+            horizon=None if values["pi.horizon"] == 0 else values["pi.horizon"],
+            importance_sampling=values["pi.importance_sampling"],
+            task_space=values.get("pi.task_space", False),
             smoothing=smoothing_from(values),
-            cost_timing=values.get("cost_timing", "start"),
+            cost_timing=values.get("pi.cost_timing", "start"),
             params=cost_params,
-            ess_target=ess_target_from(values, "ess_target"),
-            sampler=Sampler(threads=values.get("threads") or None, precision=values.get("precision", "float64")),
+            ess_target=ess_target_from(values, "pi.ess_target"),
+            sampler=Sampler(
+                threads=values.get("sampler.threads") or None, precision=values.get("sampler.precision", "float64")
+            ),
         )
     if kind == "ilqr":
         return ILQR(
-            horizon=values["ilqr_horizon"],
-            alpha=values["alpha"],
+            horizon=values["ilqr.horizon"],
+            alpha=values["cost.alpha"],
             running_cost=running_cost,
             terminal_cost=terminal_cost,
-            max_iterations=values["ilqr_max_iterations"],
+            max_iterations=values["ilqr.max_iterations"],
             params=cost_params,
-            initial_noise=values.get("ilqr_initial_noise", 0.0),
+            initial_noise=values.get("ilqr.initial_noise", 0.0),
         )
     raise ConfigError(f"controller {kind!r} is not one of {list(LEVEL_KINDS)}")
 
@@ -306,15 +322,15 @@ def pd_controller(values: dict, kp, kd) -> PD:
 def goal_costs(error: ca.SX, obstacle, values: dict):
     """Running and terminal costs of a goal level and their parameters.
 
-    L = w ‖e‖² + w_c Σ_i max(0, d_on − d_i)², φ = w_T ‖e‖², with w = ``cost_weight``,
-    w_T = ``terminal_weight`` (the paper's φ = L(x_T) when w_T = w and w_c = 0) and
-    w_c = ``clearance_weight`` penalising rollouts that enter the obstacle task's activation
+    L = w ‖e‖² + w_c Σ_i max(0, d_on − d_i)², φ = w_T ‖e‖², with w = ``cost.weight``,
+    w_T = ``cost.terminal_weight`` (the paper's φ = L(x_T) when w_T = w and w_c = 0) and
+    w_c = ``cost.clearance_weight`` penalising rollouts that enter the obstacle task's activation
     zone (d_i < d_on, the obstacle task's threshold). Returns (L, φ, [parameters]).
     """
 
-    w = parameter("cost.weight", values["cost_weight"])
-    w_T = parameter("cost.terminal_weight", values["terminal_weight"])
-    w_c = parameter("cost.clearance_weight", values["clearance_weight"])
+    w = parameter("cost.weight", values["cost.weight"])
+    w_T = parameter("cost.terminal_weight", values["cost.terminal_weight"])
+    w_c = parameter("cost.clearance_weight", values["cost.clearance_weight"])
     d_on = obstacle.params[f"{obstacle.name}.threshold"].symbol
     intrusion = ca.fmax(0, d_on - obstacle.h)
     running = w.symbol * ca.sumsqr(error) + w_c.symbol * ca.sumsqr(intrusion)
@@ -369,17 +385,17 @@ def hierarchy_parameters(damping: float = 0.0) -> dict[str, ScenarioParam]:
 def cost_parameters(weight: float, error: str = "e") -> dict[str, ScenarioParam]:
     """The goal level's cost weights used by :func:`goal_costs` (defaults: the paper's φ = L(x_T))."""
     return {
-        "cost_weight": ScenarioParam(
+        "cost.weight": ScenarioParam(
             weight, f"running cost L = w‖{error}‖²", "1/(m² s)", minimum=0.0, maximum=MAX_WEIGHT
         ),
-        "terminal_weight": ScenarioParam(
+        "cost.terminal_weight": ScenarioParam(
             weight,
-            "terminal cost φ = w_T‖e‖² (w_T = cost_weight: the paper's φ = L(x_T))",
+            "terminal cost φ = w_T‖e‖² (w_T = cost.weight: the paper's φ = L(x_T))",
             "1/m²",
             minimum=0.0,
             maximum=MAX_WEIGHT,
         ),
-        "clearance_weight": ScenarioParam(
+        "cost.clearance_weight": ScenarioParam(
             0.0,
             "running cost + w_c Σ max(0, threshold − d_i)²: rollouts entering the obstacle zone",
             "1/(m² s)",
@@ -394,16 +410,19 @@ def sampling_parameters(
 ) -> dict[str, ScenarioParam]:
     """The parameters every scenario with a path-integral / iLQR level shares."""
     return {
-        "samples": ScenarioParam(
+        "pi.samples": ScenarioParam(
             samples, "path integral: Monte Carlo samples M per control step", minimum=1, maximum=MAX_SAMPLES
         ),
-        "noise_variance": ScenarioParam(
+        "pi.noise_variance": ScenarioParam(
             noise_variance, "path integral: noise variance ŝ² (ŝ = diffusion coefficient)", positive=True, maximum=1e6
         ),
-        "alpha": ScenarioParam(
-            alpha, "control cost weight α of (α/2)‖ũ‖²; λ = α ŝ²", positive=True, maximum=MAX_WEIGHT
+        "cost.alpha": ScenarioParam(
+            alpha,
+            "PI and iLQR: control cost weight α of (α/2)‖ũ‖²; PI's temperature λ = α ŝ²",
+            positive=True,
+            maximum=MAX_WEIGHT,
         ),
-        "horizon": ScenarioParam(
+        "pi.horizon": ScenarioParam(
             horizon,
             "path integral: rollout steps H; 0 or None = shrinking horizon to T (the paper's)",
             "steps",
@@ -411,31 +430,31 @@ def sampling_parameters(
             maximum=MAX_STEPS,
             none=True,
         ),
-        "importance_sampling": ScenarioParam(False, "path integral: sample around the warm-started nominal input"),
-        "ess_target": ess_target_parameter(0.0, "path integral"),
-        "cost_timing": ScenarioParam(
+        "pi.importance_sampling": ScenarioParam(False, "path integral: sample around the warm-started nominal input"),
+        "pi.ess_target": ess_target_parameter(0.0, "path integral"),
+        "pi.cost_timing": ScenarioParam(
             "start",
             "path integral: which states the running cost charges, 'start' L(x_t) for t < H (as iLQR and MPPI) or "
             "'end' L(x_{t+1}) (the paper's Σ_{i=1}^τ L(x_i))",
             choices=("start", "end"),
         ),
-        "task_space": ScenarioParam(
+        "pi.task_space": ScenarioParam(
             task_space,
             "path integral: act only in the row space of the level's task "
             "(u_k = Λ⁺Λ v), leaving the rest to the levels below",
         ),
-        "threads": ScenarioParam(
+        "sampler.threads": ScenarioParam(
             0, "path integral: sampler threads (0 or None = all cores)", minimum=0, maximum=4096, none=True
         ),
-        "precision": ScenarioParam(
+        "sampler.precision": ScenarioParam(
             "float64",
             "PI and MPPI: arithmetic of the compiled rollouts; 'float32' costs about half, its numbers differ "
             "from float64's by rounding",
             choices=PRECISIONS,
         ),
-        "ilqr_horizon": ScenarioParam(100, "iLQR: receding horizon H", "steps", minimum=1, maximum=MAX_STEPS),
-        "ilqr_max_iterations": ScenarioParam(20, "iLQR: iterations per control step", minimum=1, maximum=100_000),
-        "ilqr_initial_noise": ScenarioParam(
+        "ilqr.horizon": ScenarioParam(100, "iLQR: receding horizon H", "steps", minimum=1, maximum=MAX_STEPS),
+        "ilqr.max_iterations": ScenarioParam(20, "iLQR: iterations per control step", minimum=1, maximum=100_000),
+        "ilqr.initial_noise": ScenarioParam(
             0.0, "iLQR: std of the noise in the first initial guess (0 = zeros)", minimum=0.0, maximum=1e6
         ),
         "smoothing": ScenarioParam(
@@ -443,11 +462,11 @@ def sampling_parameters(
             "PI and MPPI: smooth the sampled level input before projection (Savitzky–Golay or first-order low-pass)",
             choices=("none", "savgol", "lowpass"),
         ),
-        "smoothing_window": ScenarioParam(
+        "smoothing.window": ScenarioParam(
             9, "Savitzky–Golay window (odd, >= 3)", "steps", minimum=3, maximum=MAX_STEPS
         ),
-        "smoothing_order": ScenarioParam(2, "Savitzky–Golay polynomial order (< window)", minimum=0),
-        "smoothing_beta": ScenarioParam(0.8, "low-pass y_t = β y_{t−1} + (1 − β) s_t, β in [0, 1)", minimum=0.0),
+        "smoothing.order": ScenarioParam(2, "Savitzky–Golay polynomial order (< window)", minimum=0),
+        "smoothing.beta": ScenarioParam(0.8, "low-pass y_t = β y_{t−1} + (1 − β) s_t, β in [0, 1)", minimum=0.0),
     }
 
 
@@ -473,4 +492,4 @@ def smoothing_from(values: dict) -> Smoothing | None:
     kind = values.get("smoothing", "none")
     if kind == "none":
         return None
-    return Smoothing(kind, values["smoothing_window"], values["smoothing_order"], values["smoothing_beta"])
+    return Smoothing(kind, values["smoothing.window"], values["smoothing.order"], values["smoothing.beta"])

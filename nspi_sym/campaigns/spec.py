@@ -18,10 +18,11 @@ import numpy as np
 from .. import checks
 from ..errors import ConfigError
 from .json_output import clean_json
+from .parameter_names import canonical, legacy
 from .trial import parse_controllers
 
 FORMAT = 1
-RESULT_NEUTRAL = ("threads",)
+RESULT_NEUTRAL = ("sampler.threads",)
 
 
 @dataclass
@@ -44,7 +45,8 @@ class CampaignSpec:
             "kind": self.kind,
             "scenario": self.scenario,
             "seed": self.seed,
-            "values": {k: v for k, v in self.values.items() if k not in RESULT_NEUTRAL},
+            # hashed under the names parameters had before their prefixes, so stored campaigns keep their keys
+            "values": legacy({k: v for k, v in self.values.items() if k not in RESULT_NEUTRAL}),
         }
 
     def to_json(self) -> dict:
@@ -84,6 +86,7 @@ def make_spec(
     scen = scenarios.get(scenario)
     assignments = dict(overrides or {})
     overrides, chosen = apply_preset(scen, preset, assignments)
+    assignments = scen.canonical(assignments, chosen.values if chosen else None, warn=False)
     values = clean_json(scen.values(overrides))
     spec = CampaignSpec(
         kind,
@@ -106,8 +109,9 @@ def describe_difference(old: dict, spec: CampaignSpec) -> str:
     for name in ("kind", "scenario", "seed"):
         if old.get(name) != getattr(spec, name):
             diffs.append(f"{name} {old.get(name)!r} (stored) vs {getattr(spec, name)!r} (asked)")
-    old_values = {k: v for k, v in (old.get("values") or {}).items() if k not in RESULT_NEUTRAL}
-    new_values = spec.identity()["values"]
+    old_values = canonical(old.get("values"), warn=False)
+    old_values = {k: v for k, v in old_values.items() if k not in RESULT_NEUTRAL}
+    new_values = {k: v for k, v in spec.values.items() if k not in RESULT_NEUTRAL}
     changed = sorted(k for k in set(old_values) | set(new_values) if old_values.get(k) != new_values.get(k))
     if changed:
         shown = ", ".join(f"{k}: {old_values.get(k)!r} vs {new_values.get(k)!r}" for k in changed[:6])

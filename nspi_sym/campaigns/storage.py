@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import CampaignError, ConfigError
+from .parameter_names import canonical
 from .record import CAMPAIGN_FILE, FileList, damaged_record_error, parse_record, rebuild_record
 from .spec import CampaignSpec, trial_seed
 
@@ -203,7 +204,7 @@ def load_campaign(root) -> tuple[CampaignSpec, dict]:
         int(old["trials"]),
         int(old["seed"]),
         dict(old.get("overrides") or {}),
-        dict(old.get("values") or {}),
+        canonical(old.get("values"), warn=False),
         old.get("key", ""),
     )
     return spec, old

@@ -44,6 +44,7 @@ from ..codegen.lanes import PRECISIONS
 from ..errors import ConfigError
 from .json_output import clean_json, dumps
 from .outdir import check_out_directory
+from .parameter_names import canonical
 from .progress import Progress
 from .spec import check_seed, make_spec
 from .storage import CAMPAIGN_FILE, LOCK_FILE, SUMMARY_FILE, atomic_write, directory_lock, load_campaign
@@ -99,9 +100,9 @@ class Dimension:
 
 
 _COSTS = (
-    Dimension("cost_weight", "float", 0.01, 1.0, log=True),
-    Dimension("terminal_weight", "float", 0.01, 10.0, log=True),
-    Dimension("clearance_weight", "float", 0.0, 200.0),
+    Dimension("cost.weight", "float", 0.01, 1.0, log=True),
+    Dimension("cost.terminal_weight", "float", 0.01, 10.0, log=True),
+    Dimension("cost.clearance_weight", "float", 0.0, 200.0),
 )
 ESS_TARGETS = (0.0, 0.01, 0.03, 0.1, 0.3)
 # Per controller, the scenario parameters searched (those a scenario does not have are skipped;
@@ -109,23 +110,23 @@ ESS_TARGETS = (0.0, 0.01, 0.03, 0.1, 0.3)
 # new value costs a compilation (seconds); fix it with --set damping=0.0 for quick runs.
 SEARCH_SPACE: dict[str, tuple[Dimension, ...]] = {
     "pi": (
-        Dimension("samples", "int", 32, 4096, log=True),
-        Dimension("horizon", "int", 10, 200),
-        Dimension("noise_variance", "float", 0.01, 1.0, log=True),
-        Dimension("alpha", "float", 0.1, 100.0, log=True),  # λ = α ŝ²
-        Dimension("importance_sampling", "bool"),
+        Dimension("pi.samples", "int", 32, 4096, log=True),
+        Dimension("pi.horizon", "int", 10, 200),
+        Dimension("pi.noise_variance", "float", 0.01, 1.0, log=True),
+        Dimension("cost.alpha", "float", 0.1, 100.0, log=True),  # λ = α ŝ²
+        Dimension("pi.importance_sampling", "bool"),
         # adaptive temperature: ESS held at this fraction of M; 0 = off (λ = α ŝ²)
-        Dimension("ess_target", "choice", choices=ESS_TARGETS),
+        Dimension("pi.ess_target", "choice", choices=ESS_TARGETS),
         # float32 rollouts: about half the step time, numbers nearby (not equal) to float64's
-        Dimension("precision", "choice", choices=PRECISIONS),
+        Dimension("sampler.precision", "choice", choices=PRECISIONS),
         *_COSTS,
         Dimension("damping", "float", 0.0, 0.05),
     ),
     "ilqr": (
-        Dimension("ilqr_horizon", "int", 10, 200),
-        Dimension("ilqr_max_iterations", "int", 1, 30),
-        Dimension("ilqr_initial_noise", "float", 0.0, 0.5),
-        Dimension("alpha", "float", 0.1, 100.0, log=True),
+        Dimension("ilqr.horizon", "int", 10, 200),
+        Dimension("ilqr.max_iterations", "int", 1, 30),
+        Dimension("ilqr.initial_noise", "float", 0.0, 0.5),
+        Dimension("cost.alpha", "float", 0.1, 100.0, log=True),
         *_COSTS,
         Dimension("damping", "float", 0.0, 0.05),
     ),
@@ -198,10 +199,10 @@ def make_tune_spec(
     trials_per_point = _count(trials_per_point, "--trials-per-point", 1, "the trials (seeds) of each point")
     startup = _count(startup, "--startup-points", 0, "points drawn at random before TPE")
     seed = check_seed(seed)
-    fixed = clean_json(dict(fixed or {}))
+    fixed = clean_json(scen.canonical(fixed, what=f"scenario {scenario!r}: --set"))
     scen.values(fixed)  # unknown names and bad values fail here, naming them
     table = {d.name: d for d in SEARCH_SPACE[controller] if d.name in scen.parameters}
-    ranges = {k: [float(lo), float(hi)] for k, (lo, hi) in (ranges or {}).items()}
+    ranges = {k: [float(lo), float(hi)] for k, (lo, hi) in canonical(ranges, what="--range").items()}
     for name in ranges:
         if name not in table:
             raise ConfigError(f"--range {name}: not a searched parameter of {controller!r}; searched: {sorted(table)}")

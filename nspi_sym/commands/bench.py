@@ -67,10 +67,10 @@ def prepare_pi_step(scenario: str, samples=None, horizon: int = 100, state=None,
     """
     values = dict(overrides or {})
     if samples is not None:
-        values["samples"] = samples
-    values["horizon"] = horizon
+        values["pi.samples"] = samples
+    values["pi.horizon"] = horizon
     if threads:
-        values["threads"] = threads
+        values["sampler.threads"] = threads
     setup = scenarios.get(scenario).build("pi", values)
     h = setup.hierarchy
     level = h.external_levels[0]
@@ -172,8 +172,8 @@ def bench_ilqr_iter(scenario: str, horizon: int = 100, repeat: int = 20, state=N
     repeat = checks.integer(repeat, "repeat")
     sc = scenarios.get(scenario)
     values = dict(overrides or {})
-    if "ilqr_horizon" in sc.parameters:
-        values["ilqr_horizon"] = horizon
+    if "ilqr.horizon" in sc.parameters:
+        values["ilqr.horizon"] = horizon
     setup = sc.build("ilqr", values)
     policy, x0 = bind_setup(setup, state)
     solver = policy.solver

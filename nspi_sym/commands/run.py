@@ -24,13 +24,13 @@ def add_campaign_options(p) -> None:
     add_preset_option(p)
     add_set_option(p)
     add_plant_option(p)
-    p.add_argument("--samples", type=int, default=None, metavar="M", help="path integral: samples (= --set samples=M)")
+    p.add_argument("--samples", type=int, default=None, metavar="M", help="path integral: samples (= --set pi.samples=M)")
     p.add_argument(
         "--horizon",
         type=int,
         default=None,
         metavar="H",
-        help="path integral: rollout steps, 0 = shrinking to T (= --set horizon=H)",
+        help="path integral: rollout steps, 0 = shrinking to T (= --set pi.horizon=H)",
     )
     p.add_argument(
         "--workers",
@@ -60,12 +60,12 @@ def add_campaign_options(p) -> None:
 def campaign_overrides(args) -> dict:
     """``--set`` assignments plus ``--samples``/``--horizon`` (which must not contradict them)."""
     values = overrides(args)
-    for name in ("samples", "horizon"):
-        given = getattr(args, name)
+    for flag in ("samples", "horizon"):
+        given, name = getattr(args, flag), f"pi.{flag}"
         if given is None:
             continue
         if name in values and values[name] != given:
-            raise ConfigError(f"--{name} {given} contradicts --set {name}={values[name]}; give it once")
+            raise ConfigError(f"--{flag} {given} contradicts --set {name}={values[name]}; give it once")
         values[name] = given
     return values
 

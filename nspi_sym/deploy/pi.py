@@ -53,7 +53,7 @@ def pi_level(d: Design) -> LevelCode:
     if getattr(ctrl, "precision", "float64") != "float64":
         raise ConfigError(
             f"precision={ctrl.precision!r}: the exported PI level's rollouts are float64; export with "
-            f"precision='float64' (--set precision=float64)"
+            f"precision='float64' (--set sampler.precision=float64)"
         )
     policy = PathIntegralPolicy.symbolic(ctrl, h, level.index)
     step, final = policy.rollout_functions()

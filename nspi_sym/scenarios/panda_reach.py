@@ -159,19 +159,19 @@ PARAMETERS = {
         "fraction of the operations for the collision spheres) or as full Jacobians times f ('jacobian')",
         choices=("directional", "jacobian"),
     ),
-    "cost_weight": ScenarioParam(
+    "cost.weight": ScenarioParam(
         100.0, "running cost L = w‖p − p_target‖²", "1/(m² s)", minimum=0.0, maximum=MAX_WEIGHT
     ),
-    "terminal_weight": ScenarioParam(
+    "cost.terminal_weight": ScenarioParam(
         1000.0, "terminal cost φ = w_T‖p − p_target‖²", "1/m²", minimum=0.0, maximum=MAX_WEIGHT
     ),
-    "velocity_weight": ScenarioParam(
+    "cost.velocity_weight": ScenarioParam(
         0.0, "running cost + w_v‖ṗ‖², ṗ the end-effector velocity", "s/m²", minimum=0.0, maximum=MAX_WEIGHT
     ),
-    "terminal_velocity_weight": ScenarioParam(
+    "cost.terminal_velocity_weight": ScenarioParam(
         0.0, "terminal cost + w_Tv‖ṗ‖²", "s²/m²", minimum=0.0, maximum=MAX_WEIGHT
     ),
-    "clearance_weight": ScenarioParam(
+    "cost.clearance_weight": ScenarioParam(
         0.0,
         "running cost + w_c Σ max(0, threshold − σ_i)²: rollouts entering the wall's zone",
         "1/(m² s)",
@@ -229,8 +229,10 @@ PARAMETERS = {
         None, "MuJoCo plant: physics step inside Δt (None: plant.joint_properties')", "s", positive=True
     ),
 }
-PARAMETERS["importance_sampling"] = ScenarioParam(True, "path integral: sample around the warm-started nominal input")
-PARAMETERS["ilqr_horizon"] = ScenarioParam(50, "iLQR: receding horizon H", "steps", minimum=1, maximum=MAX_STEPS)
+PARAMETERS["pi.importance_sampling"] = ScenarioParam(
+    True, "path integral: sample around the warm-started nominal input"
+)
+PARAMETERS["ilqr.horizon"] = ScenarioParam(50, "iLQR: receding horizon H", "steps", minimum=1, maximum=MAX_STEPS)
 
 
 def robot_system(
@@ -337,11 +339,11 @@ def build(values: dict, controller: str) -> Setup:
     posture = tasks.posture(system, target=start, name="posture")
     error = ee.h - ee.params["end_effector.target"].symbol
     speed = ca.mtimes(ca.jacobian(ee.h, robot.q), robot.v) if control != "velocity" else ca.SX.zeros(3, 1)
-    w = ns.parameter("cost.weight", values["cost_weight"])
-    w_T = ns.parameter("cost.terminal_weight", values["terminal_weight"])
-    w_v = ns.parameter("cost.velocity_weight", values["velocity_weight"])
-    w_Tv = ns.parameter("cost.terminal_velocity_weight", values["terminal_velocity_weight"])
-    w_c = ns.parameter("cost.clearance_weight", values["clearance_weight"])
+    w = ns.parameter("cost.weight", values["cost.weight"])
+    w_T = ns.parameter("cost.terminal_weight", values["cost.terminal_weight"])
+    w_v = ns.parameter("cost.velocity_weight", values["cost.velocity_weight"])
+    w_Tv = ns.parameter("cost.terminal_velocity_weight", values["cost.terminal_velocity_weight"])
+    w_c = ns.parameter("cost.clearance_weight", values["cost.clearance_weight"])
     intrusion = ca.fmax(0, collision.params["collision.threshold"].symbol - collision.h)
     ee_ctrl = level_controller(
         controller,

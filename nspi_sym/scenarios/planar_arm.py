@@ -80,13 +80,13 @@ PARAMETERS = {
     "derivative": ScenarioParam("analytic", "PD error rate", choices=("analytic", "finite_difference")),
     "damping": ScenarioParam(0.01, "pseudo-inverse damping μ (0 = exact rank-revealing)", minimum=0.0),
     "projector": ScenarioParam("successive", "null-space projector", choices=("successive", "augmented")),
-    "cost_weight": ScenarioParam(
+    "cost.weight": ScenarioParam(
         10.0, "running cost L = w‖p_ee − p_target‖²", "1/(m² s)", minimum=0.0, maximum=MAX_WEIGHT
     ),
-    "terminal_weight": ScenarioParam(
+    "cost.terminal_weight": ScenarioParam(
         100.0, "terminal cost φ = w_T‖p_ee − p_target‖² at T", "1/m²", minimum=0.0, maximum=MAX_WEIGHT
     ),
-    "clearance_weight": ScenarioParam(
+    "cost.clearance_weight": ScenarioParam(
         0.0,
         "running cost + w_c Σ max(0, threshold − d)²: rollouts entering an obstacle zone",
         "1/(m² s)",
@@ -132,9 +132,9 @@ def build(values: dict, controller: str) -> Setup:
     # L = w‖e‖² + w_c Σ_rows max(0, threshold − d)², φ = w_T‖e‖², as scenario.goal_costs but over
     # the stacked rows, each with its own threshold parameter.
     error = ee.h - ee.params["end_effector.target"].symbol
-    w = ns.parameter("cost.weight", values["cost_weight"])
-    w_T = ns.parameter("cost.terminal_weight", values["terminal_weight"])
-    w_c = ns.parameter("cost.clearance_weight", values["clearance_weight"])
+    w = ns.parameter("cost.weight", values["cost.weight"])
+    w_T = ns.parameter("cost.terminal_weight", values["cost.terminal_weight"])
+    w_c = ns.parameter("cost.clearance_weight", values["cost.clearance_weight"])
     thresholds = ca.vertcat(*(obstacle.params[f"{t.name}.threshold"].symbol for t in rows))
     intrusion = ca.fmax(0, thresholds - obstacle.h)
     running = w.symbol * ca.sumsqr(error) + w_c.symbol * ca.sumsqr(intrusion)

@@ -31,7 +31,7 @@ centroid, u₂ = Λ₂⁺Λ₂ v, and leaves the formation to level 3). Measured
 1.17 ± 0.21 m, first within 5 m at 19.1 s (median), minimum clearance 2.13 m, 42 ms per
 control step (p95 82 ms), about 13 s per trial; PD 0/20, stuck 30.5 m away.
 
-Without the task-space input (``--set task_space=False``, the paper's ũ, which also pushes
+Without the task-space input (``--set pi.task_space=False``, the paper's ũ, which also pushes
 the agents relative to each other) the same 20 trials gave 6/20: all went around, but late
 (within 5 m at 27.9 s of 30 s, median, in 11 of them) and several coasted on past the goal.
 Importance sampling made it worse, with or without the task-space input (6 trials: 0/6,
@@ -122,11 +122,11 @@ PARAMETERS = {
     "derivative": ScenarioParam("analytic", "PD error rate", choices=("analytic", "finite_difference")),
     "damping": ScenarioParam(0.1, "pseudo-inverse damping μ (0 = exact rank-revealing)", minimum=0.0),
     "projector": ScenarioParam("successive", "null-space projector", choices=("successive", "augmented")),
-    "cost_weight": ScenarioParam(0.04, "running cost L = w‖σ₂ − p_g‖²", "1/(m² s)", minimum=0.0, maximum=MAX_WEIGHT),
-    "terminal_weight": ScenarioParam(
+    "cost.weight": ScenarioParam(0.04, "running cost L = w‖σ₂ − p_g‖²", "1/(m² s)", minimum=0.0, maximum=MAX_WEIGHT),
+    "cost.terminal_weight": ScenarioParam(
         1.0, "terminal cost φ = w_T‖σ₂ − p_g‖² at T", "1/m²", minimum=0.0, maximum=MAX_WEIGHT
     ),
-    "clearance_weight": ScenarioParam(
+    "cost.clearance_weight": ScenarioParam(
         0.0,
         "running cost + w_c Σ max(0, threshold − d_i)²: rollouts entering the obstacle zone",
         "1/(m² s)",

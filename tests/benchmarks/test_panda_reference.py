@@ -30,7 +30,13 @@ pytestmark = pytest.mark.usefixtures("interpreted")  # tests/conftest.py: CasADi
 @pytest.mark.parametrize("cost_timing", ["start", "end"])
 def test_reference_rollout_costs_equal_the_samplers(cost_timing):
     H = 4
-    overrides = {"samples": 8, "horizon": H, "threads": 1, "cost_timing": cost_timing, "velocity_weight": 2.0}
+    overrides = {
+        "pi.samples": 8,
+        "pi.horizon": H,
+        "sampler.threads": 1,
+        "pi.cost_timing": cost_timing,
+        "cost.velocity_weight": 2.0,
+    }
     setup = build_setup("panda-reach", "pi", overrides)
     values = panda_reach.SCENARIO.values(overrides)
     h = setup.hierarchy

@@ -25,7 +25,7 @@ from nspi_sym.errors import CampaignError, ConfigError
 from support import ROOT
 from support.campaigns import nspi_run
 
-TINY = {"T": 1.0, "samples": 32, "horizon": 5}  # single-agent, PI: well under a second per trial
+TINY = {"T": 1.0, "pi.samples": 32, "pi.horizon": 5}  # single-agent, PI: well under a second per trial
 N = 6
 
 

@@ -16,7 +16,7 @@ from nspi_sym.campaigns.trial import build_setup, simulate_setup, trial_arrays
 from nspi_sym.errors import ConfigError
 from nspi_sym.plant import Disturbed
 
-TINY = {"T": 1.0, "samples": 32, "horizon": 5}
+TINY = {"T": 1.0, "pi.samples": 32, "pi.horizon": 5}
 NOISY = {**TINY, "plant.noise.position": 0.05, "plant.delay": 1}
 
 

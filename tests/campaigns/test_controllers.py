@@ -10,7 +10,7 @@ from nspi_sym.campaigns.scenario import LEVEL_KINDS
 from nspi_sym.commands import demo
 from nspi_sym.controllers.path_integral import PathIntegral
 
-TINY = {"T": 0.1, "samples": 16, "horizon": 5, "mppi_samples": 16, "mppi_horizon": 5, "ilqr_horizon": 5}
+TINY = {"T": 0.1, "pi.samples": 16, "pi.horizon": 5, "mppi.samples": 16, "mppi.horizon": 5, "ilqr.horizon": 5}
 
 
 def test_one_entry_per_name_each_building_a_level_kind():

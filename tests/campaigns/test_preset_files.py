@@ -42,6 +42,6 @@ def test_measured_text_reads_the_success_counts():
 
 
 def test_a_folder_of_preset_files_is_a_table(tmp_path):
-    (tmp_path / "fast.json").write_text(json.dumps({"scenario": "single-agent", "values": {"samples": 64}}))
+    (tmp_path / "fast.json").write_text(json.dumps({"scenario": "single-agent", "values": {"pi.samples": 64}}))
     table = load_presets("single-agent", tmp_path)
-    assert list(table) == ["fast"] and table["fast"].values == {"samples": 64} and table["fast"].source == "table"
+    assert list(table) == ["fast"] and table["fast"].values == {"pi.samples": 64} and table["fast"].source == "table"

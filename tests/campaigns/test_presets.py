@@ -9,6 +9,7 @@ import pytest
 
 from nspi_sym import cli, scenarios
 from nspi_sym.campaigns.engine import run_campaign
+from nspi_sym.campaigns.parameter_names import canonical
 from nspi_sym.campaigns.presets import apply_preset, load_preset_file, resolve_preset
 from nspi_sym.campaigns.report import controller_label, reproduce_command
 from nspi_sym.campaigns.spec import make_spec
@@ -36,22 +37,22 @@ def test_every_scenario_has_a_recommended_preset_with_valid_values(name):
 
 def test_recommended_preset_resolves_and_is_recorded_in_the_spec():
     spec = make_spec("run", "two-agents", ["pd"], 1, 0, preset="recommended")
-    assert spec.values["task_space"] is True and spec.values["importance_sampling"] is True
+    assert spec.values["pi.task_space"] is True and spec.values["pi.importance_sampling"] is True
     assert spec.values["damping"] == 0.1
-    assert spec.preset["name"] == "recommended" and spec.preset["values"]["task_space"] is True
+    assert spec.preset["name"] == "recommended" and spec.preset["values"]["pi.task_space"] is True
     assert spec.assignments == {}
     plain = make_spec("run", "two-agents", ["pd"], 1, 0)
-    assert plain.values["task_space"] is False and plain.preset["name"] == "defaults"
+    assert plain.values["pi.task_space"] is False and plain.preset["name"] == "defaults"
     assert plain.key != spec.key  # other values, another campaign
 
 
 def test_set_beats_the_preset():
-    spec = make_spec("run", "two-agents", ["pd"], 1, 0, {"damping": 0.0, "samples": 64}, preset="recommended")
+    spec = make_spec("run", "two-agents", ["pd"], 1, 0, {"damping": 0.0, "pi.samples": 64}, preset="recommended")
     assert spec.values["damping"] == 0.0  # --set over the preset's 0.1
-    assert spec.values["task_space"] is True  # the rest of the preset stays
-    assert spec.assignments == {"damping": 0.0, "samples": 64}
+    assert spec.values["pi.task_space"] is True  # the rest of the preset stays
+    assert spec.assignments == {"damping": 0.0, "pi.samples": 64}
     cmd = reproduce_command(spec)
-    assert "--preset recommended" in cmd and "--set damping=0.0" in cmd and "task_space" not in cmd
+    assert "--preset recommended" in cmd and "--set damping=0.0" in cmd and "pi.task_space" not in cmd
 
 
 def test_unknown_preset_is_a_clear_error_listing_the_known_ones():
@@ -65,15 +66,20 @@ def test_a_preset_file_loads_and_is_checked(tmp_path):
     path = tmp_path / "tuned.json"
     path.write_text(
         json.dumps(
-            {"scenario": "two-agents", "controller": "pi", "values": {"samples": 500, "alpha": 5.0}, "note": "tuner"}
+            {
+                "scenario": "two-agents",
+                "controller": "pi",
+                "values": {"pi.samples": 500, "cost.alpha": 5.0},
+                "note": "tuner",
+            }
         )
     )
     scen = scenarios.get("two-agents")
-    merged, preset = apply_preset(scen, str(path), {"alpha": 7.0})
-    assert merged == {"samples": 500, "alpha": 7.0}
+    merged, preset = apply_preset(scen, str(path), {"cost.alpha": 7.0})
+    assert merged == {"pi.samples": 500, "cost.alpha": 7.0}
     assert preset.controller == "pi" and preset.note == "tuner" and preset.source == str(path)
     spec = make_spec("run", "two-agents", ["pi"], 1, 0, preset=str(path))
-    assert spec.values["samples"] == 500 and spec.preset["source"] == str(path)
+    assert spec.values["pi.samples"] == 500 and spec.preset["source"] == str(path)
     assert f"--preset {path}" in reproduce_command(spec)
     with pytest.raises(ConfigError, match="is for scenario 'two-agents', not 'single-agent'"):
         load_preset_file(path, "single-agent")
@@ -93,7 +99,7 @@ def test_campaign_summary_and_report_record_the_preset(tmp_path):
     outcome = run_campaign(spec, tmp_path / "c", workers=1, quiet=True)
     summary = json.loads((tmp_path / "c" / "summary.json").read_text())
     assert summary["preset"]["name"] == "recommended"
-    assert summary["parameters"]["clearance_weight"] == 100.0 and summary["parameters"]["T"] == 0.2
+    assert summary["parameters"]["cost.clearance_weight"] == 100.0 and summary["parameters"]["T"] == 0.2
     report = (tmp_path / "c" / "report.md").read_text()
     assert "Preset: recommended" in report and "--set on top of it: T=0.2" in report
     assert "clearance_weight (preset)" in report and "T (set)" in report
@@ -104,22 +110,22 @@ def test_campaign_summary_and_report_record_the_preset(tmp_path):
 def test_labels_say_paper_only_when_the_paper_preset_ran_unchanged():
     paper = make_spec("compare", "two-agents", ["pd", "pi"], 1, 0, preset="paper")
     assert "the paper's method (preset paper)" in controller_label("pi", paper)
-    changed = make_spec("compare", "two-agents", ["pd", "pi"], 1, 0, {"samples": 10}, preset="paper")
+    changed = make_spec("compare", "two-agents", ["pd", "pi"], 1, 0, {"pi.samples": 10}, preset="paper")
     assert "paper's method" not in controller_label("pi", changed)
     recommended = make_spec("compare", "two-agents", ["pd", "pi"], 1, 0, preset="recommended")
     label = controller_label("pi", recommended)
-    assert "paper" not in label and "preset recommended" in label and "task_space=True" in label
+    assert "paper" not in label and "preset recommended" in label and "pi.task_space=True" in label
 
 
 def test_cli_defaults_to_recommended_and_show_lists_presets(capsys):
     code, out, _ = nspi(capsys, "show", "two-agents", "--json")
     info = json.loads(out)
     assert code == 0 and set(info["presets"]) == {"paper", "realtime", "recommended"}
-    assert info["presets"]["recommended"]["values"]["task_space"] is True
-    assert info["preset"]["name"] == "defaults" and info["parameters"]["task_space"]["value"] is False
+    assert info["presets"]["recommended"]["values"]["pi.task_space"] is True
+    assert info["preset"]["name"] == "defaults" and info["parameters"]["pi.task_space"]["value"] is False
     code, out, _ = nspi(capsys, "show", "two-agents", "--preset", "recommended", "--set", "damping=0.2", "--json")
     info = json.loads(out)
-    assert info["parameters"]["task_space"]["value"] is True and info["parameters"]["damping"]["value"] == 0.2
+    assert info["parameters"]["pi.task_space"]["value"] is True and info["parameters"]["damping"]["value"] == 0.2
     code, out, _ = nspi(capsys, "show", "single-agent")
     assert "paper:" in out and "recommended:" in out and "measured, pd" in out
     parser = cli.build_parser()
@@ -174,17 +180,19 @@ def test_the_single_agent_and_platoon_realtime_presets_are_the_tuners_points(sce
     stored = json.loads((ROOT / f"benchmarks/results/tuned/{scenario}-ms.json").read_text())
     assert stored["scenario"] == scenario
     preset = resolve_preset(scenarios.get(scenario), "realtime")
-    assert {k: preset.values[k] for k in stored["values"]} == stored["values"]
-    assert preset.values["ess_target"] > 0
+    tuned = canonical(stored["values"], warn=False)  # the tuner wrote the names of its day
+    assert {k: preset.values[k] for k in tuned} == tuned
+    assert preset.values["pi.ess_target"] > 0
 
 
 def test_the_realtime_preset_is_the_tuners_point():
     # the two-agent realtime preset is nspi tune's stored best point, plus the recommended MPPI values
     stored = json.loads((ROOT / "benchmarks/results/tuned/two-agents-ms.json").read_text())
     preset = resolve_preset(scenarios.get("two-agents"), "realtime")
-    assert {k: preset.values[k] for k in stored["values"]} == stored["values"]
+    tuned = canonical(stored["values"], warn=False)
+    assert {k: preset.values[k] for k in tuned} == tuned
     assert (
-        resolve_preset(scenarios.get("two-agents"), "recommended").values["mppi_lambda"] == preset.values["mppi_lambda"]
+        resolve_preset(scenarios.get("two-agents"), "recommended").values["mppi.alpha"] == preset.values["mppi.alpha"]
     )
 
 
@@ -192,6 +200,7 @@ TUNED = ROOT / "benchmarks/results/tuned"
 
 
 @pytest.mark.parametrize("scenario", ["single-agent", "two-agents", "platoon"])
+@pytest.mark.filterwarnings("ignore:.*is deprecated; it is now:FutureWarning")  # written before the prefixes
 def test_the_stored_tuned_files_are_presets(scenario, capsys):
     """``nspi show SCENARIO --preset benchmarks/results/tuned/SCENARIO-ms.json`` (what nspi tune wrote)."""
     path = TUNED / f"{scenario}-ms.json"
@@ -204,10 +213,10 @@ def test_the_stored_tuned_files_are_presets(scenario, capsys):
 
 def test_an_older_tuner_file_keeps_its_numbers_under_measured(tmp_path):
     path = tmp_path / "old.json"
-    old = {"scenario": "single-agent", "controller": "pi", "values": {"samples": 64}, "note": "tuned"}
+    old = {"scenario": "single-agent", "controller": "pi", "values": {"pi.samples": 64}, "note": "tuned"}
     path.write_text(json.dumps({**old, "success_rate": 0.5, "objective": 1.25}))
     preset = load_preset_file(path, "single-agent")
-    assert preset.values == {"samples": 64} and preset.measured == {"pi": {"success_rate": 0.5, "objective": 1.25}}
+    assert preset.values == {"pi.samples": 64} and preset.measured == {"pi": {"success_rate": 0.5, "objective": 1.25}}
 
 
 @pytest.mark.parametrize(

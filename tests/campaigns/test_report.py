@@ -44,7 +44,7 @@ def _controllers():
 def compared(tmp_path_factory):
     out = tmp_path_factory.mktemp("report") / "cmp"
     controllers = _controllers()
-    overrides = {"T": 2.0, "samples": 64, "horizon": 5, "threads": 1}
+    overrides = {"T": 2.0, "pi.samples": 64, "pi.horizon": 5, "sampler.threads": 1}
     spec = make_spec("compare", "two-agents", controllers, 2, 11, overrides)
     outcome = run_campaign(spec, out, workers=1, quiet=True)
     return out, outcome, controllers
@@ -61,7 +61,7 @@ def test_summary_has_one_entry_per_controller_with_the_run_fields(compared):
         for key in REQUIRED:
             assert key in entry, key
         assert entry["controller"] == name and len(entry["final_errors"]) == 2
-        assert entry["parameters"]["samples"] == 64 and entry["parameters"]["T"] == 2.0
+        assert entry["parameters"]["pi.samples"] == 64 and entry["parameters"]["T"] == 2.0
         assert entry["ms_per_step"]["median"] > 0 and entry["ms_per_step"]["p95"] >= entry["ms_per_step"]["median"]
     # every controller saw the same seeds
     seeds = {tuple(s["controllers"][c]["trial_seeds"]) for c in controllers}
@@ -123,7 +123,9 @@ def test_report_is_rewritten_on_resume_without_recomputing(compared, tmp_path):
     out, outcome, controllers = compared
     before = json.loads((out / "summary.json").read_text())
     (out / "report.html").unlink()
-    spec = make_spec("compare", "two-agents", controllers, 2, 11, {"T": 2.0, "samples": 64, "horizon": 5, "threads": 1})
+    spec = make_spec(
+        "compare", "two-agents", controllers, 2, 11, {"T": 2.0, "pi.samples": 64, "pi.horizon": 5, "sampler.threads": 1}
+    )
     again = run_campaign(spec, out, workers=1, quiet=True, resume=True)
     assert again.computed == 0 and (out / "report.html").exists()
     assert summary.deterministic_view(json.loads((out / "summary.json").read_text())) == summary.deterministic_view(

@@ -9,17 +9,17 @@ from nspi_sym.campaigns.spec import make_spec
 
 def test_none_is_read_as_the_stored_zero():
     scen = scenarios.get("single-agent")
-    given = {"horizon": None, "threads": None, "ess_target": None, "mppi_ess_target": None}
+    given = {"pi.horizon": None, "sampler.threads": None, "pi.ess_target": None, "mppi.ess_target": None}
     values = scen.values(given)
-    assert values["horizon"] == 0 and isinstance(values["horizon"], int)
-    assert values["threads"] == 0 and values["ess_target"] == 0.0 and values["mppi_ess_target"] == 0.0
+    assert values["pi.horizon"] == 0 and isinstance(values["pi.horizon"], int)
+    assert values["sampler.threads"] == 0 and values["pi.ess_target"] == 0.0 and values["mppi.ess_target"] == 0.0
     setup = scen.build("pi", given)
     ctrl = setup.hierarchy.level("goal").controller
     assert ctrl.horizon is None and ctrl.threads is None and ctrl.ess_target is None
 
 
 def test_a_campaign_given_none_is_the_campaign_given_zero():
-    a = make_spec("run", "single-agent", ["pi"], 1, 0, {"horizon": None})
-    b = make_spec("run", "single-agent", ["pi"], 1, 0, {"horizon": 0})
+    a = make_spec("run", "single-agent", ["pi"], 1, 0, {"pi.horizon": None})
+    b = make_spec("run", "single-agent", ["pi"], 1, 0, {"pi.horizon": 0})
     assert a.key == b.key
-    assert "--set horizon=None" in reproduce_command(a)
+    assert "--set pi.horizon=None" in reproduce_command(a)

@@ -36,7 +36,7 @@ def test_a_changed_preset_is_named_with_the_flags_that_restore_it():
     stored = make_spec("run", "two-agents", ["pi"], 2, 0, {"T": 2.0}, preset="paper").to_json()
     asked = make_spec("run", "two-agents", ["pi"], 2, 0, {}, preset="recommended")
     message = describe_difference(stored, asked)
-    assert "importance_sampling: False vs True" in message
+    assert "cost.clearance_weight: 0.0 vs 100.0" in message
     assert message.endswith("it was started with --preset paper --set T=2.0; pass the same")
     same_preset = make_spec("run", "two-agents", ["pi"], 2, 0, {"T": 3.0}, preset="paper")
     assert "started with --preset paper --set T=2.0" in describe_difference(stored, same_preset)

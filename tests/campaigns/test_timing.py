@@ -15,7 +15,7 @@ from nspi_sym.campaigns.summary import deterministic_view, summarize
 from nspi_sym.campaigns.timing import concurrency_note, realtime_summary, trial_timing
 
 # Δt = 2 ms and a small path integral: some control steps take longer than Δt, some do not.
-TINY_PI = {"T": 0.1, "dt": 0.002, "samples": 64, "horizon": 10, "threads": 1}
+TINY_PI = {"T": 0.1, "dt": 0.002, "pi.samples": 64, "pi.horizon": 10, "sampler.threads": 1}
 
 
 @pytest.fixture(scope="module")

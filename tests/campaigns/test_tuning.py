@@ -27,8 +27,8 @@ from nspi_sym.errors import ConfigError
 
 # single-agent, 1 s of a tiny path integral (about 0.1 s per trial); the tolerance is set so
 # that some points succeed and others do not. Damping is fixed: every new value recompiles.
-FIXED = {"T": 1.0, "tolerance": 38.8, "damping": 0.0, "threads": 1}
-RANGES = {"samples": (16, 64), "horizon": (5, 20)}
+FIXED = {"T": 1.0, "tolerance": 38.8, "damping": 0.0, "sampler.threads": 1}
+RANGES = {"pi.samples": (16, 64), "pi.horizon": (5, 20)}
 BUDGET, K = 6, 2
 
 
@@ -158,7 +158,7 @@ def test_the_command_line_prints_the_best_points_and_writes_the_preset(tmp_path,
     argv += ["--objective", "control_effort", "--startup-points", "2", "--workers", "1", "--quiet", "--out", str(out)]
     for k, v in FIXED.items():
         argv += ["--set", f"{k}={v}"]
-    argv += ["--range", "samples=16:32", "--range", "horizon=5:10"]
+    argv += ["--range", "pi.samples=16:32", "--range", "pi.horizon=5:10"]
     assert cli.main(argv) == 0
     printed = capsys.readouterr().out
     assert "rank  point  success  control_effort  samples  horizon" in printed
@@ -176,8 +176,8 @@ def test_the_command_line_prints_the_best_points_and_writes_the_preset(tmp_path,
         ({"objective": "speed"}, "--objective 'speed' is unknown"),
         ({"budget": 0}, "--budget 0 must be an integer >= 1"),
         ({"ranges": {"damping": (0, 1)}}, "--range damping and --set damping exclude each other"),
-        ({"ranges": {"samples": (64, 16)}}, "need finite LOW < HIGH"),
-        ({"ranges": {"importance_sampling": (0, 1)}}, "has no range; fix it with --set"),
+        ({"ranges": {"pi.samples": (64, 16)}}, "need finite LOW < HIGH"),
+        ({"ranges": {"pi.importance_sampling": (0, 1)}}, "has no range; fix it with --set"),
         ({"ranges": {"goal": (0, 1)}}, "--range goal: not a searched parameter"),
         ({"fixed": {"sample": 10}}, "has no parameter(s) ['sample']"),
     ],
@@ -217,8 +217,8 @@ def test_a_bad_preset_is_a_clear_error(tmp_path):
     path.write_text(json.dumps({"scenario": "single-agent", "values": {}}))
     with pytest.raises(ConfigError, match=r"missing \['controller'\]"):
         load_preset(path)
-    path.write_text(json.dumps({"scenario": "single-agent", "controller": "pi", "values": {"samples": "many"}}))
-    with pytest.raises(ConfigError, match="parameter 'samples' must be an integer"):
+    path.write_text(json.dumps({"scenario": "single-agent", "controller": "pi", "values": {"pi.samples": "many"}}))
+    with pytest.raises(ConfigError, match="parameter 'pi.samples' must be an integer"):
         load_preset(path)
 
 

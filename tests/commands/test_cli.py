@@ -60,9 +60,9 @@ def test_samples_and_horizon_are_scenario_parameters(tmp_path, capsys):
     code, _, err = nspi(capsys, *one_trial, "--out", str(out), "--samples", "77", "--horizon", "9", *TINY)
     assert code == 0, err
     p = json.loads((out / "summary.json").read_text())["parameters"]
-    assert (p["samples"], p["horizon"]) == (77, 9)
-    code, _, err = nspi(capsys, *one_trial, "--out", str(tmp_path / "x"), "--samples", "5", "--set", "samples=6")
-    assert code == 2 and "--samples 5 contradicts --set samples=6" in err
+    assert (p["pi.samples"], p["pi.horizon"]) == (77, 9)
+    code, _, err = nspi(capsys, *one_trial, "--out", str(tmp_path / "x"), "--samples", "5", "--set", "pi.samples=6")
+    assert code == 2 and "--samples 5 contradicts --set pi.samples=6" in err
 
 
 @pytest.mark.parametrize(
@@ -116,7 +116,7 @@ def test_compare_then_animate(tmp_path, capsys):
 
 @pytest.mark.slow
 def test_demo_runs_the_available_controllers_and_names_the_skipped_ones(tmp_path, capsys, monkeypatch):
-    tiny = {"T": 1.0, "samples": 32, "horizon": 5}
+    tiny = {"T": 1.0, "pi.samples": 32, "pi.horizon": 5}
     monkeypatch.setattr(demo, "DEMO", {"two-agents": (2, tiny), "single-agent": (1, dict(tiny, T=0.3))})
     monkeypatch.setattr(demo, "CONTROLLERS", ("pd", "ilqr-whole"))
     real = trial.controller_available

@@ -102,25 +102,25 @@ def test_a_bad_ess_target_names_the_argument(bad):
 
 def test_the_scenario_parameters_are_checked_and_reach_the_controllers():
     scen = scenarios.get("single-agent")
-    for name in ("ess_target", "mppi_ess_target"):
+    for name in ("pi.ess_target", "mppi.ess_target"):
         with pytest.raises(ConfigError, match=f"'{name}' = 1.5 is above its limit 1"):
             scen.values({name: 1.5})
         with pytest.raises(ConfigError, match=f"'{name}' = -0.1 must be >= 0"):
             scen.values({name: -0.1})
-    ctrl = scen.build("pi", {"ess_target": 0.2, "samples": 64}).hierarchy.level("goal").controller
+    ctrl = scen.build("pi", {"pi.ess_target": 0.2, "pi.samples": 64}).hierarchy.level("goal").controller
     assert ctrl.ess_target == 0.2
-    assert scen.build("pi", {"samples": 64}).hierarchy.level("goal").controller.ess_target is None
+    assert scen.build("pi", {"pi.samples": 64}).hierarchy.level("goal").controller.ess_target is None
     for name in scenarios.names():
         params = scenarios.get(name).parameters
-        assert "ess_target" in params and ("mppi_ess_target" in params) == ("mppi_samples" in params), name
+        assert "pi.ess_target" in params and ("mppi.ess_target" in params) == ("mppi.samples" in params), name
 
 
 def test_the_tuner_searches_the_ess_target_as_a_choice():
     spec = make_tune_spec("single-agent", "pi", 2, fixed={"damping": 0.0})
-    dim = next(d for d in spec.space if d.name == "ess_target")
+    dim = next(d for d in spec.space if d.name == "pi.ess_target")
     assert dim.kind == "choice" and 0.0 in dim.choices and all(0 <= c <= 1 for c in dim.choices)
-    with pytest.raises(ConfigError, match="--range ess_target: a choice among"):
-        make_tune_spec("single-agent", "pi", 2, ranges={"ess_target": (0.0, 0.5)})
+    with pytest.raises(ConfigError, match="--range pi.ess_target: a choice among"):
+        make_tune_spec("single-agent", "pi", 2, ranges={"pi.ess_target": (0.0, 0.5)})
 
 
 # ----------------------------------------------------------------------------- closed loop

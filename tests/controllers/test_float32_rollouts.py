@@ -73,24 +73,24 @@ def test_bad_precision_arguments_name_the_argument(kwargs, match):
 def test_the_scenario_parameter_reaches_pi_and_mppi():
     scen = scenarios.get("single-agent")
     with pytest.raises(ConfigError, match="precision"):
-        scen.values({"precision": "half"})
-    setup = scen.build("pi", {"precision": "float32", "samples": 64})
+        scen.values({"sampler.precision": "half"})
+    setup = scen.build("pi", {"sampler.precision": "float32", "pi.samples": 64})
     assert setup.hierarchy.level("goal").controller.precision == "float32"
-    assert scen.build("pi", {"samples": 64}).hierarchy.level("goal").controller.precision == "float64"
+    assert scen.build("pi", {"pi.samples": 64}).hierarchy.level("goal").controller.precision == "float64"
     from nspi_sym.campaigns.sampling_options import mppi_setup_hierarchy
 
-    h = mppi_setup_hierarchy(scen.build("pd", {"precision": "float32"}))
+    h = mppi_setup_hierarchy(scen.build("pd", {"sampler.precision": "float32"}))
     assert h.external_levels[0].controller.precision == "float32"
     for name in scenarios.names():
-        assert "precision" in scenarios.get(name).parameters, name
+        assert "sampler.precision" in scenarios.get(name).parameters, name
 
 
 def test_the_tuner_searches_the_precision_as_a_choice():
     from nspi_sym.campaigns.tuning import make_tune_spec
 
     spec = make_tune_spec("single-agent", "pi", 2, fixed={"damping": 0.0})
-    dim = next(d for d in spec.space if d.name == "precision")
+    dim = next(d for d in spec.space if d.name == "sampler.precision")
     assert dim.kind == "choice" and set(dim.choices) == {"float64", "float32"}
-    assert dim.describe() == "precision ∈ {float64, float32}"
-    fixed = make_tune_spec("single-agent", "pi", 2, fixed={"damping": 0.0, "precision": "float64"})
-    assert "precision" not in {d.name for d in fixed.space}
+    assert dim.describe() == "sampler.precision ∈ {float64, float32}"
+    fixed = make_tune_spec("single-agent", "pi", 2, fixed={"damping": 0.0, "sampler.precision": "float64"})
+    assert "sampler.precision" not in {d.name for d in fixed.space}

@@ -51,7 +51,7 @@ def unicycle_solver():
 @pytest.fixture(scope="module")
 def smooth_single_agent():
     """Single agent, smooth activation, from a state where the obstacle task is active."""
-    setup = scenarios.get("single-agent").build("ilqr", {"activation": "smooth", "ilqr_horizon": 60})
+    setup = scenarios.get("single-agent").build("ilqr", {"activation": "smooth", "ilqr.horizon": 60})
     policy, x0 = bind_setup(setup, state=[11.0, 1.5, 1.5, 0.1])
     return setup, policy, x0
 
@@ -180,7 +180,7 @@ def test_residual_costs_are_the_same_costs_with_gauss_newton_hessians():
 
 def test_cost_never_increases_across_accepted_iterations():
     """Hard activation (a jump in the cost inside the horizon): steps are still monotone."""
-    setup = scenarios.get("two-agents").build("ilqr", {"ilqr_horizon": 60})
+    setup = scenarios.get("two-agents").build("ilqr", {"ilqr.horizon": 60})
     policy, x0 = bind_setup(setup)
     solver = policy.solver
     res = solver.solve(x0, None, policy.P, max_iterations=25)
@@ -243,7 +243,7 @@ def test_input_bounds_respected(mode):
 def test_solution_quality_against_lbfgsb_without_switches():
     """Single agent, obstacle far away (no activation switch), goal by iLQR: within 1 % of L-BFGS-B."""
     setup = scenarios.get("single-agent").build(
-        "ilqr", {"obstacle_centre": [1000.0, 1000.0], "ilqr_horizon": 80, "ilqr_max_iterations": 100}
+        "ilqr", {"obstacle_centre": [1000.0, 1000.0], "ilqr.horizon": 80, "ilqr.max_iterations": 100}
     )
     policy, x0 = bind_setup(setup, state=[0.0, 0.0, 1.0, 2.5])  # heading away from the goal
     solver = policy.solver
@@ -267,7 +267,7 @@ def test_solution_quality_against_lbfgsb_without_switches():
 
 def test_hard_activation_switch_gives_no_nan():
     """States on and around the obstacle task's switch: derivatives finite, solve finite."""
-    setup = scenarios.get("single-agent").build("ilqr", {"ilqr_horizon": 40})
+    setup = scenarios.get("single-agent").build("ilqr", {"ilqr.horizon": 40})
     policy, _ = bind_setup(setup)
     solver = policy.solver
     c = np.array([20.0, 0.0])
@@ -282,7 +282,7 @@ def test_hard_activation_switch_gives_no_nan():
 
 # --------------------------------------------------------------------------- controller
 def test_receding_horizon_single_agent_runs_and_records():
-    setup = scenarios.get("single-agent").build("ilqr", {"T": 0.3, "ilqr_horizon": 50})
+    setup = scenarios.get("single-agent").build("ilqr", {"T": 0.3, "ilqr.horizon": 50})
     h = setup.hierarchy
     res = ns.simulate(h, setup.x0, setup.T, setup.dt, method=setup.method)
     n = int(round(setup.T / setup.dt))
@@ -299,7 +299,7 @@ def test_receding_horizon_single_agent_runs_and_records():
 
 def test_model_is_one_simulation_step_and_warm_start_shifts():
     for method in ("euler", "rk4"):
-        setup = scenarios.get("single-agent").build("ilqr", {"ilqr_horizon": 30})
+        setup = scenarios.get("single-agent").build("ilqr", {"ilqr.horizon": 30})
         setup.method = method
         policy, x0 = bind_setup(setup, state=[11.0, 1.0, 2.0, 0.0])
         u0 = policy.command(0, 0.0, x0, np.zeros(0))
@@ -380,7 +380,7 @@ def test_bench_ilqr_iter_reports():
 
 # --------------------------------------------------------------------------- whole problem
 def test_whole_problem_simulation_result():
-    setup = scenarios.get("two-agents").build("ilqr", {"ilqr_horizon": 40})
+    setup = scenarios.get("two-agents").build("ilqr", {"ilqr.horizon": 40})
     res = simulate_whole_problem(setup, seed=0, T=1.0)
     assert isinstance(res, ns.SimulationResult)
     assert res.x.shape == (11, 8) and res.u.shape == (10, 4) and res.errors.shape == (11, 3)

@@ -148,7 +148,7 @@ def test_mppi_runs_in_a_campaign(tmp_path, capsys):
             "--set",
             "T=1.0",
             "--set",
-            "mppi_samples=64",
+            "mppi.samples=64",
         ]
     )
     capsys.readouterr()

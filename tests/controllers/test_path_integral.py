@@ -220,7 +220,7 @@ def test_pi_in_the_middle_keeps_strict_priority():
     """Two agents: PI on the centroid between obstacle (PD) and spacing (PD)."""
     from nspi_sym import scenarios
 
-    setup = scenarios.get("two-agents").build("pi", {"samples": 32})
+    setup = scenarios.get("two-agents").build("pi", {"pi.samples": 32})
     h = setup.hierarchy
     rng = np.random.default_rng(0)
     acc = ca.Function("acc", h.inputs, [h.task_acceleration(0), h.levels[0].activation])
@@ -404,7 +404,7 @@ def test_closed_loop_pi_gets_past_the_obstacle_in_seconds():
     steers around it (x beyond the obstacle's far side, 20 + 8 m) without touching it."""
     from nspi_sym import scenarios
 
-    s = scenarios.get("single-agent").build("pi", {"samples": 100, "horizon": 100, "dt": 0.02})
+    s = scenarios.get("single-agent").build("pi", {"pi.samples": 100, "pi.horizon": 100, "dt": 0.02})
     r = ns.simulate(s.hierarchy, s.x0, s.T, s.dt, seed=0)
     assert r.x[-1, 0] > 28.0
     assert r.min_clearance > 0.0

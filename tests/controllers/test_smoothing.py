@@ -95,8 +95,8 @@ def test_smoothness_metric_is_the_pooled_input_rate():
 
 
 def test_scenario_smoothing_values_reach_the_path_integral():
-    setup = scenarios.get("two-agents").build("pi", {"smoothing": "savgol", "smoothing_window": 5})
+    setup = scenarios.get("two-agents").build("pi", {"smoothing": "savgol", "smoothing.window": 5})
     ctrl = setup.hierarchy.level("centroid").controller
     assert ctrl.smoothing.kind == "savgol" and ctrl.smoothing.window == 5
     with pytest.raises(ConfigError, match="window=4"):
-        scenarios.get("two-agents").build("pi", {"smoothing": "savgol", "smoothing_window": 4})
+        scenarios.get("two-agents").build("pi", {"smoothing": "savgol", "smoothing.window": 4})

@@ -14,13 +14,13 @@ from nspi_sym.errors import ConfigError, ModelError
 def pi_setup():
     """Single agent with a stochastic PI goal level (importance sampling, fixed horizon)."""
     return scenarios.get("single-agent").build(
-        "pi", {"samples": 64, "horizon": 20, "importance_sampling": True, "T": 0.6}
+        "pi", {"pi.samples": 64, "pi.horizon": 20, "pi.importance_sampling": True, "T": 0.6}
     )
 
 
 @pytest.fixture(scope="module")
 def shrinking_setup():
-    return scenarios.get("single-agent").build("pi", {"samples": 32, "horizon": 0, "T": 0.3})
+    return scenarios.get("single-agent").build("pi", {"pi.samples": 32, "pi.horizon": 0, "T": 0.3})
 
 
 def user_loop(setup, seed, plant=None, steps=None):

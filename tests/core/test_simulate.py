@@ -282,7 +282,7 @@ def test_check_run_checks_without_running_and_estimates_resources():
 def test_a_sampler_that_cannot_fit_in_memory_is_refused_before_it_starts(monkeypatch):
     """M = 10¹² rollouts need ≥ 8 TB for their costs alone: refused with the estimate, before any
     compilation or allocation; a run needing more than half the memory or > 1 h is warned about."""
-    s = scenarios.get("single-agent").build("pi", {"samples": 10})
+    s = scenarios.get("single-agent").build("pi", {"pi.samples": 10})
     goal = s.hierarchy.level("goal").controller
     monkeypatch.setattr(goal, "samples", 10**12)
     with pytest.raises(ConfigError, match=r"needs about [\d.]+e\+04 GiB of memory .*this machine has .* GiB"):

@@ -182,7 +182,7 @@ def test_cmake_build(pd_project, tmp_path):
 # ------------------------------------------------------------------------------------------ PI
 def pi_setup(**values):
     """The single agent with a small PI level on the shared Philox generator."""
-    base = {"samples": 64, "horizon": 10, "T": 0.5}
+    base = {"pi.samples": 64, "pi.horizon": 10, "T": 0.5}
     setup = scenarios.get("single-agent").build("pi", {**base, **values})
     level = setup.hierarchy.external_levels[0]
     level.controller.rng = "philox"
@@ -196,9 +196,9 @@ def pi_setup(**values):
     "values",
     [
         {},
-        {"importance_sampling": True},
-        {"horizon": 0, "T": 0.3},
-        {"horizon": 0, "T": 0.3, "importance_sampling": True},
+        {"pi.importance_sampling": True},
+        {"pi.horizon": 0, "T": 0.3},
+        {"pi.horizon": 0, "T": 0.3, "pi.importance_sampling": True},
     ],
     ids=["receding", "receding-importance-sampling", "shrinking", "shrinking-importance-sampling"],
 )
@@ -215,7 +215,7 @@ def test_pi_example_matches_python_sampler(tmp_path, values):
 @pytest.mark.slow
 def test_pi_threads_and_status(tmp_path):
     """A threaded build gives the single-threaded inputs; the shrinking horizon ends at T; ESS is reported."""
-    setup = pi_setup(horizon=0, T=0.1, samples=600)  # three chunks of 256: three workers
+    setup = pi_setup(**{"pi.horizon": 0, "T": 0.1, "pi.samples": 600})  # three chunks of 256: three workers
     h = setup.hierarchy
     out = export(h, "pi", tmp_path / "c", x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params)
     build(out, "NSPI_THREADS=1")
@@ -246,7 +246,7 @@ def test_pi_threads_and_status(tmp_path):
 @pytest.mark.parametrize("bounds", [None, ([-1.5, -0.4], [1.5, 0.4])], ids=["free", "box-bounds"])
 def test_ilqr_example_matches_python_solver(tmp_path, bounds):
     """Off the symmetry axis, through the obstacle's activation: every stop rule is exercised."""
-    setup = scenarios.get("single-agent").build("ilqr", {"ilqr_horizon": 30, "T": 2.0, "start": [8.0, 1.5, 3.0, 0.2]})
+    setup = scenarios.get("single-agent").build("ilqr", {"ilqr.horizon": 30, "T": 2.0, "start": [8.0, 1.5, 3.0, 0.2]})
     h = setup.hierarchy
     h.external_levels[0].controller.bounds = bounds
     out = export(h, "ilqr", tmp_path / "c", x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params)
@@ -269,7 +269,7 @@ def test_ilqr_example_matches_python_solver(tmp_path, bounds):
 
 
 def test_ilqr_refuses_initial_noise(tmp_path):
-    setup = scenarios.get("single-agent").build("ilqr", {"ilqr_initial_noise": 0.1})
+    setup = scenarios.get("single-agent").build("ilqr", {"ilqr.initial_noise": 0.1})
     with pytest.raises(ns.ConfigError, match="initial_noise=0.1"):
         export(setup.hierarchy, "ilqr", tmp_path, x0=setup.x0, T=setup.T, dt=setup.dt)
 
@@ -281,7 +281,7 @@ def test_pi_refuses_smoothing(tmp_path):
 
 
 def test_pi_refuses_float32_rollouts(tmp_path):
-    setup = pi_setup(precision="float32")
+    setup = pi_setup(**{"sampler.precision": "float32"})
     with pytest.raises(ns.ConfigError, match="precision='float32'.*export with precision='float64'"):
         export(setup.hierarchy, "pi", tmp_path, x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params)
 
@@ -340,8 +340,8 @@ from support import DATA, ROOT  # noqa: E402
 def small_projects(tmp_path_factory, pd_project):
     """PD, PI (importance sampling, so every buffer is used) and iLQR projects, built."""
     root = tmp_path_factory.mktemp("memory")
-    pi = pi_setup(importance_sampling=True)
-    ilqr = scenarios.get("single-agent").build("ilqr", {"ilqr_horizon": 20, "T": 2.0, "start": [8.0, 1.5, 3.0, 0.2]})
+    pi = pi_setup(**{"pi.importance_sampling": True})
+    ilqr = scenarios.get("single-agent").build("ilqr", {"ilqr.horizon": 20, "T": 2.0, "start": [8.0, 1.5, 3.0, 0.2]})
     out = {"pd": pd_project}
     for kind, setup in (("pi", pi), ("ilqr", ilqr)):
         out[kind] = export(setup.hierarchy, kind, root / kind, x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params)

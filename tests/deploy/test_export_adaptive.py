@@ -26,7 +26,7 @@ pytestmark = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc
 
 def adaptive_setup(**values):
     """The single agent with a small PI level holding ESS at 0.1·M, on the shared Philox generator."""
-    base = {"samples": 64, "horizon": 10, "T": 0.5, "ess_target": 0.1}
+    base = {"pi.samples": 64, "pi.horizon": 10, "T": 0.5, "pi.ess_target": 0.1}
     setup = scenarios.get("single-agent").build("pi", {**base, **values})
     ctrl = setup.hierarchy.external_levels[0].controller
     ctrl.rng = "philox"
@@ -104,7 +104,7 @@ def test_receding_closed_loop_and_ess_match_python(receding):
 @pytest.mark.slow
 @pytest.mark.parametrize(
     "values",
-    [{"horizon": 0, "T": 0.3}, {"importance_sampling": True, "T": 0.1}],
+    [{"pi.horizon": 0, "T": 0.3}, {"pi.importance_sampling": True, "T": 0.1}],
     ids=["shrinking", "importance-sampling"],
 )
 def test_closed_loop_matches_python(tmp_path, values):

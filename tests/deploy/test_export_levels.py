@@ -24,7 +24,7 @@ def test_the_hierarchy_says_what_it_exports_as():
 
 
 def test_the_new_call_writes_the_level_of_the_hierarchy(tmp_path):
-    setup = setup_of("pi", samples=64)
+    setup = setup_of("pi", **{"pi.samples": 64})
     out = export(setup.hierarchy, tmp_path / "c", x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params)
     assert (out / "nspi_level_pi.c").exists() and not (out / "nspi_level_none.c").exists()
     assert "#define NSPI_PI_SAMPLES 64" in (out / "nspi_model.h").read_text()

@@ -124,7 +124,14 @@ def test_metrics_report_clearance_and_joint_margins(pd_setup, pd_run):
 
 @pytest.mark.slow
 def test_pi_and_ilqr_build_and_run_a_few_steps():
-    small = {"T": 0.1, "samples": 16, "horizon": 5, "ilqr_horizon": 5, "ilqr_max_iterations": 2, "threads": 1}
+    small = {
+        "T": 0.1,
+        "pi.samples": 16,
+        "pi.horizon": 5,
+        "ilqr.horizon": 5,
+        "ilqr.max_iterations": 2,
+        "sampler.threads": 1,
+    }
     for kind in ("pi", "ilqr"):
         out = run_trial(
             {"scenario": "panda-reach", "controller": kind, "overrides": small, "index": 0, "trial_seed": 3}

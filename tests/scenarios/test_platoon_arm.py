@@ -22,7 +22,7 @@ def simulate(name, **overrides):
 def test_both_are_registered_and_describe_their_parameters():
     assert {"platoon", "planar-arm"} <= set(scenarios.names())
     platoon = scenarios.get("platoon").describe()["parameters"]
-    assert platoon["agents"]["value"] == 8 and "samples" in platoon and "horizon" in platoon
+    assert platoon["agents"]["value"] == 8 and "pi.samples" in platoon and "pi.horizon" in platoon
     arm = scenarios.get("planar-arm").describe()["parameters"]
     assert arm["lengths"]["value"] == [1.0, 1.0, 1.0] and arm["target"]["unit"] == "m"
 

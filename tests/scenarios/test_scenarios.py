@@ -109,21 +109,21 @@ def test_defaults_are_the_reference_numbers(name):
     assert v["obstacle_centre"] == [20.0, 0.0] and v["obstacle_radius"] == 8.0
     assert v["safe_distance"] == 12.0 and v["threshold"] == 10.0
     assert v["obstacle_kp"] == 3.0 and v["obstacle_kd"] == 0.0 and v["T"] == 10.0 and v["tolerance"] == 5.0
-    assert v["noise_variance"] == 0.1 and v["alpha"] == 10.0 and v["samples"] == 10_000
+    assert v["pi.noise_variance"] == 0.1 and v["cost.alpha"] == 10.0 and v["pi.samples"] == 10_000
     if name == "single-agent":
         assert v["goal"] == [40.0, 0.0] and v["start"] == [0.0, 0.0, 1.0, 0.0] and v["dt"] == 0.01
-        assert v["goal_kp"] == 0.04 and v["goal_kd"] == 0.05 and v["cost_weight"] == 0.07
+        assert v["goal_kp"] == 0.04 and v["goal_kd"] == 0.05 and v["cost.weight"] == 0.07
     else:
         assert v["goal"] == [40.0, -5.0] and v["start"] == [0.0, -7.0, 1.0, 0.0, 0.0, -3.0, 1.0, 0.0]
         assert v["dt"] == 0.1 and v["spacing"] == 4.0 and v["spacing_kp"] == 1.0 and v["spacing_kd"] == 1.0
-        assert v["cost_weight"] == 0.04
+        assert v["cost.weight"] == 0.04
 
 
 def test_overrides_reach_the_hierarchy():
     sc = scenarios.get("single-agent")
-    v = sc.values({"goal": [30, 5], "goal_kp": 1, "samples": 200.0})
+    v = sc.values({"goal": [30, 5], "goal_kp": 1, "pi.samples": 200.0})
     assert v["goal"] == [30.0, 5.0] and v["goal_kp"] == 1.0 and isinstance(v["goal_kp"], float)
-    assert v["samples"] == 200 and isinstance(v["samples"], int)
+    assert v["pi.samples"] == 200 and isinstance(v["pi.samples"], int)
     s = sc.build(
         "pd",
         {
@@ -163,18 +163,18 @@ def test_smooth_activation_override_builds_a_smooth_level():
         ({"goal_kp": "fast"}, r"parameter 'goal_kp' must be a finite number, got 'fast'"),
         ({"goal_kp": True}, r"parameter 'goal_kp' must be a finite number, got True"),
         ({"T": float("nan")}, r"parameter 'T' must be a finite number"),
-        ({"samples": 2.5}, r"parameter 'samples' must be an integer, got 2\.5"),
-        ({"importance_sampling": 2}, r"parameter 'importance_sampling' must be True or False"),
+        ({"pi.samples": 2.5}, r"parameter 'pi.samples' must be an integer, got 2\.5"),
+        ({"pi.importance_sampling": 2}, r"parameter 'pi.importance_sampling' must be True or False"),
         ({"activation": "medium"}, r"parameter 'activation' = 'medium' must be one of \['hard', 'smooth'\]"),
         ({"derivative": 1}, r"parameter 'derivative' = 1 must be one of \['analytic', 'finite_difference'\]"),
         ({"goal_kp": -1}, r"parameter 'goal_kp' = -1 must be >= 0 1/s²"),
         ({"tolerance": -1}, r"parameter 'tolerance' = -1 must be > 0 m"),
-        ({"samples": 1e308}, r"parameter 'samples' = 1e\+308 is above its limit 1e\+09"),
-        ({"samples": 0}, r"parameter 'samples' = 0 must be >= 1"),
-        ({"horizon": 1e20}, r"parameter 'horizon' = 1e\+20 is above its limit 1e\+07 steps"),
-        ({"noise_variance": 1e300}, r"parameter 'noise_variance' = 1e\+300 is above its limit"),
-        ({"noise_variance": 0.0}, r"parameter 'noise_variance' = 0\.0 must be > 0"),
-        ({"cost_weight": 1e308}, r"parameter 'cost_weight' = 1e\+308 is above its limit 1e\+12"),
+        ({"pi.samples": 1e308}, r"parameter 'pi.samples' = 1e\+308 is above its limit 1e\+09"),
+        ({"pi.samples": 0}, r"parameter 'pi.samples' = 0 must be >= 1"),
+        ({"pi.horizon": 1e20}, r"parameter 'pi.horizon' = 1e\+20 is above its limit 1e\+07 steps"),
+        ({"pi.noise_variance": 1e300}, r"parameter 'pi.noise_variance' = 1e\+300 is above its limit"),
+        ({"pi.noise_variance": 0.0}, r"parameter 'pi.noise_variance' = 0\.0 must be > 0"),
+        ({"cost.weight": 1e308}, r"parameter 'cost.weight' = 1e\+308 is above its limit 1e\+12"),
         ({"obstacle_radius": -8.0}, r"parameter 'obstacle_radius' = -8\.0 must be > 0 m"),
         ({"damping": -0.1}, r"parameter 'damping' = -0\.1 must be >= 0"),
     ],
@@ -202,7 +202,7 @@ def test_unknown_scenario_and_controller():
         ("goal = (30.5, -2)", ("goal", (30.5, -2))),
         ("T=5", ("T", 5)),
         ("obstacle_kp=3e0", ("obstacle_kp", 3.0)),
-        ("importance_sampling=True", ("importance_sampling", True)),
+        ("pi.importance_sampling=True", ("pi.importance_sampling", True)),
         ("activation=smooth", ("activation", "smooth")),
         ("derivative=finite_difference", ("derivative", "finite_difference")),
         ("activation='hard'", ("activation", "hard")),
@@ -258,7 +258,11 @@ def test_parsed_assignment_is_type_checked_by_the_scenario():
         ("platoon", {"sharpness": -5.0}, r"parameter 'sharpness' = -5\.0 must be > 0 1/m"),
         ("platoon", {"agents": 100_000}, r"parameter 'agents' = 100000 is above its limit 2000"),
         ("two-agents", {"spacing_kd": -1.0}, r"parameter 'spacing_kd' = -1\.0 must be >= 0"),
-        ("planar-arm", {"terminal_weight": 1e300}, r"parameter 'terminal_weight' = 1e\+300 is above its limit"),
+        (
+            "planar-arm",
+            {"cost.terminal_weight": 1e300},
+            r"parameter 'cost.terminal_weight' = 1e\+300 is above its limit",
+        ),
     ],
 )
 def test_every_scenario_checks_its_ranges(name, overrides, pattern):
@@ -283,6 +287,6 @@ def test_a_parameter_error_is_a_config_error_not_a_diverged_trial(tmp_path):
     from nspi_sym.campaigns.spec import make_spec
 
     out = tmp_path / "c"
-    with pytest.raises(ConfigError, match=r"parameter 'cost_weight' = 1e\+308 is above its limit"):
-        run_campaign(make_spec("run", "single-agent", ["pi"], 1, 0, {"cost_weight": 1e308}), out, quiet=True)
+    with pytest.raises(ConfigError, match=r"parameter 'cost.weight' = 1e\+308 is above its limit"):
+        run_campaign(make_spec("run", "single-agent", ["pi"], 1, 0, {"cost.weight": 1e308}), out, quiet=True)
     assert not out.exists()
