@@ -14,7 +14,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from .errors import ConfigError
+from .errors import ConfigError, NspiDeprecationWarning
 
 __all__ = [
     "choice",
@@ -149,5 +149,5 @@ def renamed(who: str, old: str, new: str, old_value, new_value):
         return new_value
     if new_value is not None:
         raise ConfigError(f"{who}: give {new}= only ({old}= is its deprecated name)")
-    warnings.warn(f"{who}({old}=...) is deprecated; use {who}({new}=...)", DeprecationWarning, stacklevel=3)
+    warnings.warn(f"{who}({old}=...) is deprecated; use {who}({new}=...)", NspiDeprecationWarning, stacklevel=3)
     return old_value

@@ -26,3 +26,11 @@ class CompileError(NspiError, RuntimeError):
 
 class CampaignError(NspiError, RuntimeError):
     """A campaign could not finish (a trial failed, a worker died); finished trials are kept."""
+
+
+class NspiDeprecationWarning(DeprecationWarning):
+    """A deprecated spelling of nspi_sym's API was used; the message names the current one.
+
+    A :class:`DeprecationWarning` to every filter; its own class lets a test suite turn exactly
+    nspi_sym's deprecations into errors (``filterwarnings = ["error::nspi_sym.errors.NspiDeprecationWarning"]``).
+    """

@@ -51,7 +51,7 @@ from dataclasses import dataclass, fields
 
 from .. import checks
 from ..codegen.lanes import PRECISIONS
-from ..errors import ConfigError
+from ..errors import ConfigError, NspiDeprecationWarning
 from ..params import ParameterSet
 from .base import ExternalController, scalar_cost
 from .pi_sampler import PathIntegralPolicy, normalised_weights, rollout_limits, temperature_for_ess
@@ -231,7 +231,7 @@ class PathIntegral(ExternalController):
                 )
             warnings.warn(
                 f"PathIntegral({given}) is deprecated; use PathIntegral(sampler=Sampler({given}))",
-                DeprecationWarning,
+                NspiDeprecationWarning,
                 stacklevel=2,
             )
             sampler = Sampler(**sampler_options)
@@ -241,7 +241,7 @@ class PathIntegral(ExternalController):
         if noise is not None:
             warnings.warn(
                 f"PathIntegral(noise={noise!r}) is deprecated; use PathIntegral(noise_variance=...), ŝ² = noise²",
-                DeprecationWarning,
+                NspiDeprecationWarning,
                 stacklevel=2,
             )
         if noise is not None and noise_variance is not None:

@@ -20,7 +20,7 @@ from __future__ import annotations
 import warnings
 from pathlib import Path
 
-from ..errors import ConfigError
+from ..errors import ConfigError, NspiDeprecationWarning
 from ..hierarchy import Hierarchy
 from .levels import LEVEL_EXPORTERS, LevelExporter, check_kind, kinds, level_exporter
 from .project import LevelCode, check_design, write_project
@@ -70,7 +70,7 @@ def export(
         warnings.warn(
             f"export(hierarchy, {controller!r}, out_dir, ...) is deprecated; call export(hierarchy, out_dir, ...): "
             f"the hierarchy's levels say what is exported",
-            DeprecationWarning,
+            NspiDeprecationWarning,
             stacklevel=2,
         )
     if not isinstance(hierarchy, Hierarchy):

@@ -7,7 +7,7 @@ import warnings
 import casadi as ca
 import numpy as np
 
-from nspi_sym.errors import ModelError
+from nspi_sym.errors import ModelError, NspiDeprecationWarning
 
 from .activation import activation as make_activation
 
@@ -78,7 +78,7 @@ def approach_test(approach, who: str) -> bool:
         new = '"velocity"' if approach else "None"
         warnings.warn(
             f"tasks.{who}(approach={approach}) is deprecated; use tasks.{who}(approach={new})",
-            DeprecationWarning,
+            NspiDeprecationWarning,
             stacklevel=3,
         )
         return approach

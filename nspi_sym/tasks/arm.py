@@ -6,7 +6,7 @@ import warnings
 
 import casadi as ca
 
-from nspi_sym.errors import ModelError
+from nspi_sym.errors import ModelError, NspiDeprecationWarning
 from nspi_sym.params import ParameterSet, parameter
 from nspi_sym.task import Task
 
@@ -67,7 +67,7 @@ def end_effector_position(system, target=(1.5, 1.5), name: str = "end_effector")
     warnings.warn(
         "tasks.end_effector_position(system, ...) is deprecated; use tasks.frame_position(system, target=..., "
         "name='end_effector')",
-        DeprecationWarning,
+        NspiDeprecationWarning,
         stacklevel=2,
     )
     return arm_point_position(system, None, target, name)
@@ -78,7 +78,7 @@ def joint_centering(system, centre=None, name: str = "joint_centering") -> Task:
     warnings.warn(
         "tasks.joint_centering(system, ...) is deprecated; use tasks.posture(system, target=..., "
         "name='joint_centering')",
-        DeprecationWarning,
+        NspiDeprecationWarning,
         stacklevel=2,
     )
     return arm_posture(system, centre, name)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from nspi_sym import checks
-from nspi_sym.errors import ConfigError
+from nspi_sym.errors import ConfigError, NspiDeprecationWarning
 
 
 def test_numbers():
@@ -64,3 +64,12 @@ def test_vectors():
         checks.vector([1, np.nan], 2, "goal")
     with pytest.raises(ConfigError, match="must be 2 numbers"):
         checks.vector(["a", "b"], 2, "goal")
+
+
+def test_a_renamed_keyword_warns_with_nspi_sym_s_deprecation_class():
+    assert checks.renamed("f", "old", "new", None, 2.0) == 2.0
+    with pytest.warns(NspiDeprecationWarning, match=r"^f\(old=\.\.\.\) is deprecated; use f\(new=\.\.\.\)$"):
+        assert checks.renamed("f", "old", "new", 1.0, None) == 1.0
+    assert issubclass(NspiDeprecationWarning, DeprecationWarning)
+    with pytest.raises(ConfigError, match=r"f: give new= only \(old= is its deprecated name\)"):
+        checks.renamed("f", "old", "new", 1.0, 2.0)
