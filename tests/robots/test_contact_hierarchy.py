@@ -9,11 +9,14 @@ J_c v̇ + J̇_c v (which stay 0), ≤ 1e-9.
 
 from __future__ import annotations
 
+import importlib.util
+
 import numpy as np
 import pytest
 
 import nspi_sym as ns
 from nspi_sym import tasks
+from support import ROOT
 from support.contact import SOLO, built, random_state
 from support.hierarchy import Free, Probe
 from support.robots import needs_erd
@@ -74,3 +77,17 @@ def test_every_level_moves_its_task_on_the_held_robot(stance):
     out = probe(x)
     ranks = [np.linalg.matrix_rank(L @ N, tol=1e-8) for L, N in zip(out["L"], out["N"])]
     assert ranks == [3, 3, 3, 0]
+
+
+@needs_erd
+def test_the_standing_example_holds_its_feet(monkeypatch, capsys):
+    """examples/standing_solo12.py for 50 ms (uncompiled): the feet stay put, no foot pulls, the
+    orientation level stays on target and the CoM level's error shrinks."""
+    monkeypatch.setenv("NSPI_SYM_NO_COMPILE", "1")
+    spec = importlib.util.spec_from_file_location("standing_solo12", ROOT / "examples" / "standing_solo12.py")
+    example = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(example)
+    result = example.main(["--seconds", "0.05"])
+    printed = capsys.readouterr().out
+    assert "feet moved at most 0.000 mm" in printed and "steps pulling a foot 0" in printed
+    assert result.errors[-1, 0] <= 1e-6 and result.errors[-1, 1] < result.errors[0, 1]
