@@ -112,3 +112,9 @@ def legacy(values: Mapping[str, object]) -> dict:
     if "mppi.alpha" in values:
         out["mppi_lambda"] = values["mppi.alpha"] * values["mppi.noise_variance"]
     return out
+
+
+def with_old_names(values: Mapping[str, object]) -> dict:
+    """``values`` and, for one release, each renamed one again under its old name (``mppi_lambda``
+    as α ŝ²): what summary.json's ``parameters`` hold, so scripts reading the old names still work."""
+    return {**values, **{k: v for k, v in legacy(values).items() if k not in values}}

@@ -35,6 +35,7 @@ import numpy as np
 
 from .controllers import CONTROLLERS
 from .json_output import clean_json
+from .parameter_names import with_old_names
 from .spec import trial_seed
 from .timing import TIMING_FIELDS, realtime_summary
 from .trial import is_failed
@@ -237,7 +238,7 @@ def summarize(info: dict, controller: str, trials: list[dict]) -> dict:
         "dt": dt,
         "steps": steps,
         "method": info.get("method", "euler"),
-        "parameters": info["values"],
+        "parameters": with_old_names(info["values"]),
         "overrides": info.get("overrides", {}),
         "preset": info.get("preset"),
     }

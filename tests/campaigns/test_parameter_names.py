@@ -8,7 +8,7 @@ import json
 import pytest
 
 from nspi_sym import cli, scenarios
-from nspi_sym.campaigns.parameter_names import CONVERTED, RENAMED, canonical, legacy
+from nspi_sym.campaigns.parameter_names import CONVERTED, RENAMED, canonical, legacy, with_old_names
 from nspi_sym.campaigns.presets import load_preset_file
 from nspi_sym.campaigns.spec import make_spec
 from nspi_sym.errors import ConfigError
@@ -98,3 +98,11 @@ def test_a_campaign_stored_under_the_old_names_keeps_its_key(stored):
     assert {k: v for k, v in stored_values.items() if k != "sampler.threads"} == {
         k: v for k, v in spec.values.items() if k != "sampler.threads"
     }
+
+
+def test_summaries_carry_the_old_names_too_for_one_release():
+    values = scenarios.get("two-agents").values({"mppi.alpha": 0.4, "mppi.noise_variance": 0.25})
+    both = with_old_names(values)
+    assert both["pi.samples"] == both["samples"] == values["pi.samples"]
+    assert both["mppi_lambda"] == 0.1 and both["mppi.alpha"] == 0.4
+    assert canonical({k: v for k, v in both.items() if k in values}, warn=False) == values

@@ -62,6 +62,7 @@ def test_summary_has_one_entry_per_controller_with_the_run_fields(compared):
             assert key in entry, key
         assert entry["controller"] == name and len(entry["final_errors"]) == 2
         assert entry["parameters"]["pi.samples"] == 64 and entry["parameters"]["T"] == 2.0
+        assert entry["parameters"]["samples"] == 64  # the old name, for one release
         assert entry["ms_per_step"]["median"] > 0 and entry["ms_per_step"]["p95"] >= entry["ms_per_step"]["median"]
     # every controller saw the same seeds
     seeds = {tuple(s["controllers"][c]["trial_seeds"]) for c in controllers}
@@ -94,8 +95,8 @@ def test_markdown_report_links_valid_figures_and_states_its_provenance(compared)
         platform.platform(),
         "campaign seed 11",
         str(trial_seed(11, 1)),
-        "| cost_weight |",
-        "| samples (set) | 64 |",
+        "| cost.weight |",
+        "| pi.samples (set) | 64 |",
         "nspi compare two-agents --controllers " + ",".join(controllers),
     ):
         assert fact in md, fact
