@@ -69,7 +69,7 @@ GAINS = {
 def test_pd_matches_paper_formula_position_task(kind):
     kp, kd = GAINS[kind]
     uni = ns.models.unicycle()
-    h = ns.Hierarchy(uni, [(tasks.position(uni, goal=(4.0, -2.0)), ns.PD(kp, kd))])
+    h = ns.Hierarchy(uni, [(tasks.position(uni, target=(4.0, -2.0)), ns.PD(kp, kd))])
     rng = np.random.default_rng(0)
     for _ in range(10):
         x = np.array([*rng.uniform(-5, 5, 2), rng.uniform(0.2, 3) * rng.choice([-1, 1]), rng.uniform(-np.pi, np.pi)])
@@ -83,7 +83,7 @@ def test_pd_matches_paper_formula_arm_end_effector(kind):
     """A task with δ ≠ 0 (centripetal terms) on a 3-DOF arm: Λ is 2×3, Λ⁺ a right inverse."""
     kp, kd = GAINS[kind]
     arm = ns.models.planar_arm(3, lengths=[1.0, 0.8, 0.5])
-    h = ns.Hierarchy(arm, [(tasks.end_effector_position(arm, target=(0.5, 1.2)), ns.PD(kp, kd))])
+    h = ns.Hierarchy(arm, [(tasks.frame_position(arm, target=(0.5, 1.2), name="end_effector"), ns.PD(kp, kd))])
     rng = np.random.default_rng(1)
     for _ in range(10):
         x = np.r_[rng.uniform(-np.pi, np.pi, 3), rng.uniform(-2, 2, 3)]
@@ -107,7 +107,7 @@ def test_pd_matches_paper_formula_obstacle_task():
 def test_gains_are_parameters_overridable_by_name():
     uni = ns.models.unicycle()
     K0 = GAINS["matrix"][0]
-    h = ns.Hierarchy(uni, [(tasks.position(uni, goal=(4.0, -2.0)), ns.PD(K0, 0.5))])
+    h = ns.Hierarchy(uni, [(tasks.position(uni, target=(4.0, -2.0)), ns.PD(K0, 0.5))])
     assert h.params["goal.kp"].size == 4 and h.params["goal.kd"].size == 1
     x = np.array([1.0, 2.0, 1.5, 0.3])
     K = np.array([[2.0, -1.0], [0.5, 3.0]])
@@ -126,7 +126,7 @@ def test_gains_are_parameters_overridable_by_name():
 def _goal_hierarchy(derivative):
     uni = ns.models.unicycle()
     return ns.Hierarchy(
-        uni, [(tasks.position(uni, goal=(6.0, 3.0)), ns.PD(0.5, 1.2, derivative))], name=f"pd_fd_{derivative}"
+        uni, [(tasks.position(uni, target=(6.0, 3.0)), ns.PD(0.5, 1.2, derivative))], name=f"pd_fd_{derivative}"
     )
 
 
@@ -178,8 +178,8 @@ def test_finite_difference_closed_loop_converges_to_analytic():
 # ----------------------------------------------------------------------------- relative degree 1
 def test_relative_degree_one_first_order_form():
     kin = ns.models.kinematic_unicycle()
-    goal = tasks.position(kin, goal=(3.0, -1.0))
-    heading = tasks.heading(kin, angle=0.8)
+    goal = tasks.position(kin, target=(3.0, -1.0))
+    heading = tasks.heading(kin, target=0.8)
     h = ns.Hierarchy(kin, [(heading, ns.PD(2.0)), (goal, ns.PD([0.7, 1.4]))])
     assert [e.terms.relative_degree for e in h.levels] == [1, 1]
     assert "heading.kd" not in h.params and "goal.kd" not in h.params  # no derivative term, no gain
@@ -197,7 +197,7 @@ def test_relative_degree_one_first_order_form():
 def test_relative_degree_one_closed_loop_is_first_order():
     """σ̇ = K_p σ̃ exactly, so θ(t) = θ_d + (θ_0 − θ_d) e^{−K_p t} (Euler to O(Δt))."""
     kin = ns.models.kinematic_unicycle()
-    h = ns.Hierarchy(kin, [(tasks.heading(kin, angle=1.0), ns.PD(2.0))], name="kin_heading")
+    h = ns.Hierarchy(kin, [(tasks.heading(kin, target=1.0), ns.PD(2.0))], name="kin_heading")
     r = ns.simulate(h, [0.0, 0.0, -0.5], 2.0, 1e-3)
     exact = 1.0 + (-0.5 - 1.0) * np.exp(-2.0 * r.t)
     np.testing.assert_allclose(r.x[:, 2], exact, atol=3e-3)
