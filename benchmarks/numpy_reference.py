@@ -13,6 +13,12 @@ import math
 
 import numpy as np
 
+# the single-agent scenario's defaults as rollout_costs takes them: obstacle centre (m), safe
+# distance and activation threshold (m), the obstacle task's PD gains, the goal (m), the cost weight
+SINGLE_AGENT = dict(
+    centre=(20.0, 0.0), safe_distance=12.0, threshold=10.0, kp=3.0, kd=0.0, goal=(40.0, 0.0), weight=0.07
+)
+
 
 def rollout_costs(x0, noise, dt, s_hat, centre, safe_distance, threshold, kp, kd, goal, weight):
     """Costs S_j of the rollouts of every sample j; ``noise`` has shape (M, H, 2)."""

@@ -32,3 +32,22 @@ def test_vector_peak_scales_with_threads_lanes_and_ports():
     two = bench.vector_peak(2, lanes=16, ports=1)
     assert one["lane_ops_per_s"] == one["mhz"] * 1e6 * 8 * 2
     assert two["lane_ops_per_s"] == 2 * one["mhz"] * 1e6 * 16
+
+
+def test_rounds_time_every_call_once_a_round_in_alternating_order():
+    seen = []
+    calls = {name: (lambda name=name: seen.append(name)) for name in "abc"}
+    times = bench.timings_rounds(calls, 3)
+    assert seen == list("abc") + list("abc") + list("cba") + list("abc")  # warm-up, then rounds
+    assert {k: len(v) for k, v in times.items()} == {"a": 3, "b": 3, "c": 3}
+    assert all(t >= 0 for v in times.values() for t in v)
+
+
+def test_overrides_name_the_scenarios_pi_parameters():
+    from nspi_sym import scenarios
+
+    scenario = scenarios.get("single-agent")
+    overrides = bench.pi_overrides(scenario, 64, 7)
+    assert sorted(overrides.values()) == [7, 64] and set(overrides) <= set(scenario.parameters)
+    level = scenario.build("pi", overrides).hierarchy.external_levels[0]
+    assert (level.controller.samples, level.controller.horizon) == (64, 7)
