@@ -44,7 +44,9 @@ class ScenarioParam:
     requires it to be > 0. They are checked with the type, before anything is built. ``none``:
     the parameter's 0 means "none" (no receding horizon, all cores, no adaptive temperature), and
     None is accepted as its other spelling (``--set pi.horizon=None``), read as 0, so stored
-    campaigns, presets and summaries keep the number.
+    campaigns, presets and summaries keep the number. ``later``: the parameter came after
+    campaigns of its scenario were stored, which ran as its default does; at its default it is
+    left out of a campaign's values and key (:func:`~.spec.make_spec`), so theirs stay.
     """
 
     default: object
@@ -55,6 +57,7 @@ class ScenarioParam:
     maximum: float | None = None
     positive: bool = False
     none: bool = False
+    later: bool = False
 
     def check(self, name: str, value):
         """``value`` converted to this parameter's type and checked against its range, or a clear :class:`ConfigError`."""
@@ -228,7 +231,8 @@ JOINT_NOISE = {"joints": "rad", "joint_rates": "rad/s"}  # noise groups of a rob
 def plant_parameters(noise_groups: Mapping[str, str], plants: tuple) -> dict[str, ScenarioParam]:
     """What a trial's input drives and how the loop around it differs from the design model:
     the plant, a delay of whole control periods, actuator saturation and measurement noise per
-    state group (see :class:`nspi_sym.plant.Disturbed`); all off by default."""
+    state group (see :class:`nspi_sym.plant.Disturbed`), and the controller's compensation of
+    the delay (:class:`nspi_sym.plant.Predicted`); all off by default."""
     out = {
         "plant": ScenarioParam(
             "design",
@@ -240,6 +244,12 @@ def plant_parameters(noise_groups: Mapping[str, str], plants: tuple) -> dict[str
         ),
         "plant.saturation": ScenarioParam(
             0.0, "actuator saturation |u_j| <= s unknown to the controller (0 = none)", "input units", minimum=0.0
+        ),
+        "controller.delay_compensation": ScenarioParam(
+            False,
+            "the controller acts on the design model's prediction of the state over the plant.delay periods of "
+            "inputs already sent (a Smith predictor, nspi_sym.plant.Predicted)",
+            later=True,
         ),
     }
     for group, unit in noise_groups.items():

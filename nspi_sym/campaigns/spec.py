@@ -87,7 +87,11 @@ def make_spec(
     assignments = dict(overrides or {})
     overrides, chosen = apply_preset(scen, preset, assignments)
     assignments = scen.canonical(assignments, chosen.values if chosen else None, warn=False)
-    values = clean_json(scen.values(overrides))
+    values = {
+        k: v
+        for k, v in clean_json(scen.values(overrides)).items()
+        if not (scen.parameters[k].later and v == scen.parameters[k].default)
+    }
     spec = CampaignSpec(
         kind,
         scenario,

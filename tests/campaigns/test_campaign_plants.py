@@ -8,13 +8,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from nspi_sym.campaigns.controllers import CONTROLLERS
 from nspi_sym.campaigns.engine import run_campaign
 from nspi_sym.campaigns.plants import disturbances, trial_plant
 from nspi_sym.campaigns.spec import make_spec
 from nspi_sym.campaigns.summary import deterministic_view, trial_metrics
 from nspi_sym.campaigns.trial import build_setup, simulate_setup, trial_arrays
 from nspi_sym.errors import ConfigError
-from nspi_sym.plant import Disturbed
+from nspi_sym.plant import DesignPlant, Disturbed, Predicted
 
 TINY = {"T": 1.0, "pi.samples": 32, "pi.horizon": 5}
 NOISY = {**TINY, "plant.noise.position": 0.05, "plant.delay": 1}
@@ -72,6 +73,34 @@ def test_two_seeds_draw_two_noise_sequences():
 def test_bad_plant_values_fail_before_any_trial(overrides, match):
     with pytest.raises(ConfigError, match=match):
         build_setup("single-agent", "pd", overrides)
+
+
+def test_delay_compensation_puts_the_predictor_in_every_controllers_loop():
+    """controller.delay_compensation: the trial's plant is the delayed one behind the design
+    model's prediction; for MPPI (a controller of the whole plant) on the design model the loop is
+    then the undelayed one from x_k, after k = 2 start-up periods of zero input, to the last bit."""
+    values = {"T": 1.0, "mppi.samples": 32, "mppi.horizon": 5, "plant.delay": 2}
+    setup = build_setup("two-agents", "pd", {**values, "controller.delay_compensation": True})
+    plant = trial_plant(setup, 0)
+    assert isinstance(plant, Predicted) and plant.delay == 2 and isinstance(plant.plant, Disturbed)
+    compensated = simulate_setup(setup, "mppi", 7)
+    start = DesignPlant(setup.hierarchy.system)
+    start.reset(setup.x0)
+    x_k = [start.step(np.zeros(setup.hierarchy.system.nu), setup.dt) for _ in range(2)][-1]
+    undelayed = build_setup("two-agents", "pd", {**values, "plant.delay": 0, "T": 0.8})
+    undelayed.x0 = x_k
+    reference = CONTROLLERS["mppi"].run(undelayed, 7, DesignPlant(undelayed.hierarchy.system))
+    np.testing.assert_array_equal(compensated.x[2:], reference.x)
+    blind = simulate_setup(build_setup("two-agents", "pd", values), "mppi", 7)
+    assert np.abs(blind.x[2:] - reference.x).max() > 1e-3
+    # off by default, and no predictor without a delay; at its default it leaves the campaign key alone
+    assert not isinstance(trial_plant(build_setup("two-agents", "pd", values), 0), Predicted)
+    assert trial_plant(build_setup("two-agents", "pd", {"controller.delay_compensation": True}), 0) is None
+    plain, off = (
+        make_spec("run", "two-agents", ["pd"], 1, 0, v) for v in ({}, {"controller.delay_compensation": False})
+    )
+    on = make_spec("run", "two-agents", ["pd"], 1, 0, {"controller.delay_compensation": True})
+    assert plain.key == off.key != on.key and "controller.delay_compensation" not in plain.values
 
 
 def test_whole_problem_ilqr_runs_on_a_disturbed_plant():
