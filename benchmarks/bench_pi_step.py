@@ -177,6 +177,7 @@ def main() -> None:
         "compiled_philox4x32": (None, X_START, "philox4x32", "float64", 8),
         "compiled_philox4x32_1thread": (1, X_START, "philox4x32", "float64", 8),
         "compiled_philox4x32_active": (None, X_ACTIVE, "philox4x32", "float64", 8),
+        "compiled_philox4x32_lanes16": (None, X_START, "philox4x32", "float64", 16),
         "compiled_float32": (None, X_START, "numpy", "float32", 8),
         "compiled_float32_1thread": (1, X_START, "numpy", "float32", 8),
         "compiled_float32_lanes16": (None, X_START, "numpy", "float32", 16),
@@ -307,6 +308,7 @@ def main() -> None:
         "compiled_1thread",
         "compiled_philox4x32",
         "compiled_philox4x32_1thread",
+        "compiled_philox4x32_lanes16",
         "compiled_float32_lanes16",
         "compiled_float32_lanes16_1thread",
     ):
@@ -337,6 +339,7 @@ def main() -> None:
         "median_ms<=25": c <= 25.0,
         "median_ms<=10": c <= 10.0,
         "float64_philox4x32_median_ms<=10": fast <= 10.0,
+        "float64_philox4x32_lanes16_median_ms<=10": results["compiled_philox4x32_lanes16"]["median_ms"] <= 10.0,
         "numpy_ratio>=4": results["ratio_numpy_over_compiled"] >= 4,
         "float32_median_ms<=10": min(
             results["compiled_float32"]["median_ms"], results["compiled_float32_lanes16"]["median_ms"]
