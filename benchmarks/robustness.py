@@ -23,6 +23,7 @@ MENAGERIE = ["--plant", "mujoco"]  # plant.joint_properties=menagerie is panda-r
 # period: a fraction of the recommended preset's cost, so 20 trials per point stay affordable)
 MUJOCO_DESIGN = ["--preset", "realtime", "--plant", "mujoco", "--set", "plant.joint_properties=design"]
 REALTIME = ["--preset", "realtime"]
+COMPENSATED = ["--set", "controller.delay_compensation=True"]  # the controller predicts over plant.delay
 
 
 def sweep(scenario: str, preset: list[str], parameter: str, values: str, controllers: str = "pd,pi") -> list[str]:
@@ -34,11 +35,11 @@ RUNS = {
     "panda-reach-mujoco": ["compare", "panda-reach", *MENAGERIE, "--controllers", "pd,pi"],
     "panda-reach-mujoco-drives": [
         "compare", "panda-reach", *MENAGERIE, "--controllers", "pd,pi",
-        "--set", "model.armature=0.1", "--set", "model.damping=1.0", "--set", "alpha=1.0", "--set", "terminal_weight=5000.0",
+        "--set", "model.armature=0.1", "--set", "model.damping=1.0", "--set", "cost.alpha=1.0", "--set", "cost.terminal_weight=5000.0",
     ],
     "panda-reach-mujoco-menagerie": [
         "compare", "panda-reach", *MENAGERIE, "--controllers", "pd,pi",
-        "--set", "model.armature=0.1", "--set", "model.damping=1.0", "--set", "alpha=1.0", "--set", "terminal_weight=10000.0",
+        "--set", "model.armature=0.1", "--set", "model.damping=1.0", "--set", "cost.alpha=1.0", "--set", "cost.terminal_weight=10000.0",
     ],
     "sweep-panda-damping": sweep("panda-reach", MUJOCO_DESIGN, "plant.damping", "0.0,0.2,1.0"),
     "sweep-panda-mass": sweep("panda-reach", MUJOCO_DESIGN, "plant.mass_scale", "0.8,1.0,1.2"),
@@ -46,6 +47,12 @@ RUNS = {
     "sweep-panda-noise": sweep("panda-reach", MUJOCO_DESIGN, "plant.noise.joint_rates", "0.0,0.02,0.1"),
     "sweep-two-agents-delay": sweep("two-agents", REALTIME, "plant.delay", "0,1,2,3", "pd,pi,mppi"),
     "sweep-two-agents-noise": sweep("two-agents", REALTIME, "plant.noise.position", "0.0,0.1,0.3,1.0", "pd,pi,mppi"),
+    "sweep-two-agents-delay-compensated": sweep(
+        "two-agents", [*REALTIME, *COMPENSATED], "plant.delay", "0,1,2,3", "pd,pi,mppi"
+    ),
+    "sweep-panda-delay-compensated": sweep(
+        "panda-reach", ["--preset", "menagerie", *COMPENSATED], "plant.delay", "0,1,2,3"
+    ),
 }  # fmt: skip
 
 
