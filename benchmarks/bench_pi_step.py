@@ -131,19 +131,22 @@ def pi_overrides(scenario, samples: int, horizon: int) -> dict:
     return {f"{prefix}samples": samples, f"{prefix}horizon": horizon}
 
 
-def timings_rounds(calls: dict, rounds: int) -> dict:
-    """Wall times (ms) of every call in ``calls`` over ``rounds`` rounds, each round calling every
-    one once, in reversed order every other round; one untimed warm-up call each first."""
+def timings_rounds(calls: dict, rounds: int) -> tuple[dict, dict]:
+    """Wall times and CPU times (ms; the process's, all threads) of every call in ``calls`` over
+    ``rounds`` rounds, each round calling every one once, in reversed order every other round;
+    one untimed warm-up call each first. On a machine shared with other work the CPU time is the
+    steadier measure of a call's own work; on an idle one, wall ≈ CPU time / threads."""
     for fn in calls.values():
         fn()
-    times = {label: [] for label in calls}
+    wall, cpu = {label: [] for label in calls}, {label: [] for label in calls}
     order = list(calls)
     for r in range(rounds):
         for label in order if r % 2 == 0 else order[::-1]:
-            t0 = time.perf_counter()
+            c0, t0 = time.process_time(), time.perf_counter()
             calls[label]()
-            times[label].append((time.perf_counter() - t0) * 1e3)
-    return times
+            wall[label].append((time.perf_counter() - t0) * 1e3)
+            cpu[label].append((time.process_time() - c0) * 1e3)
+    return wall, cpu
 
 
 def _median_ms(fn, repeat):
@@ -219,23 +222,27 @@ def main() -> None:
         calls["numba_reference"] = lambda: numba_reference.pi_step_numba(X_START, numba_noise, pi.lam, **kw)
 
     run = Run()
-    times = timings_rounds(calls, args.repeat)
+    times, cpu_times = timings_rounds(calls, args.repeat)
     for label, (_, _, rng_name, precision, lanes) in configs.items():
         med, p95 = float(np.median(times[label])), float(np.percentile(times[label], 95))
         results[label] = {
             "median_ms": med,
             "p95_ms": p95,
             "sample_steps_per_s": M * H / (med / 1e3),
+            "cpu_ms_median": float(np.median(cpu_times[label])),
             "threads": policies[label].threads,
             "rng": rng_name,
             "precision": precision,
             "lanes": lanes,
         }
-        print(f"{label:32s} median {med:8.2f} ms  p95 {p95:8.2f} ms  ({policies[label].threads} threads)")
+        print(
+            f"{label:32s} median {med:8.2f} ms  p95 {p95:8.2f} ms  CPU {results[label]['cpu_ms_median']:8.2f} ms"
+            f"  ({policies[label].threads} threads)"
+        )
     for label in ("numpy_reference", "numba_reference"):
         if label in times:
             med, p95 = float(np.median(times[label])), float(np.percentile(times[label], 95))
-            results[label] = {"median_ms": med, "p95_ms": p95}
+            results[label] = {"median_ms": med, "p95_ms": p95, "cpu_ms_median": float(np.median(cpu_times[label]))}
             print(f"{label:32s} median {med:8.2f} ms  p95 {p95:8.2f} ms")
     if have_numba:
         results["numba_reference"]["threads"] = numba.get_num_threads()

@@ -37,10 +37,11 @@ def test_vector_peak_scales_with_threads_lanes_and_ports():
 def test_rounds_time_every_call_once_a_round_in_alternating_order():
     seen = []
     calls = {name: (lambda name=name: seen.append(name)) for name in "abc"}
-    times = bench.timings_rounds(calls, 3)
+    wall, cpu = bench.timings_rounds(calls, 3)
     assert seen == list("abc") + list("abc") + list("cba") + list("abc")  # warm-up, then rounds
-    assert {k: len(v) for k, v in times.items()} == {"a": 3, "b": 3, "c": 3}
-    assert all(t >= 0 for v in times.values() for t in v)
+    for times in (wall, cpu):
+        assert {k: len(v) for k, v in times.items()} == {"a": 3, "b": 3, "c": 3}
+        assert all(t >= 0 for v in times.values() for t in v)
 
 
 def test_overrides_name_the_scenarios_pi_parameters():
