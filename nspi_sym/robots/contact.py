@@ -181,19 +181,18 @@ class ContactDynamics:
         self.params = ParameterSet()
         self.gains, self.target_acceleration = self._stabilisation(baumgarte)
         self.system, self.forces = self._eliminate(torque)
-        vdot = self.system.f[robot.nq :] + ca.mtimes(self.system.G[robot.nq :, :], self.system.u)
-        self.vdot = vdot
-        self.contact_acceleration = ca.mtimes(self.Jc, vdot) + self.drift
+        self.vdot = self.system.f[robot.nq :] + ca.mtimes(self.system.G[robot.nq :, :], self.system.u)
+        self.contact_acceleration = ca.mtimes(self.Jc, self.vdot) + self.drift
         self._functions: dict = {}
 
     # ------------------------------------------------------------------ construction
     def _check_rank(self) -> None:
-        J = np.asarray(ca.Function("Jc", [self.robot.q], [self.Jc])(self.q0), dtype=float)
         if self.rows > self.robot.nv:
             raise ModelError(
                 f"contacts {[c.frame for c in self.contacts]} have {self.rows} rows but the robot has only "
                 f"n_v = {self.robot.nv} rates; use point contacts or fewer frames"
             )
+        J = np.asarray(ca.Function("Jc", [self.robot.q], [self.Jc])(self.q0), dtype=float)
         bad = dependent_rows(J, self.row_names)
         if bad:
             raise ModelError(
@@ -226,8 +225,7 @@ class ContactDynamics:
                 self.params.add(turn)
                 R_star = ca.reshape(turn.symbol, 3, 3).T
                 errors.append(_vee_antisymmetric(ca.mtimes(robot.frame_rotation(c.frame), R_star.T)))
-        v = robot.v
-        return (kp, kd), -kd * ca.mtimes(self.Jc, v) - kp * ca.vertcat(*errors)
+        return (kp, kd), -kd * ca.mtimes(self.Jc, robot.v) - kp * ca.vertcat(*errors)
 
     def _eliminate(self, torque: ControlAffineSystem) -> tuple[ControlAffineSystem, ca.SX]:
         robot, nq = self.robot, self.robot.nq

@@ -153,6 +153,26 @@ def test_flat_contact_baumgarte_pulls_position_and_orientation_back():
         assert rel_err(np.asarray(out["contact"]).ravel(), expected) <= TOL
 
 
+def test_the_baumgarte_error_grows_as_the_frames_move_away():
+    """d/dt e = J_c v at the anchors (central difference along q ⊕ v t): the position and the
+    orientation error rows rise with the frame's velocity rows, so −K_p e − K_d J_c v pulls them back."""
+    robot = Robot.from_urdf(THREE_LINK.read_text().replace('<link name="base">', _BASE_MASS, 1), floating_base=True)
+    rng = np.random.default_rng(7)
+    q0 = np.concatenate([[0.1, -0.2, 0.3], [0.0, 0.0, np.sin(0.2), np.cos(0.2)], [0.3, -0.4, 0.02]])
+    dyn = ContactDynamics(robot, [("tool", "flat")], q0=q0, baumgarte=(1.0, 0.0))
+    s = dyn.system
+    error = ca.Function("e", [s.x, s.params.symbol], [-dyn.target_acceleration])  # K_p = 1, K_d = 0: −e
+    step = ca.Function("step", [robot.q, robot.v], [robot.integrate(robot.q, robot.v)])
+    J = np.asarray(ca.Function("J", [robot.q], [dyn.Jc])(q0), float)
+    p, h = s.params.vector(), 1e-5
+    for _ in range(5):
+        v = rng.normal(size=robot.nv)
+        e = [
+            np.asarray(error(np.concatenate([np.asarray(step(q0, k * h * v)).ravel(), v]), p)).ravel() for k in (1, -1)
+        ]
+        assert rel_err((e[0] - e[1]) / (2 * h), J @ v) <= 1e-8
+
+
 @needs_erd
 def test_the_system_is_the_robots_torque_system_held_by_its_contacts():
     dyn = built(SOLO, SOLO_FEET)
