@@ -56,6 +56,7 @@ import numpy as np
 import nspi_sym as ns
 from nspi_sym import tasks
 from nspi_sym.campaigns.presets import load_presets
+from nspi_sym.campaigns.sampling_options import mppi_parameters
 from nspi_sym.campaigns.scenario import (
     JOINT_NOISE,
     MAX_STEPS,
@@ -233,6 +234,28 @@ PARAMETERS["pi.importance_sampling"] = ScenarioParam(
     True, "path integral: sample around the warm-started nominal input"
 )
 PARAMETERS["ilqr.horizon"] = ScenarioParam(50, "iLQR: receding horizon H", "steps", minimum=1, maximum=MAX_STEPS)
+# plain MPPI on the whole arm (the tasks as costs, nspi_sym.controllers.mppi): the end effector's
+# goal error, the spheres' clearance penalty from the collision threshold on and the joint-limit
+# margins (both weighted w_o); no posture cost. M = 384 as the realtime preset's PI; the weights
+# and H are the best point of benchmarks/panda_mppi_search.py (2/2 seeds within 2 cm, clear of
+# the wall); added after panda-reach's campaigns were stored, so at these defaults it keeps their keys
+PARAMETERS.update(
+    {
+        name: dataclasses.replace(param, later=True)
+        for name, param in mppi_parameters(
+            samples=384,
+            noise_variance=0.02,
+            alpha=1.0,
+            horizon=50,
+            goal_weight=10000.0,
+            terminal_weight=10000.0,
+            obstacle_weight=1e5,
+            margin=0.05,
+            task_weight=0.0,
+            ess_target=0.1,
+        ).items()
+    }
+)
 
 
 def robot_system(
