@@ -42,9 +42,9 @@ RUNS = {
         "--set", "model.armature=0.1", "--set", "model.damping=1.0", "--set", "cost.alpha=1.0", "--set", "cost.terminal_weight=10000.0",
     ],
     "sweep-panda-damping": sweep("panda-reach", MUJOCO_DESIGN, "plant.damping", "0.0,0.2,1.0"),
-    "sweep-panda-mass": sweep("panda-reach", MUJOCO_DESIGN, "plant.mass_scale", "0.8,1.0,1.2"),
-    "sweep-panda-delay": sweep("panda-reach", MUJOCO_DESIGN, "plant.delay", "0,1,2,3"),
-    "sweep-panda-noise": sweep("panda-reach", MUJOCO_DESIGN, "plant.noise.joint_rates", "0.0,0.02,0.1"),
+    "sweep-panda-mass": sweep("panda-reach", MUJOCO_DESIGN, "plant.mass_scale", "0.8,1.0,1.2", "pd,pi,mppi"),
+    "sweep-panda-delay": sweep("panda-reach", MUJOCO_DESIGN, "plant.delay", "0,1,2,3", "pd,pi,mppi"),
+    "sweep-panda-noise": sweep("panda-reach", MUJOCO_DESIGN, "plant.noise.joint_rates", "0.0,0.02,0.1", "pd,pi,mppi"),
     "sweep-two-agents-delay": sweep("two-agents", REALTIME, "plant.delay", "0,1,2,3", "pd,pi,mppi"),
     "sweep-two-agents-noise": sweep("two-agents", REALTIME, "plant.noise.position", "0.0,0.1,0.3,1.0", "pd,pi,mppi"),
     "sweep-two-agents-delay-compensated": sweep(
