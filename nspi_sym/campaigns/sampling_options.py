@@ -1,7 +1,7 @@
 """Scenario parameters of the sampling controllers' options: input smoothing and the MPPI baseline.
 
-* smoothing (``smoothing``, its window, order and β; :func:`~.scenario.sampling_parameters`,
-  :func:`~.scenario.smoothing_from`): the same for the path-integral level and for MPPI.
+* smoothing (``smoothing``, its window, order and β; :func:`~.scenario_blocks.sampling_parameters`,
+  :func:`~.scenario_blocks.smoothing_from`): the same for the path-integral level and for MPPI.
 * :func:`mppi_parameters` / :func:`simulate_mppi_setup`: plain MPPI on the whole system
   (:mod:`nspi_sym.controllers.mppi`) with the scenario's ``mppi.*`` values: samples, noise
   variance ŝ², temperature λ (or the adaptive temperature's ``mppi_ess_target``), horizon H and
@@ -12,15 +12,8 @@ from __future__ import annotations
 
 from ..controllers.mppi import mppi_hierarchy, simulate_mppi
 from ..errors import ConfigError
-from .scenario import (
-    MAX_SAMPLES,
-    MAX_STEPS,
-    MAX_WEIGHT,
-    ScenarioParam,
-    ess_target_from,
-    ess_target_parameter,
-    smoothing_from,
-)
+from .scenario import ScenarioParam
+from .scenario_blocks import MAX_SAMPLES, MAX_STEPS, MAX_WEIGHT, ess_target_from, ess_target_parameter, smoothing_from
 
 
 def mppi_parameters(

@@ -55,18 +55,10 @@ import numpy as np
 
 import nspi_sym as ns
 from nspi_sym import tasks
+from nspi_sym.campaigns import scenario_blocks as sc
 from nspi_sym.campaigns.presets import load_presets
 from nspi_sym.campaigns.sampling_options import mppi_parameters
-from nspi_sym.campaigns.scenario import (
-    JOINT_NOISE,
-    MAX_STEPS,
-    MAX_WEIGHT,
-    Scenario,
-    ScenarioParam,
-    Setup,
-    level_controller,
-    sampling_parameters,
-)
+from nspi_sym.campaigns.scenario import Scenario, ScenarioParam, Setup
 from nspi_sym.errors import ConfigError
 from nspi_sym.robots import CONTROL_LEVELS, Robot, dynamics
 
@@ -160,31 +152,19 @@ PARAMETERS = {
         "fraction of the operations for the collision spheres) or as full Jacobians times f ('jacobian')",
         choices=("directional", "jacobian"),
     ),
-    "cost.weight": ScenarioParam(
-        100.0, "running cost L = w‖p − p_target‖²", "1/(m² s)", minimum=0.0, maximum=MAX_WEIGHT
-    ),
-    "cost.terminal_weight": ScenarioParam(
-        1000.0, "terminal cost φ = w_T‖p − p_target‖²", "1/m²", minimum=0.0, maximum=MAX_WEIGHT
-    ),
+    **sc.cost_parameters(100.0, "p − p_target", terminal=1000.0, zone="the wall's zone"),
     "cost.velocity_weight": ScenarioParam(
-        0.0, "running cost + w_v‖ṗ‖², ṗ the end-effector velocity", "s/m²", minimum=0.0, maximum=MAX_WEIGHT
+        0.0, "running cost + w_v‖ṗ‖², ṗ the end-effector velocity", "s/m²", minimum=0.0, maximum=sc.MAX_WEIGHT
     ),
     "cost.terminal_velocity_weight": ScenarioParam(
-        0.0, "terminal cost + w_Tv‖ṗ‖²", "s²/m²", minimum=0.0, maximum=MAX_WEIGHT
-    ),
-    "cost.clearance_weight": ScenarioParam(
-        0.0,
-        "running cost + w_c Σ max(0, threshold − σ_i)²: rollouts entering the wall's zone",
-        "1/(m² s)",
-        minimum=0.0,
-        maximum=MAX_WEIGHT,
+        0.0, "terminal cost + w_Tv‖ṗ‖²", "s²/m²", minimum=0.0, maximum=sc.MAX_WEIGHT
     ),
     "T": ScenarioParam(4.0, "duration", "s", positive=True),
     "dt": ScenarioParam(0.02, "time step Δt (explicit Euler)", "s", positive=True),
     "tolerance": ScenarioParam(
         0.02, "success: end-effector distance to the target at T within this", "m", positive=True
     ),
-    **sampling_parameters(samples=1000, noise_variance=0.09, alpha=10.0, horizon=50, task_space=True),
+    **sc.sampling_parameters(samples=1000, noise_variance=0.09, alpha=10.0, horizon=50, task_space=True),
     "model.armature": ScenarioParam(
         0.0,
         "design model: armature of every joint, M + a·I (torque level; MuJoCo Menagerie's Panda: 0.1)",
@@ -233,7 +213,7 @@ PARAMETERS = {
 PARAMETERS["pi.importance_sampling"] = ScenarioParam(
     True, "path integral: sample around the warm-started nominal input"
 )
-PARAMETERS["ilqr.horizon"] = ScenarioParam(50, "iLQR: receding horizon H", "steps", minimum=1, maximum=MAX_STEPS)
+PARAMETERS["ilqr.horizon"] = ScenarioParam(50, "iLQR: receding horizon H", "steps", minimum=1, maximum=sc.MAX_STEPS)
 # plain MPPI on the whole arm (the tasks as costs, nspi_sym.controllers.mppi): the end effector's
 # goal error, the spheres' clearance penalty from the collision threshold on and the joint-limit
 # margins (both weighted w_o); no posture cost. M = 384 as the realtime preset's PI; the weights
@@ -368,7 +348,7 @@ def build(values: dict, controller: str) -> Setup:
     w_Tv = ns.parameter("cost.terminal_velocity_weight", values["cost.terminal_velocity_weight"])
     w_c = ns.parameter("cost.clearance_weight", values["cost.clearance_weight"])
     intrusion = ca.fmax(0, collision.params["collision.threshold"].symbol - collision.h)
-    ee_ctrl = level_controller(
+    ee_ctrl = sc.level_controller(
         controller,
         pd(values["goal_kp"], values["goal_kd"]),
         values,
@@ -449,6 +429,6 @@ SCENARIO = Scenario(
     parameters=PARAMETERS,
     build_fn=build,
     presets=PRESETS,
-    noise_groups=JOINT_NOISE,
+    noise_groups=sc.JOINT_NOISE,
     plants={"mujoco": mujoco_plant},
 )

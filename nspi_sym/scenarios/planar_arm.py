@@ -37,21 +37,13 @@ against both discs) made the exact inverse blow up when K_d = 0.
 from __future__ import annotations
 
 import casadi as ca
-import numpy as np
 
 import nspi_sym as ns
 from nspi_sym import tasks
+from nspi_sym.campaigns import scenario_blocks as sc
 from nspi_sym.campaigns.presets import load_presets
 from nspi_sym.campaigns.sampling_options import mppi_parameters
-from nspi_sym.campaigns.scenario import (
-    JOINT_NOISE,
-    MAX_WEIGHT,
-    Scenario,
-    ScenarioParam,
-    Setup,
-    level_controller,
-    sampling_parameters,
-)
+from nspi_sym.campaigns.scenario import Scenario, ScenarioParam, Setup
 from nspi_sym.errors import ConfigError
 from nspi_sym.tasks.arm import link_point
 
@@ -77,28 +69,14 @@ PARAMETERS = {
     "centering": ScenarioParam([0.0, 0.0, 0.0], "joint centering target", "rad"),
     "centering_kp": ScenarioParam(1.0, "joint centering K_p", "1/s²", minimum=0.0),
     "centering_kd": ScenarioParam(2.0, "joint centering K_d", "1/s", minimum=0.0),
-    "derivative": ScenarioParam("analytic", "PD error rate", choices=("analytic", "finite_difference")),
-    "damping": ScenarioParam(0.01, "pseudo-inverse damping μ (0 = exact rank-revealing)", minimum=0.0),
-    "projector": ScenarioParam("successive", "null-space projector", choices=("successive", "augmented")),
-    "cost.weight": ScenarioParam(
-        10.0, "running cost L = w‖p_ee − p_target‖²", "1/(m² s)", minimum=0.0, maximum=MAX_WEIGHT
-    ),
-    "cost.terminal_weight": ScenarioParam(
-        100.0, "terminal cost φ = w_T‖p_ee − p_target‖² at T", "1/m²", minimum=0.0, maximum=MAX_WEIGHT
-    ),
-    "cost.clearance_weight": ScenarioParam(
-        0.0,
-        "running cost + w_c Σ max(0, threshold − d)²: rollouts entering an obstacle zone",
-        "1/(m² s)",
-        minimum=0.0,
-        maximum=MAX_WEIGHT,
-    ),
+    **sc.hierarchy_parameters(damping=0.01, fd_kick=False),
+    **sc.cost_parameters(10.0, "p_ee − p_target", terminal=100.0, zone="an obstacle zone"),
     "T": ScenarioParam(10.0, "duration", "s", positive=True),
     "dt": ScenarioParam(0.02, "time step Δt (explicit Euler)", "s", positive=True),
     "tolerance": ScenarioParam(
         0.1, "success: end-effector distance to the target at T within this", "m", positive=True
     ),
-    **sampling_parameters(samples=1000, horizon=0),
+    **sc.sampling_parameters(samples=1000, horizon=0),
     **mppi_parameters(goal_weight=10.0, terminal_weight=100.0, horizon=100, margin=0.2),
 }
 
@@ -129,7 +107,7 @@ def build(values: dict, controller: str) -> Setup:
     obstacle = ns.stack(rows, name="obstacle")
     ee = tasks.frame_position(system, target=values["target"], name="end_effector")
     centering = tasks.posture(system, target=values["centering"], name="joint_centering")
-    # L = w‖e‖² + w_c Σ_rows max(0, threshold − d)², φ = w_T‖e‖², as scenario.goal_costs but over
+    # L = w‖e‖² + w_c Σ_rows max(0, threshold − d)², φ = w_T‖e‖², as scenario_blocks.goal_costs but over
     # the stacked rows, each with its own threshold parameter.
     error = ee.h - ee.params["end_effector.target"].symbol
     w = ns.parameter("cost.weight", values["cost.weight"])
@@ -138,9 +116,9 @@ def build(values: dict, controller: str) -> Setup:
     thresholds = ca.vertcat(*(obstacle.params[f"{t.name}.threshold"].symbol for t in rows))
     intrusion = ca.fmax(0, thresholds - obstacle.h)
     running = w.symbol * ca.sumsqr(error) + w_c.symbol * ca.sumsqr(intrusion)
-    ee_ctrl = level_controller(
+    ee_ctrl = sc.level_controller(
         controller,
-        ns.PD(values["goal_kp"], values["goal_kd"], values["derivative"]),
+        sc.pd_controller(values, values["goal_kp"], values["goal_kd"]),
         values,
         running_cost=running,
         terminal_cost=w_T.symbol * ca.sumsqr(error),
@@ -149,9 +127,9 @@ def build(values: dict, controller: str) -> Setup:
     hierarchy = ns.Hierarchy(
         system,
         [
-            (obstacle, ns.PD(values["obstacle_kp"], values["obstacle_kd"], values["derivative"])),
+            (obstacle, sc.pd_controller(values, values["obstacle_kp"], values["obstacle_kd"])),
             (ee, ee_ctrl),
-            (centering, ns.PD(values["centering_kp"], values["centering_kd"], values["derivative"])),
+            (centering, sc.pd_controller(values, values["centering_kp"], values["centering_kd"])),
         ],
         projector=values["projector"],
         damping=values["damping"],
@@ -159,13 +137,10 @@ def build(values: dict, controller: str) -> Setup:
     )
     points = ca.horzcat(ca.SX.zeros(2, 1), *(link_point(system, k) for k in (1, 2, 3)))
     chain = ca.Function("planar_arm_chain", [system.x], [points], ["x"], ["points"])
-    return Setup(
-        hierarchy=hierarchy,
-        x0=np.array(values["start"]),
-        T=values["T"],
-        dt=values["dt"],
-        tolerance=values["tolerance"],
-        goal_level="end_effector",
+    return Setup.of(
+        hierarchy,
+        values,
+        "end_effector",
         obstacles=[
             (tuple(values["obstacle_a"]), values["obstacle_radius"]),
             (tuple(values["obstacle_b"]), values["obstacle_radius"]),
@@ -186,5 +161,5 @@ SCENARIO = Scenario(
     parameters=PARAMETERS,
     build_fn=build,
     presets=PRESETS,
-    noise_groups=JOINT_NOISE,
+    noise_groups=sc.JOINT_NOISE,
 )

@@ -6,7 +6,7 @@ method; this scenario is the two-agent example grown to N agents:
 * Level 1, obstacle avoidance per agent (PD, K_p = 3, K_d = 1): σ₁⁽ⁱ⁾ = ‖p⁽ⁱ⁾ − c‖ → 12 m,
   active within 11 m of the centre while the agent moves toward the obstacle.
 * Level 2, the platoon's centroid to the goal: PD (K_p = 0.04, K_d = 0.3), path integral or
-  iLQR with L = w‖σ₂ − p_g‖² and φ = w_T‖σ₂ − p_g‖² (:func:`nspi_sym.campaigns.scenario.goal_costs`).
+  iLQR with L = w‖σ₂ − p_g‖² and φ = w_T‖σ₂ − p_g‖² (:func:`nspi_sym.campaigns.scenario_blocks.goal_costs`).
 * Level 3, formation (PD, K_p = 0.5, K_d = 1), for N ≥ 2: every agent keeps its start offset
   from its predecessor, σ₃ = [p⁽ⁱ⁺¹⁾ − p⁽ⁱ⁾]_{i<N} (2(N−1) rows, ``formation="chain"``,
   :func:`nspi_sym.tasks.neighbour_offsets`), which keeps the spacing l between neighbours. Each
@@ -63,18 +63,10 @@ import numpy as np
 
 import nspi_sym as ns
 from nspi_sym import tasks
+from nspi_sym.campaigns import scenario_blocks as sc
 from nspi_sym.campaigns.presets import load_presets
 from nspi_sym.campaigns.sampling_options import mppi_parameters
-from nspi_sym.campaigns.scenario import (
-    MAX_WEIGHT,
-    UNICYCLE_NOISE,
-    Scenario,
-    ScenarioParam,
-    Setup,
-    goal_costs,
-    level_controller,
-    sampling_parameters,
-)
+from nspi_sym.campaigns.scenario import Scenario, ScenarioParam, Setup
 from nspi_sym.errors import ConfigError
 from nspi_sym.simulate import ResourceUsageWarning
 
@@ -93,22 +85,8 @@ PARAMETERS = {
     "start_front": ScenarioParam([0.0, 0.0], "position of agent 1 (the front of the strip); the others trail it", "m"),
     "start_speed": ScenarioParam(1.0, "initial speed s of every agent (heading east, θ = 0)", "m/s"),
     "goal": ScenarioParam([40.0, 0.0], "goal of the centroid p_g", "m"),
-    "obstacle_centre": ScenarioParam([20.0, 0.0], "obstacle centre c", "m"),
-    "obstacle_radius": ScenarioParam(8.0, "obstacle radius r", "m", positive=True),
-    "safe_distance": ScenarioParam(12.0, "desired distance σ₁,d from the centre", "m", positive=True),
-    "threshold": ScenarioParam(
-        11.0, "obstacle task active within this distance (and moving toward it)", "m", positive=True
-    ),
-    "activation": ScenarioParam("hard", "obstacle task activation", choices=("hard", "smooth")),
+    **sc.obstacle_parameters(threshold=11.0, approach="velocity", kd=1.0),
     "sharpness": ScenarioParam(5.0, "smooth activation: sigmoid sharpness", "1/m", positive=True),
-    "approach": ScenarioParam(
-        "velocity",
-        "'moving toward the obstacle' judged by the velocity (safe when reversing) "
-        "or by the heading (the authors' reference code)",
-        choices=("velocity", "heading"),
-    ),
-    "obstacle_kp": ScenarioParam(3.0, "obstacle task K_p", "1/s²", minimum=0.0),
-    "obstacle_kd": ScenarioParam(1.0, "obstacle task K_d", "1/s", minimum=0.0),
     "goal_kp": ScenarioParam(0.04, "centroid task K_p (PD)", "1/s²", minimum=0.0),
     "goal_kd": ScenarioParam(0.3, "centroid task K_d (PD)", "1/s", minimum=0.0),
     "formation": ScenarioParam(
@@ -119,24 +97,12 @@ PARAMETERS = {
     ),
     "formation_kp": ScenarioParam(0.5, "formation task K_p", "1/s²", minimum=0.0),
     "formation_kd": ScenarioParam(1.0, "formation task K_d", "1/s", minimum=0.0),
-    "derivative": ScenarioParam("analytic", "PD error rate", choices=("analytic", "finite_difference")),
-    "damping": ScenarioParam(0.1, "pseudo-inverse damping μ (0 = exact rank-revealing)", minimum=0.0),
-    "projector": ScenarioParam("successive", "null-space projector", choices=("successive", "augmented")),
-    "cost.weight": ScenarioParam(0.04, "running cost L = w‖σ₂ − p_g‖²", "1/(m² s)", minimum=0.0, maximum=MAX_WEIGHT),
-    "cost.terminal_weight": ScenarioParam(
-        1.0, "terminal cost φ = w_T‖σ₂ − p_g‖² at T", "1/m²", minimum=0.0, maximum=MAX_WEIGHT
-    ),
-    "cost.clearance_weight": ScenarioParam(
-        0.0,
-        "running cost + w_c Σ max(0, threshold − d_i)²: rollouts entering the obstacle zone",
-        "1/(m² s)",
-        minimum=0.0,
-        maximum=MAX_WEIGHT,
-    ),
+    **sc.hierarchy_parameters(damping=0.1, fd_kick=False),
+    **sc.cost_parameters(0.04, "σ₂ − p_g", terminal=1.0),
     "T": ScenarioParam(30.0, "duration", "s", positive=True),
     "dt": ScenarioParam(0.1, "time step Δt (explicit Euler)", "s", positive=True),
     "tolerance": ScenarioParam(5.0, "success: centroid distance to goal at T within this", "m", positive=True),
-    **sampling_parameters(samples=2000, noise_variance=1.0, horizon=0, task_space=True),
+    **sc.sampling_parameters(samples=2000, noise_variance=1.0, horizon=0, task_space=True),
     **mppi_parameters(samples=2000, goal_weight=0.04, terminal_weight=1.0, horizon=50),
 }
 
@@ -163,30 +129,14 @@ def build(values: dict, controller: str) -> Setup:
         raise ConfigError(f"platoon: spacing={values['spacing']} must be > 0 (m)")
     names = [f"agent{i + 1}" for i in range(n)]
     system = ns.compose([ns.models.unicycle() for _ in range(n)], names=names, name=f"platoon{n}")
-    obstacle = tasks.obstacle_distance(
-        system,
-        centre=values["obstacle_centre"],
-        radius=values["obstacle_radius"],
-        safe_distance=values["safe_distance"],
-        threshold=values["threshold"],
-        activation=values["activation"],
-        sharpness=values["sharpness"],
-        approach=values["approach"],
-    )
+    obstacle = sc.obstacle_task(system, values)
     centroid = tasks.centroid(system, target=values["goal"])
     offsets = start_offsets(n, values["spacing"])
-    goal_symbol = centroid.params["centroid.goal"].symbol
-    running, terminal, cost_params = goal_costs(centroid.h - goal_symbol, obstacle, values)
-    centroid_ctrl = level_controller(
-        controller,
-        ns.PD(values["goal_kp"], values["goal_kd"], values["derivative"]),
-        values,
-        running_cost=running,
-        terminal_cost=terminal,
-        cost_params=cost_params,
-    )
+    error = centroid.h - centroid.params["centroid.goal"].symbol
+    pd = sc.pd_controller(values, values["goal_kp"], values["goal_kd"])
+    centroid_ctrl = sc.goal_controller(controller, values, pd, error, obstacle)
     levels = [
-        (obstacle, ns.PD(values["obstacle_kp"], values["obstacle_kd"], values["derivative"])),
+        (obstacle, sc.pd_controller(values, values["obstacle_kp"], values["obstacle_kd"])),
         (centroid, centroid_ctrl),
     ]
     if n >= 2:
@@ -196,7 +146,7 @@ def build(values: dict, controller: str) -> Setup:
         else:
             x1, y1 = offsets[0]
             formation = tasks.formation_offsets(system, [(x - x1, y - y1) for x, y in offsets[1:]], reference=names[0])
-        levels.append((formation, ns.PD(values["formation_kp"], values["formation_kd"], values["derivative"])))
+        levels.append((formation, sc.pd_controller(values, values["formation_kp"], values["formation_kd"])))
     hierarchy = ns.Hierarchy(
         system, levels, projector=values["projector"], damping=values["damping"], name=f"platoon{n}"
     )
@@ -230,5 +180,5 @@ SCENARIO = Scenario(
     parameters=PARAMETERS,
     build_fn=build,
     presets=PRESETS,
-    noise_groups=UNICYCLE_NOISE,
+    noise_groups=sc.UNICYCLE_NOISE,
 )

@@ -8,82 +8,49 @@ T = 10 s, Δt = 0.01 s, explicit Euler. Numbers from the paper's simulation sect
 
 from __future__ import annotations
 
-import numpy as np
-
 import nspi_sym as ns
 from nspi_sym import tasks
+from nspi_sym.campaigns import scenario_blocks as sc
 from nspi_sym.campaigns.presets import load_presets
 from nspi_sym.campaigns.sampling_options import mppi_parameters
-from nspi_sym.campaigns.scenario import (
-    UNICYCLE_NOISE,
-    Scenario,
-    ScenarioParam,
-    Setup,
-    cost_parameters,
-    goal_costs,
-    hierarchy_parameters,
-    level_controller,
-    obstacle_parameters,
-    pd_controller,
-    sampling_parameters,
-)
+from nspi_sym.campaigns.scenario import Scenario, ScenarioParam, Setup
 
 PARAMETERS = {
     "start": ScenarioParam([0.0, 0.0, 1.0, 0.0], "initial state [p_x, p_y, s, θ]", "m, m, m/s, rad"),
     "goal": ScenarioParam([40.0, 0.0], "goal position p_g", "m"),
-    **obstacle_parameters(),
-    **hierarchy_parameters(),
-    **cost_parameters(0.07, "p − p_g"),
+    **sc.obstacle_parameters(),
+    **sc.hierarchy_parameters(),
+    **sc.cost_parameters(0.07, "p − p_g"),
     "goal_kp": ScenarioParam(0.04, "goal task K_p (PD)", "1/s²", minimum=0.0),
     "goal_kd": ScenarioParam(0.05, "goal task K_d (PD)", "1/s", minimum=0.0),
     "T": ScenarioParam(10.0, "duration", "s", positive=True),
     "dt": ScenarioParam(0.01, "time step Δt (explicit Euler)", "s", positive=True),
     "tolerance": ScenarioParam(5.0, "success: distance to goal at T within this", "m", positive=True),
-    **sampling_parameters(),
+    **sc.sampling_parameters(),
     **mppi_parameters(goal_weight=0.07, terminal_weight=1.0, horizon=300),
 }
 
 
 def build(values: dict, controller: str) -> Setup:
     system = ns.models.unicycle()
-    obstacle = tasks.obstacle_distance(
-        system,
-        centre=values["obstacle_centre"],
-        radius=values["obstacle_radius"],
-        safe_distance=values["safe_distance"],
-        threshold=values["threshold"],
-        activation=values["activation"],
-        approach=values["approach"],
-    )
+    obstacle = sc.obstacle_task(system, values)
     goal = tasks.position(system, target=values["goal"])
-    p = system.select("position")
-    goal_symbol = goal.params["goal.goal"].symbol
-    running, terminal, cost_params = goal_costs(p - goal_symbol, obstacle, values)
-    goal_ctrl = level_controller(
-        controller,
-        pd_controller(values, values["goal_kp"], values["goal_kd"]),
-        values,
-        running_cost=running,
-        terminal_cost=terminal,
-        cost_params=cost_params,
-    )
+    error = system.select("position") - goal.params["goal.goal"].symbol
+    pd = sc.pd_controller(values, values["goal_kp"], values["goal_kd"])
     hierarchy = ns.Hierarchy(
         system,
         [
-            (obstacle, pd_controller(values, values["obstacle_kp"], values["obstacle_kd"])),
-            (goal, goal_ctrl),
+            (obstacle, sc.pd_controller(values, values["obstacle_kp"], values["obstacle_kd"])),
+            (goal, sc.goal_controller(controller, values, pd, error, obstacle)),
         ],
         projector=values["projector"],
         damping=values["damping"],
         name="single_agent",
     )
-    return Setup(
-        hierarchy=hierarchy,
-        x0=np.array(values["start"]),
-        T=values["T"],
-        dt=values["dt"],
-        tolerance=values["tolerance"],
-        goal_level="goal",
+    return Setup.of(
+        hierarchy,
+        values,
+        "goal",
         obstacles=[(tuple(values["obstacle_centre"]), values["obstacle_radius"])],
         goal=tuple(values["goal"]),
         agent_positions=[system.group_index("position")],
@@ -104,5 +71,5 @@ SCENARIO = Scenario(
     parameters=PARAMETERS,
     build_fn=build,
     presets=PRESETS,
-    noise_groups=UNICYCLE_NOISE,
+    noise_groups=sc.UNICYCLE_NOISE,
 )

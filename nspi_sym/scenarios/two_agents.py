@@ -10,25 +10,12 @@ reference gives none for this case.
 
 from __future__ import annotations
 
-import numpy as np
-
 import nspi_sym as ns
 from nspi_sym import tasks
+from nspi_sym.campaigns import scenario_blocks as sc
 from nspi_sym.campaigns.presets import load_presets
 from nspi_sym.campaigns.sampling_options import mppi_parameters
-from nspi_sym.campaigns.scenario import (
-    UNICYCLE_NOISE,
-    Scenario,
-    ScenarioParam,
-    Setup,
-    cost_parameters,
-    goal_costs,
-    hierarchy_parameters,
-    level_controller,
-    obstacle_parameters,
-    pd_controller,
-    sampling_parameters,
-)
+from nspi_sym.campaigns.scenario import Scenario, ScenarioParam, Setup
 
 PARAMETERS = {
     "start": ScenarioParam(
@@ -37,9 +24,9 @@ PARAMETERS = {
         "m, m, m/s, rad",
     ),
     "goal": ScenarioParam([40.0, -5.0], "goal of the centroid p_g", "m"),
-    **obstacle_parameters(),
-    **hierarchy_parameters(),
-    **cost_parameters(0.04, "σ₂ − p_g"),
+    **sc.obstacle_parameters(),
+    **sc.hierarchy_parameters(),
+    **sc.cost_parameters(0.04, "σ₂ − p_g"),
     "goal_kp": ScenarioParam(0.04, "centroid task K_p (PD)", "1/s²", minimum=0.0),
     "goal_kd": ScenarioParam(0.05, "centroid task K_d (PD)", "1/s", minimum=0.0),
     "spacing": ScenarioParam(4.0, "desired distance l between the agents", "m", positive=True),
@@ -48,52 +35,33 @@ PARAMETERS = {
     "T": ScenarioParam(10.0, "duration", "s", positive=True),
     "dt": ScenarioParam(0.1, "time step Δt (explicit Euler)", "s", positive=True),
     "tolerance": ScenarioParam(5.0, "success: centroid distance to goal at T within this", "m", positive=True),
-    **sampling_parameters(),
+    **sc.sampling_parameters(),
     **mppi_parameters(goal_weight=0.04, terminal_weight=1.0, horizon=30),
 }
 
 
 def build(values: dict, controller: str) -> Setup:
     system = ns.compose([ns.models.unicycle(), ns.models.unicycle()], names=["agent1", "agent2"])
-    obstacle = tasks.obstacle_distance(
-        system,
-        centre=values["obstacle_centre"],
-        radius=values["obstacle_radius"],
-        safe_distance=values["safe_distance"],
-        threshold=values["threshold"],
-        activation=values["activation"],
-        approach=values["approach"],
-    )
+    obstacle = sc.obstacle_task(system, values)
     centroid = tasks.centroid(system, target=values["goal"])
     spacing = tasks.half_squared_distance(system, target=values["spacing"])
-    goal_symbol = centroid.params["centroid.goal"].symbol
-    running, terminal, cost_params = goal_costs(centroid.h - goal_symbol, obstacle, values)
-    centroid_ctrl = level_controller(
-        controller,
-        pd_controller(values, values["goal_kp"], values["goal_kd"]),
-        values,
-        running_cost=running,
-        terminal_cost=terminal,
-        cost_params=cost_params,
-    )
+    error = centroid.h - centroid.params["centroid.goal"].symbol
+    pd = sc.pd_controller(values, values["goal_kp"], values["goal_kd"])
     hierarchy = ns.Hierarchy(
         system,
         [
-            (obstacle, pd_controller(values, values["obstacle_kp"], values["obstacle_kd"])),
-            (centroid, centroid_ctrl),
-            (spacing, pd_controller(values, values["spacing_kp"], values["spacing_kd"])),
+            (obstacle, sc.pd_controller(values, values["obstacle_kp"], values["obstacle_kd"])),
+            (centroid, sc.goal_controller(controller, values, pd, error, obstacle)),
+            (spacing, sc.pd_controller(values, values["spacing_kp"], values["spacing_kd"])),
         ],
         projector=values["projector"],
         damping=values["damping"],
         name="two_agents",
     )
-    return Setup(
-        hierarchy=hierarchy,
-        x0=np.array(values["start"]),
-        T=values["T"],
-        dt=values["dt"],
-        tolerance=values["tolerance"],
-        goal_level="centroid",
+    return Setup.of(
+        hierarchy,
+        values,
+        "centroid",
         obstacles=[(tuple(values["obstacle_centre"]), values["obstacle_radius"])],
         goal=tuple(values["goal"]),
         agent_positions=[system.group_index("position", a) for a in ("agent1", "agent2")],
@@ -114,5 +82,5 @@ SCENARIO = Scenario(
     parameters=PARAMETERS,
     build_fn=build,
     presets=PRESETS,
-    noise_groups=UNICYCLE_NOISE,
+    noise_groups=sc.UNICYCLE_NOISE,
 )
