@@ -50,8 +50,9 @@ RUNS = {
     "sweep-two-agents-delay-compensated": sweep(
         "two-agents", [*REALTIME, *COMPENSATED], "plant.delay", "0,1,2,3", "pd,pi,mppi"
     ),
+    # delay 0 with compensation is the menagerie preset itself: panda-reach-mujoco-menagerie
     "sweep-panda-delay-compensated": sweep(
-        "panda-reach", ["--preset", "menagerie", *COMPENSATED], "plant.delay", "0,1,2,3"
+        "panda-reach", ["--preset", "menagerie", *COMPENSATED], "plant.delay", "1,2,3"
     ),
 }  # fmt: skip
 
