@@ -21,6 +21,7 @@ nav:
       - iLQR: ilqr.md
       - MPPI: mppi.md
       - Robots: robots.md
+      - Robots in contact: contacts.md
       - The Panda reaching past a wall: panda-reach.md
       - Controllers and plants: plants.md
       - Export to C: export.md
