@@ -221,6 +221,10 @@ def main() -> None:
         numba_noise = np.empty((M, H, 2))
         calls["numba_reference"] = lambda: numba_reference.pi_step_numba(X_START, numba_noise, pi.lam, **kw)
 
+    # what the default's noise costs NumPy: the float32 uniforms of one step, M·H·2 of them, one thread
+    uniforms = np.empty(M * H * 2, dtype=np.float32)
+    calls["numpy_uniforms"] = lambda: rng.random(out=uniforms, dtype=np.float32)
+
     run = Run()
     times, cpu_times = timings_rounds(calls, args.repeat)
     for label, (_, _, rng_name, precision, lanes) in configs.items():
@@ -230,6 +234,12 @@ def main() -> None:
             "p95_ms": p95,
             "sample_steps_per_s": M * H / (med / 1e3),
             "cpu_ms_median": float(np.median(cpu_times[label])),
+            # the step's parts: the threads' rollouts (noise included) and the serial rest
+            # (weights, input, projector; Python between the calls)
+            "rollout_ms_median": float(np.median(policies[label].stats["rollout_ms"][-args.repeat :])),
+            "serial_ms_median": float(
+                np.median(np.array(times[label]) - np.array(policies[label].stats["rollout_ms"][-args.repeat :]))
+            ),
             "threads": policies[label].threads,
             "rng": rng_name,
             "precision": precision,
@@ -239,7 +249,7 @@ def main() -> None:
             f"{label:32s} median {med:8.2f} ms  p95 {p95:8.2f} ms  CPU {results[label]['cpu_ms_median']:8.2f} ms"
             f"  ({policies[label].threads} threads)"
         )
-    for label in ("numpy_reference", "numba_reference"):
+    for label in ("numpy_reference", "numba_reference", "numpy_uniforms"):
         if label in times:
             med, p95 = float(np.median(times[label])), float(np.percentile(times[label], 95))
             results[label] = {"median_ms": med, "p95_ms": p95, "cpu_ms_median": float(np.median(cpu_times[label]))}
