@@ -13,13 +13,25 @@ This subpackage imports only the core (:mod:`nspi_sym.plant`, :mod:`nspi_sym.sys
 :mod:`nspi_sym.robots`, :mod:`nspi_sym.codegen` and :mod:`nspi_sym.errors`.
 """
 
-from .mujoco import MujocoPlant, add_box, add_motors, add_spheres, load_spec, lock_joints, urdf_xml
+from .mujoco import (
+    MujocoPlant,
+    add_box,
+    add_floor,
+    add_free_joint,
+    add_motors,
+    add_spheres,
+    load_spec,
+    lock_joints,
+    urdf_xml,
+)
 from .panda import JOINT_PROPERTIES, panda_plant
 
 __all__ = [
     "JOINT_PROPERTIES",
     "MujocoPlant",
     "add_box",
+    "add_floor",
+    "add_free_joint",
     "add_motors",
     "add_spheres",
     "load_spec",

@@ -10,7 +10,11 @@ physics step (``body.gravcomp = 1``, the joints' ``actgravcomp`` so it counts ag
 actuator force limits), as a robot's firmware compensates gravity with its own model.
 
 Obstacles are the geoms of MuJoCo's world body; :func:`add_box` adds one, :func:`add_spheres`
-gives a body collision spheres. Contacts happen only between a sphere and an obstacle
+gives a body collision spheres. A floating-base robot (``system.robot.floating_base``) moves on a
+free joint of its root body (added when the model has none): x = (p, ξ, q, ν, ω, q̇) with ξ =
+(x, y, z, w) and ν, ω in base axes (Pinocchio's free flyer) maps to MuJoCo's qpos (p, quaternion
+(w, x, y, z), q) and qvel (R ν in world axes, ω in body axes, q̇). :func:`add_floor` gives it a
+ground: the floor is not an obstacle, its contacts are counted apart (``ground_contacts``). Contacts happen only between a sphere and an obstacle
 (``contype``/``conaffinity``); every other geom has none. After each step ``info`` holds
 ``contacts`` (the most robot–obstacle contacts at any physics step of it), ``penetration``
 (the deepest, m, 0 without contact), ``contact_steps`` and ``substeps``.
@@ -42,6 +46,7 @@ except ImportError:  # pragma: no cover - the optional extra
 
 INTEGRATORS = ("euler", "rk4", "implicit", "implicitfast")
 SPHERE_CONTYPE, OBSTACLE_CONAFFINITY = 1, 1  # sphere–obstacle only: spheres have conaffinity 0
+FLOOR = "floor"  # the geom add_floor adds: ground, not an obstacle
 
 
 def require_mujoco():
@@ -162,6 +167,37 @@ def add_box(spec, centre, half_extents, name: str = "obstacle") -> Any:
     )
 
 
+def add_floor(spec, friction: float = 1.0, height: float = 0.0) -> Any:
+    """A horizontal ground plane at z = ``height`` (m) with sliding friction coefficient
+    ``friction``, touched by the collision spheres; its contacts are ground contacts, not collisions."""
+    mj = require_mujoco()
+    if not (isinstance(friction, int | float) and math.isfinite(friction) and friction >= 0):
+        raise ConfigError(f"floor friction={friction!r} must be a number >= 0 (the sliding friction coefficient)")
+    return spec.worldbody.add_geom(
+        name=FLOOR,
+        type=mj.mjtGeom.mjGEOM_PLANE,
+        pos=[0.0, 0.0, float(height)],
+        size=[0.0, 0.0, 0.05],
+        friction=[float(friction), 0.005, 0.0001],
+        contype=0,
+        conaffinity=OBSTACLE_CONAFFINITY,
+        rgba=[0.6, 0.6, 0.6, 1.0],
+    )
+
+
+def add_free_joint(spec, body_name: str) -> None:
+    """A free joint on the body ``body_name`` (a child of the world), unless it has one."""
+    mj = require_mujoco()
+    bodies = {b.name: b for b in spec.bodies}
+    if body_name not in bodies:
+        raise ModelError(f"floating base {body_name!r} is not a body of the MuJoCo model; it has {list(bodies)}")
+    body = bodies[body_name]
+    if body.parent.name != spec.worldbody.name:
+        raise ModelError(f"floating base {body_name!r} must be a child of the world body, not of {body.parent.name!r}")
+    if not any(j.type == mj.mjtJoint.mjJNT_FREE for j in body.joints):
+        body.add_freejoint()
+
+
 def add_spheres(spec, spheres: Mapping[str, list]) -> list:
     """Collision spheres {body: [((x, y, z) centre in the body frame (m), radius (m)), ...]} as
     massless sphere geoms of their bodies, which touch obstacles only; every other geom of a
@@ -277,13 +313,20 @@ class MujocoPlant:
         self.source = description or (str(model) if not isinstance(model, mj.MjSpec) else "an MjSpec")
         spec = load_spec(model)
         joints = list(state_map) if state_map is not None else system_joints(system)
-        if system.nx != 2 * len(joints):
+        robot = getattr(system, "robot", None)
+        self.base = robot.base_link if getattr(robot, "floating_base", False) else None
+        base_states = 13 if self.base else 0  # (p, ξ) and (ν, ω)
+        if system.nx != 2 * len(joints) + base_states:
+            base = " plus the floating base's 13 (p, ξ, ν, ω)" if self.base else ""
             raise ConfigError(
                 f"system {system.name!r} has n_x = {system.nx} states {system.state_names}; the MuJoCo plant "
-                f"needs x = (q, v), 2 × {len(joints)} for the joints {joints}"
+                f"needs x = (q, v), 2 × {len(joints)} for the joints {joints}{base}"
             )
+        if self.base:
+            add_free_joint(spec, self.base)
+        free = [j for j in spec.joints if j.type == mj.mjtJoint.mjJNT_FREE and j.parent.name == self.base]
         movable = [j.name for j in spec.joints if j.type != mj.mjtJoint.mjJNT_FREE and j.type != mj.mjtJoint.mjJNT_BALL]
-        if set(movable) != set(joints) or len(movable) != len(spec.joints):
+        if set(movable) != set(joints) or len(movable) + len(free) != len(spec.joints):
             raise ConfigError(
                 f"the MuJoCo model's joints {[j.name for j in spec.joints]} ({self.source}) do not match the "
                 f"system's {joints}: missing in MuJoCo {[n for n in joints if n not in movable]}, extra in MuJoCo "
@@ -315,9 +358,17 @@ class MujocoPlant:
         ids = [mj.mj_name2id(self.model, mj.mjtObj.mjOBJ_JOINT, n) for n in joints]
         self._qadr = np.array([self.model.jnt_qposadr[i] for i in ids])
         self._dadr = np.array([self.model.jnt_dofadr[i] for i in ids])
+        if self.base:
+            root = next(i for i in range(self.model.njnt) if self.model.jnt_type[i] == mj.mjtJoint.mjJNT_FREE)
+            self._base_q, self._base_v = int(self.model.jnt_qposadr[root]), int(self.model.jnt_dofadr[root])
+        floor = mj.mj_name2id(self.model, mj.mjtObj.mjOBJ_GEOM, FLOOR)
         self._input = self._input_map(input_map)
         self._world_geoms = np.flatnonzero(self.model.geom_bodyid == 0)
         self._is_world = self.model.geom_bodyid == 0
+        self._is_floor = np.zeros(self.model.ngeom, dtype=bool)
+        if floor >= 0:
+            self._is_floor[floor] = True
+            self._is_world = self._is_world & ~self._is_floor  # the ground is not an obstacle
         self._started = False
         self.info: dict[str, Any] = {}
         self._bad = [int(w) for w in (mj.mjtWarning.mjWARN_BADQPOS, mj.mjtWarning.mjWARN_BADQVEL)]
@@ -341,20 +392,41 @@ class MujocoPlant:
         return lambda u, model, data: B @ u
 
     def measure(self) -> np.ndarray:
-        """x = (q, v) of the mapped joints, now."""
-        return np.concatenate([self.data.qpos[self._qadr], self.data.qvel[self._dadr]])
+        """x = (q, v) of the mapped joints (and the floating base), now."""
+        qpos, qvel = self.data.qpos, self.data.qvel
+        if not self.base:
+            return np.concatenate([qpos[self._qadr], qvel[self._dadr]])
+        a, b = self._base_q, self._base_v
+        w, *xyz = qpos[a + 3 : a + 7]
+        R = np.zeros(9)
+        mujoco.mju_quat2Mat(R, qpos[a + 3 : a + 7])
+        nu = R.reshape(3, 3).T @ qvel[b : b + 3]  # world -> base axes
+        q = np.concatenate([qpos[a : a + 3], xyz, [w], qpos[self._qadr]])
+        return np.concatenate([q, nu, qvel[b + 3 : b + 6], qvel[self._dadr]])
+
+    def _write_state(self, x0: np.ndarray) -> None:
+        n, data = len(self.joints), self.data
+        if not self.base:
+            data.qpos[self._qadr], data.qvel[self._dadr] = x0[:n], x0[n:]
+            return
+        a, b, nq = self._base_q, self._base_v, n + 7
+        xi = x0[3:7] / np.linalg.norm(x0[3:7])
+        quat = np.array([xi[3], xi[0], xi[1], xi[2]])
+        R = np.zeros(9)
+        mujoco.mju_quat2Mat(R, quat)
+        data.qpos[a : a + 3], data.qpos[a + 3 : a + 7], data.qpos[self._qadr] = x0[0:3], quat, x0[7:nq]
+        data.qvel[b : b + 3] = R.reshape(3, 3) @ x0[nq : nq + 3]  # base axes -> world
+        data.qvel[b + 3 : b + 6], data.qvel[self._dadr] = x0[nq + 3 : nq + 6], x0[nq + 6 :]
 
     # ------------------------------------------------------------------ protocol
     def reset(self, x0) -> np.ndarray:
         mj = mujoco
         x0 = self.system.check_state(x0, "x0")
-        n = len(self.joints)
         mj.mj_resetData(self.model, self.data)
-        self.data.qpos[self._qadr] = x0[:n]
-        self.data.qvel[self._dadr] = x0[n:]
+        self._write_state(x0)
         mj.mj_forward(self.model, self.data)
         self._started = True
-        self.info = {"contacts": 0, "penetration": 0.0, "contact_steps": 0, "substeps": 0}
+        self.info = {"contacts": 0, "penetration": 0.0, "contact_steps": 0, "substeps": 0, "ground_contacts": 0}
         return self.measure()
 
     def substeps(self, dt) -> int:
@@ -382,13 +454,14 @@ class MujocoPlant:
             raise ModelError(f"input_map gave ctrl={ctrl.tolist()}; MuJoCo needs {model.nu} finite actuator controls")
         data.ctrl[:] = ctrl
         warnings = [data.warning[w].number for w in self._bad]
-        contacts, depth, touching = 0, 0.0, 0
-        is_world = self._is_world
+        contacts, depth, touching, ground = 0, 0.0, 0, 0
+        is_world, is_floor = self._is_world, self._is_floor
         for _ in range(n):
             mj.mj_step(model, data)
             if data.ncon:
                 geom = data.contact.geom
-                hit = is_world[geom[:, 0]] != is_world[geom[:, 1]]
+                ground = max(ground, int((is_floor[geom[:, 0]] | is_floor[geom[:, 1]]).sum()))
+                hit = (is_world[geom[:, 0]] != is_world[geom[:, 1]]) & ~is_floor[geom[:, 0]] & ~is_floor[geom[:, 1]]
                 k = int(hit.sum())
                 if k:
                     touching += 1
@@ -403,7 +476,13 @@ class MujocoPlant:
                 f"MuJoCo's state went non-finite (NaN or diverged; MuJoCo warnings {names}) at t = {data.time:g} s "
                 f"in {self.source}: x = {x.tolist()}; reduce physics_dt or the input (u = {u.tolist()})"
             )
-        self.info = {"contacts": contacts, "penetration": max(depth, 0.0), "contact_steps": touching, "substeps": n}
+        self.info = {
+            "contacts": contacts,
+            "penetration": max(depth, 0.0),
+            "contact_steps": touching,
+            "substeps": n,
+            "ground_contacts": ground,
+        }
         return x
 
     def close(self) -> None:
@@ -447,6 +526,7 @@ class MujocoPlant:
             "integrator": mj.mjtIntegrator(opt.integrator).name,
             "gravity": [float(v) for v in opt.gravity],
             "gravity_compensation": self.gravity_compensation,
+            "floating_base": self.base,
             "joints": joints,
             "options": {
                 "cone": mj.mjtCone(opt.cone).name,
