@@ -124,13 +124,6 @@ def vector_peak(threads: int, lanes: int = 8, ports: int = 2) -> dict:
     }
 
 
-def pi_overrides(scenario, samples: int, horizon: int) -> dict:
-    """M and H as the scenario names them: ``pi.samples``, ``pi.horizon`` (``samples``, ``horizon``
-    in checkouts that predate the controller-prefixed names)."""
-    prefix = "pi." if "pi.samples" in scenario.parameters else ""
-    return {f"{prefix}samples": samples, f"{prefix}horizon": horizon}
-
-
 def timings_rounds(calls: dict, rounds: int) -> tuple[dict, dict]:
     """Wall times and CPU times (ms; the process's, all threads) of every call in ``calls`` over
     ``rounds`` rounds, each round calling every one once, in reversed order every other round;
@@ -161,7 +154,7 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=15)
     args = ap.parse_args()
     M, H = args.samples, args.horizon
-    overrides = pi_overrides(scenarios.get("single-agent"), M, H)
+    overrides = {"pi.samples": M, "pi.horizon": H}
     setup = scenarios.get("single-agent").build("pi", overrides)
     h = setup.hierarchy
     level = h.external_levels[0]

@@ -42,13 +42,3 @@ def test_rounds_time_every_call_once_a_round_in_alternating_order():
     for times in (wall, cpu):
         assert {k: len(v) for k, v in times.items()} == {"a": 3, "b": 3, "c": 3}
         assert all(t >= 0 for v in times.values() for t in v)
-
-
-def test_overrides_name_the_scenarios_pi_parameters():
-    from nspi_sym import scenarios
-
-    scenario = scenarios.get("single-agent")
-    overrides = bench.pi_overrides(scenario, 64, 7)
-    assert sorted(overrides.values()) == [7, 64] and set(overrides) <= set(scenario.parameters)
-    level = scenario.build("pi", overrides).hierarchy.external_levels[0]
-    assert (level.controller.samples, level.controller.horizon) == (64, 7)
