@@ -328,7 +328,7 @@ def test_level_residual_costs_give_the_same_problem_costs():
     """ILQR(running_residual=r) is L + ½‖r‖² with the Gauss–Newton Hessian: same costs as the scalar form."""
     system = ns.models.unicycle()
     position = system.select("position")
-    goal = tasks.position(system, goal=[1.0, 0.0])
+    goal = tasks.position(system, target=[1.0, 0.0])
     target = np.array([40.0, 0.0])
     w = 0.07
     scalar = ILQR(
@@ -362,7 +362,7 @@ def test_level_residual_costs_give_the_same_problem_costs():
 
 def test_controller_bounds_limit_the_level_input_in_closed_loop():
     system = ns.models.unicycle()
-    goal = tasks.position(system, goal=[5.0, 5.0])
+    goal = tasks.position(system, target=[5.0, 5.0])
     cost = ca.sumsqr(system.select("position") - goal.params["goal.goal"].symbol)
     ctrl = ILQR(horizon=20, alpha=0.1, running_cost=cost, terminal_cost=cost, bounds=([-0.5, -0.2], [0.5, 0.2]))
     h = ns.Hierarchy(system, [(goal, ctrl)])
@@ -465,7 +465,7 @@ def test_bad_line_search_and_controller_arguments():
     # a cost in a symbol that is neither a state nor a parameter is named at bind time
     system = ns.models.unicycle()
     stray = ca.SX.sym("stray")
-    goal = tasks.position(system, goal=[1.0, 0.0])
+    goal = tasks.position(system, target=[1.0, 0.0])
     h = ns.Hierarchy(system, [(goal, ILQR(running_cost=stray * ca.sumsqr(system.select("position"))))])
     with pytest.raises(ConfigError, match="stray"):
         h.levels[0].controller.bind(h, 0)

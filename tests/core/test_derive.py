@@ -46,6 +46,7 @@ from nspi_sym import derive, models, tasks
 from nspi_sym.errors import ConfigError, NspiError
 from support.derive_cases import (
     CASES,
+    DEPRECATED_TASK_CONSTRUCTORS,
     EPS,
     MODELS,
     N_STATES,
@@ -202,11 +203,13 @@ def test_an_unknown_derivative_form_names_the_argument():
 
 
 def test_every_task_constructor_is_covered():
-    """Each public name of nspi_sym.tasks is a covered task constructor or a listed helper."""
+    """Each public name of nspi_sym.tasks is a covered task constructor, a listed helper or a listed
+    deprecated name."""
     exported = set(tasks.__all__)
     covered = {c.constructor.__name__ for c in CASES}
-    assert NOT_TASK_CONSTRUCTORS <= exported, "a listed helper is no longer exported; update the list"
-    missing = exported - covered - NOT_TASK_CONSTRUCTORS
+    listed = NOT_TASK_CONSTRUCTORS | DEPRECATED_TASK_CONSTRUCTORS
+    assert listed <= exported, "a listed helper or deprecated name is no longer exported; update the list"
+    missing = exported - covered - listed
     assert not missing, (
         f"task constructors without a derivation test case: {sorted(missing)}; add them to CASES of tests/support/derive_cases.py"
     )
@@ -230,7 +233,7 @@ def _default_build(constructor, system):
     return constructor(system)
 
 
-@pytest.mark.parametrize("name", sorted(set(tasks.__all__) - NOT_TASK_CONSTRUCTORS))
+@pytest.mark.parametrize("name", sorted(set(tasks.__all__) - NOT_TASK_CONSTRUCTORS - DEPRECATED_TASK_CONSTRUCTORS))
 def test_cases_cover_every_applicable_model(name):
     """For every model of MODELS: the pair (constructor, model) has a case, or building it fails clearly.
 

@@ -77,8 +77,8 @@ TARGET_CASES = [
     (tasks.centroid, "team2_unicycle", "centroid.goal", [7.0, 1.0], [7.0, 1.0]),
     (tasks.half_squared_distance, "team2_unicycle", "spacing.distance", [3.0], [4.5]),
     (tasks.heading, "unicycle", "heading.angle", [1.25], [1.25]),
-    (tasks.end_effector_position, "planar_arm", "end_effector.target", [0.2, 0.9], [0.2, 0.9]),
-    (tasks.joint_centering, "planar_arm", "joint_centering.centre", [0.1, 0.2, 0.3], [0.1, 0.2, 0.3]),
+    (tasks.frame_position, "planar_arm", "frame_position.target", [0.2, 0.9], [0.2, 0.9]),
+    (tasks.posture, "planar_arm", "posture.centre", [0.1, 0.2, 0.3], [0.1, 0.2, 0.3]),
     (tasks.obstacle_distance, "unicycle", "obstacle.safe_distance", [5.0], [5.0]),
 ]
 

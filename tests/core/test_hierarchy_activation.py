@@ -127,7 +127,7 @@ def test_augmented_with_smooth_activation_is_refused():
     ns.Hierarchy(
         arm,
         [
-            (tasks.end_effector_position(arm), ns.PD(1.0, 1.0)),
+            (tasks.frame_position(arm, name="end_effector"), ns.PD(1.0, 1.0)),
             (tasks.link_point_obstacle(arm, activation="smooth"), ns.PD(1.0, 1.0)),
         ],
         projector="augmented",
@@ -213,7 +213,7 @@ def test_a_constant_metric_reweights_the_inputs_and_keeps_priority():
     dbl = ns.models.double_integrator()
     p = dbl.select("position")
     sum_task = ns.Task(name="sum", h=p[0] + p[1], target=ca.SX(1.0))
-    lower = tasks.position(dbl, goal=(0.0, 5.0))
+    lower = tasks.position(dbl, target=(0.0, 5.0))
     h = ns.Hierarchy(dbl, [(sum_task, ns.PD(2.0, 1.0)), (lower, ns.PD(1.0, 1.0))], metric=ca.diag(ca.SX([1.0, 4.0])))
     f = h.function("t", [h.levels[0].u, h.levels[0].Lambda, h.levels[1].N, h.u])
     x = np.array([0.3, -0.2, 0.1, 0.05])

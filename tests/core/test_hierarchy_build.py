@@ -113,7 +113,7 @@ def _distance_above_goal(projector, damping):
     uni = ns.models.unicycle()
     p = uni.select("position")
     distance = ns.Task("dist", h=ca.norm_2(p - ca.DM(C)), target=[12.0])
-    goal = tasks.position(uni, goal=[40.0, 0.0])
+    goal = tasks.position(uni, target=[40.0, 0.0])
     return ns.Hierarchy(uni, [(distance, ns.PD(3.0, 1.0)), (goal, ns.PD(0.04, 0.05))], projector, damping)
 
 
@@ -125,7 +125,7 @@ def test_with_the_exact_inverse_a_level_drops_out_where_its_terms_are_undefined(
 
     h = _distance_above_goal(projector, 0.0)
     uni = h.system
-    alone = ns.Hierarchy(uni, [(tasks.position(uni, goal=[40.0, 0.0]), ns.PD(0.04, 0.05))])
+    alone = ns.Hierarchy(uni, [(tasks.position(uni, target=[40.0, 0.0]), ns.PD(0.04, 0.05))])
     centre = np.array([C[0], C[1], 1.0, 0.3])
     args = (np.zeros(h.n_mem), np.zeros(h.n_v), h.parameter_vector())
     u = np.asarray(h.control_function()(centre, *args)[0]).ravel()

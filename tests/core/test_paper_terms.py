@@ -134,7 +134,7 @@ def single():
     """Derived terms of σ1 (obstacle) and σ2 (goal position) on the paper's unicycle."""
     sysm = models.unicycle()
     t1 = tasks.obstacle_distance(sysm, centre=(20.0, 0.0))
-    t2 = tasks.position(sysm, goal=(40.0, 0.0))
+    t2 = tasks.position(sysm, target=(40.0, 0.0))
     return sysm, derive(sysm, t1.h, t1.params, name="obstacle"), derive(sysm, t2.h, t2.params, name="goal")
 
 

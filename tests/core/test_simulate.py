@@ -18,8 +18,8 @@ def arm_hierarchy():
     return ns.Hierarchy(
         arm,
         [
-            (tasks.end_effector_position(arm, target=(1.2, 1.6)), ns.PD(4.0, 3.0)),
-            (tasks.joint_centering(arm), ns.PD(1.0, 2.0)),
+            (tasks.frame_position(arm, target=(1.2, 1.6), name="end_effector"), ns.PD(4.0, 3.0)),
+            (tasks.posture(arm, name="joint_centering"), ns.PD(1.0, 2.0)),
         ],
         name="sim_arm",
     )
@@ -253,7 +253,7 @@ def test_level_that_does_not_fit_is_clear_error():
     # a system whose state is a different size: the same symbols cannot be found either
     arm = ns.models.planar_arm(2)
     with pytest.raises(ModelError, match=r"level 1 \(task 'end_effector'\) does not fit system 'unicycle'"):
-        ns.Hierarchy(uni, [(tasks.end_effector_position(arm), ns.PD(1.0))])
+        ns.Hierarchy(uni, [(tasks.frame_position(arm, name="end_effector"), ns.PD(1.0))])
 
 
 def test_diverging_state_is_reported():

@@ -197,8 +197,7 @@ CASES: list[Case] = [
     Case(tasks.heading, "team3_unicycle", 1, kwargs={"agent": "agent3"}),
     Case(tasks.heading, "team3_kinematic", 1, kwargs={"agent": "agent2"}),
     # planar arm
-    Case(tasks.end_effector_position, "planar_arm", 2),
-    Case(tasks.joint_centering, "planar_arm", 2, kwargs={"centre": [0.1, -0.2, 0.3]}),
+    Case(tasks.frame_position, "planar_arm", 2, label="end_effector"),
     Case(tasks.frame_position, "planar_arm", 2, kwargs={"link": 2}),
     Case(tasks.posture, "planar_arm", 2, kwargs={"target": [0.1, -0.2, 0.3]}),
     Case(
@@ -265,6 +264,9 @@ CASES: list[Case] = [
 # Public names of nspi_sym.tasks that are not task constructors: they build activation
 # expressions (SX), not Tasks. test_helpers_are_not_task_constructors checks that.
 NOT_TASK_CONSTRUCTORS = {"hard_activation", "smooth_activation"}
+# deprecated names of frame_position and posture on a planar arm, checked equal to them in
+# tests/tasks/test_task_names.py
+DEPRECATED_TASK_CONSTRUCTORS = {"end_effector_position", "joint_centering"}
 
 
 # ----------------------------------------------------------------------------- numerics

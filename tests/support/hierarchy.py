@@ -132,8 +132,8 @@ def planar_arm(projector="successive", damping=0.0, external=(), activation="har
     ctrl = {"elbow_obstacle": ns.PD(3.0, 1.0), "end_effector": ns.PD(4.0, 4.0), "joint_centering": ns.PD(1.0, 2.0)}
     levels = [
         tasks.link_point_obstacle(arm, link=2, activation=activation),
-        tasks.end_effector_position(arm),
-        tasks.joint_centering(arm),
+        tasks.frame_position(arm, name="end_effector"),
+        tasks.posture(arm, name="joint_centering"),
     ]
     return ns.Hierarchy(
         arm,
