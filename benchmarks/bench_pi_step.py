@@ -7,8 +7,9 @@ configuration once, in alternating order, so that a slow spell of the shared mac
     (``Sampler(rng="philox4x32")``: the fastest float64 configuration), float32 rollouts;
   * the hand-vectorised NumPy rollout of the identical hierarchy (benchmarks/numpy_reference.py)
     plus the same noise generation and weights, after checking both give the same costs;
-  * the same step in Numba (benchmarks/numba_reference.py, ``parallel=True`` on all cores), after
-    checking its costs and input against NumPy's (it fails loudly otherwise); skipped without numba;
+  * the same step in Numba (benchmarks/numba_reference.py, ``parallel=True`` on all cores; with
+    Numba's own normals, and with NumPy's normals and Numba's rollouts), after checking its costs
+    and input against NumPy's (it fails loudly otherwise); skipped without numba;
   * a direct CasADi ``map`` of the closed-loop step fed NumPy arrays (the conversion path).
 Writes benchmarks/results/pi_step.json. Usage: python benchmarks/bench_pi_step.py [--repeat R]
 """
@@ -214,6 +215,13 @@ def main() -> None:
         numba_noise = np.empty((M, H, 2))
         calls["numba_reference"] = lambda: numba_reference.pi_step_numba(X_START, numba_noise, pi.lam, **kw)
 
+        def numba_numpy_noise():  # the same step with NumPy's normals (one thread) and Numba's rollouts
+            eps = rng.standard_normal((M, H, 2))
+            w = normalised_weights(numba_reference.rollout_costs_numba(X_START, eps, **kw), pi.lam)
+            return scale * (w @ eps[:, 0])
+
+        calls["numba_numpy_noise"] = numba_numpy_noise
+
     # what the default's noise costs NumPy: the float32 uniforms of one step, M·H·2 of them, one thread
     uniforms = np.empty(M * H * 2, dtype=np.float32)
     calls["numpy_uniforms"] = lambda: rng.random(out=uniforms, dtype=np.float32)
@@ -242,13 +250,13 @@ def main() -> None:
             f"{label:32s} median {med:8.2f} ms  p95 {p95:8.2f} ms  CPU {results[label]['cpu_ms_median']:8.2f} ms"
             f"  ({policies[label].threads} threads)"
         )
-    for label in ("numpy_reference", "numba_reference", "numpy_uniforms"):
+    for label in ("numpy_reference", "numba_reference", "numba_numpy_noise", "numpy_uniforms"):
         if label in times:
             med, p95 = float(np.median(times[label])), float(np.percentile(times[label], 95))
             results[label] = {"median_ms": med, "p95_ms": p95, "cpu_ms_median": float(np.median(cpu_times[label]))}
             print(f"{label:32s} median {med:8.2f} ms  p95 {p95:8.2f} ms")
     if have_numba:
-        results["numba_reference"]["threads"] = numba.get_num_threads()
+        results["numba_reference"]["threads"] = results["numba_numpy_noise"]["threads"] = numba.get_num_threads()
 
     # 2. same costs: compiled vs NumPy on the same noise (float64 and float32 rollouts, and float64
     # on the kernel-drawn Philox4x32 noise)
