@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from contextlib import nullcontext
 
 import casadi as ca
 import numpy as np
@@ -11,8 +12,8 @@ import pytest
 import nspi_sym as ns
 from nspi_sym import tasks
 from nspi_sym.controllers.path_integral import PathIntegral, normalised_weights
-from nspi_sym.errors import ConfigError, ModelError
-from support.path_integral import ACTIVE, bound_policy, brute_force_control, single_agent
+from nspi_sym.errors import ConfigError, ModelError, NspiDeprecationWarning
+from support.path_integral import ACTIVE, bound_policy, brute_force_control, level_input, path_integral, single_agent
 
 
 @pytest.mark.parametrize("backend", ["lanes", "casadi"])
@@ -52,8 +53,8 @@ def _two_agents(task_space: bool, **pi_kwargs):
     """Obstacle (PD) above the centroid (PI) above the spacing (PD), two unicycles."""
     system = ns.compose([ns.models.unicycle(), ns.models.unicycle()], names=["a", "b"])
     obstacle = tasks.obstacle_distance(system, approach="velocity")
-    centroid = tasks.centroid(system, goal=(40.0, -5.0))
-    spacing = tasks.half_squared_distance(system, distance=4.0)
+    centroid = tasks.centroid(system, target=(40.0, -5.0))
+    spacing = tasks.half_squared_distance(system, target=4.0)
     cost = 0.04 * ca.sumsqr(centroid.h - centroid.params["centroid.goal"].symbol)
     opts = dict(
         samples=40,
@@ -67,7 +68,7 @@ def _two_agents(task_space: bool, **pi_kwargs):
         task_space=task_space,
     )
     opts.update(pi_kwargs)
-    pi = PathIntegral(**opts)
+    pi = path_integral(**opts)
     h = ns.Hierarchy(system, [(obstacle, ns.PD(3.0, 0.0)), (centroid, pi), (spacing, ns.PD(1.0, 1.0))])
     return h, pi, cost
 
@@ -148,7 +149,7 @@ def test_dropped_samples_are_counted_in_stats():
     x = system.x
     task = ns.Task("p", h=x[0], target=[1.0])
     # log(p) is NaN for p < 0: rollouts that cross zero get a non-finite cost
-    pi = PathIntegral(samples=64, noise_variance=1.0, alpha=1.0, running_cost=ca.log(x[0]), chunk=16, block=4)
+    pi = path_integral(samples=64, noise_variance=1.0, alpha=1.0, running_cost=ca.log(x[0]), chunk=16, block=4)
     h = ns.Hierarchy(system, [(task, pi)])
     policy, p, mem = bound_policy(h, [0.05, 0.0], T=0.2, dt=0.01)
     policy.command(0, 0.0, np.array([0.05, 0.0]), mem)
@@ -196,7 +197,7 @@ def test_importance_sampling_weights_are_unbiased():
     cost = 2.0 * x[0] ** 2
     estimates = {}
     for label, nominal in (("plain", None), ("is", 0.8)):
-        pi = PathIntegral(
+        pi = path_integral(
             samples=40_000,
             noise_variance=0.5,
             alpha=2.0,
@@ -243,12 +244,12 @@ def test_pi_in_the_middle_keeps_strict_priority():
 
 def test_several_pi_levels_in_one_hierarchy():
     system = ns.compose([ns.models.unicycle(), ns.models.unicycle()], names=["a", "b"])
-    centroid = tasks.centroid(system, goal=(5.0, 0.0))
-    spacing = tasks.half_squared_distance(system, distance=2.0)
+    centroid = tasks.centroid(system, target=(5.0, 0.0))
+    spacing = tasks.half_squared_distance(system, target=2.0)
     c_cost = ca.sumsqr(centroid.h - centroid.params["centroid.goal"].symbol)
     s_cost = (spacing.h[0] - 2.0) ** 2
-    pi1 = PathIntegral(samples=64, noise_variance=0.1, alpha=10.0, running_cost=c_cost, horizon=10, chunk=32)
-    pi2 = PathIntegral(samples=64, noise_variance=0.1, alpha=10.0, running_cost=s_cost, horizon=10, chunk=32)
+    pi1 = path_integral(samples=64, noise_variance=0.1, alpha=10.0, running_cost=c_cost, horizon=10, chunk=32)
+    pi2 = path_integral(samples=64, noise_variance=0.1, alpha=10.0, running_cost=s_cost, horizon=10, chunk=32)
     h = ns.Hierarchy(system, [(centroid, pi1), (spacing, pi2)])
     assert h.n_v == 8
     x0 = [0, -1, 0.5, 0, 0, 1, 0.5, 0]
@@ -281,7 +282,9 @@ def test_several_pi_levels_in_one_hierarchy():
 def test_bad_input_is_rejected(kwargs, match):
     opts = dict(samples=10, noise_variance=0.1, alpha=10.0, running_cost=ca.SX(1.0))
     opts.update(kwargs)
-    with pytest.raises((ConfigError, ModelError), match=match):
+    # noise= is the deprecated spelling of noise_variance: it warns, and its value is checked too
+    deprecated = pytest.warns(NspiDeprecationWarning, match="noise=") if "noise" in kwargs else nullcontext()
+    with deprecated, pytest.raises((ConfigError, ModelError), match=match):
         PathIntegral(**opts)
 
 
@@ -328,16 +331,7 @@ def brute_force_importance_sampling(h, x0, noise, nominal, dt, pi, p, level, tas
     w = np.exp(-(S - S.min()) / pi.lam)
     w /= w.sum()
     updated = nominal[:H] + s_hat / math.sqrt(dt) * np.einsum("j,jti->ti", w, noise)
-    entry = h.levels[level]
-    G_N, Lam = (
-        f.full()
-        for f in ca.Function("G2", h.inputs, [ca.mtimes(system.G, entry.N), entry.Lambda])(
-            x0, np.zeros(h.n_mem), np.zeros(h.n_v), p
-        )
-    )
-    G_tilde = G_N @ (np.linalg.pinv(Lam, rcond=1e-10) @ Lam if task_space else np.eye(system.nu))
-    G2 = G_tilde[system.actuated_rows(), :]
-    return S, updated, np.linalg.pinv(G2, rcond=1e-10) @ (G2 @ updated[0])
+    return S, updated, level_input(h, x0, p, level, task_space, updated[0])
 
 
 @pytest.mark.parametrize("backend", ["lanes", "casadi"])

@@ -76,6 +76,13 @@ def brute_force_control(
         S[j] += float(phi(x, p))
     w = np.exp(-(S - S.min()) / lam)
     u_tilde = s_hat / math.sqrt(dt) * (w @ noise[:, 0, :]) / w.sum()
+    return level_input(h, x0, p, level, task_space, u_tilde), S
+
+
+def level_input(h, x0, p, level: int, task_space: bool, u_tilde: np.ndarray) -> np.ndarray:
+    """The input a PI level applies for its estimate ũ at x0: G̃₂⁺ G̃₂ ũ, with G̃ = G N_k (paper)
+    or G N_k Λ_k⁺Λ_k (``task_space``, Λ_k⁺Λ_k from NumPy's pseudo-inverse) and G̃₂ its actuated rows."""
+    system = h.system
     entry = h.levels[level]
     G_N, Lam = (
         f.full()
@@ -85,4 +92,4 @@ def brute_force_control(
     )
     G_tilde = G_N @ (np.linalg.pinv(Lam, rcond=1e-10) @ Lam if task_space else np.eye(system.nu))
     G2 = G_tilde[system.actuated_rows(), :]
-    return np.linalg.pinv(G2, rcond=1e-10) @ (G2 @ u_tilde), S
+    return np.linalg.pinv(G2, rcond=1e-10) @ (G2 @ u_tilde)
