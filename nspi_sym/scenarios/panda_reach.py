@@ -17,7 +17,9 @@ operational-space form. The hierarchy:
   approaching it, desired ``safe_distance``.
 * Level 3, the end effector (the ``panda_hand_tcp`` frame) to ``target`` (m): PD (K_p = 16,
   K_d = 8), path integral or iLQR with L = w‖p − p_target‖² (+ w_c Σ max(0, threshold − σ_i)²),
-  φ = w_T‖p − p_target‖².
+  φ = w_T‖p − p_target‖². iLQR takes them as residuals, L = ½‖r‖² with r = √2 (√w (p − p_target),
+  √w_v ṗ, √w_c max(0, threshold − σ)) and φ = ½‖r_H‖² likewise, and so their Gauss–Newton
+  Hessian r_xᵀr_x.
 * Level 4, posture (PD, K_p = K_d = 4): q → the start configuration, in what freedom is left.
 
 Geometry (defaults). The arm starts at rest in the ready pose, hand pointing down, the tool
@@ -356,6 +358,15 @@ def build(values: dict, controller: str) -> Setup:
         terminal_cost=w_T.symbol * ca.sumsqr(error) + w_Tv.symbol * ca.sumsqr(speed),
         cost_params=[w, w_T, w_v, w_Tv, w_c],
     )
+    if controller == "ilqr":
+        # the same costs as ½‖r‖², so that iLQR takes their Gauss–Newton Hessian (r_xᵀ r_x)
+        root = lambda par: ca.sqrt(2 * par.symbol)  # noqa: E731
+        ee_ctrl = ee_ctrl.replace(
+            running_cost=None,
+            terminal_cost=None,
+            running_residual=ca.vertcat(root(w) * error, root(w_v) * speed, root(w_c) * intrusion),
+            terminal_residual=ca.vertcat(root(w_T) * error, root(w_Tv) * speed),
+        )
     hierarchy = ns.Hierarchy(
         system,
         [
