@@ -97,13 +97,14 @@ def test_sampler_is_independent_of_threads_chunks_and_blocks():
 def test_rng_option_errors():
     cost = ns.models.unicycle().x[0] ** 2
     with pytest.raises(ns.ConfigError, match=r"rng='pcg' must be one of \['numpy', 'philox', 'philox4x32'\]"):
-        ns.PathIntegral(samples=10, noise=1.0, alpha=1.0, running_cost=cost, rng="pcg")
+        ns.PathIntegral(samples=10, noise_variance=1.0, alpha=1.0, running_cost=cost, sampler=ns.Sampler(rng="pcg"))
     for rng in ("philox", "philox4x32"):
         with pytest.raises(ns.ConfigError, match=f"rng='{rng}' draws its noise in the lane kernel"):
-            ns.PathIntegral(samples=10, noise=1.0, alpha=1.0, running_cost=cost, rng=rng, backend="casadi")
+            ns.Sampler(rng=rng, backend="casadi")
     with pytest.raises(ns.ConfigError, match="seed=-1 must be None or an integer"):
-        ns.PathIntegral(samples=10, noise=1.0, alpha=1.0, running_cost=cost, rng="philox", seed=-1)
-    assert ns.PathIntegral(samples=10, noise=1.0, alpha=1.0, running_cost=cost).rng == "numpy"  # default unchanged
+        ns.Sampler(rng="philox", seed=-1)
+    default = ns.PathIntegral(samples=10, noise_variance=1.0, alpha=1.0, running_cost=cost)
+    assert default.rng == "numpy"  # default unchanged
 
 
 def test_emitter_refuses_two_noise_sources():

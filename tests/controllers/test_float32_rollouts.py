@@ -8,7 +8,7 @@ import pytest
 
 import nspi_sym as ns
 from nspi_sym import scenarios
-from nspi_sym.controllers.path_integral import PathIntegral
+from nspi_sym.controllers.path_integral import PathIntegral, Sampler
 from nspi_sym.errors import ConfigError
 from support.path_integral import ACTIVE, bound_policy, brute_force_control, single_agent
 
@@ -67,7 +67,7 @@ def test_float32_results_do_not_depend_on_the_threads_and_the_seed_fixes_them():
 )
 def test_bad_precision_arguments_name_the_argument(kwargs, match):
     with pytest.raises(ConfigError, match=match):
-        PathIntegral(samples=10, noise_variance=0.1, alpha=10.0, running_cost=ca.SX(1.0), **kwargs)
+        PathIntegral(samples=10, noise_variance=0.1, alpha=10.0, running_cost=ca.SX(1.0), sampler=Sampler(**kwargs))
 
 
 def test_the_scenario_parameter_reaches_pi_and_mppi():
