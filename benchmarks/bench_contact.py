@@ -11,7 +11,9 @@ For Solo12 on its four point feet (12 rows) and Talos on its two flat soles (12 
   ``free_eval_us`` (the free torque system's v̇, compiled the same way) and ``pinocchio_us``
   (Pinocchio's ``forwardDynamics`` with its contact Jacobian and drift computed first, as a
   controller would, from Python) and ``pinocchio_aba_us`` (``aba``, no contacts);
-* ``ratio_vs_free`` and ``ratio_vs_pinocchio``: eval_us over the peers, one run.
+* ``ratio_vs_free`` and ``ratio_vs_pinocchio``: eval_us over the peers, one run;
+* ``vdot_relative_difference_vs_pinocchio``, ``forces_relative_difference_vs_pinocchio``: the
+  compiled v̇ and λ against Pinocchio's at the timed state, ‖ours − pin‖_∞ / max(‖pin‖_∞, 1).
 
     python benchmarks/bench_contact.py [--repeat 3] [--calls 2000]
 """
@@ -108,10 +110,9 @@ def bench(name: str, repeat: int, calls: int) -> dict:
         )
         return pin.forwardDynamics(model, data, qp, vp, tp, J, a)
 
-    ddq = pinocchio_constrained()
-    ours = compiled(x, tau)
+    ddq, lam = np.array(pinocchio_constrained()), np.array(data.lambda_c)
+    vdot_ours, lam_ours = (np.array(o) for o in compiled(x, tau))
     iv = list(range(6)) + [j.idx_v for j in joints]
-    agree = float(np.abs(ours[0] - ddq[iv]).max() / max(1.0, np.abs(ddq).max()))
     pin_us = per_call_us(pinocchio_constrained, calls // 4)
     aba_us = per_call_us(lambda: pin.aba(model, data, qp, vp, tp), calls)
     row = {
@@ -129,7 +130,8 @@ def bench(name: str, repeat: int, calls: int) -> dict:
         "pinocchio_aba_us": aba_us,
         "ratio_vs_free": eval_us / free_us,
         "ratio_vs_pinocchio": eval_us / pin_us,
-        "vdot_relative_difference_vs_pinocchio": agree,
+        "vdot_relative_difference_vs_pinocchio": float(np.abs(vdot_ours - ddq[iv]).max() / max(1.0, np.abs(ddq).max())),
+        "forces_relative_difference_vs_pinocchio": float(np.abs(lam_ours - lam).max() / max(1.0, np.abs(lam).max())),
     }
     print(
         f"  {name}: build {row['build_s']:.2f} s (free {row['free_build_s']:.2f} s), {row['instructions']} instructions, "
