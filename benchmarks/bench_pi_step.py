@@ -342,6 +342,7 @@ def main() -> None:
             f"{label:32s} {achieved / 1e9:.1f} G lane-ops/s = {results[label]['fraction_of_vector_peak']:.1%} of peak"
         )
     record = run.record()
+    record["nice"] = os.nice(0)  # the process's scheduling priority (negative: ahead of other work)
     record["machine"].update(host(versions=True), **({"numba": numba.__version__} if have_numba else {}))
     results.update(record)
 
