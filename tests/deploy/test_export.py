@@ -18,6 +18,7 @@ from nspi_sym import scenarios
 from nspi_sym.commands.export import export_scenario
 from nspi_sym.deploy import export
 from nspi_sym.deploy.binding import Options, Stats, load_controller, ptr
+from nspi_sym.errors import NspiDeprecationWarning
 from support.exported import build, run_example
 
 pytestmark = pytest.mark.skipif(shutil.which("cc") is None and shutil.which("gcc") is None, reason="needs a C compiler")
@@ -83,7 +84,7 @@ def test_pd_finite_difference_memory_and_parameters(tmp_path):
     """A finite-difference PD (controller memory) with a parameter changed by name."""
     setup = scenarios.get("single-agent").build("pd", {"derivative": "finite_difference", "goal": [30.0, 5.0]})
     h = setup.hierarchy
-    out = export(h, "pd", tmp_path / "c", x0=setup.x0, T=1.0, dt=setup.dt, params=setup.params)
+    out = export(h, tmp_path / "c", x0=setup.x0, T=1.0, dt=setup.dt, params=setup.params)
     build(out)
     res = ns.simulate(h, setup.x0, 1.0, setup.dt, params={"goal.goal": [30.0, 5.0]})
     lib = Library(out / "libnspi_controller.so")
@@ -132,22 +133,27 @@ def test_status_codes(pd_project):
 def test_bad_export_arguments(tmp_path):
     setup = scenarios.get("single-agent").build("pd")
     h = setup.hierarchy
-    with pytest.raises(ns.ConfigError, match="exactly one external level.*controller='pd'"):
+
+    # the deprecated controller argument (export(h, kind, out_dir)) is still checked against the hierarchy
+    def deprecated():
+        return pytest.warns(NspiDeprecationWarning, match=r"export\(hierarchy, '\w+', out_dir, \.\.\.\) is deprecated")
+
+    with deprecated(), pytest.raises(ns.ConfigError, match="exactly one external level.*controller='pd'"):
         export(h, "pi", tmp_path, x0=setup.x0, T=1.0, dt=0.01)
-    with pytest.raises(ns.ConfigError, match="must be one of"):
+    with deprecated(), pytest.raises(ns.ConfigError, match="must be one of"):
         export(h, "mpc", tmp_path, x0=setup.x0, T=1.0, dt=0.01)
     with pytest.raises(ns.ConfigError, match="whole number of steps"):
-        export(h, "pd", tmp_path, x0=setup.x0, T=1.005, dt=0.01)
+        export(h, tmp_path, x0=setup.x0, T=1.005, dt=0.01)
     with pytest.raises(ns.ModelError, match="x0 has 3 entries"):
-        export(h, "pd", tmp_path, x0=[0.0, 0.0, 1.0], T=1.0, dt=0.01)
+        export(h, tmp_path, x0=[0.0, 0.0, 1.0], T=1.0, dt=0.01)
     with pytest.raises(ns.ConfigError, match="unknown parameter"):
-        export(h, "pd", tmp_path, x0=setup.x0, T=1.0, dt=0.01, params={"goal.gaol": [1.0, 2.0]})
+        export(h, tmp_path, x0=setup.x0, T=1.0, dt=0.01, params={"goal.gaol": [1.0, 2.0]})
     with pytest.raises(ns.ConfigError, match="aliases: 'g' -> 'nope', which is not a parameter"):
-        export(h, "pd", tmp_path, x0=setup.x0, T=1.0, dt=0.01, aliases={"g": "nope"})
+        export(h, tmp_path, x0=setup.x0, T=1.0, dt=0.01, aliases={"g": "nope"})
     with pytest.raises(ns.ConfigError, match="'goal.goal' is already the name of another parameter"):
-        export(h, "pd", tmp_path, x0=setup.x0, T=1.0, dt=0.01, aliases={"goal.goal": "obstacle.centre"})
+        export(h, tmp_path, x0=setup.x0, T=1.0, dt=0.01, aliases={"goal.goal": "obstacle.centre"})
     pi = scenarios.get("single-agent").build("pi").hierarchy
-    with pytest.raises(ns.ConfigError, match="controller='pd' but level"):
+    with deprecated(), pytest.raises(ns.ConfigError, match="controller='pd' but level"):
         export(pi, "pd", tmp_path, x0=setup.x0, T=1.0, dt=0.01)
 
 
@@ -205,7 +211,7 @@ def pi_setup(**values):
 def test_pi_example_matches_python_sampler(tmp_path, values):
     setup = pi_setup(**values)
     h = setup.hierarchy
-    out = export(h, "pi", tmp_path / "c", x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params)
+    out = export(h, tmp_path / "c", x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params)
     build(out)
     res = ns.simulate(h, setup.x0, setup.T, setup.dt, params=setup.params)
     rows = assert_example_matches(out, res, h.system)
@@ -217,7 +223,7 @@ def test_pi_threads_and_status(tmp_path):
     """A threaded build gives the single-threaded inputs; the shrinking horizon ends at T; ESS is reported."""
     setup = pi_setup(**{"pi.horizon": 0, "T": 0.1, "pi.samples": 600})  # three chunks of 256: three workers
     h = setup.hierarchy
-    out = export(h, "pi", tmp_path / "c", x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params)
+    out = export(h, tmp_path / "c", x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params)
     build(out, "NSPI_THREADS=1")
     res = ns.simulate(h, setup.x0, setup.T, setup.dt, params=setup.params)
     lib = Library(out / "libnspi_controller.so")
@@ -249,7 +255,7 @@ def test_ilqr_example_matches_python_solver(tmp_path, bounds):
     setup = scenarios.get("single-agent").build("ilqr", {"ilqr.horizon": 30, "T": 2.0, "start": [8.0, 1.5, 3.0, 0.2]})
     h = setup.hierarchy
     h.external_levels[0].controller.bounds = bounds
-    out = export(h, "ilqr", tmp_path / "c", x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params)
+    out = export(h, tmp_path / "c", x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params)
     build(out)
     res = ns.simulate(h, setup.x0, setup.T, setup.dt, params=setup.params)
     assert_example_matches(out, res, h.system)
@@ -271,19 +277,19 @@ def test_ilqr_example_matches_python_solver(tmp_path, bounds):
 def test_ilqr_refuses_initial_noise(tmp_path):
     setup = scenarios.get("single-agent").build("ilqr", {"ilqr.initial_noise": 0.1})
     with pytest.raises(ns.ConfigError, match="initial_noise=0.1"):
-        export(setup.hierarchy, "ilqr", tmp_path, x0=setup.x0, T=setup.T, dt=setup.dt)
+        export(setup.hierarchy, tmp_path, x0=setup.x0, T=setup.T, dt=setup.dt)
 
 
 def test_pi_refuses_smoothing(tmp_path):
     setup = pi_setup(smoothing="savgol")
     with pytest.raises(ns.ConfigError, match="smoothing=.*export with smoothing=None"):
-        export(setup.hierarchy, "pi", tmp_path, x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params)
+        export(setup.hierarchy, tmp_path, x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params)
 
 
 def test_pi_refuses_float32_rollouts(tmp_path):
     setup = pi_setup(**{"sampler.precision": "float32"})
     with pytest.raises(ns.ConfigError, match="precision='float32'.*export with precision='float64'"):
-        export(setup.hierarchy, "pi", tmp_path, x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params)
+        export(setup.hierarchy, tmp_path, x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params)
 
 
 @pytest.mark.slow
@@ -292,7 +298,7 @@ def test_pi_rollouts_clip_to_the_exported_input_limits(tmp_path):
     setup = pi_setup()
     h = setup.hierarchy
     lo, hi = np.array([-0.3, -0.1]), np.array([0.3, 0.1])
-    out = export(h, "pi", tmp_path / "c", x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params)
+    out = export(h, tmp_path / "c", x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params)
     build(out)
     res = ns.simulate(h, setup.x0, setup.T, setup.dt, params=setup.params, input_limits=(lo, hi))
     assert np.any(np.isclose(np.abs(res.u), hi))  # the limits bind
@@ -344,7 +350,7 @@ def small_projects(tmp_path_factory, pd_project):
     ilqr = scenarios.get("single-agent").build("ilqr", {"ilqr.horizon": 20, "T": 2.0, "start": [8.0, 1.5, 3.0, 0.2]})
     out = {"pd": pd_project}
     for kind, setup in (("pi", pi), ("ilqr", ilqr)):
-        out[kind] = export(setup.hierarchy, kind, root / kind, x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params)
+        out[kind] = export(setup.hierarchy, root / kind, x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params)
         build(out[kind])
     return out
 

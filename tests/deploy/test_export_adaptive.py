@@ -36,7 +36,7 @@ def adaptive_setup(**values):
 
 
 def export_built(setup, out):
-    out = export(setup.hierarchy, "pi", out, x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params)
+    out = export(setup.hierarchy, out, x0=setup.x0, T=setup.T, dt=setup.dt, params=setup.params)
     build(out)
     return out
 
