@@ -330,7 +330,7 @@ def test_fixed_base_center_of_mass_matches_pinocchio(path):
 def test_joint_space_tasks_use_the_joint_coordinates_of_a_floating_robot():
     robot = Robot.from_urdf(THREE_LINK, floating_base=True)
     system = robot.system("velocity")
-    posture = tasks.posture(system, centre=[0.1, 0.2, 0.03])
+    posture = tasks.posture(system, target=[0.1, 0.2, 0.03])
     assert ca.simplify(posture.h - robot.q_joints).is_zero()
     limits = tasks.joint_limits(system)
     assert not ca.depends_on(limits.h, robot.q[0:7])

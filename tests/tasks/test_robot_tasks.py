@@ -199,10 +199,10 @@ def test_posture_default_is_mid_range(robot):
     system = robot.system("acceleration")
     task = tasks.posture(system)
     np.testing.assert_allclose(values(system, task, np.zeros(6))[1], [0.0, 0.0, 0.025])
-    sub = tasks.posture(system, centre=[0.3], joints=["elbow"], name="p2")
+    sub = tasks.posture(system, target=[0.3], joints=["elbow"], name="p2")
     np.testing.assert_allclose(values(system, sub, np.r_[0.1, 0.7, 0, 0, 0, 0])[0], [0.7])
     with pytest.raises(ModelError, match="centre needs 3 values"):
-        tasks.posture(system, centre=[0.0, 1.0])
+        tasks.posture(system, target=[0.0, 1.0])
 
 
 def frame_position_tip(s):
@@ -285,7 +285,7 @@ def test_panda_mesh_links_need_spheres():
 def test_smooth_activation_and_approach_off(robot):
     system = robot.system("torque")
     x_away = np.array([2.1, 0.0, -0.045, -1.0, 0.0, 0.5])  # near two limits, moving away from both
-    hard = tasks.joint_limits(system, margin=0.1, approach=False)
+    hard = tasks.joint_limits(system, margin=0.1, approach=None)
     np.testing.assert_array_equal(values(system, hard, x_away)[2], [1, 0, 0, 1])  # the margin alone decides
     smooth = tasks.joint_limits(system, margin=0.1, activation="smooth", sharpness=50.0, name="js")
     act = values(system, smooth, x_away)[2]
