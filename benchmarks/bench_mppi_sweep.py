@@ -1,8 +1,8 @@
 """A small coordinate sweep of the MPPI baseline's settings per paper scenario.
 
-For each scenario, start from its ``mppi_*`` defaults, then for each parameter in turn
-(noise variance ŝ², temperature λ, horizon H, collision penalty weight and margin, terminal
-weight) try each value of its ladder with the best values found so far for the others, and
+For each scenario, start from its ``mppi.*`` defaults, then for each parameter in turn
+(noise variance ŝ², control cost weight α of the temperature λ = α ŝ², horizon H, collision
+penalty weight and margin, terminal weight) try each value of its ladder with the best values found so far for the others, and
 keep the value with the most successes (ties: the smaller mean final error). Every setting
 runs the same seeded trials (``trial_seed(seed, i)``), so settings are compared on the same
 noise draws. Writes benchmarks/results/mppi_sweep.json: every setting tried with its success
@@ -23,36 +23,32 @@ import time
 import numpy as np
 from results_io import RESULTS, write_results
 
-# parameter -> values tried, per scenario (the scenario default is always included)
+# parameter -> values tried, per scenario (the scenario default is always included); every
+# scenario tries the same noise variances and control cost weights
+SAMPLING = {"mppi.noise_variance": [0.25, 1.0, 4.0], "mppi.alpha": [0.1, 1.0, 10.0]}
 LADDERS = {
     "single-agent": {
-        "mppi_noise_variance": [0.25, 1.0, 4.0],
-        "mppi_lambda": [0.1, 1.0, 10.0],
-        "mppi_horizon": [100, 300],
-        "mppi_obstacle_weight": [10.0, 100.0, 1000.0],
-        "mppi_margin": [1.0, 2.0, 4.0],
-        "mppi_terminal_weight": [0.07, 1.0, 10.0],
+        **SAMPLING,
+        "mppi.horizon": [100, 300],
+        "mppi.obstacle_weight": [10.0, 100.0, 1000.0],
+        "mppi.margin": [1.0, 2.0, 4.0],
+        "mppi.terminal_weight": [0.07, 1.0, 10.0],
     },
     "two-agents": {
-        "mppi_noise_variance": [0.25, 1.0, 4.0],
-        "mppi_lambda": [0.1, 1.0, 10.0],
-        "mppi_horizon": [10, 30, 60],
-        "mppi_obstacle_weight": [10.0, 100.0, 1000.0],
-        "mppi_margin": [1.0, 2.0, 4.0],
-        "mppi_terminal_weight": [0.04, 1.0, 10.0],
+        **SAMPLING,
+        "mppi.horizon": [10, 30, 60],
+        "mppi.obstacle_weight": [10.0, 100.0, 1000.0],
+        "mppi.margin": [1.0, 2.0, 4.0],
+        "mppi.terminal_weight": [0.04, 1.0, 10.0],
     },
     "planar-arm": {
-        "mppi_noise_variance": [0.25, 1.0, 4.0],
-        "mppi_lambda": [0.1, 1.0, 10.0],
-        "mppi_horizon": [50, 100, 200],
-        "mppi_obstacle_weight": [100.0, 1000.0, 10000.0],
-        "mppi_margin": [0.1, 0.2, 0.35],
-        "mppi_terminal_weight": [10.0, 100.0, 1000.0],
+        **SAMPLING,
+        "mppi.horizon": [50, 100, 200],
+        "mppi.obstacle_weight": [100.0, 1000.0, 10000.0],
+        "mppi.margin": [0.1, 0.2, 0.35],
+        "mppi.terminal_weight": [10.0, 100.0, 1000.0],
     },
-    "platoon": {
-        "mppi_noise_variance": [0.25, 1.0, 4.0],
-        "mppi_lambda": [0.1, 1.0, 10.0],
-    },
+    "platoon": dict(SAMPLING),
 }
 
 
@@ -61,7 +57,7 @@ def _trial(job):
     from nspi_sym.campaigns.summary import input_smoothness, trial_metrics
     from nspi_sym.campaigns.trial import build_setup, simulate_setup, trial_arrays
 
-    setup = build_setup(scenario, "mppi", {**values, "threads": 1})
+    setup = build_setup(scenario, "mppi", {**values, "sampler.threads": 1})
     try:
         arrays = trial_arrays(setup, simulate_setup(setup, "mppi", seed))
     except FloatingPointError:
@@ -117,14 +113,14 @@ def main() -> None:
     ap.add_argument("--trials", type=int, default=4)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=1)
-    ap.add_argument("--quick", action="store_true", help="only the first two parameters of each ladder (ŝ², λ)")
+    ap.add_argument("--quick", action="store_true", help="only the first two parameters of each ladder (ŝ², α)")
     ap.add_argument(
         "--try",
         dest="extra",
         action="append",
         default=[],
         metavar="JSON",
-        help="also evaluate this setting (on top of the scenario defaults), e.g. '{\"mppi_margin\": 0.35}'; "
+        help="also evaluate this setting (on top of the scenario defaults), e.g. '{\"mppi.margin\": 0.35}'; "
         "recorded under 'extra'",
     )
     ap.add_argument("--no-sweep", action="store_true", help="evaluate only the --try settings (keep the stored sweep)")
