@@ -2,7 +2,8 @@
 
 :func:`compile_function` generates C for a ``casadi.Function``, compiles it with optimisation
 flags and loads it with ``casadi.external``. Libraries are cached on disk (``$NSPI_SYM_CACHE``,
-default ``~/.cache/nspi_sym``) under a hash of the function's serialisation, the flags, the
+default ``~/.cache/nspi_sym``) under a hash of the function's serialisation, the flags (and, for
+functions large enough to be compiled in pieces, the sizes of the pieces: :mod:`.units`), the
 compiler (path and version), the CPU's instruction-set flags (code is built with
 ``-march=native``) and the CasADi version, so a second run compiles nothing. A library is written to
 a temporary name and renamed into place, with a checksum file written last; it is loaded only
@@ -37,12 +38,12 @@ import casadi as ca
 import numpy as np
 
 from ..errors import CompileError, ConfigError
-from . import cache
+from . import cache, units
 
 DEFAULT_FLAGS = ("-O3", "-march=native", "-fno-math-errno", "-fno-trapping-math")
-# GCC's -O3 time and memory grow faster than linearly with a function's size (iLQR's backward
-# pass on panda-reach is 9.8 MB of C). Generated C above LARGE_SOURCE_BYTES is built with -O1,
-# which compiles such code several times faster.
+# GCC's -O3 time grows faster than linearly with the size of the code (iLQR's backward pass on
+# panda-reach is 9 MB of C). Generated C above LARGE_SOURCE_BYTES is built with -O1, which
+# compiles such code several times faster; its largest functions are cut into pieces (units.py).
 LARGE_SOURCE_BYTES = 4_000_000
 LARGE_SOURCE_FLAGS = ("-O1", "-march=native", "-fno-math-errno", "-fno-trapping-math")
 AUTO_CHUNK_MIN = 1024  # samples per chunk chosen by BatchEvaluator(chunk=None): at least ...
@@ -142,9 +143,17 @@ def function_key(fn: ca.Function, flags) -> str:
     h.update(repr(tuple(flags)).encode())
     if tuple(flags) == DEFAULT_FLAGS:  # the size rule decides the flags actually used
         h.update(repr((LARGE_SOURCE_BYTES, LARGE_SOURCE_FLAGS)).encode())
+    if largest_sx_function(fn) > units.SPLIT_STATEMENTS:  # it may be built in pieces (units.py)
+        h.update(repr(("units", units.SPLIT_STATEMENTS, units.PIECE_STATEMENTS, units.UNIT_STATEMENTS)).encode())
     h.update(ca.__version__.encode())
     h.update(toolchain_identity(find_compiler()).encode())
     return h.hexdigest()[:24]
+
+
+def largest_sx_function(fn: ca.Function) -> int:
+    """Instructions of the largest SX function in ``fn`` (itself or any it calls); 0 if none.
+    CasADi writes at most one C statement per instruction."""
+    return max((g.n_instructions() for g in [fn, *fn.find_functions()] if g.is_a("SXFunction")), default=0)
 
 
 def compile_function(fn: ca.Function, flags=DEFAULT_FLAGS, *, verbose: bool = False) -> ca.Function:
@@ -186,23 +195,12 @@ def _build(fn: ca.Function, cname: str, lib: Path, compiler: str, flags, verbose
         gen = ca.CodeGenerator(f"{cname}.c", {"with_header": False, "casadi_real": "double"})
         gen.add(fn)
         gen.generate(tmp + os.sep)
-        src = os.path.join(tmp, f"{cname}.c")
-        out = os.path.join(tmp, f"{cname}.so")
-        flags = build_flags(flags, os.path.getsize(src))
-        cmd = [compiler, *flags, "-fPIC", "-shared", src, "-o", out, "-lm"]
-        proc = subprocess.run(cmd, capture_output=True, text=True)
-        if proc.returncode != 0 and "-march=native" in flags:
-            # Some compilers (or emulated CPUs) reject -march=native; retry portably.
-            cmd = [c for c in cmd if c != "-march=native"]
-            proc = subprocess.run(cmd, capture_output=True, text=True)
-        if proc.returncode != 0:
-            raise CompileError(
-                f"compiling {fn.name()} failed with {' '.join(cmd[:3])}...:\n{proc.stderr[-2000:]}\n"
-                f"set NSPI_SYM_NO_COMPILE=1 to use CasADi's interpreted evaluation instead"
-            )
+        src = Path(tmp) / f"{cname}.c"
+        out = Path(tmp) / f"{cname}.so"
+        units.build_library(src, out, compiler, build_flags(flags, src.stat().st_size), fn.name())
         if verbose:
             print(f"compiled {fn.name()} -> {lib}")
-        cache.publish(Path(out), lib)  # atomic: readers see the old file, the new one, never half of one
+        cache.publish(out, lib)  # atomic: readers see the old file, the new one, never half of one
     return True
 
 
