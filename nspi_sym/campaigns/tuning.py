@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import checks
 from ..codegen.lanes import PRECISIONS
 from ..errors import ConfigError
 from .json_output import clean_json, dumps
@@ -195,9 +196,11 @@ def make_tune_spec(
         raise ConfigError(f"--controller {controller!r} cannot be tuned; choose one of {list(SEARCH_SPACE)}")
     if objective not in OBJECTIVES:
         raise ConfigError(f"--objective {objective!r} is unknown; choose one of {list(OBJECTIVES)}")
-    budget = _count(budget, "--budget", 1, "the number of points to compute")
-    trials_per_point = _count(trials_per_point, "--trials-per-point", 1, "the trials (seeds) of each point")
-    startup = _count(startup, "--startup-points", 0, "points drawn at random before TPE")
+    budget = checks.integer(budget, "--budget", 1, hint=" (the number of points to compute)")
+    trials_per_point = checks.integer(
+        trials_per_point, "--trials-per-point", 1, hint=" (the trials (seeds) of each point)"
+    )
+    startup = checks.integer(startup, "--startup-points", 0, hint=" (points drawn at random before TPE)")
     seed = check_seed(seed)
     fixed = clean_json(scen.canonical(fixed, what=f"scenario {scenario!r}: --set"))
     scen.values(fixed)  # unknown names and bad values fail here, naming them
@@ -224,12 +227,6 @@ def make_tune_spec(
     if not space:
         raise ConfigError(f"nothing to search: --set fixes every searched parameter of {controller!r}")
     return TuneSpec(scenario, controller, budget, trials_per_point, objective, seed, fixed, ranges, startup, space)
-
-
-def _count(value, what: str, low: int, meaning: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
-        raise ConfigError(f"{what} {value!r} must be an integer >= {low} ({meaning})")
-    return int(value)
 
 
 def objective_value(spec: TuneSpec, summary: dict) -> float | None:

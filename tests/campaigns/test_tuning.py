@@ -5,6 +5,7 @@ finished points."""
 from __future__ import annotations
 
 import json
+import re
 import sys
 
 import pytest
@@ -174,7 +175,8 @@ def test_the_command_line_prints_the_best_points_and_writes_the_preset(tmp_path,
     [
         ({"controller": "pd"}, "cannot be tuned; choose one of"),
         ({"objective": "speed"}, "--objective 'speed' is unknown"),
-        ({"budget": 0}, "--budget 0 must be an integer >= 1"),
+        ({"budget": 0}, "--budget=0 must be an integer >= 1 (the number of points to compute)"),
+        ({"startup": 1.5}, "--startup-points=1.5 must be an integer >= 0 (points drawn at random before TPE)"),
         ({"ranges": {"damping": (0, 1)}}, "--range damping and --set damping exclude each other"),
         ({"ranges": {"pi.samples": (64, 16)}}, "need finite LOW < HIGH"),
         ({"ranges": {"pi.importance_sampling": (0, 1)}}, "has no range; fix it with --set"),
@@ -183,11 +185,19 @@ def test_the_command_line_prints_the_best_points_and_writes_the_preset(tmp_path,
     ],
 )
 def test_bad_arguments_are_clear_errors(kwargs, message):
-    args = {"controller": "pi", "objective": "final_error", "budget": 2, "fixed": FIXED, "ranges": {}}
+    args = {"controller": "pi", "objective": "final_error", "budget": 2, "fixed": FIXED, "ranges": {}, "startup": 10}
     args.update(kwargs)
-    with pytest.raises(ConfigError, match=message.replace("(", r"\(").replace(")", r"\)").replace("[", r"\[")):
+    with pytest.raises(ConfigError, match=re.escape(message)):
         make_tune_spec(
-            "single-agent", args["controller"], args["budget"], 2, args["objective"], 0, args["fixed"], args["ranges"]
+            "single-agent",
+            args["controller"],
+            args["budget"],
+            2,
+            args["objective"],
+            0,
+            args["fixed"],
+            args["ranges"],
+            startup=args["startup"],
         )
 
 
