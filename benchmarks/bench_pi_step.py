@@ -31,10 +31,11 @@ from numpy_reference import SINGLE_AGENT, rollout_costs  # noqa: E402
 from results_io import RESULTS, Run, host, requires, timings_ms, write_results  # noqa: E402
 
 from nspi_sym import scenarios  # noqa: E402
-from nspi_sym.controllers.path_integral import normalised_weights  # noqa: E402
+from nspi_sym.controllers.path_integral import Sampler, normalised_weights  # noqa: E402
 
 X_START = np.array([0.0, 0.0, 1.0, 0.0])
 X_ACTIVE = np.array([11.0, 1.0, 1.5, 0.1])  # obstacle task active: the projector is rank deficient
+FAST_LANES = Sampler(rng="philox4x32").lanes
 
 
 # CasADi SX operations by what they cost on a vector unit
@@ -171,10 +172,11 @@ def main() -> None:
         "compiled_1thread": (1, X_START, "numpy", "float64", 8),
         "compiled_active": (None, X_ACTIVE, "numpy", "float64", 8),
         "compiled_philox": (None, X_START, "philox", "float64", 8),  # normals drawn in the kernel (other numbers)
-        "compiled_philox4x32": (None, X_START, "philox4x32", "float64", 8),
-        "compiled_philox4x32_1thread": (1, X_START, "philox4x32", "float64", 8),
-        "compiled_philox4x32_active": (None, X_ACTIVE, "philox4x32", "float64", 8),
-        "compiled_philox4x32_lanes16": (None, X_START, "philox4x32", "float64", 16),
+        # Sampler(rng="philox4x32") as a user gets it (its default lanes), and with 8 lanes
+        "compiled_philox4x32": (None, X_START, "philox4x32", "float64", FAST_LANES),
+        "compiled_philox4x32_1thread": (1, X_START, "philox4x32", "float64", FAST_LANES),
+        "compiled_philox4x32_active": (None, X_ACTIVE, "philox4x32", "float64", FAST_LANES),
+        "compiled_philox4x32_lanes8": (None, X_START, "philox4x32", "float64", 8),
         "compiled_float32": (None, X_START, "numpy", "float32", 8),
         "compiled_float32_1thread": (1, X_START, "numpy", "float32", 8),
         "compiled_float32_lanes16": (None, X_START, "numpy", "float32", 16),
@@ -326,7 +328,7 @@ def main() -> None:
         "compiled_1thread",
         "compiled_philox4x32",
         "compiled_philox4x32_1thread",
-        "compiled_philox4x32_lanes16",
+        "compiled_philox4x32_lanes8",
         "compiled_float32_lanes16",
         "compiled_float32_lanes16_1thread",
     ):
@@ -358,7 +360,7 @@ def main() -> None:
         "median_ms<=25": c <= 25.0,
         "median_ms<=10": c <= 10.0,
         "float64_philox4x32_median_ms<=10": fast <= 10.0,
-        "float64_philox4x32_lanes16_median_ms<=10": results["compiled_philox4x32_lanes16"]["median_ms"] <= 10.0,
+        "float64_philox4x32_lanes8_median_ms<=10": results["compiled_philox4x32_lanes8"]["median_ms"] <= 10.0,
         "numpy_ratio>=4": results["ratio_numpy_over_compiled"] >= 4,
         "float32_median_ms<=10": min(
             results["compiled_float32"]["median_ms"], results["compiled_float32_lanes16"]["median_ms"]

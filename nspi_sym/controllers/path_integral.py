@@ -94,8 +94,10 @@ class Sampler:
         about half (twice the lanes per vector instruction; cheaper division and square root);
         ``lanes=16`` fills two vectors per instruction and is a little faster still. Needs the
         lanes backend.
-    lanes : L, samples per lane group of the lanes backend (default 8). The noise of sample j
-        depends on L, so the same seed gives other draws for another L.
+    lanes : L, samples per lane group of the lanes backend; None (default) is 8, or 16 with
+        ``rng="philox4x32"`` (two vectors per instruction: the float64 step is latency-bound at 8,
+        and that stream does not depend on L). With NumPy's noise the noise of sample j depends
+        on L, so the same seed gives other draws for another L.
     threads : sampler threads; None (default) uses all cores.
     rng : "numpy" (default: NumPy's streams per chunk) or "philox": the counter-based Philox4x64-10
         stream of :mod:`nspi_sym.codegen.philox`, drawn inside the lane kernel, which exported C
@@ -111,7 +113,7 @@ class Sampler:
 
     backend: str = "auto"
     precision: str = "float64"
-    lanes: int = 8
+    lanes: int | None = None
     threads: int | None = None
     rng: str = "numpy"
     seed: int | None = None
@@ -126,6 +128,8 @@ class Sampler:
             raise ConfigError(
                 f"precision={self.precision!r} is an option of the lanes backend; use backend='lanes' or 'auto'"
             )
+        if self.lanes is None:
+            self.lanes = 16 if self.rng == "philox4x32" else 8
         self.lanes = checks.integer(self.lanes, "lanes")
         self.threads = checks.optional_integer(self.threads, "threads", none="all cores")
         checks.choice(self.rng, "rng", RNGS)

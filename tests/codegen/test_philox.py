@@ -235,7 +235,21 @@ def test_4x32_reference_normals_are_standard():
 def test_4x32_sampler_noise_is_the_documented_stream_for_any_threads_chunks_and_blocks():
     a, x0, mem, index = philox_policy(rng="philox4x32", block=3, chunk=16, threads=1)
     b, _, _, _ = philox_policy(rng="philox4x32", block=5, chunk=24, threads=2)
+    c, _, _, _ = philox_policy(rng="philox4x32", block=5, chunk=32, threads=2, lanes=16)
     for n in range(2):
-        np.testing.assert_array_equal(a.command(n, 0.01 * n, x0, mem), b.command(n, 0.01 * n, x0, mem))
+        u = a.command(n, 0.01 * n, x0, mem)
+        np.testing.assert_array_equal(u, b.command(n, 0.01 * n, x0, mem))
+        np.testing.assert_allclose(c.command(n, 0.01 * n, x0, mem), u, rtol=1e-9)  # 16 lanes: other rounding
     np.testing.assert_allclose(a.noise[:, :7], reference_normals_4x32(99, index, 1, 40, 7, 2), rtol=0, atol=4e-15)
     np.testing.assert_array_equal(a.noise[:, :7], b.noise[:, :7])
+    np.testing.assert_array_equal(a.noise[:, :7], c.noise[:, :7])  # the stream does not depend on L
+
+
+def test_4x32_defaults_to_16_lanes():
+    from nspi_sym.controllers.path_integral import Sampler
+
+    assert Sampler().lanes == 8 and Sampler(rng="philox").lanes == 8  # the stored streams' L
+    assert Sampler(rng="philox4x32").lanes == 16
+    assert Sampler(rng="philox4x32", lanes=8).lanes == 8
+    with pytest.raises(ns.ConfigError, match="lanes"):
+        Sampler(lanes="many")
