@@ -7,6 +7,7 @@ import math
 import casadi as ca
 import numpy as np
 import pytest
+from bench_crocoddyl import nspi_problem
 from scipy.optimize import minimize
 
 import nspi_sym as ns
@@ -31,13 +32,10 @@ from nspi_sym.errors import ConfigError
 CROCODDYL_UNICYCLE_COST = 250.03931997320245
 
 
-def unicycle_problem(dt=0.1, w_x=10.0, w_u=1.0) -> OptimalControlProblem:
-    """crocoddyl's ActionModelUnicycle: ½‖[w_x x; w_u u]‖² per node, ½‖w_x x‖² at the end."""
-    x = ca.SX.sym("x", 3)
-    u = ca.SX.sym("u", 2)
-    x_next = x + dt * ca.vertcat(u[0] * ca.cos(x[2]), u[0] * ca.sin(x[2]), u[1])
-    running = 0.5 * (w_x**2 * ca.sumsqr(x) + w_u**2 * ca.sumsqr(u))
-    return OptimalControlProblem(x, u, x_next, running, 0.5 * w_x**2 * ca.sumsqr(x), name="test_unicycle")
+def unicycle_problem() -> OptimalControlProblem:
+    """crocoddyl's ActionModelUnicycle as bench_crocoddyl writes it (Δt = 0.1, weights (10, 1)):
+    ½‖[w_x x; w_u u]‖² per node, ½‖w_x x‖² at the end, as scalar costs (exact Hessian)."""
+    return nspi_problem(0.1, 10.0, 1.0, "exact")
 
 
 X0_UNICYCLE = np.array([-1.0, -1.0, 1.0])
@@ -107,21 +105,9 @@ def test_backward_pass_gradient_matches_finite_differences(case, unicycle_solver
     assert float(J) == pytest.approx(solver.rollout(x0, U, p)[1], rel=1e-12)
 
 
-def unicycle_residual_problem(dt=0.1, w_x=10.0, w_u=1.0) -> OptimalControlProblem:
+def unicycle_residual_problem() -> OptimalControlProblem:
     """The same unicycle with its costs as residuals, r = [w_x x; w_u u] and r_H = w_x x."""
-    x = ca.SX.sym("x", 3)
-    u = ca.SX.sym("u", 2)
-    x_next = x + dt * ca.vertcat(u[0] * ca.cos(x[2]), u[0] * ca.sin(x[2]), u[1])
-    return OptimalControlProblem(
-        x,
-        u,
-        x_next,
-        None,
-        None,
-        name="test_unicycle_res",
-        running_residual=ca.vertcat(w_x * x, w_u * u),
-        terminal_residual=w_x * x,
-    )
+    return nspi_problem(0.1, 10.0, 1.0, "gauss_newton")
 
 
 def arm_problem(gauss_newton: bool, dt=0.05, w=100.0, w_u=1.0, target=(0.3, 1.2)) -> OptimalControlProblem:
