@@ -208,22 +208,22 @@ def test_input_bounds_respected(mode):
         assert res.converged, res.reason
         assert np.abs(solver.gradient(X0_UNICYCLE, res.U, projected=True)).max() < 1e-4
         # and agrees with L-BFGS-B on the same bound-constrained problem
-        obj = compile_function(objective_function(solver.problem, 60))
-        call = BufferedCall(obj)
+        bounds = [(lo[i % 2], hi[i % 2]) for i in range(120)]
+        assert res.cost <= lbfgsb_optimum(solver.problem, 60, X0_UNICYCLE, np.zeros(0), 1e-10, bounds) * (1 + 1e-6)
 
-        def fun(z):
-            J, dJ = call(X0_UNICYCLE, z, np.zeros(0))
-            return float(J[0]), dJ.copy()
 
-        ref = minimize(
-            fun,
-            np.zeros(120),
-            jac=True,
-            method="L-BFGS-B",
-            bounds=[(lo[i % 2], hi[i % 2]) for i in range(120)],
-            options={"maxiter": 20000, "maxfun": 40000, "ftol": 1e-15, "gtol": 1e-10},
-        )
-        assert res.cost <= ref.fun * (1 + 1e-6)
+def lbfgsb_optimum(problem, horizon: int, x0, p, gtol: float, bounds=None) -> float:
+    """L-BFGS-B's minimum of the rollout cost J(U) of ``problem`` over ``horizon`` steps from
+    x0 (U from zeros, the gradient by the compiled adjoint), with optional per-entry ``bounds``."""
+    call = BufferedCall(compile_function(objective_function(problem, horizon)))
+
+    def fun(z):
+        J, dJ = call(x0, z, p)
+        return float(J[0]), dJ.copy()
+
+    options = {"maxiter": 20000, "maxfun": 40000, "ftol": 1e-15, "gtol": gtol}
+    zeros = np.zeros(horizon * problem.nu)
+    return minimize(fun, zeros, jac=True, method="L-BFGS-B", bounds=bounds, options=options).fun
 
 
 def test_solution_quality_against_lbfgsb_without_switches():
@@ -234,20 +234,8 @@ def test_solution_quality_against_lbfgsb_without_switches():
     policy, x0 = bind_setup(setup, state=[0.0, 0.0, 1.0, 2.5])  # heading away from the goal
     solver = policy.solver
     res = solver.solve(x0, None, policy.P)
-    call = BufferedCall(compile_function(objective_function(solver.problem, 80)))
-
-    def fun(z):
-        J, dJ = call(x0, z, policy.P)
-        return float(J[0]), dJ.copy()
-
-    ref = minimize(
-        fun,
-        np.zeros(160),
-        jac=True,
-        method="L-BFGS-B",
-        options={"maxiter": 20000, "maxfun": 40000, "ftol": 1e-15, "gtol": 1e-9},
-    )
-    assert res.cost <= ref.fun * 1.01, (res.cost, ref.fun)
+    ref = lbfgsb_optimum(solver.problem, 80, x0, policy.P, 1e-9)
+    assert res.cost <= ref * 1.01, (res.cost, ref)
     assert res.cost < res.costs[0]
 
 
