@@ -3,7 +3,7 @@
 Writes the self-contained C99 project of :mod:`nspi_sym.deploy` (``make -C DIR``
 builds ``DIR/example``, which prints the closed loop as CSV). ``--preset`` picks the scenario's
 parameter set as for ``nspi run`` (default ``recommended``; ``paper`` for the paper's settings,
-or a preset file); ``--set`` overrides scenario parameters. An exported PI level draws the Philox noise of ``PathIntegral(rng="philox")``.
+or a preset file); ``--set`` overrides scenario parameters. An exported PI level draws the Philox noise of ``Sampler(rng="philox")``.
 """
 
 from __future__ import annotations
