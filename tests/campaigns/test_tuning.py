@@ -162,7 +162,7 @@ def test_the_command_line_prints_the_best_points_and_writes_the_preset(tmp_path,
     argv += ["--range", "pi.samples=16:32", "--range", "pi.horizon=5:10"]
     assert cli.main(argv) == 0
     printed = capsys.readouterr().out
-    assert "rank  point  success  control_effort  samples  horizon" in printed
+    assert "rank  point  success  control_effort  pi.samples  pi.horizon" in printed
     assert str(out / PRESET_FILE) in printed
     assert load_preset(out / PRESET_FILE)[:2] == ("single-agent", "pi")
     assert cli.main(argv) == 2  # the same directory again without --resume
