@@ -2,7 +2,8 @@
 
 * :mod:`.mujoco`: :class:`MujocoPlant`, any MuJoCo model (MJCF, URDF, ``mujoco.MjSpec``) stepped
   with the :class:`nspi_sym.plant.Plant` protocol, its state and input mapped by joint name;
-  helpers that add obstacles, collision spheres, torque motors and gravity compensation;
+* :mod:`.mjspec`: building its model: loading MJCF or URDF, locking joints, obstacles, a ground,
+  a free joint, collision spheres, torque motors and gravity compensation;
 * :mod:`.panda`: :func:`panda_plant`, the Franka Panda of panda-reach with MuJoCo Menagerie's
   joint properties (``"menagerie"``) or the controller's own (``"design"``).
 
@@ -13,17 +14,8 @@ This subpackage imports only the core (:mod:`nspi_sym.plant`, :mod:`nspi_sym.sys
 :mod:`nspi_sym.robots`, :mod:`nspi_sym.codegen` and :mod:`nspi_sym.errors`.
 """
 
-from .mujoco import (
-    MujocoPlant,
-    add_box,
-    add_floor,
-    add_free_joint,
-    add_motors,
-    add_spheres,
-    load_spec,
-    lock_joints,
-    urdf_xml,
-)
+from .mjspec import add_box, add_floor, add_free_joint, add_motors, add_spheres, load_spec, lock_joints, urdf_xml
+from .mujoco import MujocoPlant
 from .panda import JOINT_PROPERTIES, panda_plant
 
 __all__ = [

@@ -38,7 +38,8 @@ from nspi_sym import checks
 from nspi_sym.errors import ConfigError
 from nspi_sym.system import ControlAffineSystem
 
-from .mujoco import MujocoPlant, add_box, add_motors, add_spheres, integrator_value, load_spec, lock_joints
+from .mjspec import add_box, add_motors, add_spheres, integrator_value, load_spec, lock_joints
+from .mujoco import MujocoPlant
 
 ARM_JOINTS = [f"panda_joint{i}" for i in range(1, 8)]
 # MuJoCo Menagerie franka_emika_panda/panda.xml: <joint armature="0.1" damping="1">,
