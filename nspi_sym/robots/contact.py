@@ -42,6 +42,7 @@ import casadi as ca
 import numpy as np
 
 from nspi_sym.checks import non_negative, positive, vector
+from nspi_sym.codegen.compile import compile_function
 from nspi_sym.errors import ConfigError, ModelError
 from nspi_sym.params import ParameterSet, parameter
 from nspi_sym.system import ControlAffineSystem
@@ -157,7 +158,7 @@ class ContactDynamics:
     name : the system's name.
 
     Attributes: ``system`` (the control-affine system in τ, ``system.contacts`` is this object),
-    ``Jc``, ``drift`` (J̇_c v), ``forces`` (λ, SX of x, τ and the anchors), ``contact_acceleration``
+    ``Jc``, ``drift`` (J̇_c v), ``forces`` (λ, SX of x, τ and the anchors; :meth:`force_function` compiles it), ``contact_acceleration``
     (J_c v̇ + J̇_c v, SX), ``params`` (the anchors with Baumgarte, else empty).
     """
 
@@ -259,9 +260,11 @@ class ContactDynamics:
             )
         return self._functions[key]
 
-    def force_function(self) -> ca.Function:
-        """casadi.Function (x, u, p) → λ (n_c): the contact forces (N) and moments (N·m), world axes."""
-        return self._function("contact_forces", [self.forces], ["forces"])
+    def force_function(self, compiled: bool = False) -> ca.Function:
+        """casadi.Function (x, u, p) → λ (n_c): the contact forces (N) and moments (N·m), world axes;
+        ``compiled``: as C code, built once and cached on disk (:func:`nspi_sym.codegen.compile.compile_function`)."""
+        fn = self._function("contact_forces", [self.forces], ["forces"])
+        return compile_function(fn) if compiled else fn
 
     def acceleration_function(self) -> ca.Function:
         """casadi.Function (x, u, p) → (v̇, J_c v̇ + J̇_c v)."""

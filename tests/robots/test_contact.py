@@ -206,6 +206,20 @@ def test_the_contact_forces_carry_the_robot_newtons_law():
         assert rel_err(total, mass * (c_acc - np.array([0.0, 0.0, -9.81]))) <= TOL
 
 
+@needs_erd
+@pytest.mark.slow
+def test_the_compiled_force_function_gives_the_same_forces(monkeypatch):
+    monkeypatch.delenv("NSPI_SYM_NO_COMPILE", raising=False)
+    dyn = built(SOLO, SOLO_FEET)
+    compiled, plain = dyn.force_function(compiled=True), dyn.force_function()
+    assert compiled is not plain
+    rng = np.random.default_rng(12)
+    for _ in range(5):
+        q, v, tau = random_state(dyn.robot, rng)
+        x = np.concatenate([q, v])
+        assert rel_err(np.asarray(compiled(x, tau, [])), np.asarray(plain(x, tau, []))) <= 1e-12
+
+
 # ----------------------------------------------------------------------------- bad input
 
 
