@@ -9,7 +9,6 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
-import subprocess
 import tempfile
 import threading
 import warnings
@@ -18,8 +17,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from ..errors import ConfigError
-from . import cache
+from ..errors import CompileError, ConfigError
+from . import cache, units
 from .compile import cache_dir, find_compiler, toolchain_identity
 from .lane_source import PRECISIONS, SEGMENT, SIMD_MATH, emit_fold_c
 from .philox import PHILOX4X32_C, PHILOX_C
@@ -158,13 +157,10 @@ def lane_fold_kernel(
             src = Path(tmp) / f"{symbol}.c"
             src.write_text(source)
             out = Path(tmp) / f"{symbol}.so"
-            cmd = [compiler, *LANE_FLAGS, "-fPIC", "-shared", str(src), "-o", str(out), "-lmvec", "-lm"]
-            proc = subprocess.run(cmd, capture_output=True, text=True)
-            if proc.returncode != 0:  # some compilers or emulated CPUs reject -march=native
-                cmd = [c for c in cmd if c != "-march=native"]
-                proc = subprocess.run(cmd, capture_output=True, text=True)
-            if proc.returncode != 0:
-                failure.append(f"compiling lane code failed ({proc.stderr.strip()[-300:]})")
+            try:  # its segments in several units, compiled side by side (units.py)
+                units.build_library(src, out, compiler, LANE_FLAGS, symbol, libs=("-lmvec", "-lm"))
+            except CompileError as exc:
+                failure.append(f"compiling lane code failed ({str(exc).strip()[-300:]})")
                 return False
             cache.publish(out, lib_path)
         return True

@@ -14,6 +14,9 @@ local work variables ``a0000 ...`` become the entries ``A[0] ...`` of one array 
 function passes to its pieces, so the code computes what the single function computed,
 operation for operation. Only straight-line SX code is split (every statement an assignment
 or ``if (res[i]!=0) res[i][j]=a...;``); anything else is compiled as CasADi wrote it.
+
+Lane code (:mod:`.lane_source`) is already written as a chain of small segment functions;
+:func:`split_segments` spreads them over units, unchanged, so it too builds on every CPU.
 """
 
 from __future__ import annotations
@@ -37,6 +40,8 @@ _FUNCTION = re.compile(
 _DECLARATION = re.compile(r"^  casadi_real a\d+(, a\d+)*;$")
 _STATEMENT = re.compile(r"^  (a\d+=[^{};]*|if \(res\[\d+\]!=0\) res\[\d+\]\[\d+\]=a\d+);$")
 _VARIABLE = re.compile(r"\ba(\d+)\b")
+_SEGMENT = re.compile(r"^static __attribute__\(\(noinline\)\) void (\w+)\((.*)\) \{$")
+UNIT_SEGMENTS = 24  # lane code: segment functions per translation unit
 _PIECE_ARGS = "(casadi_real* restrict A, const casadi_real** restrict arg, casadi_real** restrict res)"
 _HIDDEN = '__attribute__((visibility("hidden"))) void '
 
@@ -114,9 +119,40 @@ def split_units(source: str, prefix: str, split: int | None = None) -> tuple[str
     return "\n".join(main), [head + "\n" + "\n".join(u) + "\n" for u in units]
 
 
-def unit_defines(prefix: str, k: int) -> list[str]:
-    """Compiler options of unit k ≥ 1: its own prefix for CasADi's internal symbols (each unit
-    has its copy of the helpers) and hidden symbols."""
+def split_segments(source: str) -> tuple[str, list[str]]:
+    """(main unit, other units) of lane code (:mod:`.lane_source`): its segment functions
+    (``static __attribute__((noinline))``, called once each per step) go, :data:`UNIT_SEGMENTS`
+    at a time, into units that begin with the code's header (declarations and inline helpers);
+    the main unit keeps the header, their prototypes and the kernel. No other units if the code
+    has at most :data:`UNIT_SEGMENTS` segments."""
+    lines = source.split("\n")
+    starts = [i for i, line in enumerate(lines) if _SEGMENT.match(line)]
+    if len(starts) <= UNIT_SEGMENTS:
+        return source, []
+    head = "\n".join(lines[: starts[0]])
+    main = lines[: starts[0]]
+    definitions = []
+    i = starts[0]
+    while i < len(lines):
+        match = _SEGMENT.match(lines[i])
+        if not match:
+            main.append(lines[i])
+            i += 1
+            continue
+        end = lines.index("}", i)
+        signature = f"{_HIDDEN}{match.group(1)}({match.group(2)})"
+        main.append(signature + ";")
+        definitions.append("\n".join([signature + " {", *lines[i + 1 : end + 1]]))
+        i = end + 1
+    parts = [definitions[k : k + UNIT_SEGMENTS] for k in range(0, len(definitions), UNIT_SEGMENTS)]
+    return "\n".join(main), [head + "\n" + "\n".join(part) + "\n" for part in parts]
+
+
+def unit_defines(prefix: str, k: int, lane_code: bool = False) -> list[str]:
+    """Compiler options of unit k ≥ 1: hidden symbols and, in CasADi's code, the unit's own
+    prefix for CasADi's internal symbols (each unit has its copy of the helpers)."""
+    if lane_code:
+        return ["-fvisibility=hidden"]
     return ["-DCASADI_CODEGEN_PREFIX", f"-DCODEGEN_PREFIX={prefix}u{k}_", "-fvisibility=hidden"]
 
 
@@ -128,12 +164,19 @@ def build_jobs() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def build_library(src: Path, out: Path, compiler: str, flags, what: str, split: int | None = None) -> None:
-    """Compile CasADi's C file ``src`` into the shared library ``out`` with ``flags``: one
-    compiler call, or (functions over ``split`` statements) units compiled in parallel and
-    linked. Raises CompileError with the compiler's message."""
+def build_library(
+    src: Path, out: Path, compiler: str, flags, what: str, split: int | None = None, libs=("-lm",)
+) -> None:
+    """Compile the C file ``src`` (CasADi's or lane code) into the shared library ``out`` with
+    ``flags`` and ``libs``: one compiler call, or units compiled in parallel and linked (CasADi
+    functions over ``split`` statements, lane code of many segments). Raises CompileError with
+    the compiler's message."""
     prefix = f"{out.stem}_"
-    main, parts = split_units(src.read_text(encoding="utf-8"), prefix, split)
+    text = src.read_text(encoding="utf-8")
+    main, parts = split_units(text, prefix, split)
+    lane_code = not parts
+    if lane_code:
+        main, parts = split_segments(text)
     flags = list(flags)
 
     def run(cmd):
@@ -149,7 +192,7 @@ def build_library(src: Path, out: Path, compiler: str, flags, what: str, split: 
             )
 
     if not parts:
-        run([compiler, *flags, "-fPIC", "-shared", str(src), "-o", str(out), "-lm"])
+        run([compiler, *flags, "-fPIC", "-shared", str(src), "-o", str(out), *libs])
         return
     sources = [src.with_name(f"{src.stem}_main.c")] + [
         src.with_name(f"{src.stem}_u{k}.c") for k in range(1, len(parts) + 1)
@@ -158,9 +201,9 @@ def build_library(src: Path, out: Path, compiler: str, flags, what: str, split: 
         path.write_text(text, encoding="utf-8")
     objects = [path.with_suffix(".o") for path in sources]
     commands = [
-        [compiler, *flags, "-fPIC", "-c", *(unit_defines(prefix, k) if k else []), str(path), "-o", str(obj)]
+        [compiler, *flags, "-fPIC", "-c", *(unit_defines(prefix, k, lane_code) if k else []), str(path), "-o", str(obj)]
         for k, (path, obj) in enumerate(zip(sources, objects))
     ]
     with ThreadPoolExecutor(max_workers=min(build_jobs(), len(commands))) as pool:
         list(pool.map(run, commands))  # re-raises the first failure
-    run([compiler, "-shared", *map(str, objects), "-o", str(out), "-lm"])
+    run([compiler, "-shared", *map(str, objects), "-o", str(out), *libs])

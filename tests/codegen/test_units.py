@@ -20,19 +20,19 @@ from nspi_sym.errors import CompileError
 from support.codegen import fresh_function
 
 
-def _long_function(seed: float = 0.0) -> ca.Function:
+def _long_function(seed: float = 0.0, rounds: int = 30) -> ca.Function:
     """An SX function of a few thousand statements: products, sums, sin, fmax, if_else, division."""
     x = ca.SX.sym("x", 6)
     p = ca.SX.sym("p", 2)
     z = x
     outs = []
-    for k in range(60):
+    for k in range(rounds):
         z = ca.vertcat(
             z[1:] * (1 + 0.01 * k) + ca.sin(z[:-1] + p[0]),
             ca.fmax(z[0], p[1]) / (1 + ca.sumsqr(z)),
         )
         z = ca.if_else(z > 0.3 + seed, z, -0.5 * z)
-        if k % 20 == 0:
+        if k % 10 == 0:
             outs.append(ca.sum1(z))
     return ca.Function("long_fn", [x, p], [z, ca.vertcat(*outs)])
 
@@ -46,8 +46,8 @@ def _generate(fn: ca.Function, directory) -> str:
 
 @pytest.fixture
 def small_pieces(monkeypatch):
-    monkeypatch.setattr(units, "PIECE_STATEMENTS", 200)
-    monkeypatch.setattr(units, "UNIT_STATEMENTS", 700)
+    monkeypatch.setattr(units, "PIECE_STATEMENTS", 100)
+    monkeypatch.setattr(units, "UNIT_STATEMENTS", 300)
 
 
 def test_a_long_function_is_cut_into_pieces_over_several_units(tmp_path, small_pieces):
@@ -114,3 +114,40 @@ def test_a_failing_compiler_of_a_split_build_is_a_compile_error(tmp_path, small_
     src = _generate(fn, tmp_path)
     with pytest.raises(CompileError, match="compiling fresh failed"):
         units.build_library(type(tmp_path)(src), tmp_path / "x.so", "/bin/false", ("-O1",), "fresh", split=0)
+
+
+def test_lane_code_in_several_units_computes_bit_for_bit_what_one_unit_does(tmp_path, monkeypatch):
+    import ctypes
+
+    from nspi_sym.codegen import lane_source
+    from nspi_sym.codegen.compile import find_compiler
+    from nspi_sym.codegen.lanes import LANE_FLAGS, LaneKernel
+
+    compiler = find_compiler()
+    if compiler is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setattr(lane_source, "SEGMENT", 8)
+    monkeypatch.setattr(units, "UNIT_SEGMENTS", 3)
+    step = _long_function(rounds=3)
+    z, e, c = ca.SX.sym("z", 6), ca.SX.sym("e", 2), ca.SX.sym("c", 2)
+    nxt = step(ca.vertcat(z[:4], z[4:] + e), c)[0]
+    step = ca.Function("lstep", [z, e, c], [nxt])
+    final = ca.Function("lfinal", [z, c], [z * c[0]])
+    source = lane_source.emit_fold_c(step, final, 8, "lk")
+    main, parts = units.split_segments(source)
+    assert len(parts) >= 3 and "lk_step_0(" in main and "lk_step_0(" not in parts[-1]
+    src = tmp_path / "lk.c"
+    src.write_text(source)
+    rng = np.random.default_rng(5)
+    G, T = 2, 3
+    args = (rng.normal(size=(G, 6, 8)), rng.normal(size=(G, T, 2, 8)), np.array([0.4, -0.2]))
+    outs = {}
+    for name, per_unit in (("one", 10**6), ("several", 3)):
+        monkeypatch.setattr(units, "UNIT_SEGMENTS", per_unit)
+        lib = tmp_path / f"{name}.so"
+        units.build_library(src, lib, compiler, LANE_FLAGS, "lk", libs=("-lmvec", "-lm"))
+        kern = LaneKernel(ctypes.CDLL(str(lib)), "lk", 8)
+        outs[name] = np.zeros((G, 6, 8))
+        kern(kern.pointers(args), kern.pointers((outs[name],)), G, T)
+    assert len(list(tmp_path.glob("lk_u*.c"))) == len(parts)
+    assert np.all(np.isfinite(outs["one"])) and np.array_equal(outs["one"], outs["several"])
