@@ -1,15 +1,22 @@
-"""Time to build and compile the ``panda-reach`` hierarchy: from an empty cache, and cached.
+"""Time to build and compile the ``panda-reach`` hierarchy for PD, PI and iLQR: from an empty cache, and cached.
 
-"Build and compile" is everything before the first control step of a path-integral trial:
-parse the URDF, derive the four levels (J, J̇, Λ, δ of every task), build the hierarchy, and
-generate and compile its C (closed-loop step, diagnostics, the path integral's rollout
-kernels), i.e. ``build_setup("panda-reach", "pi")`` followed by a one-step ``simulate``.
-Each measurement runs in a fresh Python process (so nothing is loaded in memory) with
+"Build and compile" is everything before the first control step of a trial: parse the URDF,
+derive the four levels (J, J̇, Λ, δ of every task), build the hierarchy, and generate and
+compile its C (closed-loop step, diagnostics, and the controller's own code: the path
+integral's rollout kernel, iLQR's backward and forward passes), i.e.
+``build_setup("panda-reach", controller)`` followed by a one-step ``simulate``. Each
+measurement runs in a fresh Python process (so nothing is loaded in memory) with
 ``NSPI_SYM_CACHE`` set to a new temporary directory: the first run compiles everything, the
-next ``--cached`` runs find the libraries on disk. Medians of the cached runs; targets
-≤ 60 s from an empty cache and ≤ 2 s cached.
+next ``--cached`` runs find the libraries on disk. Medians of the cached runs.
 
-    python benchmarks/bench_panda_build.py [--cached 3] [--out benchmarks/results/panda_build.json]
+Where the time goes: every library built from the empty cache is listed with the size of its
+C, the time CasADi took to write it (``codegen_s``) and the time to compile it (``build_s``,
+wall; for a library compiled in pieces, :mod:`nspi_sym.codegen.units`, the units run side by
+side, each unit's time in ``units_s``).
+
+Targets: PD and PI ≤ 20 s, iLQR ≤ 60 s from an empty cache; ≤ 0.5 s cached.
+
+    python benchmarks/bench_panda_build.py [--controllers pd,pi,ilqr] [--cached 3] [--out benchmarks/results/panda_build.json]
 """
 
 from __future__ import annotations
@@ -24,55 +31,126 @@ import tempfile
 import numpy as np
 from results_io import RESULTS, write_results
 
+TARGETS_S = {"pd": 20.0, "pi": 20.0, "ilqr": 60.0}
+CACHED_TARGET_S = 0.5
+OVERRIDES = {"pi": {"pi.samples": 1000, "pi.horizon": 50, "sampler.threads": 2}}
+
 CHILD = r"""
-import json, time
+import json, os, subprocess, sys, time
 t0 = time.perf_counter()
+import casadi as ca
 from nspi_sym import simulate
 from nspi_sym.campaigns.trial import build_setup
+from nspi_sym.codegen import units
 t_import = time.perf_counter()
-setup = build_setup("panda-reach", "pi", {"samples": 1000, "horizon": 50, "threads": 2})
+libraries, compiler_calls, codegen = [], [], []
+run, generate, build_library = subprocess.run, ca.CodeGenerator.generate, units.build_library
+
+def timed_run(cmd, *args, **kwargs):
+    t = time.perf_counter()
+    out = run(cmd, *args, **kwargs)
+    sources = [c for c in cmd if isinstance(c, str) and c.endswith(".c")]
+    if sources:
+        compiler_calls.append({"source": os.path.basename(sources[0]), "bytes": os.path.getsize(sources[0]),
+                               "flags": [c for c in cmd if c.startswith("-O")], "s": time.perf_counter() - t})
+    return out
+
+def timed_generate(self, *args, **kwargs):
+    t = time.perf_counter()
+    out = generate(self, *args, **kwargs)
+    codegen.append(time.perf_counter() - t)
+    return out
+
+def timed_build(src, out, compiler, flags, what, *args, **kwargs):
+    n, t = len(compiler_calls), time.perf_counter()
+    build_library(src, out, compiler, flags, what, *args, **kwargs)
+    calls = compiler_calls[n:]
+    libraries.append({"function": what, "c_mb": os.path.getsize(src) / 1e6, "codegen_s": codegen[-1] if codegen else None,
+                      "flags": " ".join(calls[0]["flags"]), "units": len(calls), "build_s": time.perf_counter() - t,
+                      "units_s": [c["s"] for c in calls] if len(calls) > 1 else None})
+
+subprocess.run, ca.CodeGenerator.generate, units.build_library = timed_run, timed_generate, timed_build
+controller, overrides = sys.argv[1], json.loads(sys.argv[2])
+setup = build_setup("panda-reach", controller, overrides)
 t_build = time.perf_counter()
 simulate(setup.hierarchy, setup.x0, setup.dt, setup.dt, seed=0)
 t_done = time.perf_counter()
+lanes = [c for c in compiler_calls if c["source"].startswith("nspi_fold_")]
+for c in lanes:
+    libraries.append({"function": "path-integral rollout kernel (lanes)", "c_mb": c["bytes"] / 1e6, "codegen_s": None,
+                      "flags": " ".join(c["flags"]), "units": 1, "build_s": c["s"], "units_s": None})
 print(json.dumps({"import_s": t_import - t0, "build_s": t_build - t_import, "compile_and_first_step_s": t_done - t_build,
-                  "total_s": t_done - t_import}))
+                  "total_s": t_done - t_import, "libraries": libraries}))
 """
 
 
-def run_child(cache: str) -> dict:
+def run_child(cache: str, controller: str) -> dict:
     env = dict(os.environ, NSPI_SYM_CACHE=cache)
     env.pop("NSPI_SYM_NO_COMPILE", None)
-    out = subprocess.run([sys.executable, "-c", CHILD], env=env, capture_output=True, text=True, check=True)
+    overrides = json.dumps(OVERRIDES.get(controller, {}))
+    out = subprocess.run(
+        [sys.executable, "-c", CHILD, controller, overrides], env=env, capture_output=True, text=True, check=True
+    )
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--cached", type=int, default=3, help="cached runs (fresh processes)")
-    ap.add_argument("--out", default=str(RESULTS / "panda_build.json"))
-    args = ap.parse_args(argv)
+def measure(controller: str, cached_runs: int) -> dict:
     with tempfile.TemporaryDirectory(prefix="nspi-panda-cache-") as cache:
-        empty = run_child(cache)
+        load = os.getloadavg()
+        empty = run_child(cache, controller)
         n_libs = len([f for f in os.listdir(cache) if f.endswith(".so")])
-        cached = [run_child(cache) for _ in range(args.cached)]
+        cached = [run_child(cache, controller) for _ in range(cached_runs)]
+    for run in cached:
+        run.pop("libraries")
     cached_total = float(np.median([c["total_s"] for c in cached]))
-    result = {
-        "scenario": "panda-reach",
-        "controller": "pi (M = 1000, H = 50, 2 threads)",
-        "what": "build_setup + one-step simulate (derive, build, generate and compile C, first control step)",
+    return {
+        "overrides": OVERRIDES.get(controller, {}),
         "empty_cache": empty,
         "compiled_libraries": n_libs,
         "cached_runs": cached,
         "cached_total_s_median": cached_total,
-        "targets": {"empty_cache_s_max": 60.0, "cached_s_max": 2.0},
-        "pass": bool(empty["total_s"] <= 60.0 and cached_total <= 2.0),
+        "target_empty_cache_s": TARGETS_S[controller],
+        "pass": bool(empty["total_s"] <= TARGETS_S[controller] and cached_total <= CACHED_TARGET_S),
+        "load_before": list(load),
+    }
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--controllers", default="pd,pi,ilqr")
+    ap.add_argument("--cached", type=int, default=3, help="cached runs (fresh processes)")
+    ap.add_argument("--out", default=str(RESULTS / "panda_build.json"))
+    args = ap.parse_args(argv)
+    from nspi_sym.campaigns import provenance
+
+    controllers = args.controllers.split(",")
+    unknown = sorted(set(controllers) - set(TARGETS_S))
+    if unknown:
+        ap.error(f"--controllers: {unknown} are not among {sorted(TARGETS_S)}")
+    runs = {}
+    for controller in controllers:
+        runs[controller] = row = measure(controller, args.cached)
+        print(
+            f"panda-reach {controller}: empty cache {row['empty_cache']['total_s']:.1f} s "
+            f"({row['compiled_libraries']} libraries), cached {row['cached_total_s_median']:.2f} s; "
+            f"target {TARGETS_S[controller]:.0f} s / {CACHED_TARGET_S} s",
+            flush=True,
+        )
+        for lib in row["empty_cache"]["libraries"]:
+            print(
+                f"    {lib['function']}: {lib['c_mb']:.2f} MB of C, {lib['build_s']:.1f} s, {lib['flags']}, {lib['units']} unit(s)"
+            )
+    result = {
+        "scenario": "panda-reach",
+        "what": "build_setup + one-step simulate (derive, build, generate and compile C, first control step)",
+        "machine": provenance.machine(),
+        "versions": provenance.versions(),
+        "runs": runs,
+        "targets": {"empty_cache_s": TARGETS_S, "cached_s": CACHED_TARGET_S},
+        "pass": all(row["pass"] for row in runs.values()),
         "load": os.getloadavg(),
     }
     write_results(args.out, result)
-    print(
-        f"panda-reach build: empty cache {empty['total_s']:.1f} s ({n_libs} libraries), "
-        f"cached {cached_total:.2f} s (median of {args.cached}); targets 60 s / 2 s"
-    )
     return 0
 
 
