@@ -41,6 +41,7 @@ RUNS = {
         "compare", "panda-reach", *MENAGERIE, "--controllers", "pd,pi",
         "--set", "model.armature=0.1", "--set", "model.damping=1.0", "--set", "cost.alpha=1.0", "--set", "cost.terminal_weight=10000.0",
     ],
+    "panda-reach-mujoco-menagerie-ilqr": ["compare", "panda-reach", "--preset", "menagerie", "--controllers", "pd,ilqr", "--set", "ilqr.max_iterations=3"],
     "sweep-panda-damping": sweep("panda-reach", MUJOCO_DESIGN, "plant.damping", "0.0,0.2,1.0"),
     "sweep-panda-mass": sweep("panda-reach", MUJOCO_DESIGN, "plant.mass_scale", "0.8,1.0,1.2", "pd,pi,mppi"),
     "sweep-panda-delay": sweep("panda-reach", MUJOCO_DESIGN, "plant.delay", "0,1,2,3", "pd,pi,mppi"),
