@@ -20,6 +20,7 @@ The MuJoCo plant lives in :mod:`nspi_sym.plants`.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any, Protocol, runtime_checkable
 
 import casadi as ca
@@ -112,10 +113,14 @@ class DesignPlant:
     ``method`` is ``"euler"`` (the paper's) or ``"rk4"``, with u held over the step, in
     ``substeps`` equal integration steps per ``step(u, dt)``. The state
     it returns is exact (no noise, no delay); wrap it in :class:`nspi_sym.plants.Disturbed` for
-    measurement noise, delay and saturation.
+    measurement noise, delay and saturation. A system with parameters (``system.params``, e.g. the
+    anchors of contact-consistent dynamics) steps with them fixed: their defaults, with ``params``
+    (name -> value) overriding.
     """
 
-    def __init__(self, system: ControlAffineSystem, method: str = "euler", substeps: int = 1):
+    def __init__(
+        self, system: ControlAffineSystem, method: str = "euler", substeps: int = 1, params: Mapping | None = None
+    ):
         if not isinstance(system, ControlAffineSystem):
             raise ConfigError(f"DesignPlant needs a ControlAffineSystem, got {type(system).__name__}")
         if method not in METHODS:
@@ -124,7 +129,13 @@ class DesignPlant:
         self.system, self.method, self.substeps = system, method, substeps
         self.info: dict[str, Any] = {}
         x, u, dt = system.x, system.u, ca.SX.sym("dt")
-        rhs = ca.Function("rhs", [x, u], [system.f + ca.mtimes(system.G, u)])
+        ode = system.f + ca.mtimes(system.G, u)
+        self.params = dict(params or {})
+        if system.params.size:
+            ode = ca.substitute(ode, system.params.symbol, ca.DM(system.params.vector(self.params)))
+        elif self.params:
+            raise ConfigError(f"params={sorted(self.params)}: system {system.name!r} has no parameters")
+        rhs = ca.Function("rhs", [x, u], [ode])
         x_next = explicit_step(lambda xx: rhs(xx, u), x, dt, method, system)
         fn = ca.Function(f"{system.name}_plant_{method}", [x, u, dt], [x_next], ["x", "u", "dt"], ["x_next"])
         self._step = BufferedCall(compile_function(fn))
@@ -152,7 +163,8 @@ class DesignPlant:
         self._started = False
 
     def identity(self) -> dict[str, Any]:
-        return {"kind": "design", "method": self.method, "substeps": self.substeps}
+        out = {"kind": "design", "method": self.method, "substeps": self.substeps}
+        return {**out, "params": {k: np.asarray(v).tolist() for k, v in self.params.items()}} if self.params else out
 
 
 def noise_vector(system: ControlAffineSystem, noise) -> np.ndarray:

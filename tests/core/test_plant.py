@@ -159,3 +159,23 @@ def test_a_floating_base_is_integrated_on_its_manifold():
     h = ns.Hierarchy(system, [(tasks.base_orientation(system), ns.PD(4.0, 4.0))])
     r = ns.simulate(h, x0, 1.0, 0.01)
     assert np.abs(np.linalg.norm(r.x[:, 3:7], axis=1) - 1).max() <= 1e-14
+
+
+def test_a_system_with_parameters_steps_with_them_fixed():
+    import casadi as ca
+
+    x, u = ca.SX.sym("x"), ca.SX.sym("u")
+    a = ns.parameter("a", 2.0)
+    system = ns.ControlAffineSystem(x=x, u=u, f=-a.symbol * x, G=ca.SX(1.0), params=[a], name="decay")
+    x0, dt = np.array([1.0]), 0.1
+    default = ns.DesignPlant(system)
+    default.reset(x0)
+    np.testing.assert_array_equal(default.step([0.5], dt), x0 + dt * (-2.0 * x0 + 0.5))
+    other = ns.DesignPlant(system, params={"a": 3.0})
+    other.reset(x0)
+    np.testing.assert_array_equal(other.step([0.5], dt), x0 + dt * (-3.0 * x0 + 0.5))
+    assert other.identity()["params"] == {"a": 3.0} and "params" not in default.identity()
+    with pytest.raises(ConfigError, match=r"unknown parameter\(s\) \['b'\]"):
+        ns.DesignPlant(system, params={"b": 1.0})
+    with pytest.raises(ConfigError, match="system 'unicycle' has no parameters"):
+        ns.DesignPlant(ns.models.unicycle(), params={"a": 1.0})

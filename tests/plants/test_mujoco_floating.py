@@ -94,3 +94,28 @@ def test_a_floating_base_that_is_not_a_child_of_the_world_is_refused(solo):
     add_free_joint(spec, "base_link")
     add_free_joint(spec, "base_link")  # once only
     assert sum(j.type == mujoco.mjtJoint.mjJNT_FREE for j in spec.joints) == 1
+
+
+def test_the_contact_consistent_standing_controller_stands_in_mujoco(solo, monkeypatch):
+    """benchmarks/solo_stand_mujoco.py for 50 ms (uncompiled): examples/standing_solo12.py's PD on
+    the four held feet, stepped against MuJoCo with a floor and the elliptic cone, keeps the feet
+    on the ground, the base upright and MuJoCo's contact forces near the model's λ."""
+    import importlib.util
+
+    from support import ROOT
+
+    monkeypatch.setenv("NSPI_SYM_NO_COMPILE", "1")
+    spec = importlib.util.spec_from_file_location("solo_stand_mujoco", ROOT / "benchmarks" / "solo_stand_mujoco.py")
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    ex = bench.example()
+    dyn, h, x0 = ex.build()
+    plant = bench.mujoco_plant(ex, dyn, friction=1.0, elliptic=True)
+    row = bench.stand(ex, dyn, h, x0, plant, seconds=0.05)
+    assert not row["fell"] and row["ground_contacts"] == 4 and row["collisions"] == 0
+    assert row["foot_slip_max_m"] < 1e-3 and row["base_tilt_max_rad"] < 0.01
+    assert row["mujoco_tangential_ratio_max"] < 1.0 and row["model_normal_force_min_N"] > 0
+    assert (
+        abs(row["mujoco_normal_force_min_N"] - row["model_normal_force_min_N"]) < 0.5 * row["model_normal_force_min_N"]
+    )
