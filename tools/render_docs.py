@@ -84,6 +84,7 @@ FORMATS = {
     "sig3": lambda v: _sig(v, 3),  # three significant digits
     "sig2": lambda v: _sig(v, 2),
     "thousands": _thousands,  # 10 000
+    "mm1": lambda v: f"{1e3 * v:.1f}",  # metres as millimetres, one decimal
 }
 
 
