@@ -1,5 +1,6 @@
 """The test suite's own layout: folders mirror the package, test files import no other test file,
-stay of a readable size and have unique names, and the ``slow`` marker is registered.
+stay of a readable size and have unique names, the ``slow`` marker is registered, and nspi_sym's
+deprecation warnings are errors.
 
 ``tests/<name>/`` holds the tests of ``nspi_sym/<name>/``; ``tests/core/`` those of the core
 modules at the package's top (``nspi_sym/system.py`` ... ``nspi_sym/simulate.py``);
@@ -11,9 +12,11 @@ from __future__ import annotations
 
 import ast
 import tomllib
+import warnings
 
 import pytest
 
+from nspi_sym.errors import NspiDeprecationWarning
 from support import ROOT
 
 TESTS = ROOT / "tests"
@@ -58,3 +61,21 @@ def test_the_slow_marker_is_registered():
     markers = config["tool"]["pytest"]["ini_options"]["markers"]
     assert any(m.startswith("slow:") for m in markers)
     assert "--strict-markers" in config["tool"]["pytest"]["ini_options"]["addopts"]
+
+
+def test_nspi_sym_deprecations_are_errors_in_the_suite():
+    """nspi_sym warns of every deprecated spelling with its NspiDeprecationWarning, and the suite's
+    filterwarnings turns that into an error: a test that calls a deprecated spelling fails unless
+    it expects the warning (``pytest.warns``), so the tests keep to the current API."""
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
+    assert "error::nspi_sym.errors.NspiDeprecationWarning" in config["tool"]["pytest"]["ini_options"]["filterwarnings"]
+    with pytest.raises(NspiDeprecationWarning):
+        warnings.warn("f(old=...) is deprecated; use f(new=...)", NspiDeprecationWarning, stacklevel=1)
+    bare = [
+        f"{path.relative_to(ROOT)}:{node.lineno}"
+        for path in sorted((ROOT / "nspi_sym").rglob("*.py"))
+        if path.name != "errors.py"
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8")))
+        if isinstance(node, ast.Name) and node.id == "DeprecationWarning"
+    ]
+    assert not bare, f"warn with nspi_sym.errors.NspiDeprecationWarning, not DeprecationWarning: {bare}"
