@@ -266,12 +266,6 @@ class FloatingBaseRobot(Robot):
         )
         return ca.vertcat(wrench, *tau)
 
-    def bias_forces(self) -> ca.SX:
-        """b(q, v) (n_v × 1): inverse dynamics at v̇ = 0."""
-        if "b" not in self._cache:
-            self._cache["b"] = self.inverse_dynamics(ca.SX.zeros(self.nv, 1))
-        return self._cache["b"]
-
     def _factor(self):
         if "ltdl" not in self._cache:
             # the base's six rates as a chain, each body under its parent (the top bodies under the base)

@@ -373,9 +373,10 @@ class Robot:
         return self._reduce(ca.vertcat(*tau), both_sides=False)
 
     def bias_forces(self) -> ca.SX:
-        """b(q, v) = C(q, v) v + g(q), n × 1 (N·m or N): inverse dynamics at q̈ = 0."""
+        """b(q, v) = C(q, v) v + g(q), n_v × 1 (N·m or N): inverse dynamics at v̇ = 0 (q̈ = 0 for a
+        fixed base)."""
         if "b" not in self._cache:
-            self._cache["b"] = self.inverse_dynamics(ca.SX.zeros(self.nq, 1))
+            self._cache["b"] = self.inverse_dynamics(ca.SX.zeros(self.nv, 1))
         return self._cache["b"]
 
     def _factor(self):
