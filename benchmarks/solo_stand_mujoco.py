@@ -3,7 +3,9 @@
 The controller is examples/standing_solo12.py's: four point feet held by the contact-consistent
 dynamics (Baumgarte K_p = 400 1/s², K_d = 40 1/s), base orientation above the CoM level (its
 ground projection 3 cm ahead of the feet's centre, its height 2 cm down), PD on both, stepped by
-``nspi_sym.Controller`` every Δt = 1 ms for T = 2 s. The plants:
+``nspi_sym.Controller`` every Δt = 1 ms for T = 2 s, with the paper's composition of the levels
+(``projected``) and with each level correcting what the one above does to it (``compensated``,
+see :mod:`nspi_sym.hierarchy`). The plants:
 
 * ``design``: the controller's own model, RK4 with two substeps of 0.5 ms;
 * ``mujoco``: MuJoCo (the example-robot-data URDF on a free joint, a 1.6 cm sphere at each foot
@@ -147,19 +149,22 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     dyn, h, x0 = ex.build()
     build_s = time.perf_counter() - t0
+    hierarchies = {"projected": h, "compensated": ex.build("compensated")[1]}
     plants = {
         "design": lambda: DesignPlant(dyn.system, "rk4", substeps=round(DT / PHYSICS_DT)),
         "mujoco_pyramidal": lambda: mujoco_plant(ex, dyn, args.friction, elliptic=False),
         "mujoco_elliptic_impratio10": lambda: mujoco_plant(ex, dyn, args.friction, elliptic=True),
     }
     rows = {}
-    for name, make in plants.items():
-        rows[name] = stand(ex, dyn, h, x0, make(), args.seconds)
-        r = rows[name]
-        print(
-            f"{name:28s} slip {1e3 * r['foot_slip_max_m']:7.2f} mm, height {1e3 * r['base_height_change_m']:+7.2f} mm, "
-            f"tilt {r['base_tilt_max_rad']:.4f} rad, fell {r['fell']}, {r['step_ms_median']:.2f} ms/step"
-        )
+    for composition, hierarchy in hierarchies.items():
+        for plant_name, make in plants.items():
+            name = f"{plant_name}_{composition}"
+            rows[name] = stand(ex, dyn, hierarchy, x0, make(), args.seconds)
+            r = rows[name]
+            print(
+                f"{name:40s} slip {1e3 * r['foot_slip_max_m']:7.2f} mm, height {1e3 * r['base_height_change_m']:+7.2f} mm, "
+                f"tilt {r['base_tilt_max_rad']:.4f} rad, fell {r['fell']}, {r['step_ms_median']:.2f} ms/step"
+            )
     write_results(
         args.out,
         {

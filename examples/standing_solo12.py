@@ -50,7 +50,7 @@ def standing(robot) -> np.ndarray:
     return q
 
 
-def build():
+def build(composition: str = "projected"):
     robot = Robot.from_urdf(solo12_path(), floating_base=True)
     q0 = standing(robot)
     dyn = ContactDynamics(robot, FEET, q0=q0, baumgarte=(400.0, 40.0), name="solo12_standing")
@@ -64,16 +64,24 @@ def build():
         (tasks.base_orientation(s), ns.PD(25.0, 10.0)),
         ns.Level(com, ns.PD(25.0, 10.0)),
     ]
-    h = ns.Hierarchy(s, levels, projector="augmented", derivatives="directional", name="solo12_standing")
+    h = ns.Hierarchy(
+        s, levels, projector="augmented", derivatives="directional", composition=composition, name="solo12_standing"
+    )
     return dyn, h, np.concatenate([q0, np.zeros(robot.nv)])
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=1.0)
+    ap.add_argument(
+        "--composition",
+        default="projected",
+        choices=("projected", "compensated"),
+        help="the paper's u = Σ N_k u_k, or each level correcting what the levels above do to its task",
+    )
     args = ap.parse_args(argv)
 
-    dyn, h, x0 = build()
+    dyn, h, x0 = build(args.composition)
     result = ns.simulate(h, x0, T=args.seconds, dt=0.001, method="rk4")
     robot, x, u = dyn.robot, result.x, result.u
     mass = sum(link.inertial.mass for link in robot.description.links.values() if link.inertial is not None)

@@ -17,6 +17,18 @@ Projectors (built from each task's input matrix Λ, as in the paper's examples);
   stacked, so Λ_j N_k = 0 for every j < k: strict priority at every level. For two levels
   both coincide.
 
+Composition: ``composition="projected"`` (the paper's) is u = Σ_k N_k u_k with each u_k computed
+from level k alone, so level k's task acceleration is δ_k + Λ_k u_k plus what the levels above
+do to it, Λ_k Σ_{j<k} N_j u_j, which level k does not correct. ``composition="compensated"``
+(the recursive form of prioritised control: Siciliano and Slotine, ICAR 1991; the dynamically
+consistent form of whole-body control with ``metric``) adds each level in the null space of the
+ones above as the correction of that remainder:
+
+    u⁽¹⁾ = u_1,   u⁽ᵏ⁾ = u⁽ᵏ⁻¹⁾ + N_k (Λ_k N_k)⁺ Λ_k (u_k − u⁽ᵏ⁻¹⁾),   u = u⁽ᴷ⁾,
+
+so where Λ_k N_k has full row rank, Λ_k u = Λ_k u_k: the level gets the task acceleration it asked
+for (strict priority is unchanged: each term lies in the range of N_k; an external u_k is v_k).
+
 Pseudo-inverses are rank-revealing (exact, ``damping=0``) or damped (``damping=μ>0``), see
 :mod:`nspi_sym.linalg`. With damping, ‖Λ_j N_k‖ ≤ μ/2 (j = 1 with the successive projector,
 every j < k with the augmented one), so changing the lower levels' inputs by Δu_k moves the
@@ -72,6 +84,8 @@ from .linalg import PseudoInverse, blended_projection
 from .params import ParameterSet
 from .system import ControlAffineSystem, size_of
 from .task import Task, stack
+
+COMPOSITIONS = ("projected", "compensated")
 
 
 @dataclass
@@ -209,6 +223,8 @@ class Hierarchy:
     derivatives : "jacobian" (default) or "directional", how every task's drift terms δ and J̇
         are formed (see :func:`~nspi_sym.derive.derive`): the same values to rounding;
         "directional" needs far fewer operations for robot tasks with many rows.
+    composition : "projected" (default, the paper's u = Σ N_k u_k) or "compensated" (each level
+        corrects what the levels above do to its task; see the module docstring).
     """
 
     def __init__(
@@ -221,6 +237,7 @@ class Hierarchy:
         name: str = "hierarchy",
         metric: ca.SX | None = None,
         derivatives: str = "jacobian",
+        composition: str = "projected",
     ):
         if not isinstance(system, ControlAffineSystem):
             raise ConfigError(f"system must be a ControlAffineSystem, got {type(system).__name__}")
@@ -228,6 +245,9 @@ class Hierarchy:
             raise ConfigError(f"levels={levels!r} must be a list of (task, controller) pairs, highest priority first")
         if projector not in ("successive", "augmented"):
             raise ConfigError(f"projector={projector!r} must be 'successive' or 'augmented'")
+        if composition not in COMPOSITIONS:
+            raise ConfigError(f"composition={composition!r} must be one of {list(COMPOSITIONS)}")
+        self.composition = composition
         if not (np.isfinite(damping) and damping >= 0):
             raise ConfigError(f"damping={damping!r} must be a finite number >= 0")
         if not (0 < rank_tol < 1):
@@ -384,6 +404,12 @@ class Hierarchy:
         level are kept for inspection.
         """
         levels = self.levels
+        if self.composition == "compensated":
+            u = levels[0].u
+            for e in levels[1:]:
+                correction = self._pinv(ca.mtimes(e.Lambda, e.N)).apply(ca.mtimes(e.Lambda, e.u - u))
+                u = u + ca.mtimes(e.N, correction)
+            return u
         if self.projector == "successive":
             acc = levels[-1].u
             for e in reversed(levels[:-1]):
@@ -423,7 +449,7 @@ class Hierarchy:
         for key, controller in dict(controllers).items():
             level = self.level(key)
             new[next(k for k, e in enumerate(self.levels) if e is level)] = controller
-        options = ("projector", "damping", "rank_tol", "name", "metric", "derivatives")
+        options = ("projector", "damping", "rank_tol", "name", "metric", "derivatives", "composition")
         levels = [(e.task, new.get(k, e.controller)) for k, e in enumerate(self.levels)]
         return Hierarchy(self.system, levels, **{name: getattr(self, name) for name in options})
 
@@ -483,7 +509,9 @@ class Hierarchy:
         return f(x0, p).full().ravel()
 
     def describe(self) -> str:
-        lines = [f"hierarchy {self.name!r} on {self.system!r}, projector={self.projector}, damping={self.damping}"]
+        lines = [
+            f"hierarchy {self.name!r} on {self.system!r}, projector={self.projector}, composition={self.composition}, damping={self.damping}"
+        ]
         for e in self.levels:
             lines.append(
                 f"  level {e.index + 1}: task {e.task.name!r} (dim {e.task.dim}, relative degree "
