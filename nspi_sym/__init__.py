@@ -23,7 +23,15 @@ from .controllers.path_integral import PathIntegral, Sampler
 from .controllers.pd import PD
 from .deploy import export
 from .derive import TaskTerms, derive
-from .errors import CampaignError, CompileError, ConfigError, DerivationError, ModelError, NspiError
+from .errors import (
+    CampaignError,
+    CompileError,
+    ConfigError,
+    DerivationError,
+    ModelError,
+    NspiDeprecationWarning,
+    NspiError,
+)
 from .hierarchy import Hierarchy, Level
 from .params import Parameter, ParameterSet, parameter
 from .plant import DesignPlant, Plant
@@ -48,6 +56,7 @@ __all__ = [
     "ILQR",
     "Level",
     "ModelError",
+    "NspiDeprecationWarning",
     "NspiError",
     "PD",
     "Parameter",
