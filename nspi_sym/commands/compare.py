@@ -9,7 +9,7 @@ from __future__ import annotations
 from nspi_sym import scenarios
 from nspi_sym.campaigns.controllers import CONTROLLERS
 
-from .run import add_campaign_options, print_outcome, run_campaign_from_args
+from .run import add_campaign_options, campaign_main
 
 
 def register(sub) -> None:
@@ -17,10 +17,4 @@ def register(sub) -> None:
     p.add_argument("scenario", help=f"one of {scenarios.names()}")
     p.add_argument("--controllers", default="pd,pi,ilqr", help=f"comma-separated, from {list(CONTROLLERS)}")
     add_campaign_options(p)
-    p.set_defaults(func=main)
-
-
-def main(args) -> int:
-    outcome = run_campaign_from_args(args, "compare", args.controllers)
-    print_outcome(outcome)
-    return 0
+    p.set_defaults(func=campaign_main("compare", lambda args: args.controllers))

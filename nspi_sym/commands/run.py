@@ -24,7 +24,9 @@ def add_campaign_options(p) -> None:
     add_preset_option(p)
     add_set_option(p)
     add_plant_option(p)
-    p.add_argument("--samples", type=int, default=None, metavar="M", help="path integral: samples (= --set pi.samples=M)")
+    p.add_argument(
+        "--samples", type=int, default=None, metavar="M", help="path integral: samples (= --set pi.samples=M)"
+    )
     p.add_argument(
         "--horizon",
         type=int,
@@ -105,15 +107,20 @@ def print_outcome(outcome) -> None:
             print(f"  {path}")
 
 
+def campaign_main(kind: str, controllers_of):
+    """The ``main`` of a campaign command (``run``, ``compare``): the campaign ``kind`` of the
+    controllers ``controllers_of(args)`` names, its table printed."""
+
+    def main(args) -> int:
+        print_outcome(run_campaign_from_args(args, kind, controllers_of(args)))
+        return 0
+
+    return main
+
+
 def register(sub) -> None:
     p = sub.add_parser("run", help="run N trials of one controller on a scenario")
     p.add_argument("scenario", help=f"one of {scenarios.names()}")
     p.add_argument("--controller", default="pd", help=f"one of {list(CONTROLLERS)}")
     add_campaign_options(p)
-    p.set_defaults(func=main)
-
-
-def main(args) -> int:
-    outcome = run_campaign_from_args(args, "run", [args.controller])
-    print_outcome(outcome)
-    return 0
+    p.set_defaults(func=campaign_main("run", lambda args: [args.controller]))
