@@ -65,7 +65,9 @@ def timed_build(src, out, compiler, flags, what, *args, **kwargs):
     n, t = len(compiler_calls), time.perf_counter()
     build_library(src, out, compiler, flags, what, *args, **kwargs)
     calls = compiler_calls[n:]
-    libraries.append({"function": what, "c_mb": os.path.getsize(src) / 1e6, "codegen_s": codegen[-1] if codegen else None,
+    lane = what.startswith("nspi_fold_")  # lane code is written by nspi_sym, not by CasADi's generator
+    libraries.append({"function": "path-integral rollout kernel (lane code)" if lane else what,
+                      "c_mb": os.path.getsize(src) / 1e6, "codegen_s": None if lane or not codegen else codegen[-1],
                       "flags": " ".join(calls[0]["flags"]), "units": len(calls), "build_s": time.perf_counter() - t,
                       "units_s": [c["s"] for c in calls] if len(calls) > 1 else None})
 
@@ -75,10 +77,6 @@ setup = build_setup("panda-reach", controller, overrides)
 t_build = time.perf_counter()
 simulate(setup.hierarchy, setup.x0, setup.dt, setup.dt, seed=0)
 t_done = time.perf_counter()
-lanes = [c for c in compiler_calls if c["source"].startswith("nspi_fold_")]
-for c in lanes:
-    libraries.append({"function": "path-integral rollout kernel (lanes)", "c_mb": c["bytes"] / 1e6, "codegen_s": None,
-                      "flags": " ".join(c["flags"]), "units": 1, "build_s": c["s"], "units_s": None})
 print(json.dumps({"import_s": t_import - t0, "build_s": t_build - t_import, "compile_and_first_step_s": t_done - t_build,
                   "total_s": t_done - t_import, "libraries": libraries}))
 """
