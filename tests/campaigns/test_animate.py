@@ -46,7 +46,7 @@ def test_a_trial_on_another_plant_is_the_trial_run_there(tmp_path, capsys):
     assert out.strip() == str(gif)
     with Image.open(gif) as im:
         assert im.format == "GIF" and im.n_frames == 5
-    code = cli.main(["animate", str(root), "--set", "samples=10"])
+    code = cli.main(["animate", str(root), "--set", "pi.samples=10"])
     assert code == 2 and "takes only plant options" in capsys.readouterr().err
 
 
