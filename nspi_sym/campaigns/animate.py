@@ -186,7 +186,7 @@ def animate_campaign(
 ) -> Path:
     """GIF of trial ``trial`` of ``controller`` (default: the campaign's first) in campaign ``root``;
     with ``plant`` options the trial is run again on that plant (:func:`trial_on_plant`)."""
-    root = Path(root)
+    root, plant = Path(root), plant_options(plant)
     spec, _ = load_campaign(root)
     setup, arrays, controller = trial_on_plant(root, spec, trial, controller, plant)
     name, title = f"{controller}-trial-{trial:05d}", f"{spec.scenario}, {controller}, trial {trial}"

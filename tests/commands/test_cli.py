@@ -114,6 +114,13 @@ def test_compare_then_animate(tmp_path, capsys):
     assert code == 2 and "holds no campaign" in err
 
 
+def test_animate_takes_the_plant_options_and_only_those(tmp_path, capsys):
+    code, _, err = nspi(capsys, "animate", str(tmp_path), "--plant", "mujoco", "--set", "plant.delay=1")
+    assert code == 2 and "holds no campaign" in err  # parsed; no campaign to run again
+    code, _, err = nspi(capsys, "animate", str(tmp_path), "--set", "T=2.0")
+    assert code == 2 and "takes only plant options" in err and "['T']" in err
+
+
 @pytest.mark.slow
 def test_demo_runs_the_available_controllers_and_names_the_skipped_ones(tmp_path, capsys, monkeypatch):
     tiny = {"T": 1.0, "pi.samples": 32, "pi.horizon": 5}
