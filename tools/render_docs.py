@@ -85,6 +85,7 @@ FORMATS = {
     "sig2": lambda v: _sig(v, 2),
     "thousands": _thousands,  # 10 000
     "mm1": lambda v: f"{1e3 * v:.1f}",  # metres as millimetres, one decimal
+    "us": lambda v: f"{1e3 * v:.0f}",  # milliseconds as whole microseconds
 }
 
 
