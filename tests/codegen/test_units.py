@@ -3,7 +3,7 @@
 * a function over the threshold is cut into pieces spread over several units, one under it is
   left as CasADi wrote it;
 * the split library computes what the single function computes and what CasADi's own
-  evaluation gives, to rounding (the compiler may fuse a multiply and an add differently);
+  evaluation gives: to rounding at -O3, bit for bit at -O1 (the flags of code that large);
 * a function large enough to be split has its own cache key;
 * compile_function builds split libraries the same way; a failing compiler is a CompileError.
 """
@@ -62,8 +62,11 @@ def test_a_long_function_is_cut_into_pieces_over_several_units(tmp_path, small_p
     assert units.split_units(source, "t_", split=10**9) == (source, [])
 
 
-def test_the_split_library_computes_what_the_single_function_computes(tmp_path, small_pieces):
-    from nspi_sym.codegen.compile import DEFAULT_FLAGS, find_compiler
+@pytest.mark.parametrize("large", [False, True], ids=["O3", "O1"])
+def test_the_split_library_computes_what_the_single_function_computes(tmp_path, small_pieces, large):
+    """To rounding at -O3 (the compiler may fuse a multiply and an add across a piece's edge
+    differently); bit for bit at -O1, the flags of the code large enough to be split."""
+    from nspi_sym.codegen.compile import DEFAULT_FLAGS, LARGE_SOURCE_FLAGS, find_compiler
 
     compiler = find_compiler()
     if compiler is None:
@@ -73,7 +76,8 @@ def test_the_split_library_computes_what_the_single_function_computes(tmp_path, 
     libs = {}
     for name, split in (("single", 10**9), ("split", 500)):
         out = tmp_path / f"{name}.so"
-        units.build_library(type(tmp_path)(src), out, compiler, DEFAULT_FLAGS, fn.name(), split=split)
+        flags = LARGE_SOURCE_FLAGS if large else DEFAULT_FLAGS
+        units.build_library(type(tmp_path)(src), out, compiler, flags, fn.name(), split=split)
         libs[name] = ca.external(fn.name(), str(out))
     assert len(list(tmp_path.glob("long_fn_u*.c"))) >= 3  # the split build did use several units
     rng = np.random.default_rng(3)
@@ -81,6 +85,8 @@ def test_the_split_library_computes_what_the_single_function_computes(tmp_path, 
         x, p = rng.standard_normal(6), rng.uniform(-1, 1, 2)
         single, split, interpreted = libs["single"](x, p), libs["split"](x, p), fn(x, p)
         for a, b, c in zip(single, split, interpreted):
+            if large:
+                assert np.array_equal(np.asarray(a), np.asarray(b))
             np.testing.assert_allclose(np.asarray(b), np.asarray(a), rtol=1e-13, atol=1e-15)
             np.testing.assert_allclose(np.asarray(b), np.asarray(c), rtol=1e-12, atol=1e-14)
 
