@@ -74,7 +74,10 @@ class PathIntegralPolicy(Policy):
             "horizon": [],
         }
         v_k = hierarchy.v[self.level.external_slice]
-        G_tilde = ca.mtimes([system.G, self.level.N, ca.jacobian(self.level.u, v_k)])  # G N_k ∂u_k/∂v_k
+        if getattr(hierarchy, "composition", "projected") == "projected":
+            G_tilde = ca.mtimes([system.G, self.level.N, ca.jacobian(self.level.u, v_k)])  # G N_k ∂u_k/∂v_k
+        else:  # compensated: the levels below react to v_k too, G̃ = G ∂u/∂v_k
+            G_tilde = ca.mtimes(system.G, ca.jacobian(hierarchy.u, v_k))
         self.G2 = G_tilde[system.actuated_rows(), :]
 
     def _compile(self, step: ca.Function, final: ca.Function) -> None:

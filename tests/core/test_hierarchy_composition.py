@@ -79,3 +79,27 @@ def test_an_unknown_composition_is_named():
     h = two_agents()
     with pytest.raises(ConfigError, match=r"composition='summed' must be one of \['projected', 'compensated'\]"):
         ns.Hierarchy(h.system, [(e.task, e.controller) for e in h.levels], composition="summed")
+
+
+def test_a_path_integral_level_of_a_compensated_hierarchy_samples_through_the_levels_below():
+    """G̃ = G ∂u/∂v_k, the map of the level's input to ẋ with the levels below reacting; with the
+    paper's composition it is G N_k ∂u_k/∂v_k."""
+    import casadi as ca
+
+    from nspi_sym.controllers.pi_sampler import PathIntegralPolicy
+
+    h = two_agents()
+    cost = ca.sumsqr(h.levels[1].error)
+    x = one_agent_active(1)[0]
+    for composition in ("projected", "compensated"):
+        pi = ns.PathIntegral(samples=8, noise_variance=0.1, alpha=1.0, running_cost=cost, horizon=3)
+        levels = [(e.task, pi if e.task.name == "centroid" else e.controller) for e in h.levels]
+        hc = ns.Hierarchy(h.system, levels, projector="augmented", composition=composition)
+        policy = PathIntegralPolicy.symbolic(pi, hc, 1)
+        G2 = ca.Function("G2", hc.inputs, [policy.G2])
+        v_k = hc.v[hc.levels[1].external_slice]
+        exact = ca.Function(
+            "G", hc.inputs, [ca.mtimes(hc.system.G, ca.jacobian(hc.u, v_k))[hc.system.actuated_rows(), :]]
+        )
+        args = (x, np.zeros(hc.n_mem), np.zeros(hc.n_v), hc.parameter_vector())
+        np.testing.assert_allclose(np.asarray(G2(*args)), np.asarray(exact(*args)), rtol=0, atol=1e-12)
