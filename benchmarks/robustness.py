@@ -51,6 +51,10 @@ RUNS = {
     "sweep-two-agents-delay-compensated": sweep(
         "two-agents", [*REALTIME, *COMPENSATED], "plant.delay", "0,1,2,3", "pd,pi,mppi"
     ),
+    # the sweep-panda-delay plant and preset with compensation (its delay 0 is sweep-panda-delay's)
+    "sweep-panda-delay-design-compensated": sweep(
+        "panda-reach", [*MUJOCO_DESIGN, *COMPENSATED], "plant.delay", "1,2,3"
+    ),
     # delay 0 with compensation is the menagerie preset itself: panda-reach-mujoco-menagerie
     "sweep-panda-delay-compensated": sweep(
         "panda-reach", ["--preset", "menagerie", *COMPENSATED], "plant.delay", "1,2,3"
