@@ -1,7 +1,7 @@
 """One path-integral control step of the single-agent hierarchy (M = 10⁴, H = 100).
 
 Compares, on one machine in one run, timed in interleaved rounds (each round times every
-configuration once, in alternating order, so that a slow spell of the shared machine hits all):
+configuration in turn, in alternating order, so that a slow spell of the shared machine hits all):
   * the compiled sampler (nspi_sym.controllers.path_integral): noise, rollouts, weights, input,
     with NumPy's noise (the default), Philox4x64 or Philox4x32 noise drawn in the kernel
     (``Sampler(rng="philox4x32")``: the fastest float64 configuration), float32 rollouts;
@@ -12,6 +12,7 @@ configuration once, in alternating order, so that a slow spell of the shared mac
     and input against NumPy's (it fails loudly otherwise); skipped without numba;
   * a direct CasADi ``map`` of the closed-loop step fed NumPy arrays (the conversion path).
 Writes benchmarks/results/pi_step.json. Usage: python benchmarks/bench_pi_step.py [--repeat R]
+(R rounds; each configuration runs one untimed and three timed calls back to back per round)
 """
 
 from __future__ import annotations
@@ -126,22 +127,29 @@ def vector_peak(threads: int, lanes: int = 8, ports: int = 2) -> dict:
     }
 
 
-def timings_rounds(calls: dict, rounds: int) -> tuple[dict, dict]:
+def timings_rounds(calls: dict, rounds: int, burst: int = 3) -> tuple[dict, dict]:
     """Wall times and CPU times (ms; the process's, all threads) of every call in ``calls`` over
-    ``rounds`` rounds, each round calling every one once, in reversed order every other round;
-    one untimed warm-up call each first. On a machine shared with other work the CPU time is the
-    steadier measure of a call's own work; on an idle one, wall ≈ CPU time / threads."""
-    for fn in calls.values():
-        fn()
+    ``rounds`` rounds. Each round runs every call in turn, in reversed order every other round, as a
+    burst: one untimed call, then ``burst`` timed ones, back to back as a control loop calls its
+    step (caches warm), while a slow spell of the shared machine still hits every call. On a machine
+    shared with other work the CPU time is the steadier measure of a call's own work; on an idle
+    one, wall ≈ CPU time / threads."""
     wall, cpu = {label: [] for label in calls}, {label: [] for label in calls}
     order = list(calls)
     for r in range(rounds):
         for label in order if r % 2 == 0 else order[::-1]:
-            c0, t0 = time.process_time(), time.perf_counter()
             calls[label]()
-            wall[label].append((time.perf_counter() - t0) * 1e3)
-            cpu[label].append((time.process_time() - c0) * 1e3)
+            for _ in range(burst):
+                c0, t0 = time.process_time(), time.perf_counter()
+                calls[label]()
+                wall[label].append((time.perf_counter() - t0) * 1e3)
+                cpu[label].append((time.process_time() - c0) * 1e3)
     return wall, cpu
+
+
+def timed_rollouts(policy, rounds: int, burst: int = 3) -> np.ndarray:
+    """The rollout times (ms) the policy recorded in the timed calls of :func:`timings_rounds`."""
+    return np.array(policy.stats["rollout_ms"][-rounds * (burst + 1) :]).reshape(rounds, burst + 1)[:, 1:].ravel()
 
 
 def _median_ms(fn, repeat):
@@ -153,7 +161,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--samples", type=int, default=10_000)
     ap.add_argument("--horizon", type=int, default=100)
-    ap.add_argument("--repeat", type=int, default=15)
+    ap.add_argument("--repeat", type=int, default=7, help="interleaved rounds (3 timed calls each)")
     args = ap.parse_args()
     M, H = args.samples, args.horizon
     overrides = {"pi.samples": M, "pi.horizon": H}
@@ -239,10 +247,8 @@ def main() -> None:
             "cpu_ms_median": float(np.median(cpu_times[label])),
             # the step's parts: the threads' rollouts (noise included) and the serial rest
             # (weights, input, projector; Python between the calls)
-            "rollout_ms_median": float(np.median(policies[label].stats["rollout_ms"][-args.repeat :])),
-            "serial_ms_median": float(
-                np.median(np.array(times[label]) - np.array(policies[label].stats["rollout_ms"][-args.repeat :]))
-            ),
+            "rollout_ms_median": float(np.median(timed_rollouts(policies[label], args.repeat))),
+            "serial_ms_median": float(np.median(np.array(times[label]) - timed_rollouts(policies[label], args.repeat))),
             "threads": policies[label].threads,
             "rng": rng_name,
             "precision": precision,

@@ -34,11 +34,18 @@ def test_vector_peak_scales_with_threads_lanes_and_ports():
     assert two["lane_ops_per_s"] == 2 * one["mhz"] * 1e6 * 16
 
 
-def test_rounds_time_every_call_once_a_round_in_alternating_order():
+def test_rounds_time_bursts_of_every_call_in_alternating_order():
     seen = []
-    calls = {name: (lambda name=name: seen.append(name)) for name in "abc"}
-    wall, cpu = bench.timings_rounds(calls, 3)
-    assert seen == list("abc") + list("abc") + list("cba") + list("abc")  # warm-up, then rounds
+    calls = {name: (lambda name=name: seen.append(name)) for name in "ab"}
+    wall, cpu = bench.timings_rounds(calls, 3, burst=2)
+    assert "".join(seen) == "aaabbb" + "bbbaaa" + "aaabbb"  # one untimed and two timed calls each
     for times in (wall, cpu):
-        assert {k: len(v) for k, v in times.items()} == {"a": 3, "b": 3, "c": 3}
+        assert {k: len(v) for k, v in times.items()} == {"a": 6, "b": 6}
         assert all(t >= 0 for v in times.values() for t in v)
+
+
+def test_the_timed_calls_rollout_times_are_picked_out():
+    class Policy:
+        stats = {"rollout_ms": [99.0, 0.0, 1.0, 2.0, 3.0, 10.0, 11.0, 12.0, 13.0]}  # a call before, 2 rounds
+
+    assert bench.timed_rollouts(Policy(), 2).tolist() == [1.0, 2.0, 3.0, 11.0, 12.0, 13.0]
