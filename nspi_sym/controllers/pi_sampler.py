@@ -244,6 +244,23 @@ class PathIntegralPolicy(Policy):
         for key in self.stats:
             self.stats[key] = []
         self._smooth = ctrl.smoothing.start() if ctrl.smoothing is not None else None
+        self._sized_for = self._sizes()
+
+    SIZES = ("samples", "block", "horizon", "threads", "importance_sampling", "keep_noise")
+
+    def _sizes(self) -> dict:
+        """The controller's options the buffers of :meth:`reset` were sized for."""
+        return {name: getattr(self.ctrl, name) for name in self.SIZES}
+
+    def _check_sizes(self) -> None:
+        sized = getattr(self, "_sized_for", None) or {}
+        changed = {k: (old, getattr(self.ctrl, k)) for k, old in sized.items() if getattr(self.ctrl, k) != old}
+        if changed:
+            said = ", ".join(f"{k} from {old!r} to {new!r}" for k, (old, new) in changed.items())
+            raise ConfigError(
+                f"the PathIntegral's {said} after its sampler was reset: its buffers are sized for the old values; "
+                f"reset it again (Controller.reset, or simulate) before the next step"
+            )
 
     def close(self) -> None:
         """Stop the sampler's worker threads (a later reset() starts them again)."""
@@ -260,6 +277,7 @@ class PathIntegralPolicy(Policy):
         return n.transpose(0, 3, 1, 2).reshape(-1, n.shape[1], self.nu)[: self.ctrl.samples]
 
     def command(self, step: int, t: float, x, mem, v=None) -> np.ndarray:
+        self._check_sizes()
         ctrl = self.ctrl
         H = (self.n_total - step) if ctrl.horizon is None else ctrl.horizon
         if H < 1:

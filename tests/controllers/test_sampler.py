@@ -5,6 +5,7 @@ from __future__ import annotations
 import warnings
 
 import casadi as ca
+import numpy as np
 import pytest
 
 import nspi_sym as ns
@@ -72,3 +73,27 @@ def test_three_names_for_the_three_quantities():
     assert old.noise_variance == pytest.approx(0.25) and old.lam == pytest.approx(0.5)
     given_lam = PathIntegral(samples=10, noise_variance=0.25, lam=0.5, running_cost=COST)
     assert given_lam.alpha == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize(("option", "value"), [("block", 7), ("samples", 640), ("horizon", 25), ("keep_noise", True)])
+def test_changing_a_sized_option_after_reset_is_refused_not_a_crash(option, value):
+    """The sampler's buffers are sized at reset for M, B, H, the threads and the kept noise; a
+    step after one of them changed is a ConfigError naming it (it read past the buffers before)."""
+    from nspi_sym import scenarios
+    from nspi_sym.errors import ConfigError
+
+    setup = scenarios.get("single-agent").build("pi", {"pi.samples": 64, "pi.horizon": 10, "T": 0.2})
+    ctrl = ns.Controller(setup.hierarchy, dt=setup.dt, seed=0)
+    ctrl.reset(setup.x0, T=setup.T)
+    ctrl.step(0.0, setup.x0)
+    level = setup.hierarchy.level("goal").controller
+    old = getattr(level, option)
+    setattr(level, option, value)
+    try:
+        with pytest.raises(ConfigError, match=f"PathIntegral's {option} from {old!r} to {value!r} after its sampler"):
+            ctrl.step(setup.dt, setup.x0)
+        ctrl.reset(setup.x0, T=setup.T)  # sized anew: it steps
+        assert np.all(np.isfinite(ctrl.step(0.0, setup.x0)))
+    finally:
+        setattr(level, option, old)
+        ctrl.close()
