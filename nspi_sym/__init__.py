@@ -34,7 +34,7 @@ from .errors import (
 )
 from .hierarchy import Hierarchy, Level
 from .params import Parameter, ParameterSet, parameter
-from .plant import DesignPlant, Plant
+from .plant import DesignPlant, Disturbed, Plant, Predicted
 from .simulate import SimulationResult, simulate
 from .system import Agent, ControlAffineSystem, compose
 from .task import Task, stack
@@ -52,6 +52,7 @@ __all__ = [
     "Controller",
     "DerivationError",
     "DesignPlant",
+    "Disturbed",
     "Hierarchy",
     "ILQR",
     "Level",
@@ -61,6 +62,7 @@ __all__ = [
     "PD",
     "Parameter",
     "Plant",
+    "Predicted",
     "PathIntegral",
     "Sampler",
     "ParameterSet",

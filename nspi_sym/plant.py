@@ -112,7 +112,7 @@ class DesignPlant:
 
     ``method`` is ``"euler"`` (the paper's) or ``"rk4"``, with u held over the step, in
     ``substeps`` equal integration steps per ``step(u, dt)``. The state
-    it returns is exact (no noise, no delay); wrap it in :class:`nspi_sym.plants.Disturbed` for
+    it returns is exact (no noise, no delay); wrap it in :class:`Disturbed` for
     measurement noise, delay and saturation. A system with parameters (``system.params``, e.g. the
     anchors of contact-consistent dynamics) steps with them fixed: their defaults, with ``params``
     (name -> value) overriding.

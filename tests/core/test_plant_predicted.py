@@ -93,3 +93,7 @@ def test_bad_predictor_use_is_named(unicycle):
         plant.step([0.0, 0.0], 0.2)
     with pytest.raises(ModelError, match=r"u has 3 entries"):
         plant.step([0.0, 0.0, 0.0], 0.1)
+
+
+def test_the_plant_wrappers_are_in_the_package_namespace():
+    assert ns.Predicted is Predicted and ns.Disturbed is Disturbed
