@@ -13,7 +13,7 @@ Imports only the core (:mod:`nspi_sym.system`, :mod:`nspi_sym.task`, :mod:`nspi_
 from .activation import hard_activation, smooth_activation
 from .arm import end_effector_position, joint_centering, link_point_obstacle
 from .collision import collision_distance
-from .contacts import contact_frames, support_center
+from .contacts import contact_frames, support_center, support_polygon
 from .frames import frame_orientation, frame_position, relative_position
 from .heading import heading
 from .joint_space import joint_limits, posture
@@ -45,4 +45,5 @@ __all__ = [
     "relative_position",
     "smooth_activation",
     "support_center",
+    "support_polygon",
 ]

@@ -1,4 +1,5 @@
-"""Tasks on contact frames: hold the contact frames, put the centre of mass over the feet.
+"""Tasks on contact frames: hold the contact frames, put the centre of mass over the feet, keep it
+inside their support polygon.
 
 For systems built by :meth:`nspi_sym.robots.Robot.system` or by
 :class:`nspi_sym.robots.contact.ContactDynamics` (whose ``system`` already holds its contacts:
@@ -16,10 +17,10 @@ import numpy as np
 from nspi_sym.checks import vector
 from nspi_sym.errors import ModelError
 from nspi_sym.params import ParameterSet, parameter
-from nspi_sym.robots.contact import contact_list
+from nspi_sym.robots.contact import contact_list, convex_hull
 from nspi_sym.task import Task, stack
 
-from ._robot import robot_of
+from ._robot import approach_test, robot_activation, robot_of
 from .frames import frame_orientation, frame_position
 
 
@@ -77,3 +78,54 @@ def support_center(system, feet=None, target=(0.0, 0.0), name: str = "support_ce
     if g.size != 2:
         raise ModelError(f"support_center: target={target!r} must be 2 numbers (m), the CoM's x, y from the feet")
     return Task(name=name, h=h, target=g.symbol, params=ParameterSet([g]))
+
+
+def support_polygon(
+    system,
+    feet=None,
+    margin: float = 0.03,
+    q0=None,
+    activation: str = "hard",
+    sharpness: float = 200.0,
+    approach: str | None = "velocity",
+    name: str = "support_polygon",
+) -> Task:
+    """Set-based balance task: the ground projection c of the centre of mass kept ``margin`` (m)
+    inside the support polygon of the ``feet`` frames. One row per edge (p_i, p_j) of the polygon,
+
+        σ_ij = (p_j − p_i) × (c − p_i) / ‖p_j − p_i‖   (m, the signed distance of c to the edge's
+        line, positive inside; the feet's ground positions p at the current state),
+
+    desired ``margin``, each active while σ_ij < margin and (with the rates as states) c moves
+    toward that edge, σ̇ < 0 (``approach="velocity"``; None: no approach test). Inside the polygon
+    the smallest row is :func:`~nspi_sym.robots.contact.support_polygon_margin`. The edges are
+    those of the feet's convex hull, counter-clockwise, at ``q0`` (default: the neutral
+    configuration): a foot inside the hull there has no edge. Parameter ``{name}.margin``.
+    """
+    robot = robot_of(system)
+    approach = approach_test(approach, "support_polygon")
+    if feet is None or isinstance(feet, str) or len(feet) < 3:
+        raise ModelError(
+            f"support_polygon: feet={feet!r} must be at least three frame names of {robot.name!r}: a polygon "
+            f"needs three corners (for two feet or one, use support_center)"
+        )
+    items = contact_list(robot, list(feet), who="support_polygon")
+    ground = [robot.frame_position(c.frame)[0:2] for c in items]
+    at_q0 = np.array([v.ravel() for v in _at(robot, q0, ground)])
+    hull = convex_hull(at_q0)
+    if len(hull) < 3:
+        raise ModelError(
+            f"support_polygon: the feet {[c.frame for c in items]} are on one line at q0 (ground positions "
+            f"{at_q0.round(4).tolist()}): they span no polygon; give q0 where they do"
+        )
+    order = [int(np.argmin(np.linalg.norm(at_q0 - corner, axis=1))) for corner in hull]
+    c = robot.center_of_mass()[0:2]
+    rows = []
+    for a, b in zip(order, order[1:] + order[:1]):
+        edge, off = ground[b] - ground[a], c - ground[a]
+        rows.append((edge[0] * off[1] - edge[1] * off[0]) / ca.norm_2(edge))
+    h = ca.vertcat(*rows)
+    m = parameter(f"{name}.margin", margin)
+    target = m.symbol * ca.SX.ones(len(rows), 1)
+    act = robot_activation(system, activation, h, target, approach, sharpness)
+    return Task(name=name, h=h, target=target, params=ParameterSet([m]), activation=act, smooth=activation == "smooth")

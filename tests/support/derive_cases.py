@@ -147,6 +147,9 @@ def _obstacle(model, degree, **kw):
     return Case(tasks.obstacle_distance, model, degree, kwargs={"centre": OBST["centre"], **kw}, min_h=OBST["min_h"])
 
 
+# configurations where the three-link robot's frames span a triangle on the ground (fixed base, floating base)
+SPREAD = {False: [0.4, 0.3, 0.02], True: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.4, 0.3, 0.02]}
+
 CASES: list[Case] = [
     # distance to a circular obstacle, σ_i = ‖p⁽ⁱ⁾ − c‖ (one row per agent)
     _obstacle("unicycle", 2),
@@ -257,6 +260,13 @@ CASES: list[Case] = [
         for case in (
             Case(tasks.contact_frames, model, r, kwargs={"contacts": ["tip", ("tool", "flat")]}),
             Case(tasks.support_center, model, r, kwargs={"feet": ["upper", "tool", "tip"], "target": (0.05, -0.1)}),
+            # the CoM's signed distances to the edges of the three frames' triangle (spread at q0)
+            Case(
+                tasks.support_polygon,
+                model,
+                r,
+                kwargs={"feet": ["upper", "tool", "tip"], "q0": SPREAD[model.startswith("floating")]},
+            ),
         )
     ),
 ]

@@ -96,3 +96,63 @@ def test_contact_tasks_name_bad_arguments(arm):
         tasks.support_center(arm, feet=["tip"], target=(1.0,))
     with pytest.raises(ModelError, match=r"not a robot model"):
         tasks.support_center(ns.models.unicycle(), feet=["tip"])
+
+
+@needs_erd
+def test_support_polygon_rows_are_the_signed_edge_distances_and_their_minimum_the_margin():
+    """Solo12 on its four feet: the rows are brute-force NumPy signed distances of the CoM's ground
+    projection to the edges of the feet's quadrilateral, taken counter-clockwise (by angle about
+    its centre) as at q0; inside, the smallest is support_polygon_margin."""
+    from nspi_sym.robots.contact import support_polygon_margin
+
+    dyn = built(SOLO, SOLO_FEET)
+    s, robot = dyn.system, dyn.robot
+    task = tasks.support_polygon(s, SOLO_FEET, margin=0.04, q0=dyn.q0)
+    assert task.dim == 4 and task.params.vector().tolist() == [0.04]
+    f = ca.Function("f", [s.x], [task.h, robot.center_of_mass()] + [robot.frame_position(k) for k in SOLO_FEET])
+    start = np.array([np.asarray(o, float).ravel()[:2] for o in f(np.concatenate([dyn.q0, np.zeros(robot.nv)]))[2:]])
+    centre = start.mean(axis=0)
+    order = np.argsort(np.arctan2(*(start - centre).T[::-1]))  # counter-clockwise at q0
+    rng = np.random.default_rng(4)
+    inside = 0
+    for _ in range(20):
+        q, v, _ = random_state(robot, rng)
+        q[3:7], q[7:] = dyn.q0[3:7], dyn.q0[7:] + rng.uniform(-0.3, 0.3, robot.n_joints)  # upright, near the stance
+        h, com, *p = (np.asarray(o, float).ravel() for o in f(np.concatenate([q, v])))
+        pts, c = np.array([pi[:2] for pi in p])[order], com[:2]
+        edges = [(k, (k + 1) % 4) for k in range(4)]
+        signed = [
+            ((pts[j] - pts[i])[0] * (c - pts[i])[1] - (pts[j] - pts[i])[1] * (c - pts[i])[0])
+            / np.linalg.norm(pts[j] - pts[i])
+            for i, j in edges
+        ]
+        np.testing.assert_allclose(np.sort(h), np.sort(signed), rtol=0, atol=1e-12)
+        if np.all(h > 0):
+            inside += 1
+            assert h.min() == pytest.approx(support_polygon_margin(pts, c), abs=1e-12)
+    assert inside >= 3
+
+
+@needs_erd
+def test_support_polygon_rows_act_near_their_edge_and_when_approaching():
+    feet = ["FL_FOOT", "FR_FOOT", "HL_FOOT", "HR_FOOT"]
+    dyn = built(SOLO, feet)
+    s = dyn.system
+    loose = tasks.support_polygon(s, feet, margin=10.0, approach=None)  # every row inside a 10 m margin
+    tight = tasks.support_polygon(s, feet, margin=1e-6, approach=None)  # no row that close at the start
+    x0 = np.concatenate([dyn.q0, np.zeros(dyn.robot.nv)])
+    a = ca.Function("a", [s.x, loose.params.symbol, tight.params.symbol], [loose.activation, tight.activation])
+    on, off = (np.asarray(o, float).ravel() for o in a(x0, loose.params.vector(), tight.params.vector()))
+    assert loose.dim == 4 and np.all(on == 1.0) and np.all(off == 0.0)
+    approaching = tasks.support_polygon(s, feet, margin=10.0)  # at rest nothing approaches an edge
+    act = ca.Function("b", [s.x, approaching.params.symbol], [approaching.activation])(x0, approaching.params.vector())
+    assert np.all(np.asarray(act) == 0.0)
+
+
+def test_support_polygon_needs_three_feet_that_span_a_polygon(arm):
+    with pytest.raises(
+        ModelError, match=r"support_polygon: feet=\['upper', 'tip'\] must be at least three frame names"
+    ):
+        tasks.support_polygon(arm, feet=["upper", "tip"])
+    with pytest.raises(ModelError, match=r"support_polygon: approach='heading' must be 'velocity'"):
+        tasks.support_polygon(arm, feet=["upper", "tool", "tip"], approach="heading")
