@@ -12,7 +12,7 @@ levels, PD on each, ``composition="compensated"`` with the augmented projector:
 
 Measured: the symbolic build (s), the compile of the hierarchy's control function from an empty
 cache (s), the compiled control step at the standing state (median and p95 over ``--repeat``
-calls, µs, one thread), and the hierarchy's instruction count. The issue's target for a PD-only
+calls, µs, one thread), and the hierarchy's instruction count. The target for a PD-only
 whole-body step is 1 ms, the figure OpenSoT publishes for a 35-DoF humanoid with four levels.
 Writes benchmarks/results/wholebody_step.json.
 
