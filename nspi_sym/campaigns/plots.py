@@ -325,6 +325,8 @@ def figure_set(
     goal_level = first.get("goal_level") or "goal"
     if robot_plots.is_3d(setup):
         out = robot_plots.figure_set(setup, trials, directory, scenario)
+        if getattr(setup, "figures", None) is not None:  # the scenario's own (e.g. a legged robot's)
+            out += list(setup.figures(setup, trials, directory))
     else:
         figure = paths(setup, trials, directory / "paths.png", title=scenario)
         out = [("paths", figure, "Paths of all trials with the obstacle(s) and the goal.")]

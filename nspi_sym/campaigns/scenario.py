@@ -131,8 +131,16 @@ class Setup:
     # 3-D scenes (robots): axis-aligned boxes (centre, half-extents), m, drawn with the paths.
     boxes: list[tuple[tuple[float, float, float], tuple[float, float, float]]] = field(default_factory=list)
     # Named casadi.Functions x -> vector of signed margins (negative = violated, e.g. distance to
-    # a joint limit); each becomes the trial metrics min_<name> and <name>_violated.
+    # a joint limit); each becomes the trial metrics min_<name> and <name>_violated. A Function of
+    # (x, u) (two inputs, e.g. a contact force's friction-cone margin) is evaluated at each control
+    # step's state and input.
     margins: dict = field(default_factory=dict)
+    # Named casadi.Functions of x or of (x, u) -> vector, stored per trial as signal_<name> (one row
+    # per state, or per control step for (x, u)), for figures (e.g. contact forces, the CoM)
+    signals: dict = field(default_factory=dict)
+    # Optional callable (setup, trials by controller, directory) -> [(name, png path, caption)]:
+    # figures of the scenario's own kind, added to the report's
+    figures: object = None
     # (lower, upper, names) of the robot's joint positions, for the joint-limit figure
     joint_limits: tuple | None = None
     # plants a trial may run on besides the design model: name -> factory(setup) -> Plant

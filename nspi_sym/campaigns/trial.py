@@ -85,6 +85,18 @@ def simulate_setup(setup, controller: str, seed: int):
             plant.close()
 
 
+def evaluate_along(fn, x, u) -> np.ndarray:
+    """A casadi.Function of x (one row per state of ``x``) or of (x, u) (one row per control step:
+    x_k, u_k for k < len(u)) along a trajectory, as a (rows × outputs) float array."""
+    x, u = np.atleast_2d(np.asarray(x, dtype=float)), np.atleast_2d(np.asarray(u, dtype=float))
+    if fn.n_in() == 1:
+        return np.asarray(fn.map(len(x))(x.T), dtype=float).T
+    if fn.n_in() == 2:
+        n = min(len(u), len(x))
+        return np.asarray(fn.map(n)(x[:n].T, u[:n].T), dtype=float).T
+    raise ConfigError(f"Function {fn.name()!r} has {fn.n_in()} inputs; a margin or signal takes x or (x, u)")
+
+
 def trial_arrays(setup, result) -> dict[str, np.ndarray]:
     """The arrays stored for one trial: the trajectory plus what its metrics need."""
     out = {}
@@ -105,7 +117,9 @@ def trial_arrays(setup, result) -> dict[str, np.ndarray]:
         if f"stats_{key}" in out:
             out[key.replace(".", "_")] = np.asarray(out[f"stats_{key}"], dtype=float)
     for name, fn in getattr(setup, "margins", {}).items():  # signed margins of Setup.margins, per state
-        out[f"margin_{name}"] = np.asarray(fn.map(len(result.x))(np.asarray(result.x).T), dtype=float).T
+        out[f"margin_{name}"] = evaluate_along(fn, result.x, result.u)
+    for name, fn in getattr(setup, "signals", {}).items():  # what the scenario's figures draw
+        out[f"signal_{name}"] = evaluate_along(fn, result.x, result.u)
     desired = (getattr(setup, "values", None) or {}).get("spacing")
     if setup.spacing_pairs and isinstance(desired, (int, float)) and not isinstance(desired, bool):
         x_final = np.asarray(result.x)[-1]
