@@ -1,0 +1,461 @@
+"""What legged scenarios share: stance metrics, contact forces, a floor plant, figures.
+
+A legged scenario holds some feet on the ground with
+:class:`~nspi_sym.robots.contact.ContactDynamics` (x = (q, v) of a floating-base robot, u = the
+joint torques) and builds its :class:`~nspi_sym.campaigns.scenario.Setup` with the fields this
+module makes::
+
+    from nspi_sym.campaigns import legged
+
+    dyn = ContactDynamics(robot, stance, q0=q0, baumgarte=(400.0, 40.0))
+    limits = legged.StanceLimits(min_base_height=0.15, max_base_tilt=0.35, max_foot_slip=0.01)
+    setup = Setup(
+        hierarchy=..., x0=..., ...,
+        chain=legged.chain_function(dyn.system, legs, last=swing_leg),   # the robot drawn
+        **legged.setup_fields(dyn, limits, mu=1.0),                       # margins, signals, figures
+    )
+    plants = {"mujoco": lambda setup: legged.floor_plant(dyn.system, urdf, feet_spheres, ...)}
+
+What each part is:
+
+* **Stance margins** (:func:`stance_margins`, casadi Functions of x for ``Setup.margins``; each
+  becomes the trial metrics ``min_<name>`` and ``<name>_violated``, and a violation fails the
+  trial): ``base_height`` = z_base − h_min (m), ``base_tilt`` = θ_max − θ (rad, θ the angle
+  between the base's z axis and the world's, θ = arccos(1 − 2(ξ_x² + ξ_y²)/‖ξ‖²) for the
+  quaternion ξ = (x, y, z, w)), ``foot_slip`` = s_max − ‖p_xy(q) − p_xy(q₀)‖ per stance foot
+  (m, the foot frame's horizontal distance from its start).
+* **Contact-force margins** (:func:`force_margins`, Functions of (x, u), evaluated at each
+  control step's state and input): ``friction_cone`` = μ f_n − ‖f_t‖ (N, per contact, the model's
+  λ(x, u) of :meth:`ContactDynamics.forces_at` for a horizontal ground: f_n = f_z, f_t = (f_x,
+  f_y)) and ``normal_force`` = f_n (N: a contact that pulls the ground has f_n < 0). Both fail the
+  trial when negative.
+* **Signals** (:func:`signals`, ``Setup.signals``, stored per trial as ``signal_<name>``):
+  ``contact_forces`` (the model's λ, N, per control step), ``com`` (the CoM, m, per state),
+  ``feet`` (the stance feet's positions, m, per state).
+* **Floor plant** (:func:`floor_plant`): the robot's URDF in MuJoCo on a free joint over a floor
+  (sliding friction μ), collision spheres at the feet (and wherever asked), the elliptic friction
+  cone with ``impratio`` 10 (MuJoCo's setting against the soft contacts' creep), boxes as
+  obstacles. It is a :class:`GroundForces` plant: every control step records MuJoCo's measured
+  ground-contact force on each foot (``info["foot_forces"]``, N, world axes, 3 per foot, at the
+  step's last physics step) and its cone margin (``info["foot_friction_margin"]``, N), stored by a
+  trial as ``stats_plant.foot_forces`` and ``stats_plant.foot_friction_margin``.
+* **Figures** (:func:`figure_function`, ``Setup.figures``): a top view (the stance feet's support
+  polygon, the CoM's ground path of every trial, the last chain point's path, the obstacles'
+  footprints) and the contact forces over time (each stance foot's normal force, the model's and,
+  on MuJoCo, the measured one; the friction-cone margin). The robot itself is drawn by the 3-D
+  figures and animations from ``Setup.chain``: :func:`chain_function` is one polyline through
+  every leg (out along a leg and back to its hip, hip to hip along the body), the swing leg last
+  so that its foot is the path the 3-D figures trace.
+
+Contacts are points on a horizontal ground (normal: world z). A flat contact's force rows are
+checked the same way; its moments (the centre of pressure inside the sole) are not.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from ..checks import non_negative, positive
+from ..errors import ConfigError, ModelError
+from .figures import COLORS, new_figure, save_png
+
+SIGNAL_FORCES, SIGNAL_COM, SIGNAL_FEET = "contact_forces", "com", "feet"
+STANCE_METRICS = ("base_height", "base_tilt", "foot_slip")
+FORCE_METRICS = ("friction_cone", "normal_force")
+ELLIPTIC_IMPRATIO = 10.0  # MuJoCo's documented setting against the soft contacts' creep
+
+
+@dataclass(frozen=True)
+class StanceLimits:
+    """Bounds of a standing robot: the base above ``min_base_height`` (m, world z), tilted at most
+    ``max_base_tilt`` (rad), each stance foot within ``max_foot_slip`` (m) of its start."""
+
+    min_base_height: float
+    max_base_tilt: float
+    max_foot_slip: float = 0.01
+
+    def __post_init__(self):
+        for name in ("min_base_height", "max_base_tilt", "max_foot_slip"):
+            value = getattr(self, name)
+            if not isinstance(value, int | float) or not np.isfinite(value):
+                raise ConfigError(f"StanceLimits.{name}={value!r} must be a finite number")
+        positive(self.max_base_tilt, "max_base_tilt", hint=" (rad)")
+        positive(self.max_foot_slip, "max_foot_slip", hint=" (m)")
+
+
+def _robot(system):
+    robot = getattr(system, "robot", None)
+    if robot is None or not getattr(robot, "floating_base", False):
+        raise ModelError(
+            f"legged: system {getattr(system, 'name', system)!r} is not a floating-base robot's; build it with "
+            f"ContactDynamics(Robot.from_urdf(path, floating_base=True), feet).system"
+        )
+    return robot
+
+
+def _frames(robot, frames, who: str) -> list[str]:
+    if isinstance(frames, str) or not frames:
+        raise ConfigError(f"{who}: {frames!r} must be a non-empty list of frame names of {robot.name!r}")
+    missing = [f for f in frames if f not in robot.links]
+    if missing:
+        raise ModelError(f"{who}: {robot.name!r} has no frame(s) {missing}; its frames are {robot.links}")
+    return list(frames)
+
+
+def tilt_angle(xi):
+    """The angle (rad) between the base's z axis and the world's, from the quaternion ξ = (x, y, z, w)
+    (SX or a NumPy 4-vector, any norm > 0): arccos(1 − 2(x² + y²)/‖ξ‖²)."""
+    if isinstance(xi, ca.SX | ca.MX):
+        c = 1 - 2 * (xi[0] ** 2 + xi[1] ** 2) / ca.sumsqr(xi)
+        return ca.acos(ca.fmin(1, ca.fmax(-1, c)))
+    xi = np.asarray(xi, dtype=float)
+    c = 1 - 2 * (xi[..., 0] ** 2 + xi[..., 1] ** 2) / np.sum(xi * xi, axis=-1)
+    return np.arccos(np.clip(c, -1.0, 1.0))
+
+
+def stance_margins(system, feet, q0, limits: StanceLimits) -> dict[str, ca.Function]:
+    """``Setup.margins`` of a standing robot (module docstring): ``base_height`` (m), ``base_tilt``
+    (rad) and ``foot_slip`` (m, one per frame of ``feet``, from its position at ``q0``)."""
+    robot = _robot(system)
+    feet = _frames(robot, feet, "stance_margins")
+    q0 = np.asarray(q0, dtype=float).ravel()
+    if q0.size != robot.nq:
+        raise ConfigError(
+            f"stance_margins: q0 has {q0.size} values; give the robot's {robot.nq} ({robot.coordinate_names})"
+        )
+    x, q = system.x, robot.q
+    start = np.asarray(
+        ca.Function("feet0", [q], [ca.horzcat(*(robot.frame_position(f)[0:2] for f in feet))])(q0), dtype=float
+    )
+    slip = ca.vertcat(*(ca.norm_2(robot.frame_position(f)[0:2] - start[:, k]) for k, f in enumerate(feet)))
+    return {
+        "base_height": ca.Function("base_height", [x], [q[2] - limits.min_base_height], ["x"], ["margin"]),
+        "base_tilt": ca.Function("base_tilt", [x], [limits.max_base_tilt - tilt_angle(q[3:7])], ["x"], ["margin"]),
+        "foot_slip": ca.Function("foot_slip", [x], [limits.max_foot_slip - slip], ["x"], ["margin"]),
+    }
+
+
+def _fixed_parameters(dyn, expr: ca.SX) -> ca.SX:
+    """``expr`` with the contact dynamics' parameters (the Baumgarte anchors) at their values."""
+    params = dyn.system.params
+    if params.size == 0:
+        return expr
+    return ca.substitute(expr, params.symbol, ca.DM(params.vector()))
+
+
+def force_margins(dyn, mu: float) -> dict[str, ca.Function]:
+    """``Setup.margins`` of (x, u) (module docstring): ``friction_cone`` = μ f_n − ‖f_t‖ and
+    ``normal_force`` = f_n (N, one per contact of ``dyn``), with the friction coefficient ``mu``."""
+    mu = positive(mu, "mu", hint=" (the floor's friction coefficient)")
+    s = dyn.system
+    cone = _fixed_parameters(dyn, dyn.friction_margins(mu))
+    normal = _fixed_parameters(dyn, dyn.normal_forces())
+    return {
+        "friction_cone": ca.Function("friction_cone", [s.x, s.u], [cone], ["x", "u"], ["margin"]),
+        "normal_force": ca.Function("normal_force", [s.x, s.u], [normal], ["x", "u"], ["margin"]),
+    }
+
+
+def signals(dyn) -> dict[str, ca.Function]:
+    """``Setup.signals``: the model's contact forces λ(x, u) (N, world axes, the rows of ``dyn``),
+    the CoM (m) and the contact frames' positions (m, 3 per contact)."""
+    s, robot = dyn.system, dyn.robot
+    feet = ca.vertcat(*(robot.frame_position(c.frame) for c in dyn.contacts))
+    return {
+        SIGNAL_FORCES: ca.Function(
+            "contact_forces", [s.x, s.u], [_fixed_parameters(dyn, dyn.forces)], ["x", "u"], ["f"]
+        ),
+        SIGNAL_COM: ca.Function("com", [s.x], [robot.center_of_mass()], ["x"], ["com"]),
+        SIGNAL_FEET: ca.Function("feet", [s.x], [feet], ["x"], ["feet"]),
+    }
+
+
+def setup_fields(dyn, limits: StanceLimits, mu: float, q0=None) -> dict:
+    """``margins``, ``signals`` and ``figures`` of a legged scenario's Setup (``Setup(..., **fields)``):
+    the stance margins of ``dyn``'s contact frames from ``q0`` (default: ``dyn.q0``), the force margins
+    with friction ``mu``, the signals and the figures."""
+    if not isinstance(limits, StanceLimits):
+        raise ConfigError(f"setup_fields: limits={limits!r} must be a legged.StanceLimits")
+    feet = [c.frame for c in dyn.contacts]
+    q0 = dyn.q0 if q0 is None else q0
+    return {
+        "margins": {**stance_margins(dyn.system, feet, q0, limits), **force_margins(dyn, mu)},
+        "signals": signals(dyn),
+        "figures": figure_function(feet, mu),
+    }
+
+
+def chain_function(system, legs: list[list[str]], last: int = -1) -> ca.Function:
+    """``Setup.chain``: x → 3 × P points, one polyline through every leg of ``legs`` (each a list of
+    frames from the hip to the foot): the hip of leg ``last``, then each other leg out to its foot
+    and back to its hip, hip to hip, back to the hip of leg ``last`` and out along it to its foot
+    (the last point, whose path the 3-D figures draw)."""
+    robot = _robot(system)
+    if not legs or any(isinstance(leg, str) or not leg for leg in legs):
+        raise ConfigError(f"chain_function: legs={legs!r} must be a list of frame lists (hip ... foot), one per leg")
+    for leg in legs:
+        _frames(robot, leg, "chain_function")
+    n = len(legs)
+    if not -n <= last < n:
+        raise ConfigError(f"chain_function: last={last} must index one of the {n} legs")
+    last %= n
+    order = [legs[last][0]]
+    for k, leg in enumerate(legs):
+        if k != last:
+            order += list(leg) + list(reversed(leg[:-1]))
+    order += list(legs[last])
+    points = ca.horzcat(*(robot.frame_position(f) for f in order))
+    return ca.Function("legged_chain", [system.x], [points], ["x"], ["points"])
+
+
+# ---------------------------------------------------------------------- MuJoCo
+class GroundForces:
+    """A :class:`~nspi_sym.plants.MujocoPlant` that also measures each foot's ground-contact force.
+
+    After every step ``info`` holds the plant's own entries and ``foot_forces`` (N, world axes,
+    (f_x, f_y, f_z) of each body of ``feet`` in turn: the sum of MuJoCo's contact forces between the
+    floor and that body's geoms, on the body, at the step's last physics step) and
+    ``foot_friction_margin`` (μ f_z − ‖(f_x, f_y)‖ per foot, N; 0 for a foot off the ground).
+    """
+
+    def __init__(self, plant, feet: list[str], mu: float):
+        import mujoco
+
+        from ..plants.mjspec import FLOOR
+
+        self.plant, self.system, self.mu = plant, plant.system, positive(mu, "mu", hint=" (the floor's friction)")
+        model = plant.model
+        bodies = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f) for f in feet]
+        missing = [f for f, b in zip(feet, bodies) if b < 0]
+        if missing:
+            raise ModelError(f"GroundForces: feet {missing} are not bodies of the MuJoCo model")
+        self.feet, self._bodies = list(feet), bodies
+        self._floor = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, FLOOR)
+        if self._floor < 0:
+            raise ModelError("GroundForces: the MuJoCo model has no floor (nspi_sym.plants.add_floor)")
+        self.info: dict = {}
+
+    @property
+    def model(self):
+        return self.plant.model
+
+    @property
+    def data(self):
+        return self.plant.data
+
+    def foot_forces(self) -> np.ndarray:
+        """(n_feet, 3) ground forces on each foot now (N, world axes)."""
+        import mujoco
+
+        model, data = self.plant.model, self.plant.data
+        out = np.zeros((len(self.feet), 3))
+        f6 = np.zeros(6)
+        for i in range(data.ncon):
+            con = data.contact[i]
+            g1, g2 = int(con.geom[0]), int(con.geom[1])
+            if self._floor not in (g1, g2):
+                continue
+            other = g2 if g1 == self._floor else g1
+            body = int(model.geom_bodyid[other])
+            if body not in self._bodies:
+                continue
+            mujoco.mj_contactForce(model, data, i, f6)
+            world = np.asarray(con.frame, dtype=float).reshape(3, 3).T @ f6[:3]  # on geom2, along the normal 1→2
+            out[self._bodies.index(body)] += world if other == g2 else -world
+        return out
+
+    def _record(self) -> None:
+        f = self.foot_forces()
+        margin = self.mu * f[:, 2] - np.linalg.norm(f[:, :2], axis=1)
+        self.info = {**self.plant.info, "foot_forces": f.ravel(), "foot_friction_margin": margin}
+
+    def reset(self, x0) -> np.ndarray:
+        x = self.plant.reset(x0)
+        self._record()
+        return x
+
+    def step(self, u, dt: float) -> np.ndarray:
+        x = self.plant.step(u, dt)
+        self._record()
+        return x
+
+    def measure(self) -> np.ndarray:
+        return self.plant.measure()
+
+    def close(self) -> None:
+        self.plant.close()
+
+    def identity(self) -> dict:
+        return {**self.plant.identity(), "ground_forces": {"feet": self.feet, "mu": self.mu}}
+
+
+def floor_plant(
+    system,
+    urdf,
+    feet: list[str],
+    foot_radius: float,
+    *,
+    friction: float = 1.0,
+    floor_height: float | None = None,
+    physics_dt: float = 0.001,
+    spheres: dict | None = None,
+    boxes=(),
+    elliptic: bool = True,
+    description: str | None = None,
+) -> GroundForces:
+    """The floating-base robot of ``system`` in MuJoCo (module docstring): the URDF ``urdf`` on a free
+    joint, a sphere of ``foot_radius`` (m) at the origin of each body of ``feet`` (plus ``spheres``,
+    {body: [((x, y, z), r), ...]} in the body frames, e.g. on a shin that must clear an obstacle), a
+    floor at ``floor_height`` (m; default −``foot_radius``: the spheres rest on it when the foot
+    frames are at z = 0) with sliding friction ``friction``, the boxes ``boxes`` ((centre,
+    half-extents), m) as obstacles, MuJoCo steps of ``physics_dt`` (s), the elliptic cone with
+    ``impratio`` 10 (``elliptic=False``: MuJoCo's default pyramidal cone, which lets the feet creep)."""
+    import mujoco
+
+    from ..plants import MujocoPlant, add_box, add_floor, add_spheres, load_spec
+
+    _robot(system)
+    foot_radius = positive(foot_radius, "foot_radius", hint=" (m)")
+    non_negative(friction, "friction", hint=" (the floor's sliding friction coefficient)")
+    spec = load_spec(urdf)
+    rows = {foot: [((0.0, 0.0, 0.0), foot_radius)] for foot in feet}
+    for body, extra in (spheres or {}).items():
+        rows[body] = [*rows.get(body, []), *extra]
+    add_spheres(spec, rows)
+    add_floor(spec, friction=friction, height=-foot_radius if floor_height is None else floor_height)
+    for k, (centre, half) in enumerate(boxes):
+        add_box(spec, centre, half, name=f"obstacle{k}")
+    if elliptic:
+        spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
+        spec.option.impratio = ELLIPTIC_IMPRATIO
+    plant = MujocoPlant(system, spec, physics_dt=physics_dt, description=description or f"{Path(urdf).name} on a floor")
+    return GroundForces(plant, feet, friction if friction > 0 else 1.0)
+
+
+# ---------------------------------------------------------------------- figures
+def _support(points: np.ndarray) -> np.ndarray:
+    from ..robots.contact import convex_hull
+
+    hull = convex_hull(points)
+    return np.vstack([hull, hull[:1]])
+
+
+def top_view(setup, trials: dict[str, list[dict]], feet: list[str], path, title: str = "") -> Path:
+    """The ground plane from above, one panel per controller: the stance feet's support polygon at
+    the start (first trial), the CoM's ground path of every trial (``signal_com``), the last chain
+    point's path (the swing foot), the boxes' footprints and the target."""
+    from matplotlib.patches import Rectangle
+
+    from .robot_plots import chain_points
+
+    names = list(trials)
+    fig = new_figure(4.2 * max(len(names), 1) + 0.4, 4.4)
+    axes = fig.subplots(1, max(len(names), 1), squeeze=False).ravel()
+    for ax, name in zip(axes, names):
+        arrays = trials[name]
+        c = COLORS.get(name, "tab:gray")
+        if arrays and f"signal_{SIGNAL_FEET}" in arrays[0]:
+            pts = np.asarray(arrays[0][f"signal_{SIGNAL_FEET}"], dtype=float)[0].reshape(-1, 3)[:, :2]
+            poly = _support(pts)
+            ax.fill(poly[:, 0], poly[:, 1], color="0.85", zorder=0, label="support polygon (start)")
+            ax.plot(pts[:, 0], pts[:, 1], "ks", ms=5, label="stance feet")
+        for k, a in enumerate(arrays):
+            if f"signal_{SIGNAL_COM}" in a:
+                com = np.asarray(a[f"signal_{SIGNAL_COM}"], dtype=float)
+                ax.plot(com[:, 0], com[:, 1], color=c, lw=1.0, alpha=0.6, label="CoM path" if k == 0 else None)
+            if getattr(setup, "chain", None) is not None:
+                tip = chain_points(setup, a["x"])[:, -1, :]
+                ax.plot(
+                    tip[:, 0], tip[:, 1], color=c, lw=0.8, ls="--", alpha=0.5, label="swing foot" if k == 0 else None
+                )
+        for k, (centre, half) in enumerate(getattr(setup, "boxes", [])):
+            ax.add_patch(
+                Rectangle(
+                    (centre[0] - half[0], centre[1] - half[1]), 2 * half[0], 2 * half[1],
+                    facecolor="tab:red", alpha=0.3, label="obstacle" if k == 0 else None,
+                )
+            )  # fmt: skip
+        if setup.goal is not None:
+            ax.plot([setup.goal[0]], [setup.goal[1]], "*", ms=12, color="gold", markeredgecolor="k", label="target")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_xlabel("x (m)", fontsize=8)
+        ax.set_ylabel("y (m)", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(True, alpha=0.3)
+        ax.set_title(f"{name}: {len(arrays)} trial(s), from above", fontsize=9)
+    if names:
+        axes[0].legend(fontsize=7, loc="best")
+    if title:
+        fig.suptitle(title)
+    return save_png(fig, path)
+
+
+def contact_force_figure(trials: dict[str, list[dict]], feet: list[str], mu: float, path, title: str = "") -> Path:
+    """Each stance foot's normal force over time (the model's λ, solid; MuJoCo's measured force,
+    dotted, when stored) and the friction-cone margin μ f_n − ‖f_t‖ of the model's forces (N), every
+    trial, per controller."""
+    n = len(feet)
+    fig = new_figure(8.0, 1.6 * (n + 1) + 0.8)
+    axes = fig.subplots(n + 1, 1, squeeze=False, sharex=True).ravel()
+    for name, arrays in trials.items():
+        c = COLORS.get(name, "tab:gray")
+        for k, a in enumerate(arrays):
+            label = name if k == 0 else None
+            t = np.asarray(a["t"], dtype=float)
+            if f"signal_{SIGNAL_FORCES}" in a:
+                lam = np.asarray(a[f"signal_{SIGNAL_FORCES}"], dtype=float)
+                for j in range(n):
+                    axes[j].plot(t[: len(lam)], lam[:, 3 * j + 2], color=c, lw=0.8, alpha=0.5, label=label)
+            measured = a.get("stats_plant.foot_forces")
+            if measured is not None and np.ndim(measured) == 2 and np.shape(measured)[1] >= 3 * n:
+                measured = np.asarray(measured, dtype=float)
+                for j in range(n):
+                    axes[j].plot(
+                        t[1 : 1 + len(measured)], measured[:, 3 * j + 2], color=c, lw=0.8, ls=":", alpha=0.6,
+                        label=f"{name} (MuJoCo)" if k == 0 else None,
+                    )  # fmt: skip
+            if "margin_friction_cone" in a:
+                m = np.asarray(a["margin_friction_cone"], dtype=float)
+                axes[n].plot(t[: len(m)], m.min(axis=1), color=c, lw=0.8, alpha=0.5, label=label)
+    for j, foot in enumerate(feet):
+        axes[j].set_ylabel("f_n (N)", fontsize=8)
+        axes[j].set_title(f"{foot}: normal force (model solid, MuJoCo dotted)", fontsize=8)
+    axes[n].axhline(0.0, color="k", ls="--", lw=1)
+    axes[n].set_ylabel("N", fontsize=8)
+    axes[n].set_title(f"smallest friction-cone margin μ f_n − ‖f_t‖ of the model's forces (μ = {mu:g})", fontsize=8)
+    axes[n].set_xlabel("time (s)", fontsize=8)
+    for ax in axes:
+        ax.tick_params(labelsize=7)
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(fontsize=7, loc="best")
+    if title:
+        fig.suptitle(title)
+    return save_png(fig, path)
+
+
+def figure_function(feet: list[str], mu: float):
+    """``Setup.figures``: (setup, trials, directory) → the top view and the contact-force figure."""
+    feet, mu = list(feet), positive(mu, "mu", hint=" (the floor's friction coefficient)")
+
+    def figures(setup, trials, directory) -> list[tuple[str, Path, str]]:
+        directory = Path(directory)
+        return [
+            (
+                "top_view",
+                top_view(setup, trials, feet, directory / "top_view.png"),
+                "From above: the stance feet's support polygon at the start, the CoM's ground path and the swing "
+                "foot's path (dashed) of every trial, the obstacle's footprint and the target.",
+            ),
+            (
+                "contact_forces",
+                contact_force_figure(trials, feet, mu, directory / "contact_forces.png"),
+                "Each stance foot's normal force over time (the model's λ(x, u) solid, MuJoCo's measured force "
+                "dotted) and the smallest friction-cone margin of the model's forces (below 0: outside the cone).",
+            ),
+        ]
+
+    return figures
