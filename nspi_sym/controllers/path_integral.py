@@ -34,6 +34,13 @@ at λ_t = α ŝ² this is Girsanov's exact reweighting, otherwise the correction
 with α/λ_t instead of 1/ŝ², i.e. the weights are the Gibbs weights at temperature λ_t of the
 objective with control cost α. The update and ũ are unchanged (they use the weights only).
 
+Rollout model (``rollout=RolloutModel(...)``): the rollouts run on another hierarchy than the
+one the level belongs to (a reduced model: e.g. a humanoid's upper body as a fixed-base chain),
+at the state x_r = s(x) of the state map s; the estimate ũ_r is an input of that hierarchy's
+level, and the level's input in its own hierarchy is v_k = m(x, ũ_r) (the input map m, e.g. the
+task acceleration the reduced model predicts for ũ_r, executed by the whole-body hierarchy).
+With the identity maps and the level's own hierarchy this is the PI step above, bit for bit.
+
 Horizons: ``horizon=None`` is the paper's shrinking horizon (each step rolls out from t to
 the final time T); an integer H is a fixed receding horizon (MPPI-style).
 
@@ -49,6 +56,9 @@ import math
 import warnings
 from dataclasses import dataclass, fields
 
+import casadi as ca
+import numpy as np
+
 from .. import checks
 from ..codegen.lanes import PRECISIONS
 from ..errors import ConfigError, NspiDeprecationWarning
@@ -60,6 +70,7 @@ from .smoothing import Smoothing
 __all__ = [
     "PathIntegral",
     "PathIntegralPolicy",
+    "RolloutModel",
     "Sampler",
     "normalised_weights",
     "rollout_limits",
@@ -143,6 +154,115 @@ class Sampler:
         self.keep_noise = bool(self.keep_noise)
 
 
+@dataclass
+class RolloutModel:
+    """The model a :class:`PathIntegral` level rolls out on, when it is not the level's own hierarchy.
+
+    Parameters
+    ----------
+    hierarchy : the rollout hierarchy (a :class:`nspi_sym.hierarchy.Hierarchy`); its level
+        ``level`` is controlled by an external controller (normally this same PathIntegral: its
+        ``task_space`` decides that level's input), and the running and terminal costs are
+        expressions of *its* state and parameters.
+    level : that level, by index or task name.
+    state_map : s, a ``casadi.Function`` x ↦ x_r from the state of the level's own hierarchy
+        (n_x) to the rollout hierarchy's (n_x,r); None: the identity (equal state sizes).
+    input_map : m, a ``casadi.Function`` (x, ũ_r) ↦ v_k from that state and the rollout level's
+        input (n_u,r) to the level's input in its own hierarchy (n_u); None: the identity (equal
+        input sizes). m may be nonlinear in x; it is evaluated once per control step.
+    params : the rollout hierarchy's parameter vector; None: its parameters' values
+        (``hierarchy.parameter_vector()``), or, when ``hierarchy`` is the level's own hierarchy,
+        the simulation's p.
+    input_limits : (u_min, u_max) of the rollout hierarchy's input, clipped in the rollouts as
+        :func:`nspi_sym.simulate` clips u; None: none, or the simulation's when ``hierarchy`` is
+        the level's own.
+
+    The rollout hierarchy's other external levels (if any) are held at v = 0, and its memory
+    starts each step at ``hierarchy.initial_memory(x_r, params)`` (the simulation's memory when
+    ``hierarchy`` is the level's own). A policy with a rollout model cannot be exported
+    (:mod:`nspi_sym.deploy`): the exported C step has no maps.
+    """
+
+    hierarchy: object
+    level: int | str
+    state_map: ca.Function | None = None
+    input_map: ca.Function | None = None
+    params: object = None
+    input_limits: tuple | None = None
+
+    def __post_init__(self):
+        levels = getattr(self.hierarchy, "levels", None)
+        if levels is None:
+            raise ConfigError(f"RolloutModel: hierarchy={self.hierarchy!r} must be a nspi_sym Hierarchy")
+        try:
+            entry = self.hierarchy.level(self.level)
+        except (ConfigError, IndexError, KeyError):
+            names = [e.task.name for e in levels]
+            raise ConfigError(
+                f"RolloutModel: level={self.level!r} is not a level of the rollout hierarchy; give an index "
+                f"0..{len(levels) - 1} or one of {names}"
+            ) from None
+        if entry is None:
+            raise ConfigError(f"RolloutModel: level={self.level!r} is not a level of the rollout hierarchy")
+        if entry.external_slice is None:
+            raise ConfigError(
+                f"RolloutModel: level {self.level!r} ({entry.task.name}) of the rollout hierarchy has controller "
+                f"{entry.controller!r}; it must be external (the PathIntegral whose rollouts it runs)"
+            )
+        self.index = entry.index
+        system = self.hierarchy.system
+        for name, fn, n_out in (("state_map", self.state_map, system.nx), ("input_map", self.input_map, None)):
+            if fn is None:
+                continue
+            if not isinstance(fn, ca.Function):
+                raise ConfigError(f"RolloutModel: {name}={fn!r} must be a casadi.Function or None (the identity)")
+            want_in = 1 if name == "state_map" else 2
+            if fn.n_in() != want_in or fn.n_out() != 1:
+                raise ConfigError(
+                    f"RolloutModel: {name} has {fn.n_in()} inputs and {fn.n_out()} outputs; it must be "
+                    + ("x -> x_r" if name == "state_map" else "(x, u_r) -> v_k")
+                )
+            if name == "state_map" and fn.numel_out(0) != n_out:
+                raise ConfigError(
+                    f"RolloutModel: state_map gives {fn.numel_out(0)} numbers; the rollout hierarchy's state has {n_out}"
+                )
+        if self.input_map is not None and self.input_map.numel_in(1) != system.nu:
+            raise ConfigError(
+                f"RolloutModel: input_map's second input has {self.input_map.numel_in(1)} numbers; the rollout "
+                f"hierarchy's input has {system.nu}"
+            )
+        if self.params is not None:
+            self.params = np.asarray(self.params, dtype=float).ravel()
+            if self.params.size != self.hierarchy.params.size:
+                raise ConfigError(
+                    f"RolloutModel: params has {self.params.size} entries; the rollout hierarchy has "
+                    f"{self.hierarchy.params.size} parameters"
+                )
+
+    def check_outer(self, hierarchy, level_index: int) -> None:
+        """Whether the maps fit the level ``level_index`` of ``hierarchy`` (the level's own)."""
+        nx, nu = hierarchy.system.nx, hierarchy.system.nu
+        inner = self.hierarchy.system
+        sm, im = self.state_map, self.input_map
+        if sm is None and inner.nx != nx:
+            raise ConfigError(
+                f"RolloutModel: without a state_map the rollout state ({inner.nx}) must have the size of the "
+                f"hierarchy's ({nx}); give state_map = casadi.Function x -> x_r"
+            )
+        if sm is not None and sm.numel_in(0) != nx:
+            raise ConfigError(f"RolloutModel: state_map takes {sm.numel_in(0)} numbers; the hierarchy's state has {nx}")
+        if im is None and inner.nu != nu:
+            raise ConfigError(
+                f"RolloutModel: without an input_map the rollout input ({inner.nu}) must have the size of the "
+                f"hierarchy's ({nu}); give input_map = casadi.Function (x, u_r) -> v_k"
+            )
+        if im is not None and (im.numel_in(0) != nx or im.numel_out(0) != nu):
+            raise ConfigError(
+                f"RolloutModel: input_map is ({im.numel_in(0)}, {im.numel_in(1)}) -> {im.numel_out(0)}; the level "
+                f"{level_index + 1} needs (x: {nx}, u_r: {inner.nu}) -> v_k: {nu}"
+            )
+
+
 SAMPLER_OPTIONS = tuple(f.name for f in fields(Sampler))
 
 
@@ -194,6 +314,8 @@ class PathIntegral(ExternalController):
         λ_t chosen each step so that the weights' effective sample size is q·M (see the module
         doc; the importance-sampling correction keeps the configured α). Recorded per step in
         ``stats["lam"]`` (λ_t; λ when off) and ``stats["ess"]``.
+    rollout : a :class:`RolloutModel`: the rollouts run on that hierarchy through its state and
+        input maps (a reduced model); None (default) rolls out the level's own hierarchy.
     sampler : a :class:`Sampler`: backend, precision, lanes, threads, rng, seed, block, chunk,
         keep_noise (default ``Sampler()``). The controller keeps its own copy; its options read
         and set as attributes (``controller.threads``).
@@ -220,6 +342,7 @@ class PathIntegral(ExternalController):
         cost_timing: str = "start",
         ess_target: float | None = None,
         sampler: Sampler | None = None,
+        rollout: RolloutModel | None = None,
         **sampler_options,
     ):
         unknown = sorted(set(sampler_options) - set(SAMPLER_OPTIONS))
@@ -301,6 +424,9 @@ class PathIntegral(ExternalController):
                 f"(the effective sample size to hold, as a fraction of samples M)"
             )
         self.ess_target = None if ess_target is None else float(ess_target)
+        if rollout is not None and not isinstance(rollout, RolloutModel):
+            raise ConfigError(f"rollout={rollout!r} must be None or a nspi_sym.controllers.path_integral.RolloutModel")
+        self.rollout = rollout
 
     backend = _sampler_property("backend")
     precision = _sampler_property("precision")
@@ -324,6 +450,7 @@ class PathIntegral(ExternalController):
             + (", task_space=True" if self.task_space else "")
             + (f", ess_target={self.ess_target:g}" if self.ess_target is not None else "")
             + (f", precision={self.precision!r}" if self.precision != "float64" else "")
+            + (f", rollout={self.rollout.hierarchy.name!r}" if self.rollout is not None else "")
             + (f", smoothing={self.smoothing!r})" if self.smoothing is not None else ")")
         )
 

@@ -9,6 +9,9 @@ zero copies through ``Function.buffer()``. Samples are split into fixed chunks; 
 threads take chunks w, w + T, ...; each chunk has its own random stream, so results are
 identical for a given seed whatever the number of threads. Only a chunk's state and one
 block of its noise are held at once (plus ε_0, or all noise when importance sampling needs it).
+
+With a rollout model (``PathIntegral(rollout=RolloutModel(...))``) everything above runs on the
+rollout hierarchy at x_r = s(x); the level's input in its own hierarchy is m(x, ũ_r).
 """
 
 from __future__ import annotations
@@ -33,22 +36,36 @@ class PathIntegralPolicy(Policy):
     def __init__(self, ctrl: ExternalController, hierarchy, level_index: int):
         self._bind_level(ctrl, hierarchy, level_index)
         self._compile(*self._step_functions())
-        self._projector = ca.Function("pi_G2", hierarchy.inputs, [self.G2])
+        self._projector = ca.Function("pi_G2", self.h.inputs, [self.G2])
         self._pool = None
 
     @classmethod
     def symbolic(cls, ctrl: ExternalController, hierarchy, level_index: int) -> PathIntegralPolicy:
         """The checked level with its SX functions (:meth:`rollout_functions`, ``G2``), nothing compiled."""
+        if getattr(ctrl, "rollout", None) is not None:
+            raise ConfigError(
+                "a PathIntegral with a rollout model cannot be exported: the exported step rolls out the level's "
+                "own hierarchy and has no state or input map; export it without rollout="
+            )
         obj = cls.__new__(cls)
         obj._bind_level(ctrl, hierarchy, level_index)
         return obj
 
     def _bind_level(self, ctrl: ExternalController, hierarchy, level_index: int) -> None:
         self.ctrl = ctrl
-        self.h = hierarchy
-        self.level = hierarchy.levels[level_index]
-        if self.level.external_slice is None or self.level.controller is not ctrl:
+        own = hierarchy.levels[level_index]
+        if own.external_slice is None or own.controller is not ctrl:
             raise ConfigError(f"level {level_index + 1} of the hierarchy is not controlled by this PathIntegral")
+        self.rollout = getattr(ctrl, "rollout", None)
+        self.outer = hierarchy  # the level's own hierarchy, whose input the policy returns
+        if self.rollout is None:
+            self.h, self.level = hierarchy, own
+        else:  # the rollouts run on the rollout model's hierarchy; its maps connect the two
+            self.rollout.check_outer(hierarchy, level_index)
+            self.h = self.rollout.hierarchy
+            self.level = self.h.levels[self.rollout.index]
+        self.same_model = self.h is hierarchy
+        hierarchy = self.h
         system = hierarchy.system
         allowed = {system.x[i].element_hash() for i in range(system.nx)}
         allowed |= {s.element_hash() for s in hierarchy.params.symbols()}
@@ -198,6 +215,10 @@ class PathIntegralPolicy(Policy):
         ctrl = self.ctrl
         self.dt = float(dt)
         self.n_total = int(round((T - t0) / dt))
+        if self.rollout is not None and (self.rollout.params is not None or not self.same_model):
+            p = self.h.parameter_vector() if self.rollout.params is None else self.rollout.params
+        if self.rollout is not None and not self.same_model:
+            input_limits = self.rollout.input_limits
         self.p = np.ascontiguousarray(p, dtype=float)
         if self.p.size != self.h.params.size:
             raise ConfigError(f"p has {self.p.size} entries; the hierarchy has {self.h.params.size} parameters")
@@ -285,8 +306,15 @@ class PathIntegralPolicy(Policy):
         B = ctrl.block
         n_blocks = -(-H // B)
         x = np.asarray(x, dtype=float)
+        x_own = x
         mem = np.ascontiguousarray(mem, dtype=float)
         v_now = np.zeros(self.h.n_v) if v is None else np.array(v, dtype=float)
+        if self.rollout is not None:  # the rollouts start at x_r = s(x)
+            if self.rollout.state_map is not None:
+                x = np.asarray(self.rollout.state_map(x), dtype=float).ravel()
+            if not self.same_model:
+                mem = np.ascontiguousarray(self.h.initial_memory(x, self.p), dtype=float).ravel()
+                v_now = np.zeros(self.h.n_v)
         z0 = np.concatenate([x, mem, [0.0]])
         masks = (np.arange(n_blocks * B) < H).astype(float).reshape(n_blocks, B)
         nominal = self.nominal[: n_blocks * B]
@@ -344,6 +372,8 @@ class PathIntegralPolicy(Policy):
         self.stats["min_cost"].append(float(np.min(S[finite])))
         self.stats["rollout_ms"].append(rollout_ms)
         self.stats["horizon"].append(H)
+        if self.rollout is not None and self.rollout.input_map is not None:  # v_k = m(x, ũ_r)
+            return np.asarray(self.rollout.input_map(x_own, u_tilde), dtype=float).ravel()
         return u_tilde
 
     def _work(self, worker: int, z0, n_blocks, nominal_blocks, mask_blocks, mem, v_now, step: int = 0) -> None:
