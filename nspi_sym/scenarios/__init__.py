@@ -18,6 +18,7 @@ _MODULES = {
     "platoon": "platoon",
     "planar-arm": "planar_arm",
     "panda-reach": "panda_reach",
+    "quadruped-reach": "quadruped_reach",
 }
 
 
