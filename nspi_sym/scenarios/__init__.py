@@ -19,6 +19,7 @@ _MODULES = {
     "planar-arm": "planar_arm",
     "panda-reach": "panda_reach",
     "quadruped-reach": "quadruped_reach",
+    "humanoid-reach": "humanoid_reach",
 }
 
 
