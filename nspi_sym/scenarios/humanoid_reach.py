@@ -1,0 +1,435 @@
+"""Talos standing on both feet reaches with its right hand a target behind a wall at chest height.
+
+The robot is example-robot-data's Talos (``talos_reduced.urdf`` on a free flyer; head, grippers
+and the left arm locked: 21 joints, n_v = 27), gravity ``gravity`` (m/s², world frame), held by
+its two soles as flat contacts in the dynamics (:class:`nspi_sym.robots.ContactDynamics`,
+Baumgarte K_p = 400 1/s², K_d = 40 1/s): x = (q, v), u = τ, the 21 joint torques (N·m), and
+no torque moves the soles. The hierarchy (``composition="compensated"``, augmented projector,
+exact pseudo-inverses with rank threshold 1e-6, which the posture level's dependent rows need):
+
+1. balance (PD, K_p = 25, K_d = 10): the CoM's ground projection ``balance_margin`` (m) inside
+   the support polygon of the two soles' rectangles (:func:`sole_polygon`: one row per edge,
+   active near it while approaching it);
+2. joint limits (PD, K_p = 400, K_d = 40) of the torso and the right arm (18 rows, active within
+   ``limit_margin`` of a joint's range while moving toward the limit);
+3. collision (PD, K_p = 100, K_d = 20): six spheres of the right forearm and gripper (``SPHERES``)
+   against the wall, an axis-aligned box, active within ``threshold`` while approaching it;
+4. the hand (the ``gripper_right_base_link`` frame) to ``target`` (m): PD (K_p = 16, K_d = 8) or
+   the path integral;
+5. posture (PD, K_p = K_d = ``posture_kp``, ``posture_kd``): every joint to its start angle.
+
+Geometry (defaults). Knees bent, the right hand at rest in front of the chest at (0.2, −0.3,
+1.05) m; the target 25 cm further forward at (0.45, −0.3, 1.05); between them a wall 4 cm thick,
+30 cm wide and 16 cm high, centred at (0.35, −0.3, 1.05). As for the Panda (panda-reach), the
+wall's face is a stable local minimum of the hand's distance within the allowed set, so PD on
+every level stops in front of it; the way is over the top (an arm pose with every sphere clear of
+the wall reaches the target: the forearm over the wall's top, the gripper down behind it).
+
+The path-integral level plans on a reduced model (``pi.rollout="upper_body"``, the default):
+the torso and the right arm as a fixed-base chain (legs, base and left arm locked at the start
+pose; 9 joints, torque level, τ = L₀u + g(q) with L₀L₀ᵀ = M(q₀)), with the same joint-limit,
+collision, hand and posture levels, the wall and the target shifted into its base frame. Its
+estimate ũ_r is the reduced model's input; the whole-body hierarchy executes the hand
+acceleration it predicts: v = Λ⁺(δ_r + Λ_r ũ_r − δ) (Λ, δ the hand level's terms in the
+whole-body model, Λ_r, δ_r in the reduced one; :class:`nspi_sym.controllers.path_integral.RolloutModel`).
+``pi.rollout="whole_body"`` rolls out the whole-body hierarchy itself (its step costs about ten
+times more; benchmarks/bench_humanoid_pi_step.py). The reduced model holds while the base stays
+where it started: the balance level keeps it there within millimetres on the design model.
+
+Stance metrics (``Setup.margins``, negative = violated): ``base_height_margin`` (m, the base at
+most ``fall_height`` below its start), ``base_tilt_margin`` (rad, tilt below ``fall_tilt``),
+``foot_slip_margin`` (m, each sole within ``slip_tolerance`` of where it started, in the ground
+plane), ``friction_cone_margin`` (N, μ f_n − ‖f_t‖ of each sole's force in the model, μ =
+``friction``), ``joint_limit_margin`` (rad, the upper-body joints). These are written here in a
+form that can move to a shared legged-scenario module.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import casadi as ca
+import numpy as np
+
+import nspi_sym as ns
+from nspi_sym import tasks
+from nspi_sym.campaigns import scenario_blocks as sc
+from nspi_sym.campaigns.scenario import Scenario, ScenarioParam, Setup
+from nspi_sym.controllers.path_integral import RolloutModel
+from nspi_sym.derive import derive
+from nspi_sym.errors import ConfigError, ModelError
+from nspi_sym.params import ParameterSet, parameter
+from nspi_sym.robots import ContactDynamics, Robot
+from nspi_sym.robots.contact import convex_hull
+from nspi_sym.task import Task
+from nspi_sym.tasks._robot import approach_test, robot_activation, robot_of
+
+from .panda_reach import robot_system, robots_directory
+
+URDF = "talos_data/robots/talos_reduced.urdf"
+SOLES = ("left_sole_link", "right_sole_link")
+HAND = "gripper_right_base_link"
+LEFT_ARM = {  # locked by the body (rad)
+    "arm_left_1_joint": 0.0,
+    "arm_left_2_joint": 0.2,
+    "arm_left_3_joint": 0.0,
+    "arm_left_4_joint": -0.4,
+    "arm_left_5_joint": 0.0,
+    "arm_left_6_joint": 0.0,
+    "arm_left_7_joint": 0.0,
+}
+LOCKED = {"head_1_joint": 0.0, "head_2_joint": 0.0, "gripper_left_joint": 0.0, "gripper_right_joint": 0.0, **LEFT_ARM}
+RIGHT_ARM = [f"arm_right_{i}_joint" for i in range(1, 8)]
+UPPER_BODY = RIGHT_ARM  # the joints of the reduced rollout model and of the joint-limit level
+# the start pose: knees bent, the right hand in front of the chest (an IK solution with every
+# sphere 6 cm clear of the default wall), the rest at 0 (rad)
+START = {
+    "leg_left_3_joint": -0.4,
+    "leg_left_4_joint": 0.8,
+    "leg_left_5_joint": -0.4,
+    "leg_right_3_joint": -0.4,
+    "leg_right_4_joint": 0.8,
+    "leg_right_5_joint": -0.4,
+    **dict(zip(RIGHT_ARM, [-0.208, -0.705, 0.612, -1.664, -0.138, 1.08, -0.326])),
+}
+# the soles' contact rectangle in each sole frame: (forward, back, half width) (m)
+SOLE_RECTANGLE = (0.10, 0.10, 0.065)
+# collision spheres (centre in the link frame (m), radius (m)) on the forearm's axis from the
+# elbow to the wrist and along the gripper (its base, its body, its fingertips)
+SPHERES = {
+    "arm_right_4_link": [((-0.005, 0.0, -0.066), 0.06), ((-0.012, 0.0, -0.165), 0.055), ((-0.02, 0.0, -0.264), 0.055)],
+    HAND: [((0.0, 0.0, 0.03), 0.06), ((0.0, 0.0, -0.06), 0.06), ((0.01, 0.0, -0.115), 0.06)],
+}
+CHAIN_LINKS = ["torso_2_link", "arm_right_1_link", "arm_right_4_link", "arm_right_7_link", HAND]
+JOINT_MARGIN_METRIC = "joint_limit_margin"
+STANCE_METRICS = ("base_height_margin", "base_tilt_margin", "foot_slip_margin", "friction_cone_margin")
+
+
+def talos(gravity=(0.0, 0.0, -9.81)) -> Robot:
+    """Talos on a free flyer, head, grippers and left arm locked (:data:`LOCKED`), with ``gravity``."""
+    return Robot.from_urdf(str(robots_directory() / URDF), floating_base=True, locked_joints=LOCKED, gravity=gravity)
+
+
+def upper_body(q0, robot: Robot, gravity=(0.0, 0.0, -9.81)) -> Robot:
+    """The torso and the right arm of Talos as a fixed-base chain: every other joint of ``robot``
+    locked at its value in ``q0`` (the whole-body start configuration); the base link is the root."""
+    lock = dict(LOCKED)
+    for k, name in enumerate(robot.joint_names):
+        if name not in UPPER_BODY:
+            lock[name] = float(q0[7 + k])
+    return Robot.from_urdf(str(robots_directory() / URDF), locked_joints=lock, gravity=gravity)
+
+
+def start_configuration(robot: Robot, start: dict) -> np.ndarray:
+    """q₀: the joints of ``start`` (rad), the others 0, the soles on the ground (z = 0), the base upright."""
+    q0 = robot.neutral()
+    for name, value in start.items():
+        if name not in robot.joint_names:
+            raise ConfigError(f"humanoid-reach: start names {name!r}, not a free joint; joints: {robot.joint_names}")
+        q0[7 + robot.joint_names.index(name)] = value
+    soles = ca.Function("z", [robot.q], [ca.horzcat(*(robot.frame_position(f)[2] for f in SOLES))])
+    q0[2] = -float(np.mean(np.asarray(soles(q0))))
+    return q0
+
+
+def sole_corners(robot, rectangle=SOLE_RECTANGLE) -> list[ca.SX]:
+    """The world positions (SX of q, m) of the four corners of each sole's contact rectangle."""
+    fwd, back, half = rectangle
+    out = []
+    for sole in SOLES:
+        p, R = robot.frame_position(sole), robot.frame_rotation(sole)
+        for cx, cy in ((fwd, half), (-back, half), (-back, -half), (fwd, -half)):
+            out.append(p + ca.mtimes(R, ca.DM([cx, cy, 0.0])))
+    return out
+
+
+def sole_polygon(
+    system, q0, margin: float = 0.03, rectangle=SOLE_RECTANGLE, approach: str | None = "velocity", name: str = "balance"
+) -> Task:
+    """Set-based balance task on flat feet: the CoM's ground projection c kept ``margin`` (m)
+    inside the support polygon of the soles' rectangles (``rectangle`` = (forward, back, half
+    width) in each sole frame). One row per edge (p_i, p_j) of the convex hull of the corners at
+    ``q0``, σ_ij = (p_j − p_i) × (c − p_i) / ‖p_j − p_i‖ (m, positive inside), desired ``margin``,
+    active while σ_ij < margin and c approaches the edge: the maths of
+    :func:`nspi_sym.tasks.support_polygon`, whose polygon corners are frames, with sole corners.
+    Parameter ``{name}.margin``."""
+    robot = robot_of(system)
+    approach = approach_test(approach, "sole_polygon")
+    corners = [c[0:2] for c in sole_corners(robot, rectangle)]
+    at_q0 = np.array([np.asarray(v, dtype=float).ravel() for v in ca.Function("c", [robot.q], corners)(q0)])
+    hull = convex_hull(at_q0)
+    if len(hull) < 3:
+        raise ModelError(f"sole_polygon: the sole corners {at_q0.round(3).tolist()} span no polygon at q0")
+    order = [int(np.argmin(np.linalg.norm(at_q0 - corner, axis=1))) for corner in hull]
+    c = robot.center_of_mass()[0:2]
+    rows = []
+    for a, b in zip(order, order[1:] + order[:1]):
+        edge, off = corners[b] - corners[a], c - corners[a]
+        rows.append((edge[0] * off[1] - edge[1] * off[0]) / ca.norm_2(edge))
+    h = ca.vertcat(*rows)
+    m = parameter(f"{name}.margin", margin)
+    target = m.symbol * ca.SX.ones(len(rows), 1)
+    act = robot_activation(system, "hard", h, target, approach, 0.0)
+    return Task(name=name, h=h, target=target, params=ParameterSet([m]), activation=act)
+
+
+PARAMETERS = {
+    "gravity": ScenarioParam([0.0, 0.0, -9.81], "gravity in the world frame", "m/s²"),
+    "target": ScenarioParam([0.45, -0.3, 1.05], "right hand (gripper_right_base_link) target", "m"),
+    "wall_centre": ScenarioParam([0.35, -0.3, 1.05], "centre of the wall (an axis-aligned box)", "m"),
+    "wall_half_extents": ScenarioParam([0.02, 0.15, 0.08], "half-extents of the wall along x, y, z", "m"),
+    "safe_distance": ScenarioParam(0.06, "desired clearance of an active sphere from the wall", "m", positive=True),
+    "threshold": ScenarioParam(
+        0.05, "a sphere's row is active within this clearance (and approaching)", "m", positive=True
+    ),
+    "balance_margin": ScenarioParam(
+        0.03, "the CoM's ground projection kept this far inside the soles' polygon", "m", positive=True
+    ),
+    "balance_kp": ScenarioParam(25.0, "balance task K_p", "1/s²", minimum=0.0),
+    "balance_kd": ScenarioParam(10.0, "balance task K_d", "1/s", minimum=0.0),
+    "limit_margin": ScenarioParam(
+        0.1,
+        "joint-limit rows active within this fraction of each joint's range, in (0, 0.5)",
+        positive=True,
+        maximum=0.5,
+    ),
+    "limit_kp": ScenarioParam(400.0, "joint-limit task K_p", "1/s²", minimum=0.0),
+    "limit_kd": ScenarioParam(40.0, "joint-limit task K_d", "1/s", minimum=0.0),
+    "collision_kp": ScenarioParam(100.0, "collision task K_p", "1/s²", minimum=0.0),
+    "collision_kd": ScenarioParam(20.0, "collision task K_d", "1/s", minimum=0.0),
+    "goal_kp": ScenarioParam(16.0, "hand task K_p (PD)", "1/s²", minimum=0.0),
+    "goal_kd": ScenarioParam(8.0, "hand task K_d (PD)", "1/s", minimum=0.0),
+    "posture_kp": ScenarioParam(25.0, "posture task K_p", "1/s²", minimum=0.0),
+    "posture_kd": ScenarioParam(10.0, "posture task K_d", "1/s", minimum=0.0),
+    "damping": ScenarioParam(
+        0.01,
+        "pseudo-inverse damping μ (0 = exact rank-revealing; the gripper's spheres' rows are nearly parallel)",
+        minimum=0.0,
+    ),
+    "rank_tol": ScenarioParam(1e-6, "pseudo-inverses: singular values below this (relative) count as 0", positive=True),
+    "contact_kp": ScenarioParam(400.0, "soles' Baumgarte stabilisation K_p", "1/s²", minimum=0.0),
+    "contact_kd": ScenarioParam(40.0, "soles' Baumgarte stabilisation K_d", "1/s", minimum=0.0),
+    **sc.cost_parameters(100.0, "p − p_target", terminal=1000.0, zone="the wall's zone"),
+    "T": ScenarioParam(4.0, "duration", "s", positive=True),
+    "dt": ScenarioParam(0.02, "control period Δt (explicit Euler on the design model)", "s", positive=True),
+    "tolerance": ScenarioParam(0.03, "success: hand distance to the target at T within this", "m", positive=True),
+    **sc.sampling_parameters(samples=500, noise_variance=0.09, alpha=10.0, horizon=25, task_space=True),
+    "pi.rollout": ScenarioParam(
+        "upper_body",
+        "path integral: the model its rollouts run on, the torso and right arm as a fixed-base chain whose "
+        "predicted hand acceleration the whole body executes ('upper_body'), or the whole-body hierarchy",
+        choices=("upper_body", "whole_body"),
+    ),
+    "friction": ScenarioParam(1.0, "floor friction coefficient μ (metrics; the MuJoCo floor)", positive=True),
+    "fall_height": ScenarioParam(0.1, "fallen: the base this far below its start height", "m", positive=True),
+    "fall_tilt": ScenarioParam(0.3, "fallen: the base tilted by more than this", "rad", positive=True),
+    "slip_tolerance": ScenarioParam(
+        0.01, "a sole moved more than this in the ground plane slipped", "m", positive=True
+    ),
+}
+PARAMETERS["pi.importance_sampling"] = ScenarioParam(True, "path integral: sample around the warm-started nominal")
+
+
+@dataclasses.dataclass
+class Model:
+    """The whole-body model of a build: the robot, its contact dynamics and start state."""
+
+    robot: Robot
+    dynamics: ContactDynamics
+    q0: np.ndarray
+    x0: np.ndarray
+
+
+def whole_body(values: dict) -> Model:
+    robot = talos(values["gravity"])
+    q0 = start_configuration(robot, START)
+    dyn = ContactDynamics(
+        robot,
+        [(s, "flat") for s in SOLES],
+        q0=q0,
+        baumgarte=(values["contact_kp"], values["contact_kd"]),
+        name="talos_standing",
+    )
+    return Model(robot, dyn, q0, np.concatenate([q0, np.zeros(robot.nv)]))
+
+
+def _levels(system, values: dict, hand_ctrl, *, centre, target, q_joints, balance=None):
+    """The (balance,) limits, collision, hand and posture levels of ``system`` (the whole body or
+    the chain); the hand level's controller ``hand_ctrl``."""
+    limits = dataclasses.replace(
+        tasks.joint_limits(system, margin=values["limit_margin"], joints=UPPER_BODY), clearance=None
+    )
+    collision = tasks.collision_distance(
+        system,
+        links=list(SPHERES),
+        spheres=SPHERES,
+        obstacle="box",
+        centre=centre,
+        half_extents=values["wall_half_extents"],
+        safe_distance=values["safe_distance"],
+        threshold=values["threshold"],
+        name="collision",
+    )
+    hand = tasks.frame_position(system, link=HAND, target=target, name="hand")
+    posture = tasks.posture(system, target=q_joints, name="posture")
+    pd = ns.PD
+    levels = [] if balance is None else [(balance, pd(values["balance_kp"], values["balance_kd"]))]
+    levels += [
+        (limits, pd(values["limit_kp"], values["limit_kd"])),
+        (collision, pd(values["collision_kp"], values["collision_kd"])),
+        (hand, hand_ctrl),
+        (posture, pd(values["posture_kp"], values["posture_kd"])),
+    ]
+    return levels
+
+
+def _with_hand(levels, ctrl):
+    """``levels`` with the hand level's controller replaced by ``ctrl``."""
+    return [(task, ctrl if task.name == "hand" else c) for task, c in levels]
+
+
+def _costs(levels, values: dict):
+    """L = w‖p − p*‖² + w_c Σ max(0, threshold − σ_i)², φ = w_T‖p − p*‖² and their weights."""
+    by_name = {task.name: task for task, _ in levels}
+    hand, collision = by_name["hand"], by_name["collision"]
+    error = hand.h - hand.params["hand.target"].symbol
+    w = ns.parameter("cost.weight", values["cost.weight"])
+    w_T = ns.parameter("cost.terminal_weight", values["cost.terminal_weight"])
+    w_c = ns.parameter("cost.clearance_weight", values["cost.clearance_weight"])
+    intrusion = ca.fmax(0, collision.params["collision.threshold"].symbol - collision.h)
+    running = w.symbol * ca.sumsqr(error) + w_c.symbol * ca.sumsqr(intrusion)
+    return running, w_T.symbol * ca.sumsqr(error), [w, w_T, w_c]
+
+
+def _hierarchy(system, levels, values, name):
+    return ns.Hierarchy(
+        system,
+        levels,
+        projector="augmented",
+        composition="compensated",
+        derivatives="directional",
+        damping=values["damping"],
+        rank_tol=values["rank_tol"],
+        name=name,
+    )
+
+
+def _upper_body_pi(model: Model, values: dict, full_hand: Task):
+    """The path integral on the upper-body chain: its controller, with ``rollout`` the chain's
+    hierarchy and the maps from and to the whole body (whose hand task is ``full_hand``)."""
+    robot, q0 = model.robot, model.q0
+    chain = upper_body(q0, robot, values["gravity"])
+    index = [robot.joint_names.index(n) for n in chain.joint_names]
+    q_r0 = q0[7:][index]
+    system = robot_system(chain, "torque", "mass", q_r0, gravity_compensation=True)
+    base = q0[:3]  # the chain's root is the base link at the start: the world geometry in its frame
+    levels = _levels(
+        system,
+        values,
+        None,
+        centre=list(np.asarray(values["wall_centre"], dtype=float) - base),
+        target=list(np.asarray(values["target"], dtype=float) - base),
+        q_joints=q_r0,
+    )
+    running, terminal, weights = _costs(levels, values)
+    ctrl = sc.level_controller("pi", None, values, running, terminal, weights)
+    h_r = _hierarchy(system, _with_hand(levels, ctrl), values, "talos_upper_body")
+    # x_r = (q_r, v_r): the chain's joints of the whole-body state
+    nq = robot.nq
+    rows = [7 + i for i in index] + [nq + 6 + i for i in index]
+    full_system = model.dynamics.system
+    x = full_system.x
+    state_map = ca.Function("upper_body_state", [x], [x[rows]], ["x"], ["x_r"])
+    # v = Λ⁺(δ_r + Λ_r ũ_r − δ): the hand acceleration the chain predicts, executed by the whole
+    # body (Λ has full row rank 3 away from the arm's singular poses)
+    u_r = ca.SX.sym("u_r", system.nu)
+    inner = h_r.level("hand")
+    outer = derive(full_system, full_hand.h, full_hand.params, name="hand", derivatives="directional")
+    predicted = ca.substitute(inner.delta + ca.mtimes(inner.Lambda, u_r), system.x, x[rows])
+    Lam, delta = outer.expr["Lambda"], outer.expr["delta"]
+    v = ca.mtimes(Lam.T, ca.solve(ca.mtimes(Lam, Lam.T), predicted - delta))
+    # the contact anchors (Baumgarte terms in δ) at their values
+    v = ca.substitute(v, model.dynamics.params.symbol, model.dynamics.params.vector())
+    input_map = ca.Function("upper_body_input", [x, u_r], [v], ["x", "u_r"], ["v"])
+    ctrl.rollout = RolloutModel(h_r, "hand", state_map=state_map, input_map=input_map)
+    return ctrl
+
+
+def _stance_margins(model: Model, values: dict) -> dict:
+    """Named x ↦ margin Functions of the stance (negative = violated; see the module docstring)."""
+    robot, dyn, q0 = model.robot, model.dynamics, model.q0
+    x = dyn.system.x
+    q = x[: robot.nq]
+    p_base, xi = q[0:3], q[3:7]
+    soles0 = [np.asarray(ca.Function("s", [robot.q], [robot.frame_position(s)])(q0)).ravel() for s in SOLES]
+    slip = ca.vertcat(
+        *(
+            values["slip_tolerance"] - ca.norm_2(ca.substitute(robot.frame_position(s), robot.q, q)[0:2] - s0[0:2])
+            for s, s0 in zip(SOLES, soles0)
+        )
+    )
+    # tilt: the angle between the base's z axis and the world's, from the unit quaternion (x, y, z, w)
+    cos_tilt = 1 - 2 * (xi[0] ** 2 + xi[1] ** 2)
+    tilt = ca.acos(ca.fmin(1, ca.fmax(-1, cos_tilt)))
+    u = dyn.system.u
+    cone = ca.substitute(dyn.friction_margins(values["friction"]), dyn.params.symbol, dyn.params.vector())
+    lo, hi = robot.lower_limits, robot.upper_limits
+    rows = [robot.joint_names.index(n) for n in UPPER_BODY]
+    qj = q[7:]
+    joint = ca.vertcat(*(ca.fmin(qj[i] - lo[i], hi[i] - qj[i]) for i in rows))
+    return {
+        "base_height_margin": ca.Function("base_height", [x], [p_base[2] - (q0[2] - values["fall_height"])]),
+        "base_tilt_margin": ca.Function("base_tilt", [x], [values["fall_tilt"] - tilt]),
+        "foot_slip_margin": ca.Function("foot_slip", [x], [slip]),
+        "friction_cone_margin": ca.Function("friction_cone", [x, u], [cone]),
+        JOINT_MARGIN_METRIC: ca.Function("joint_margin", [x], [joint]),
+    }
+
+
+def build(values: dict, controller: str) -> Setup:
+    if any(e <= 0 for e in values["wall_half_extents"]):
+        raise ConfigError(f"humanoid-reach: wall_half_extents={values['wall_half_extents']} must be > 0 (m)")
+    model = whole_body(values)
+    robot, dyn, q0 = model.robot, model.dynamics, model.q0
+    system = dyn.system
+    balance = sole_polygon(system, q0, margin=values["balance_margin"])
+    pd_hand = ns.PD(values["goal_kp"], values["goal_kd"])
+    levels = _levels(
+        system, values, pd_hand, centre=values["wall_centre"], target=values["target"], q_joints=q0[7:], balance=balance
+    )
+    if controller == "pi" and values["pi.rollout"] == "upper_body":
+        hand = next(task for task, _ in levels if task.name == "hand")
+        levels = _with_hand(levels, _upper_body_pi(model, values, hand))
+    elif controller != "pd":
+        running, terminal, weights = _costs(levels, values)
+        levels = _with_hand(levels, sc.level_controller(controller, pd_hand, values, running, terminal, weights))
+    h = _hierarchy(system, levels, values, "humanoid_reach")
+    points = ca.horzcat(*(robot.frame_position(link) for link in CHAIN_LINKS))
+    chain = ca.Function("talos_arm_chain", [robot.q], [points])
+    chain = ca.Function("talos_arm_chain", [system.x], [chain(system.x[: robot.nq])], ["x"], ["points"])
+    centre, half = np.asarray(values["wall_centre"]), np.asarray(values["wall_half_extents"])
+    rows = [robot.joint_names.index(n) for n in UPPER_BODY]
+    return Setup(
+        hierarchy=h,
+        x0=model.x0,
+        T=values["T"],
+        dt=values["dt"],
+        tolerance=values["tolerance"],
+        goal_level="hand",
+        goal=tuple(values["target"]),
+        chain=chain,
+        boxes=[(tuple(centre), tuple(half))],
+        margins=_stance_margins(model, values),
+        joint_limits=(robot.lower_limits[rows], robot.upper_limits[rows], UPPER_BODY),
+    )
+
+
+SCENARIO = Scenario(
+    name="humanoid-reach",
+    description="Talos standing on two flat soles (contact dynamics, torque level): balance > joint limits > "
+    "collision spheres vs a wall (PD) > right hand to a target behind the wall (PD or PI on the upper body) > "
+    "posture (PD)",
+    parameters=PARAMETERS,
+    build_fn=build,
+    noise_groups=sc.JOINT_NOISE,
+)
