@@ -36,12 +36,12 @@ whole-body model, Λ_r, δ_r in the reduced one; :class:`nspi_sym.controllers.pa
 times more; benchmarks/bench_humanoid_pi_step.py). The reduced model holds while the base stays
 where it started: the balance level keeps it there within millimetres on the design model.
 
-Stance metrics (``Setup.margins``, negative = violated): ``base_height_margin`` (m, the base at
-most ``fall_height`` below its start), ``base_tilt_margin`` (rad, tilt below ``fall_tilt``),
-``foot_slip_margin`` (m, each sole within ``slip_tolerance`` of where it started, in the ground
-plane), ``friction_cone_margin`` (N, μ f_n − ‖f_t‖ of each sole's force in the model, μ =
-``friction``), ``joint_limit_margin`` (rad, the upper-body joints). These are written here in a
-form that can move to a shared legged-scenario module.
+Stance metrics (``Setup.margins`` from :mod:`nspi_sym.campaigns.legged`, negative = violated,
+each fails a trial): ``base_height`` (m, the base at most ``fall_height`` below its start),
+``base_tilt`` (rad, below ``fall_tilt``), ``foot_slip`` (m, each sole within ``slip_tolerance``
+of where it started, in the ground plane), ``friction_cone`` and ``normal_force`` (N, the model's
+sole forces, μ = ``friction``); and ``joint_limit_margin`` (rad, the right arm's joints). On
+MuJoCo (``--plant mujoco``, :func:`mujoco_plant`) the measured sole forces are recorded too.
 """
 
 from __future__ import annotations
@@ -53,6 +53,7 @@ import numpy as np
 
 import nspi_sym as ns
 from nspi_sym import tasks
+from nspi_sym.campaigns import legged
 from nspi_sym.campaigns import scenario_blocks as sc
 from nspi_sym.campaigns.scenario import Scenario, ScenarioParam, Setup
 from nspi_sym.controllers.path_integral import RolloutModel
@@ -102,7 +103,6 @@ SPHERES = {
 }
 CHAIN_LINKS = ["torso_2_link", "arm_right_1_link", "arm_right_4_link", "arm_right_7_link", HAND]
 JOINT_MARGIN_METRIC = "joint_limit_margin"
-STANCE_METRICS = ("base_height_margin", "base_tilt_margin", "foot_slip_margin", "friction_cone_margin")
 
 
 def talos(gravity=(0.0, 0.0, -9.81)) -> Robot:
@@ -223,6 +223,10 @@ PARAMETERS = {
     "friction": ScenarioParam(1.0, "floor friction coefficient μ (metrics; the MuJoCo floor)", positive=True),
     "fall_height": ScenarioParam(0.1, "fallen: the base this far below its start height", "m", positive=True),
     "fall_tilt": ScenarioParam(0.3, "fallen: the base tilted by more than this", "rad", positive=True),
+    "plant.physics_dt": ScenarioParam(0.001, "MuJoCo plant: physics step inside Δt", "s", positive=True),
+    "plant.sole_sphere": ScenarioParam(
+        0.01, "MuJoCo plant: radius of the five contact spheres under each sole", "m", positive=True
+    ),
     "slip_tolerance": ScenarioParam(
         0.01, "a sole moved more than this in the ground plane slipped", "m", positive=True
     ),
@@ -355,35 +359,25 @@ def _upper_body_pi(model: Model, values: dict, full_hand: Task):
     return ctrl
 
 
-def _stance_margins(model: Model, values: dict) -> dict:
-    """Named x ↦ margin Functions of the stance (negative = violated; see the module docstring)."""
-    robot, dyn, q0 = model.robot, model.dynamics, model.q0
-    x = dyn.system.x
-    q = x[: robot.nq]
-    p_base, xi = q[0:3], q[3:7]
-    soles0 = [np.asarray(ca.Function("s", [robot.q], [robot.frame_position(s)])(q0)).ravel() for s in SOLES]
-    slip = ca.vertcat(
-        *(
-            values["slip_tolerance"] - ca.norm_2(ca.substitute(robot.frame_position(s), robot.q, q)[0:2] - s0[0:2])
-            for s, s0 in zip(SOLES, soles0)
-        )
-    )
-    # tilt: the angle between the base's z axis and the world's, from the unit quaternion (x, y, z, w)
-    cos_tilt = 1 - 2 * (xi[0] ** 2 + xi[1] ** 2)
-    tilt = ca.acos(ca.fmin(1, ca.fmax(-1, cos_tilt)))
-    u = dyn.system.u
-    cone = ca.substitute(dyn.friction_margins(values["friction"]), dyn.params.symbol, dyn.params.vector())
+def _joint_margin(model: Model) -> ca.Function:
+    """x ↦ the right arm's joints' distances to their limits (rad, negative beyond one)."""
+    robot = model.robot
+    x = model.dynamics.system.x
+    qj = x[7 : robot.nq]
     lo, hi = robot.lower_limits, robot.upper_limits
     rows = [robot.joint_names.index(n) for n in UPPER_BODY]
-    qj = q[7:]
-    joint = ca.vertcat(*(ca.fmin(qj[i] - lo[i], hi[i] - qj[i]) for i in rows))
-    return {
-        "base_height_margin": ca.Function("base_height", [x], [p_base[2] - (q0[2] - values["fall_height"])]),
-        "base_tilt_margin": ca.Function("base_tilt", [x], [values["fall_tilt"] - tilt]),
-        "foot_slip_margin": ca.Function("foot_slip", [x], [slip]),
-        "friction_cone_margin": ca.Function("friction_cone", [x, u], [cone]),
-        JOINT_MARGIN_METRIC: ca.Function("joint_margin", [x], [joint]),
-    }
+    margin = ca.vertcat(*(ca.fmin(qj[i] - lo[i], hi[i] - qj[i]) for i in rows))
+    return ca.Function("talos_joint_margin", [x], [margin], ["x"], ["margin"])
+
+
+def stance_limits(values: dict, q0) -> legged.StanceLimits:
+    """Fallen: the base ``fall_height`` below its start or tilted beyond ``fall_tilt``; slipped: a
+    sole more than ``slip_tolerance`` from its start."""
+    return legged.StanceLimits(
+        min_base_height=float(q0[2]) - values["fall_height"],
+        max_base_tilt=values["fall_tilt"],
+        max_foot_slip=values["slip_tolerance"],
+    )
 
 
 def build(values: dict, controller: str) -> Setup:
@@ -409,6 +403,8 @@ def build(values: dict, controller: str) -> Setup:
     chain = ca.Function("talos_arm_chain", [system.x], [chain(system.x[: robot.nq])], ["x"], ["points"])
     centre, half = np.asarray(values["wall_centre"]), np.asarray(values["wall_half_extents"])
     rows = [robot.joint_names.index(n) for n in UPPER_BODY]
+    fields = legged.setup_fields(dyn, stance_limits(values, q0), mu=values["friction"])
+    fields["margins"][JOINT_MARGIN_METRIC] = _joint_margin(model)
     return Setup(
         hierarchy=h,
         x0=model.x0,
@@ -419,8 +415,35 @@ def build(values: dict, controller: str) -> Setup:
         goal=tuple(values["target"]),
         chain=chain,
         boxes=[(tuple(centre), tuple(half))],
-        margins=_stance_margins(model, values),
         joint_limits=(robot.lower_limits[rows], robot.upper_limits[rows], UPPER_BODY),
+        **fields,
+    )
+
+
+def mujoco_plant(setup: Setup):
+    """Talos of ``setup`` in MuJoCo on a floor (:func:`nspi_sym.campaigns.legged.floor_plant`): the
+    locked joints welded at their values, each sole resting on five spheres of radius
+    ``plant.sole_sphere`` (its frame's origin and the corners of :data:`SOLE_RECTANGLE`), floor
+    friction ``friction``, the elliptic cone with impratio 10, the arm's collision spheres and the wall."""
+    from nspi_sym.plants import load_spec
+    from nspi_sym.plants.mjspec import lock_joints
+
+    v = setup.values
+    spec = load_spec(str(robots_directory() / URDF))
+    lock_joints(spec, LOCKED)
+    r = v["plant.sole_sphere"]
+    fwd, back, half = SOLE_RECTANGLE
+    corners = [((cx, cy, 0.0), r) for cx, cy in ((fwd, half), (-back, half), (-back, -half), (fwd, -half))]
+    return legged.floor_plant(
+        setup.hierarchy.system,
+        spec,
+        list(SOLES),
+        r,
+        friction=v["friction"],
+        physics_dt=v["plant.physics_dt"],
+        spheres={**{sole: corners for sole in SOLES}, **SPHERES},
+        boxes=setup.boxes,
+        description=f"{URDF} on a floor",
     )
 
 
@@ -432,4 +455,5 @@ SCENARIO = Scenario(
     parameters=PARAMETERS,
     build_fn=build,
     noise_groups=sc.JOINT_NOISE,
+    plants={"mujoco": mujoco_plant},
 )
