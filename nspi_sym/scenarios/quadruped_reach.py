@@ -1,0 +1,365 @@
+"""Solo12 on three feet touching a target behind a low obstacle with its front-left foot.
+
+The robot is example-robot-data's Solo12 (``solo12.urdf``, 2.5 kg, hips 39 cm apart along the body,
+legs of two 16 cm links) on a free-flyer base, a :class:`nspi_sym.robots.Robot` whose joint
+ranges are the scenario's :data:`JOINT_RANGES` (the URDF's ±10 rad are placeholders). Three feet
+(front right, hind left, hind right: :data:`STANCE`) are held by the contact-consistent dynamics
+(:class:`~nspi_sym.robots.ContactDynamics`, point contacts, Baumgarte K_p = 400 1/s², K_d = 40 1/s
+against the integration's drift): x = (q, v) (19 + 18), u = the 12 joint torques (N·m), and
+18 − 9 = 9 directions of motion remain (the base's pose and the swing leg). The hierarchy, highest
+priority first (``composition="compensated"``: each level corrects what the levels above do to its
+task; the paper's projected composition drifts on a legged robot):
+
+* the feet contacts, in the dynamics;
+* ``support_polygon`` (PD): the CoM's ground projection kept ``balance_margin`` inside the stance
+  feet's triangle (:func:`nspi_sym.tasks.support_polygon`, a row per edge, active near it);
+* ``base`` (PD): the base upright (:func:`~nspi_sym.tasks.base_orientation`) and the CoM's height
+  at its start (:func:`~nspi_sym.tasks.center_of_mass`);
+* ``joint_limits`` (PD): every joint within ``limit_margin`` of its range's ends;
+* ``collision`` (PD): the swing leg's foot sphere (r = 1.6 cm, the foot's) and three shin spheres
+  (:data:`SPHERES`) against the obstacle, an axis-aligned box (``obstacle_centre``,
+  ``obstacle_half_extents``), clearance ``safe_distance`` wanted within ``threshold``;
+* ``swing_foot``: the front-left foot frame to ``target`` (m): PD or the path integral with
+  L = w‖p − p_target‖² + w_c Σ max(0, threshold − σ_i)², φ = w_T‖p − p_target‖²;
+* ``posture`` (PD): the joints to their start, in what freedom is left.
+
+Geometry (defaults). The start (:func:`start_configuration`, solved once by least squares on the
+design model): the three stance feet where Solo12 stands (knees at 0.8/−1.6 rad), the swing foot
+lifted ``lift`` (2 cm) above its place, the base upright at its standing height, the CoM's ground
+projection ``start_margin`` (4 cm) inside the stance triangle. The target lies ``reach`` ahead of
+the swing foot's start, 1 cm above the ground; between them stands the obstacle, a 2 cm thick,
+20 cm wide box from the floor to 5 cm high. For a robot whose hips stand 22 cm high, "PD stalls"
+means: it stops in front of the obstacle's face, at least 5 cm from the target (the face is a
+stable local minimum of the foot's distance within the allowed set, as the Panda's wall is); the
+way to the target is over the top, which the path integral finds (M = 500, H = 30 steps = 0.3 s).
+Δt = 10 ms, T = 2.5 s; success: the swing foot within ``tolerance`` (2 cm) of the target at T,
+no collision, and the stance margins of :mod:`nspi_sym.campaigns.legged` held: base above
+``min_base_height``, tilted at most ``max_base_tilt``, no stance foot more than 1 cm from its start,
+every model contact force inside its friction cone (``friction``, μ = 1) and pushing (f_n ≥ 0).
+
+MuJoCo plant (``plant=mujoco``): :func:`nspi_sym.campaigns.legged.floor_plant`: the URDF on a free
+joint, 1.6 cm spheres at the four feet (the floor 1.6 cm below the feet frames' z = 0, so the
+stance spheres rest on it), the swing leg's shin spheres, the obstacle, floor friction μ, the
+elliptic cone with impratio 10, ``plant.physics_dt`` steps; it records each foot's measured ground
+force per control step.
+"""
+
+from __future__ import annotations
+
+import xml.etree.ElementTree as ET
+
+import casadi as ca
+import numpy as np
+
+import nspi_sym as ns
+from nspi_sym import tasks
+from nspi_sym.campaigns import legged
+from nspi_sym.campaigns import scenario_blocks as sc
+from nspi_sym.campaigns.scenario import Scenario, ScenarioParam, Setup
+from nspi_sym.errors import ConfigError, ModelError
+from nspi_sym.robots import ContactDynamics, Robot
+from nspi_sym.task import stack
+
+from .panda_reach import robots_directory
+
+URDF = "solo_description/robots/solo12.urdf"
+LEGS = ("FL", "FR", "HL", "HR")
+FEET = [f"{leg}_FOOT" for leg in LEGS]
+SWING = "FL"
+STANCE = [f"{leg}_FOOT" for leg in LEGS if leg != SWING]
+SWING_FOOT = f"{SWING}_FOOT"
+SWING_JOINTS = [f"{SWING}_{j}" for j in ("HAA", "HFE", "KFE")]
+FOOT_RADIUS = 0.016  # m, Solo12's foot
+STANDING = (0.0, 0.8, -1.6)  # rad, each leg's (HAA, HFE, KFE) standing
+# the joints' ranges (rad): Solo12's URDF gives ±10 rad; these keep the hips sideways within ±0.9 rad
+# and the knees bent (a straight knee is a singular leg)
+JOINT_RANGES = {"HAA": (-0.9, 0.9), "HFE": (-1.5, 2.2), "KFE": (-2.8, -0.25)}
+# the swing leg's collision spheres (centre in the link frame (m), radius (m)): the foot's own and
+# three along the shin (the lower leg runs from the knee to the foot at (0, 0.008, −0.16))
+SPHERES = {
+    SWING_FOOT: [((0.0, 0.0, 0.0), FOOT_RADIUS)],
+    f"{SWING}_LOWER_LEG": [((0.0, 0.008 * s, -0.16 * s), 0.012) for s in (0.25, 0.5, 0.75)],
+}
+# the robot drawn: one polyline through the legs, the swing leg last (legged.chain_function)
+CHAIN_LEGS = [
+    [f"{leg}_SHOULDER", f"{leg}_UPPER_LEG", f"{leg}_LOWER_LEG", f"{leg}_FOOT"] for leg in ("FL", "FR", "HR", "HL")
+]
+
+
+def urdf_path() -> str:
+    """solo12.urdf of example-robot-data (its cmeel share folder)."""
+    return str(robots_directory() / URDF)
+
+
+def urdf_text(ranges: dict = JOINT_RANGES) -> str:
+    """solo12.urdf with each revolute joint's limits set to ``ranges`` (by the joint name's suffix)."""
+    root = ET.parse(urdf_path()).getroot()
+    for joint in root.iter("joint"):
+        suffix = joint.get("name", "").rsplit("_", 1)[-1]
+        limit = joint.find("limit")
+        if joint.get("type") == "revolute" and suffix in ranges and limit is not None:
+            limit.set("lower", repr(float(ranges[suffix][0])))
+            limit.set("upper", repr(float(ranges[suffix][1])))
+    return ET.tostring(root, encoding="unicode")
+
+
+def solo12(gravity=(0.0, 0.0, -9.81)) -> Robot:
+    """Solo12 on a free-flyer base with the scenario's joint ranges, gravity ``gravity`` (m/s²)."""
+    return Robot.from_urdf(urdf_text(), floating_base=True, gravity=gravity)
+
+
+def _function(robot, exprs):
+    return ca.Function("f", [robot.q], exprs)
+
+
+def standing(robot) -> np.ndarray:
+    """q with every leg at :data:`STANDING` and the feet frames at z = 0 under an upright base."""
+    q = robot.neutral()
+    q[7:] = list(STANDING) * 4
+    z = _function(robot, [ca.horzcat(*(robot.frame_position(f)[2] for f in FEET))])(q)
+    q[2] = -float(np.mean(np.asarray(z)))
+    return q
+
+
+def start_configuration(robot, lift: float, margin: float) -> np.ndarray:
+    """The start q (module docstring): least squares on the base position and the joints, the base
+    upright. Residuals (m): the stance feet at their standing positions, the swing foot ``lift``
+    above its standing position, the CoM's ground projection at the point ``margin`` inside the
+    stance triangle on the inward normal of its edge nearest the CoM's standing projection, the base
+    at its standing height (each weighted 100), and 10⁻² × the joints' change (rad)."""
+    from scipy.optimize import least_squares
+
+    from nspi_sym.robots.contact import convex_hull
+
+    q_stand = standing(robot)
+    feet = _function(robot, [ca.horzcat(*(robot.frame_position(f) for f in FEET))])
+    com = _function(robot, [robot.center_of_mass()])
+    p_stand = np.asarray(feet(q_stand), dtype=float)  # 3 × 4
+    c_stand = np.asarray(com(q_stand), dtype=float).ravel()[:2]
+    stance = [FEET.index(f) for f in STANCE]
+    hull = convex_hull(p_stand[:2, stance].T)
+    edges = [(hull[i], hull[(i + 1) % len(hull)]) for i in range(len(hull))]
+
+    def signed(a, b, c):
+        e = b - a
+        return (e[0] * (c[1] - a[1]) - e[1] * (c[0] - a[0])) / np.linalg.norm(e)
+
+    a, b = min(edges, key=lambda ab: signed(*ab, c_stand))
+    e = (b - a) / np.linalg.norm(b - a)
+    inward = np.array([-e[1], e[0]])
+    c_target = c_stand + (margin - signed(a, b, c_stand)) * inward
+    targets = p_stand.copy()
+    targets[2, FEET.index(SWING_FOOT)] += lift
+    qs = ca.SX.sym("qs", 15)  # base position and joints; the base upright
+    q_sym = ca.vertcat(qs[0:3], ca.DM([0.0, 0.0, 0.0, 1.0]), qs[3:])
+    f_feet = ca.substitute(ca.horzcat(*(robot.frame_position(f) for f in FEET)), robot.q, q_sym)
+    f_com = ca.substitute(robot.center_of_mass()[0:2], robot.q, q_sym)
+    res = ca.vertcat(
+        100 * ca.reshape(f_feet - targets, -1, 1),
+        100 * (f_com - c_target),
+        100 * (qs[2] - q_stand[2]),
+        1e-2 * (qs[3:] - q_stand[7:]),
+    )
+    r_fn = ca.Function("r", [qs], [res])
+    J_fn = ca.Function("J", [qs], [ca.jacobian(res, qs)])
+    guess = np.concatenate([q_stand[:3], q_stand[7:]])
+    sol = least_squares(
+        lambda z: np.asarray(r_fn(z), dtype=float).ravel(),
+        guess,
+        jac=lambda z: np.asarray(J_fn(z), dtype=float),
+        xtol=1e-14,
+        ftol=1e-14,
+        gtol=1e-14,
+    )
+    q = np.concatenate([sol.x[:3], [0.0, 0.0, 0.0, 1.0], sol.x[3:]])
+    p = np.asarray(feet(q), dtype=float)
+    miss = float(np.abs(p - targets).max())
+    if miss > 1e-5:
+        raise ModelError(
+            f"quadruped-reach: no start configuration puts the feet in place with lift={lift} m and "
+            f"start_margin={margin} m (a foot misses by {miss:.4f} m); choose a smaller lift or margin"
+        )
+    return q
+
+
+PARAMETERS = {
+    "gravity": ScenarioParam([0.0, 0.0, -9.81], "gravity in the world frame", "m/s²"),
+    "lift": ScenarioParam(
+        0.02, "start: the swing foot's height above its standing place", "m", minimum=0.0, maximum=0.1
+    ),
+    "start_margin": ScenarioParam(
+        0.07, "start: the CoM's ground projection this far inside the stance triangle", "m", minimum=0.0, maximum=0.09
+    ),
+    "reach": ScenarioParam(
+        0.13, "the target's distance ahead (+x) of the swing foot's start", "m", minimum=0.0, maximum=0.3
+    ),
+    "target_height": ScenarioParam(0.01, "the target's height above the ground (the feet frames' z = 0)", "m"),
+    "obstacle_offset": ScenarioParam(
+        0.065, "the obstacle's centre this far ahead of the swing foot's start", "m", positive=True
+    ),
+    "obstacle_half_extents": ScenarioParam(
+        [0.01, 0.1, 0.033], "the obstacle's half-extents along x, y, z (it stands on the floor)", "m"
+    ),
+    "safe_distance": ScenarioParam(0.03, "desired clearance of an active sphere from the obstacle", "m", positive=True),
+    "threshold": ScenarioParam(
+        0.025, "a sphere's row is active within this clearance (and approaching)", "m", positive=True
+    ),
+    "balance_margin": ScenarioParam(
+        0.025, "the CoM kept this far inside the stance triangle (support_polygon rows)", "m", positive=True
+    ),
+    "limit_margin": ScenarioParam(
+        0.1, "joint-limit rows active within this fraction of each joint's range", positive=True, maximum=0.5
+    ),
+    "baumgarte": ScenarioParam([0.0, 40.0], "contact drift stabilisation (K_p, K_d)", "1/s², 1/s", minimum=0.0),
+    "balance_kp": ScenarioParam(100.0, "support-polygon task K_p", "1/s²", minimum=0.0),
+    "balance_kd": ScenarioParam(20.0, "support-polygon task K_d", "1/s", minimum=0.0),
+    "base_kp": ScenarioParam(100.0, "base task (orientation, CoM height) K_p", "1/s²", minimum=0.0),
+    "base_kd": ScenarioParam(20.0, "base task K_d", "1/s", minimum=0.0),
+    "limit_kp": ScenarioParam(100.0, "joint-limit task K_p", "1/s²", minimum=0.0),
+    "limit_kd": ScenarioParam(20.0, "joint-limit task K_d", "1/s", minimum=0.0),
+    "collision_kp": ScenarioParam(100.0, "collision task K_p", "1/s²", minimum=0.0),
+    "collision_kd": ScenarioParam(20.0, "collision task K_d", "1/s", minimum=0.0),
+    "goal_kp": ScenarioParam(25.0, "swing-foot task K_p (PD)", "1/s²", minimum=0.0),
+    "goal_kd": ScenarioParam(10.0, "swing-foot task K_d (PD)", "1/s", minimum=0.0),
+    "posture_kp": ScenarioParam(4.0, "posture task K_p", "1/s²", minimum=0.0),
+    "posture_kd": ScenarioParam(4.0, "posture task K_d", "1/s", minimum=0.0),
+    "damping": ScenarioParam(0.001, "pseudo-inverse damping μ", minimum=0.0),
+    "projector": ScenarioParam("augmented", "null-space projector", choices=("successive", "augmented")),
+    **sc.cost_parameters(100.0, "p − p_target", terminal=1000.0, zone="the obstacle's zone"),
+    "T": ScenarioParam(2.5, "duration", "s", positive=True),
+    "dt": ScenarioParam(0.02, "time step Δt (explicit Euler)", "s", positive=True),
+    "tolerance": ScenarioParam(0.02, "success: the swing foot within this of the target at T", "m", positive=True),
+    "friction": ScenarioParam(
+        1.0, "the floor's friction coefficient μ (MuJoCo's floor, the cone margin)", positive=True
+    ),
+    "min_base_height": ScenarioParam(0.12, "success: the base above this height (fallen below)", "m"),
+    "max_base_tilt": ScenarioParam(0.35, "success: the base tilted at most this", "rad", positive=True),
+    "max_foot_slip": ScenarioParam(0.01, "success: every stance foot within this of its start", "m", positive=True),
+    **sc.sampling_parameters(samples=200, noise_variance=0.001, alpha=1.0, horizon=15, task_space=True),
+    "plant.physics_dt": ScenarioParam(0.0005, "MuJoCo plant: physics step inside Δt", "s", positive=True),
+}
+PARAMETERS["pi.importance_sampling"] = ScenarioParam(
+    True, "path integral: sample around the warm-started nominal input"
+)
+PARAMETERS["pi.ess_target"] = sc.ess_target_parameter(0.1, "path integral")
+
+
+def geometry(values: dict, q0: np.ndarray, robot) -> dict:
+    """The swing foot's start (m), the target (m) and the obstacle's centre and half-extents (m)."""
+    foot = np.asarray(_function(robot, [robot.frame_position(SWING_FOOT)])(q0), dtype=float).ravel()
+    half = np.asarray(values["obstacle_half_extents"], dtype=float)
+    if np.any(half <= 0):
+        raise ConfigError(f"quadruped-reach: obstacle_half_extents={half.tolist()} must be > 0 (m)")
+    if values["obstacle_offset"] + half[0] >= values["reach"]:
+        raise ConfigError(
+            f"quadruped-reach: the obstacle (obstacle_offset={values['obstacle_offset']} m, half-thickness "
+            f"{half[0]} m) must end before the target (reach={values['reach']} m): give a larger reach"
+        )
+    centre = np.array([foot[0] + values["obstacle_offset"], foot[1], half[2] - FOOT_RADIUS])  # on the floor
+    target = np.array([foot[0] + values["reach"], foot[1], values["target_height"]])
+    return {"foot": foot, "target": target, "centre": centre, "half": half}
+
+
+def build(values: dict, controller: str) -> Setup:
+    robot = solo12(values["gravity"])
+    q0 = start_configuration(robot, values["lift"], values["start_margin"])
+    g = geometry(values, q0, robot)
+    dyn = ContactDynamics(robot, STANCE, q0=q0, baumgarte=tuple(values["baumgarte"]), name="solo12_three_feet")
+    s = dyn.system
+    c0 = np.asarray(_function(robot, [robot.center_of_mass()])(q0), dtype=float).ravel()
+    pd = ns.PD
+    balance = tasks.support_polygon(s, STANCE, margin=values["balance_margin"], q0=q0)
+    base = [tasks.base_orientation(s), tasks.center_of_mass(s, axes="z", target=[c0[2]], name="com_height")]
+    limits = tasks.joint_limits(s, margin=values["limit_margin"], joints=SWING_JOINTS)
+    collision = tasks.collision_distance(
+        s,
+        links=list(SPHERES),
+        spheres=SPHERES,
+        obstacle="box",
+        centre=g["centre"].tolist(),
+        half_extents=g["half"].tolist(),
+        safe_distance=values["safe_distance"],
+        threshold=values["threshold"],
+        name="collision",
+    )
+    foot = tasks.frame_position(s, link=SWING_FOOT, target=g["target"].tolist(), name="swing_foot")
+    posture = tasks.posture(s, target=q0[7:], name="posture")
+    error = foot.h - foot.params["swing_foot.target"].symbol
+    w = ns.parameter("cost.weight", values["cost.weight"])
+    w_T = ns.parameter("cost.terminal_weight", values["cost.terminal_weight"])
+    w_c = ns.parameter("cost.clearance_weight", values["cost.clearance_weight"])
+    intrusion = ca.fmax(0, collision.params["collision.threshold"].symbol - collision.h)
+    foot_ctrl = sc.level_controller(
+        controller,
+        pd(values["goal_kp"], values["goal_kd"]),
+        values,
+        running_cost=w.symbol * ca.sumsqr(error) + w_c.symbol * ca.sumsqr(intrusion),
+        terminal_cost=w_T.symbol * ca.sumsqr(error),
+        cost_params=[w, w_T, w_c],
+    )
+    hierarchy = ns.Hierarchy(
+        s,
+        [
+            (balance, pd(values["balance_kp"], values["balance_kd"])),
+            (stack(base, name="base"), pd(values["base_kp"], values["base_kd"])),
+            (limits, pd(values["limit_kp"], values["limit_kd"])),
+            (collision, pd(values["collision_kp"], values["collision_kd"])),
+            (foot, foot_ctrl),
+            (posture, pd(values["posture_kp"], values["posture_kd"])),
+        ],
+        projector=values["projector"],
+        damping=values["damping"],
+        derivatives="directional",
+        composition="compensated",
+        name="quadruped_reach",
+    )
+    stance = legged.StanceLimits(values["min_base_height"], values["max_base_tilt"], values["max_foot_slip"])
+    fields = legged.setup_fields(dyn, stance, mu=values["friction"])
+    lo, hi = robot.lower_limits, robot.upper_limits
+    q = robot.q_joints
+    fields["margins"]["joint_limit_margin"] = ca.Function(
+        "solo12_joint_margin", [s.x], [ca.fmin(q - lo, hi - q)], ["x"], ["margin"]
+    )
+    setup = Setup(
+        hierarchy=hierarchy,
+        x0=np.concatenate([q0, np.zeros(robot.nv)]),
+        T=values["T"],
+        dt=values["dt"],
+        tolerance=values["tolerance"],
+        goal_level="swing_foot",
+        goal=tuple(g["target"].tolist()),
+        chain=legged.chain_function(s, CHAIN_LEGS, last=0),
+        boxes=[(tuple(g["centre"].tolist()), tuple(g["half"].tolist()))],
+        joint_limits=(lo, hi, robot.joint_names),
+        **fields,
+    )
+    setup.contact_dynamics = dyn
+    return setup
+
+
+def mujoco_plant(setup: Setup):
+    """Solo12 in MuJoCo on a floor with the obstacle (:func:`nspi_sym.campaigns.legged.floor_plant`)."""
+    v = setup.values
+    shins = {body: rows for body, rows in SPHERES.items() if body != SWING_FOOT}
+    return legged.floor_plant(
+        setup.hierarchy.system,
+        urdf_path(),
+        FEET,
+        FOOT_RADIUS,
+        friction=v["friction"],
+        physics_dt=v["plant.physics_dt"],
+        spheres=shins,
+        boxes=setup.boxes,
+        description="solo12.urdf on a floor with a low obstacle",
+    )
+
+
+SCENARIO = Scenario(
+    name="quadruped-reach",
+    description="Solo12 on three feet (torque level, contact-consistent dynamics): support polygon > base > joint "
+    "limits > swing-leg spheres vs a low obstacle (PD) > front-left foot to a target behind it (PD or PI) > posture",
+    parameters=PARAMETERS,
+    build_fn=build,
+    noise_groups=sc.JOINT_NOISE,
+    plants={"mujoco": mujoco_plant},
+)
