@@ -3,7 +3,7 @@
 The robot is example-robot-data's Talos (``talos_reduced.urdf`` on a free flyer; head, grippers
 and the left arm locked: 21 joints, n_v = 27), gravity ``gravity`` (m/s², world frame), held by
 its two soles as flat contacts in the dynamics (:class:`nspi_sym.robots.ContactDynamics`,
-Baumgarte K_p = 400 1/s², K_d = 40 1/s): x = (q, v), u = τ, the 21 joint torques (N·m), and
+Baumgarte terms off: see ``contact_kp``): x = (q, v), u = τ, the 21 joint torques (N·m), and
 no torque moves the soles. The hierarchy (``composition="compensated"``, augmented projector,
 exact pseudo-inverses with rank threshold 1e-6, which the posture level's dependent rows need):
 
@@ -56,6 +56,7 @@ from nspi_sym import tasks
 from nspi_sym.campaigns import legged
 from nspi_sym.campaigns import scenario_blocks as sc
 from nspi_sym.campaigns.scenario import Scenario, ScenarioParam, Setup
+from nspi_sym.codegen.compile import compile_function
 from nspi_sym.controllers.path_integral import RolloutModel
 from nspi_sym.derive import derive
 from nspi_sym.errors import ConfigError, ModelError
@@ -207,11 +208,15 @@ PARAMETERS = {
         minimum=0.0,
     ),
     "rank_tol": ScenarioParam(1e-6, "pseudo-inverses: singular values below this (relative) count as 0", positive=True),
-    "contact_kp": ScenarioParam(400.0, "soles' Baumgarte stabilisation K_p", "1/s²", minimum=0.0),
-    "contact_kd": ScenarioParam(40.0, "soles' Baumgarte stabilisation K_d", "1/s", minimum=0.0),
+    # Baumgarte terms enter every level's drift: on MuJoCo's soft contacts the loop through them
+    # (the soles' sinking and rebound) diverges within 10 ms, so they are off by default
+    "contact_kp": ScenarioParam(0.0, "soles' Baumgarte stabilisation K_p", "1/s²", minimum=0.0),
+    "contact_kd": ScenarioParam(0.0, "soles' Baumgarte stabilisation K_d", "1/s", minimum=0.0),
     **sc.cost_parameters(100.0, "p − p_target", terminal=1000.0, zone="the wall's zone"),
     "T": ScenarioParam(4.0, "duration", "s", positive=True),
-    "dt": ScenarioParam(0.02, "control period Δt (explicit Euler on the design model)", "s", positive=True),
+    "dt": ScenarioParam(
+        0.01, "control period Δt (explicit Euler on the design model; on MuJoCo 0.02 s diverges)", "s", positive=True
+    ),
     "tolerance": ScenarioParam(0.03, "success: hand distance to the target at T within this", "m", positive=True),
     **sc.sampling_parameters(samples=500, noise_variance=0.09, alpha=10.0, horizon=25, task_space=True),
     "pi.rollout": ScenarioParam(
@@ -251,7 +256,9 @@ def whole_body(values: dict) -> Model:
         robot,
         [(s, "flat") for s in SOLES],
         q0=q0,
-        baumgarte=(values["contact_kp"], values["contact_kd"]),
+        baumgarte=(values["contact_kp"], values["contact_kd"])
+        if values["contact_kp"] or values["contact_kd"]
+        else None,
         name="talos_standing",
     )
     return Model(robot, dyn, q0, np.concatenate([q0, np.zeros(robot.nv)]))
@@ -353,8 +360,9 @@ def _upper_body_pi(model: Model, values: dict, full_hand: Task):
     Lam, delta = outer.expr["Lambda"], outer.expr["delta"]
     v = ca.mtimes(Lam.T, ca.solve(ca.mtimes(Lam, Lam.T), predicted - delta))
     # the contact anchors (Baumgarte terms in δ) at their values
-    v = ca.substitute(v, model.dynamics.params.symbol, model.dynamics.params.vector())
-    input_map = ca.Function("upper_body_input", [x, u_r], [v], ["x", "u_r"], ["v"])
+    if model.dynamics.params.size:
+        v = ca.substitute(v, model.dynamics.params.symbol, model.dynamics.params.vector())
+    input_map = compile_function(ca.Function("upper_body_input", [x, u_r], [v], ["x", "u_r"], ["v"]))
     ctrl.rollout = RolloutModel(h_r, "hand", state_map=state_map, input_map=input_map)
     return ctrl
 
