@@ -11,8 +11,13 @@ next ``--cached`` runs find the libraries on disk. Medians of the cached runs.
 
 Where the time goes: every library built from the empty cache is listed with the size of its
 C, the time CasADi took to write it (``codegen_s``) and the time to compile it (``build_s``,
-wall; for a library compiled in pieces, :mod:`nspi_sym.codegen.units`, the units run side by
-side, each unit's time in ``units_s``).
+wall, from ``start_s`` to ``end_s`` after the build began; for a library compiled in pieces,
+:mod:`nspi_sym.codegen.units`, each unit's time in ``units_s``). The libraries of a run build
+side by side (:func:`nspi_sym.codegen.background.compile_later`), every compiler process taking
+one of the CPUs' slots (costliest waiting unit first), so a library's ``build_s`` includes its
+waits for a slot; ``compiler_cpu_s`` is the CPU time of all compiler processes. iLQR's passes
+are found by their recipe (:mod:`nspi_sym.codegen.derived`) in the cached runs, before they are
+derived.
 
 Targets: PD and PI ≤ 20 s, iLQR ≤ 60 s from an empty cache; ≤ 0.5 s cached.
 
@@ -36,7 +41,7 @@ CACHED_TARGET_S = 0.5
 OVERRIDES = {"pi": {"pi.samples": 1000, "pi.horizon": 50, "sampler.threads": 2}}
 
 CHILD = r"""
-import json, os, subprocess, sys, time
+import json, os, resource, subprocess, sys, time
 t0 = time.perf_counter()
 import casadi as ca
 from nspi_sym import simulate
@@ -50,8 +55,8 @@ def timed_run(cmd, *args, **kwargs):
     t = time.perf_counter()
     out = run(cmd, *args, **kwargs)
     sources = [c for c in cmd if isinstance(c, str) and c.endswith(".c")]
-    if sources:
-        compiler_calls.append({"source": os.path.basename(sources[0]), "bytes": os.path.getsize(sources[0]),
+    if sources:  # libraries build side by side: a call belongs to the build folder of its source
+        compiler_calls.append({"dir": os.path.dirname(sources[0]), "bytes": os.path.getsize(sources[0]),
                                "flags": [c for c in cmd if c.startswith("-O")], "s": time.perf_counter() - t})
     return out
 
@@ -62,13 +67,15 @@ def timed_generate(self, *args, **kwargs):
     return out
 
 def timed_build(src, out, compiler, flags, what, *args, **kwargs):
-    n, t = len(compiler_calls), time.perf_counter()
+    t = time.perf_counter()
     build_library(src, out, compiler, flags, what, *args, **kwargs)
-    calls = compiler_calls[n:]
+    end = time.perf_counter()
+    calls = [c for c in compiler_calls if c["dir"] == os.path.dirname(str(src))]
     lane = what.startswith("nspi_fold_")  # lane code is written by nspi_sym, not by CasADi's generator
     libraries.append({"function": "path-integral rollout kernel (lane code)" if lane else what,
                       "c_mb": os.path.getsize(src) / 1e6, "codegen_s": None if lane or not codegen else codegen[-1],
-                      "flags": " ".join(calls[0]["flags"]), "units": len(calls), "build_s": time.perf_counter() - t,
+                      "flags": " ".join(calls[0]["flags"]), "units": len(calls), "build_s": end - t,
+                      "start_s": t - t_build, "end_s": end - t_build,
                       "units_s": [c["s"] for c in calls] if len(calls) > 1 else None})
 
 subprocess.run, ca.CodeGenerator.generate, units.build_library = timed_run, timed_generate, timed_build
@@ -77,8 +84,10 @@ setup = build_setup("panda-reach", controller, overrides)
 t_build = time.perf_counter()
 simulate(setup.hierarchy, setup.x0, setup.dt, setup.dt, seed=0)
 t_done = time.perf_counter()
+cpu = resource.getrusage(resource.RUSAGE_CHILDREN)
 print(json.dumps({"import_s": t_import - t0, "build_s": t_build - t_import, "compile_and_first_step_s": t_done - t_build,
-                  "total_s": t_done - t_import, "libraries": libraries}))
+                  "total_s": t_done - t_import, "compiler_cpu_s": cpu.ru_utime + cpu.ru_stime,
+                  "libraries": sorted(libraries, key=lambda lib: lib["start_s"])}))
 """
 
 

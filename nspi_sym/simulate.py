@@ -25,7 +25,8 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 
 from . import checks
-from .codegen.compile import BufferedCall, cache_dir, compile_function
+from .codegen.background import compile_later
+from .codegen.compile import BufferedCall, cache_dir
 from .controller import Controller, check_input_limits, check_seed, number, parameter_values
 from .derive import SingularTermsWarning
 from .errors import ConfigError
@@ -327,7 +328,7 @@ def simulate(
             f"plant of system {plant.system.name!r} ({plant.system.nx} states, {plant.system.nu} inputs) does not "
             f"match the hierarchy's system {h.system.name!r} ({h.system.nx} states, {h.system.nu} inputs)"
         )
-    diag = BufferedCall(compile_function(h.diagnostics_function()))
+    diag = BufferedCall(compile_later(h.diagnostics_function()))  # builds beside the controller's code
     try:
         loop = closed_loop(
             ctrl,

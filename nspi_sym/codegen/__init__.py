@@ -5,6 +5,13 @@
   :class:`~.compile.BatchEvaluator`).
 * :mod:`.cache`: the cache's integrity: a checksum file per library, verified before every
   load; damaged libraries rebuilt; one builder per entry at a time.
+* :mod:`.units`: large generated C cut into translation units; every compiler process of the
+  Python process takes one of a CPU's worth of slots, so libraries built side by side
+  (:mod:`.background`) share the CPUs.
+* :mod:`.background`: :func:`~.background.compile_later`, a library built in a background
+  thread while Python goes on.
+* :mod:`.derived`: libraries found by what their function is derived from (a recipe), before
+  deriving it (iLQR's passes).
 * :mod:`.lanes`: the lane-parallel C emitter of the path integral's rollouts (one SIMD lane
   per sample); :mod:`.philox`: the counter-based noise its kernels can draw themselves.
 * :mod:`.export`: a whole controller as a self-contained C project (``nspi_sym.deploy``). It

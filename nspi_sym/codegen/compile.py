@@ -9,7 +9,10 @@ compiler (path and version), the CPU's instruction-set flags (code is built with
 a temporary name and renamed into place, with a checksum file written last; it is loaded only
 after its size and SHA-256 match that file, and a damaged one is rebuilt after one warning
 (:mod:`.cache`), so no process loads a half-written or corrupted library. Without a C compiler the function is returned as is (CasADi's own
-evaluation) after one warning.
+evaluation) after one warning. :func:`.background.compile_later` starts the same build in a background
+thread and returns at once, so the libraries a run needs (closed-loop step, diagnostics, a
+controller's own code) compile side by side while Python derives the next one; their
+compiler processes share the CPUs through :func:`.units.compiler_slot`.
 
 :class:`BufferedCall` evaluates a function on NumPy arrays with no copies through
 ``Function.buffer()``; :class:`BatchEvaluator` evaluates it over N samples in chunks, one
@@ -31,7 +34,7 @@ import subprocess
 import tempfile
 import threading
 import warnings
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 import casadi as ca
@@ -158,11 +161,57 @@ def largest_sx_function(fn: ca.Function) -> int:
 
 def compile_function(fn: ca.Function, flags=DEFAULT_FLAGS, *, verbose: bool = False) -> ca.Function:
     """Compiled equivalent of ``fn`` (same inputs and outputs), built once and cached on disk."""
+    ready, _, job = plan(fn, flags, verbose, stacklevel=3)
+    return ready if job is None else job()
+
+
+class Compiling:
+    """A function being compiled in the background (:func:`.background.compile_later`): ``symbolic``, the
+    CasADi function (the compiled one has its inputs, outputs and name), ``key``, its library's
+    cache key (None when it is not compiled: no compiler, ``NSPI_SYM_NO_COMPILE``), and
+    :meth:`result`, the compiled function, once built (waits for it; raises what the build
+    raised)."""
+
+    def __init__(self, symbolic: ca.Function, future: Future, key: str | None = None):
+        self.symbolic = symbolic
+        self.key = key
+        self._future = future
+
+    def done(self) -> bool:
+        return self._future.done()
+
+    def result(self) -> ca.Function:
+        return self._future.result()
+
+    def add_done_callback(self, fn) -> None:
+        """``fn(future)`` once the build is over (at once if it is), as ``Future.add_done_callback``."""
+        self._future.add_done_callback(fn)
+
+
+def load_cached(key: str, name: str) -> ca.Function | None:
+    """The function ``name`` of the cached library of ``key`` (:func:`function_key`), loaded if
+    the library is there and verified (:func:`.cache.check`); None otherwise."""
+    with _lock:
+        if key in _loaded:
+            return _loaded[key]
+    lib = cache_dir() / f"nspi_{key}.so"
+    if cache.check(lib) is not None:
+        return None
+    loaded = ca.external(name, str(lib))
+    with _lock:
+        _loaded[key] = loaded
+    return loaded
+
+
+def plan(fn: ca.Function, flags, verbose: bool = False, stacklevel: int = 2):
+    """(function, key, None) when ``fn`` needs no build here (loaded before, cached on disk and
+    verified, no compiler, or compiling disabled; key None when not compiled), else (None, key,
+    job): ``job()`` builds, publishes and loads the library. Checks and warnings happen here."""
     global _warned_no_compiler
     if not isinstance(fn, ca.Function):
         raise ConfigError(f"compile_function needs a casadi.Function, got {type(fn).__name__}")
     if os.environ.get("NSPI_SYM_NO_COMPILE") == "1":
-        return fn
+        return fn, None, None
     compiler = find_compiler()
     if compiler is None:
         if not _warned_no_compiler:
@@ -170,23 +219,32 @@ def compile_function(fn: ca.Function, flags=DEFAULT_FLAGS, *, verbose: bool = Fa
                 "nspi_sym: no C compiler found (set CC or install gcc); falling back to CasADi's "
                 "interpreted evaluation, which is several times slower",
                 RuntimeWarning,
-                stacklevel=2,
+                stacklevel=stacklevel,
             )
             _warned_no_compiler = True
-        return fn
+        return fn, None, None
     key = function_key(fn, flags)
     with _lock:
         if key in _loaded:
-            return _loaded[key]
+            return _loaded[key], key, None
     cname = f"nspi_{key}"
     directory = cache_dir()
     lib = directory / f"{cname}.so"
-    if not cache.ensure(lib, lambda: _build(fn, cname, lib, compiler, flags, verbose)):
-        raise CompileError(f"the cached library {lib} could not be verified after rebuilding it; delete {directory}")
-    loaded = ca.external(fn.name(), str(lib))
-    with _lock:
-        _loaded[key] = loaded
-    return loaded
+    found = load_cached(key, fn.name())
+    if found is not None:
+        return found, key, None
+
+    def job() -> ca.Function:
+        if not cache.ensure(lib, lambda: _build(fn, cname, lib, compiler, flags, verbose)):
+            raise CompileError(
+                f"the cached library {lib} could not be verified after rebuilding it; delete {directory}"
+            )
+        loaded = ca.external(fn.name(), str(lib))
+        with _lock:
+            _loaded[key] = loaded
+        return loaded
+
+    return None, key, job
 
 
 def _build(fn: ca.Function, cname: str, lib: Path, compiler: str, flags, verbose: bool) -> bool:
@@ -218,18 +276,30 @@ class BufferedCall:
     Each thread gets its own buffer. Inputs must be contiguous float64 arrays holding
     ``fn.nnz_in(i)`` numbers (in CasADi's column-major order); outputs are written into arrays
     given by the caller or allocated once per thread and reused (copy them to keep them).
+    ``fn`` may be a :class:`Compiling` (:func:`.background.compile_later`): the first call waits for it.
     """
 
-    def __init__(self, fn: ca.Function):
-        self.fn = fn
+    def __init__(self, fn: ca.Function | Compiling):
+        self._compiling = fn if isinstance(fn, Compiling) else None
+        self._fn = None if self._compiling is not None else fn
+        fn = self._compiling.symbolic if self._compiling is not None else fn
+        self._name = fn.name()
         self._local = threading.local()
         self.n_in = fn.n_in()
         self.n_out = fn.n_out()
         self.in_sizes = [fn.nnz_in(i) for i in range(self.n_in)]
         self.out_sizes = [fn.nnz_out(i) for i in range(self.n_out)]
+        self._in_names = fn.name_in()
         for i in range(self.n_in):
             if fn.nnz_in(i) != fn.numel_in(i):
                 raise ConfigError(f"{fn.name()}: input {i} is sparse; BufferedCall needs dense inputs")
+
+    @property
+    def fn(self) -> ca.Function:
+        """The function evaluated (a :class:`Compiling` one once built: waits for it)."""
+        if self._fn is None:
+            self._fn = self._compiling.result()
+        return self._fn
 
     def _state(self):
         st = getattr(self._local, "state", None)
@@ -243,7 +313,7 @@ class BufferedCall:
 
     def __call__(self, *args, out=None) -> list[np.ndarray]:
         if len(args) != self.n_in:
-            raise ConfigError(f"{self.fn.name()} takes {self.n_in} inputs {self.fn.name_in()}, got {len(args)}")
+            raise ConfigError(f"{self._name} takes {self.n_in} inputs {self._in_names}, got {len(args)}")
         buf, trigger, outs = self._state()
         keep = []
         for i, a in enumerate(args):
@@ -254,7 +324,7 @@ class BufferedCall:
             for i, arr in enumerate(out):
                 if arr.dtype != np.float64 or not arr.flags.c_contiguous or arr.size != self.out_sizes[i]:
                     raise ConfigError(
-                        f"{self.fn.name()}: out[{i}] must be a contiguous float64 array of {self.out_sizes[i]}"
+                        f"{self._name}: out[{i}] must be a contiguous float64 array of {self.out_sizes[i]}"
                     )
                 buf.set_res(i, memoryview(arr.reshape(-1)))
             trigger()

@@ -128,6 +128,7 @@ def lane_fold_kernel(
     h.update(
         repr(
             (_EMITTER_VERSION, SEGMENT, lanes, box_muller, LANE_FLAGS, ca.__version__, toolchain_identity(compiler))
+            + (units.UNIT_SEGMENTS,)  # whether the code is cut into units (see units.split_segments)
         ).encode()
     )
     if philox:  # the generator's C source is part of the emitted code

@@ -16,14 +16,25 @@ operation for operation. Only straight-line SX code is split (every statement an
 or ``if (res[i]!=0) res[i][j]=a...;``); anything else is compiled as CasADi wrote it.
 
 Lane code (:mod:`.lane_source`) is already written as a chain of small segment functions;
-:func:`split_segments` spreads them over units, unchanged, so it too builds on every CPU.
+:func:`split_segments` spreads them over units of about equal cost (their instruction loops),
+unchanged, so it too builds on every CPU.
+
+Every compiler process of this Python process, whichever library it belongs to, takes one of
+:func:`build_jobs` slots (:func:`compiler_slot`): libraries built side by side (in background
+threads, :func:`nspi_sym.codegen.background.compile_later`) share the CPUs instead of
+oversubscribing them, and a free slot goes to the costliest waiting unit first (longest job
+first), so the last unit to finish is a small one.
 """
 
 from __future__ import annotations
 
+import contextlib
+import heapq
+import itertools
 import os
 import re
 import subprocess
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -41,7 +52,9 @@ _DECLARATION = re.compile(r"^  casadi_real a\d+(, a\d+)*;$")
 _STATEMENT = re.compile(r"^  (a\d+=[^{};]*|if \(res\[\d+\]!=0\) res\[\d+\]\[\d+\]=a\d+);$")
 _VARIABLE = re.compile(r"\ba(\d+)\b")
 _SEGMENT = re.compile(r"^static __attribute__\(\(noinline\)\) void (\w+)\((.*)\) \{$")
-UNIT_SEGMENTS = 24  # lane code: segment functions per translation unit
+UNIT_SEGMENTS = 24  # lane code of more segment functions than this is built in several units ...
+UNIT_LOOPS = 2_000  # ... of about this many instruction loops each (about 2.5 s of -O3)
+_LOOP = '_Pragma("omp simd")'  # one per instruction of lane code
 _PIECE_ARGS = "(casadi_real* restrict A, const casadi_real** restrict arg, casadi_real** restrict res)"
 _HIDDEN = '__attribute__((visibility("hidden"))) void '
 
@@ -121,17 +134,23 @@ def split_units(source: str, prefix: str, split: int | None = None) -> tuple[str
 
 def split_segments(source: str) -> tuple[str, list[str]]:
     """(main unit, other units) of lane code (:mod:`.lane_source`): its segment functions
-    (``static __attribute__((noinline))``, called once each per step) go, :data:`UNIT_SEGMENTS`
-    at a time, into units that begin with the code's header (declarations and inline helpers);
-    the main unit keeps the header, their prototypes and the kernel. No other units if the code
-    has at most :data:`UNIT_SEGMENTS` segments."""
+    (``static __attribute__((noinline))``, called once each per step) go, in their order, into
+    units of about equal cost (:func:`balanced_cuts` of their instruction loops, about
+    :data:`UNIT_LOOPS` per unit) that begin with the code's header (declarations and inline
+    helpers); the main unit keeps the header, their prototypes and the kernel. No other units
+    if the code has at most :data:`UNIT_SEGMENTS` segments.
+
+    Where the cuts fall did not change a bit of the ``panda-reach`` kernel's costs (12 control
+    steps of 1000 rollouts in 5, 9 and 13 units), but whether the code is cut at all did
+    (the two-agents PI kernel, 3 segments, moves in the last bits in two units), so whether to
+    cut stays decided by the number of segments and the cut code's cache key names that rule."""
     lines = source.split("\n")
     starts = [i for i, line in enumerate(lines) if _SEGMENT.match(line)]
-    if len(starts) <= UNIT_SEGMENTS:
+    if not starts:
         return source, []
     head = "\n".join(lines[: starts[0]])
     main = lines[: starts[0]]
-    definitions = []
+    definitions, costs = [], []
     i = starts[0]
     while i < len(lines):
         match = _SEGMENT.match(lines[i])
@@ -143,9 +162,32 @@ def split_segments(source: str) -> tuple[str, list[str]]:
         signature = f"{_HIDDEN}{match.group(1)}({match.group(2)})"
         main.append(signature + ";")
         definitions.append("\n".join([signature + " {", *lines[i + 1 : end + 1]]))
+        costs.append(max(1, sum(line.count(_LOOP) for line in lines[i + 1 : end])))
         i = end + 1
-    parts = [definitions[k : k + UNIT_SEGMENTS] for k in range(0, len(definitions), UNIT_SEGMENTS)]
+    if len(definitions) <= UNIT_SEGMENTS:
+        return source, []
+    bounds = balanced_cuts(costs, -(-sum(costs) // UNIT_LOOPS))
+    parts = [definitions[a:b] for a, b in itertools.pairwise(bounds)]
     return "\n".join(main), [head + "\n" + "\n".join(part) + "\n" for part in parts]
+
+
+def balanced_cuts(costs: list[int], n: int) -> list[int]:
+    """Boundaries 0 = b₀ < b₁ < ... = len(costs) of at most ``n`` runs of consecutive items whose
+    costs sum to about total/n each: run k ends at the first item where the running sum reaches
+    (k + 1)·total/n (or later, by one item, if that is closer)."""
+    total = sum(costs)
+    n = max(1, min(n, len(costs)))
+    bounds, acc = [0], 0
+    for i, cost in enumerate(costs):
+        goal = len(bounds) * total / n
+        if acc + cost >= goal and len(bounds) < n and i > bounds[-1]:
+            # end the run before item i or after it, whichever lands nearer the goal
+            cut = i if goal - acc <= acc + cost - goal else i + 1
+            if cut > bounds[-1] and cut < len(costs):
+                bounds.append(cut)
+        acc += cost
+    bounds.append(len(costs))
+    return bounds
 
 
 def unit_defines(prefix: str, k: int, lane_code: bool = False) -> list[str]:
@@ -164,8 +206,58 @@ def build_jobs() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+class _Slots:
+    """At most n holders at once; a freed slot goes to the waiter of the highest cost (ties:
+    the earliest)."""
+
+    def __init__(self, n: int):
+        self.n = n
+        self._free = n
+        self._waiting: list[tuple[float, int]] = []
+        self._order = itertools.count()
+        self._cond = threading.Condition()
+
+    @contextlib.contextmanager
+    def hold(self, cost: float):
+        with self._cond:
+            ticket = (-float(cost), next(self._order))
+            heapq.heappush(self._waiting, ticket)
+            while not (self._free and self._waiting[0] == ticket):
+                self._cond.wait()
+            heapq.heappop(self._waiting)
+            self._free -= 1
+            self._cond.notify_all()  # another free slot may now go to the next waiter
+        try:
+            yield
+        finally:
+            with self._cond:
+                self._free += 1
+                self._cond.notify_all()
+
+
+_slots: _Slots | None = None
+_slots_lock = threading.Lock()
+
+
+def compiler_slot(cost: float):
+    """Context holding one of this process's :func:`build_jobs` compiler slots (waits for one);
+    ``cost`` (e.g. bytes of C) orders the waiters, costliest first."""
+    global _slots
+    with _slots_lock:
+        if _slots is None or _slots.n != build_jobs():
+            _slots = _Slots(build_jobs())
+        slots = _slots
+    return slots.hold(cost)
+
+
 def build_library(
-    src: Path, out: Path, compiler: str, flags, what: str, split: int | None = None, libs=("-lm",)
+    src: Path,
+    out: Path,
+    compiler: str,
+    flags,
+    what: str,
+    split: int | None = None,
+    libs=("-lm",),
 ) -> None:
     """Compile the C file ``src`` (CasADi's or lane code) into the shared library ``out`` with
     ``flags`` and ``libs``: one compiler call, or units compiled in parallel and linked (CasADi
@@ -179,20 +271,24 @@ def build_library(
         main, parts = split_segments(text)
     flags = list(flags)
 
-    def run(cmd):
-        proc = subprocess.run(cmd, capture_output=True, text=True)
-        if proc.returncode != 0 and "-march=native" in cmd:
-            # some compilers (or emulated CPUs) reject -march=native; retry portably
-            cmd = [c for c in cmd if c != "-march=native"]
+    def run(cmd, cost: float = 0.0):
+        with compiler_slot(cost):
             proc = subprocess.run(cmd, capture_output=True, text=True)
+            if proc.returncode != 0 and "-march=native" in cmd:
+                # some compilers (or emulated CPUs) reject -march=native; retry portably
+                cmd = [c for c in cmd if c != "-march=native"]
+                proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             raise CompileError(
                 f"compiling {what} failed with {' '.join(cmd[:3])}...:\n{proc.stderr[-2000:]}\n"
                 f"set NSPI_SYM_NO_COMPILE=1 to use CasADi's interpreted evaluation instead"
             )
 
+    # -pipe: the assembler reads the compiler's output as it is written (no temporary file, the
+    # same object)
+    flags = [*flags, "-pipe"]
     if not parts:
-        run([compiler, *flags, "-fPIC", "-shared", str(src), "-o", str(out), *libs])
+        run([compiler, *flags, "-fPIC", "-shared", str(src), "-o", str(out), *libs], len(text))
         return
     sources = [src.with_name(f"{src.stem}_main.c")] + [
         src.with_name(f"{src.stem}_u{k}.c") for k in range(1, len(parts) + 1)
@@ -204,6 +300,8 @@ def build_library(
         [compiler, *flags, "-fPIC", "-c", *(unit_defines(prefix, k, lane_code) if k else []), str(path), "-o", str(obj)]
         for k, (path, obj) in enumerate(zip(sources, objects))
     ]
-    with ThreadPoolExecutor(max_workers=min(build_jobs(), len(commands))) as pool:
-        list(pool.map(run, commands))  # re-raises the first failure
-    run([compiler, "-shared", *map(str, objects), "-o", str(out), *libs])
+    costs = [len(t) for t in (main, *parts)]
+    # one thread per unit: the slots decide how many compile at once and in which order
+    with ThreadPoolExecutor(max_workers=len(commands)) as pool:
+        list(pool.map(run, commands, costs))  # re-raises the first failure
+    run([compiler, "-shared", *map(str, objects), "-o", str(out), *libs], float("inf"))  # short: first in line

@@ -134,6 +134,7 @@ def test_lane_code_in_several_units_computes_bit_for_bit_what_one_unit_does(tmp_
         pytest.skip("no C compiler")
     monkeypatch.setattr(lane_source, "SEGMENT", 8)
     monkeypatch.setattr(units, "UNIT_SEGMENTS", 3)
+    monkeypatch.setattr(units, "UNIT_LOOPS", 24)  # about 3 segments of 8 loops per unit
     step = _long_function(rounds=3)
     z, e, c = ca.SX.sym("z", 6), ca.SX.sym("e", 2), ca.SX.sym("c", 2)
     nxt = step(ca.vertcat(z[:4], z[4:] + e), c)[0]
@@ -148,8 +149,8 @@ def test_lane_code_in_several_units_computes_bit_for_bit_what_one_unit_does(tmp_
     G, T = 2, 3
     args = (rng.normal(size=(G, 6, 8)), rng.normal(size=(G, T, 2, 8)), np.array([0.4, -0.2]))
     outs = {}
-    for name, per_unit in (("one", 10**6), ("several", 3)):
-        monkeypatch.setattr(units, "UNIT_SEGMENTS", per_unit)
+    for name, segments in (("one", 10**6), ("several", 3)):
+        monkeypatch.setattr(units, "UNIT_SEGMENTS", segments)
         lib = tmp_path / f"{name}.so"
         units.build_library(src, lib, compiler, LANE_FLAGS, "lk", libs=("-lmvec", "-lm"))
         kern = LaneKernel(ctypes.CDLL(str(lib)), "lk", 8)
@@ -157,3 +158,44 @@ def test_lane_code_in_several_units_computes_bit_for_bit_what_one_unit_does(tmp_
         kern(kern.pointers(args), kern.pointers((outs[name],)), G, T)
     assert len(list(tmp_path.glob("lk_u*.c"))) == len(parts)
     assert np.all(np.isfinite(outs["one"])) and np.array_equal(outs["one"], outs["several"])
+
+
+def test_balanced_cuts_make_runs_of_about_equal_cost():
+    costs = [256] * 97 + [50]
+    bounds = units.balanced_cuts(costs, 9)
+    assert bounds[0] == 0 and bounds[-1] == len(costs) and len(bounds) == 10
+    sums = [sum(costs[a:b]) for a, b in zip(bounds, bounds[1:])]
+    assert max(sums) - min(sums) <= 256 + 50
+    assert units.balanced_cuts([5], 3) == [0, 1]
+    assert units.balanced_cuts([10, 1, 1, 1, 1], 2) == [0, 1, 5]
+
+
+def test_compiler_slots_run_at_most_n_at_once_costliest_first():
+    import threading
+    import time
+
+    slots = units._Slots(1)
+    order, running, peak = [], [0], [0]
+    gate = threading.Event()
+
+    def job(cost):
+        with slots.hold(cost):
+            running[0] += 1
+            peak[0] = max(peak[0], running[0])
+            if cost == 0:
+                gate.wait(5)  # holds the only slot until every other job waits
+            order.append(cost)
+            running[0] -= 1
+
+    first = threading.Thread(target=job, args=(0,))
+    first.start()
+    time.sleep(0.05)
+    waiting = [threading.Thread(target=job, args=(c,)) for c in (1, 30, 7, 12)]
+    for t in waiting:
+        t.start()
+    while len(slots._waiting) < 4:
+        time.sleep(0.01)
+    gate.set()
+    for t in [first, *waiting]:
+        t.join(5)
+    assert order == [0, 30, 12, 7, 1] and peak[0] == 1

@@ -14,8 +14,10 @@ import casadi as ca
 import numpy as np
 
 from ... import checks
-from ...codegen.compile import compile_function
+from ...codegen.compile import Compiling
+from ...codegen.derived import compile_derived, module_source
 from ...errors import ConfigError
+from . import passes
 from .passes import backward_function, forward_function
 from .problem import (
     STOP_REASONS,
@@ -32,25 +34,57 @@ class _Bound:
 
     ``Function.buffer()`` evaluates with zero copies; the arrays' memory is read and written
     in place at every ``()`` call, so callers update the arrays' contents, never rebind them.
+    ``fn`` may still be compiling (:class:`~nspi_sym.codegen.compile.Compiling`): the arrays are
+    checked at once against its symbolic function and bound at the first call, which waits.
     """
 
-    def __init__(self, fn: ca.Function, inputs: Sequence[np.ndarray], outputs: Sequence[np.ndarray]):
-        self._buf, self._trigger = fn.buffer()
-        self._keep = []
+    def __init__(self, fn: ca.Function | Compiling, inputs: Sequence[np.ndarray], outputs: Sequence[np.ndarray]):
+        symbolic = fn.symbolic if isinstance(fn, Compiling) else fn
+        self._fn, self._inputs, self._outputs = fn, list(inputs), list(outputs)
         for i, arr in enumerate(inputs):
-            self._bind(fn, arr, fn.nnz_in(i), f"input {fn.name_in(i)}")
-            self._buf.set_arg(i, memoryview(arr.reshape(-1)))
+            self._check(symbolic, arr, symbolic.nnz_in(i), f"input {symbolic.name_in(i)}")
         for i, arr in enumerate(outputs):
-            self._bind(fn, arr, fn.nnz_out(i), f"output {fn.name_out(i)}")
-            self._buf.set_res(i, memoryview(arr.reshape(-1)))
+            self._check(symbolic, arr, symbolic.nnz_out(i), f"output {symbolic.name_out(i)}")
+        self._trigger = self._first_call
 
-    def _bind(self, fn, arr, size, what):
+    @staticmethod
+    def _check(fn, arr, size, what):
         if arr.dtype != np.float64 or not arr.flags.c_contiguous or arr.size != size:
             raise ConfigError(f"{fn.name()}: {what} needs a contiguous float64 array of {size} numbers")
-        self._keep.append(arr)
+
+    def _first_call(self) -> None:
+        fn = self._fn.result() if isinstance(self._fn, Compiling) else self._fn
+        self._buf, trigger = fn.buffer()
+        for i, arr in enumerate(self._inputs):
+            self._buf.set_arg(i, memoryview(arr.reshape(-1)))
+        for i, arr in enumerate(self._outputs):
+            self._buf.set_res(i, memoryview(arr.reshape(-1)))
+        self._trigger = trigger
+        trigger()
 
     def __call__(self) -> None:
         self._trigger()
+
+
+def problem_recipe(problem: OptimalControlProblem) -> bytes:
+    """What the generated passes of ``problem`` are derived from (:mod:`nspi_sym.codegen.derived`):
+    its expressions of (x, u, p) serialised (exact), its name, and the source of :mod:`.passes`,
+    which derives them; the caller appends the horizon and options."""
+    expressions = ca.Function(
+        "ocp",
+        [problem.x, problem.u, problem.p],
+        [
+            problem.x_next,
+            problem.running_cost,
+            problem.running_cost_plain,
+            problem.running_residual,
+            problem.terminal_cost,
+            problem.terminal_cost_plain,
+            problem.terminal_residual,
+        ],
+    )
+    parts = [expressions.serialize().encode(), problem.name.encode(), module_source(passes)]
+    return b"".join(len(part).to_bytes(8, "little") + part for part in parts)
 
 
 # ---------------------------------------------------------------------------------------- result
@@ -129,9 +163,15 @@ class ILQRSolver:
         self.bounds = checked
         self.bounds_mode = bounds_mode
         box = checked is not None and bounds_mode == "box"
-        build = compile_function if compile else (lambda f: f)
-        self._bwd_fn = build(backward_function(problem, H, box))
-        self._fwd_fn = build(forward_function(problem, H))
+        if compile:  # found by the problem before deriving them, else built in the background, side by side
+            recipe = problem_recipe(problem)
+            self._bwd_fn = compile_derived(
+                recipe + repr(("backward", H, box)).encode(), lambda: backward_function(problem, H, box)
+            )
+            self._fwd_fn = compile_derived(recipe + repr(("forward", H)).encode(), lambda: forward_function(problem, H))
+        else:
+            self._bwd_fn = backward_function(problem, H, box)
+            self._fwd_fn = forward_function(problem, H)
         # state, bound to the compiled code once
         self.x0 = np.zeros(nx)
         self.p = np.zeros(n_p)
