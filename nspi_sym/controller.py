@@ -33,7 +33,8 @@ import casadi as ca
 import numpy as np
 
 from . import checks
-from .codegen.compile import BufferedCall, compile_function
+from .codegen.background import compile_later
+from .codegen.compile import BufferedCall
 from .errors import ConfigError
 from .hierarchy import Hierarchy
 from .plant import check_vector, explicit_step
@@ -153,7 +154,8 @@ class Controller:
         self._nx, self._owner = self.system.nx, f"system {self.system.name!r} has {self.system.nx} states"
         self.u_min, self.u_max = check_input_limits(input_limits, self.system)
         self.p = parameter_values(hierarchy, params, dt)
-        self._step = BufferedCall(compile_function(closed_loop_step_function(hierarchy, method)))
+        # built in the background: the levels' own code (bound at reset) compiles beside it
+        self._step = BufferedCall(compile_later(closed_loop_step_function(hierarchy, method)))
         self._dt = np.array([dt])
         self._policies: list[tuple[Any, Any, bool]] = []
         self.memory = np.zeros(hierarchy.n_mem)  # PD memory for the next step
