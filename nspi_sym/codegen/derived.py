@@ -12,9 +12,10 @@ library has been built and published, names the library and the function; a late
 recipe hashes the same loads that library, verified as every cached library is
 (:mod:`.cache`), without deriving anything.
 
-The hash also covers what the library key covers besides the function (flags, the size rules,
-CasADi's version, the compiler and CPU), and the record repeats the library key, so a record is
-only followed to a library built for this toolchain. A recipe that misses an input of the
+The hash also covers what the library key covers besides the function (the flags, the source
+of the modules whose rules turn a function into a library, CasADi's version, the compiler and
+CPU), and the record names the library by its key, so a record is only followed to a library
+built for this toolchain under these rules. A recipe that misses an input of the
 derivation could hand back a library of other inputs: recipes therefore hash inputs as
 serialised CasADi expressions (exact) and the deriving code as whole source files, not a
 version number someone must remember to bump.
@@ -49,8 +50,9 @@ def recipe_key(recipe: bytes, flags) -> str:
     h = hashlib.sha256()
     h.update(recipe)
     h.update(repr(tuple(flags)).encode())
-    h.update(repr((compile.DEFAULT_FLAGS, compile.LARGE_SOURCE_BYTES, compile.LARGE_SOURCE_FLAGS)).encode())
-    h.update(repr((units.SPLIT_STATEMENTS, units.PIECE_STATEMENTS, units.UNIT_STATEMENTS)).encode())
+    # the rules that turn a function into a library (flags by size, pieces, units): their code
+    h.update(module_source(compile))
+    h.update(module_source(units))
     h.update(ca.__version__.encode())
     h.update(compile.toolchain_identity(compile.find_compiler()).encode())
     return h.hexdigest()[:24]
