@@ -5,11 +5,15 @@ and the left arm locked: 21 joints, n_v = 27), gravity ``gravity`` (m/s², world
 its two soles as flat contacts in the dynamics (:class:`nspi_sym.robots.ContactDynamics`,
 Baumgarte terms off: see ``contact_kp``): x = (q, v), u = τ, the 21 joint torques (N·m), and
 no torque moves the soles. The hierarchy (``composition="compensated"``, augmented projector,
-exact pseudo-inverses with rank threshold 1e-6, which the posture level's dependent rows need):
+pseudo-inverses weighted by the joint block W of M(q₀) (``input_metric``), damped by μ =
+``damping``, rank threshold 1e-6, which the posture level's dependent rows need):
 
-1. balance (PD, K_p = 25, K_d = 10): the CoM's ground projection ``balance_margin`` (m) inside
-   the support polygon of the two soles' rectangles (:func:`sole_polygon`: one row per edge,
-   active near it while approaching it);
+1. balance (PD, K_p = 25, K_d = 10): the CoM's ground projection held where it starts over the
+   soles (``balance="centre"``), or kept ``balance_margin`` (m) inside the support polygon of
+   the two soles' rectangles (``"polygon"``, :func:`sole_polygon`: one row per edge, active near
+   it while approaching it). The set-based form leaves the CoM free inside: the hand's torques
+   then accelerate the whole body, the model's centre of pressure leaves the soles (its contacts
+   are bilateral) and on MuJoCo the robot tips within 30 ms; holding the CoM keeps it inside;
 2. joint limits (PD, K_p = 400, K_d = 40) of the torso and the right arm (18 rows, active within
    ``limit_margin`` of a joint's range while moving toward the limit);
 3. collision (PD, K_p = 100, K_d = 20): six spheres of the right forearm and gripper (``SPHERES``)
@@ -183,6 +187,17 @@ PARAMETERS = {
     "threshold": ScenarioParam(
         0.05, "a sphere's row is active within this clearance (and approaching)", "m", positive=True
     ),
+    "balance": ScenarioParam(
+        "centre",
+        "balance level: the CoM held over the soles where it starts ('centre'), or kept inside the soles' "
+        "polygon ('polygon', set-based; on MuJoCo the free CoM inside lets the centre of pressure leave the soles)",
+        choices=("centre", "polygon"),
+    ),
+    "input_metric": ScenarioParam(
+        "mass",
+        "whole body: pseudo-inverses weighted by the joint block of M(q0) ('mass') or Euclidean in τ ('identity')",
+        choices=("mass", "identity"),
+    ),
     "balance_margin": ScenarioParam(
         0.03, "the CoM's ground projection kept this far inside the soles' polygon", "m", positive=True
     ),
@@ -203,7 +218,7 @@ PARAMETERS = {
     "posture_kp": ScenarioParam(25.0, "posture task K_p", "1/s²", minimum=0.0),
     "posture_kd": ScenarioParam(10.0, "posture task K_d", "1/s", minimum=0.0),
     "damping": ScenarioParam(
-        0.01,
+        1e-3,
         "pseudo-inverse damping μ (0 = exact rank-revealing; the gripper's spheres' rows are nearly parallel)",
         minimum=0.0,
     ),
@@ -312,7 +327,7 @@ def _costs(levels, values: dict):
     return running, w_T.symbol * ca.sumsqr(error), [w, w_T, w_c]
 
 
-def _hierarchy(system, levels, values, name):
+def _hierarchy(system, levels, values, name, metric=None):
     return ns.Hierarchy(
         system,
         levels,
@@ -321,8 +336,29 @@ def _hierarchy(system, levels, values, name):
         derivatives="directional",
         damping=values["damping"],
         rank_tol=values["rank_tol"],
+        metric=metric,
         name=name,
     )
+
+
+def joint_metric(model: Model) -> ca.SX:
+    """W = the joint block of M(q₀) (kg·m²): the whole-body pseudo-inverses W⁻¹-weighted, so each
+    level's torque is the one of least τᵀW⁻¹τ (the light joints are not driven hard)."""
+    robot = model.robot
+    M = np.asarray(ca.Function("M", [robot.q], [robot.mass_matrix()])(model.q0), dtype=float)
+    return ca.SX(ca.DM(M[6:, 6:]))
+
+
+def balance_task(model: Model, values: dict) -> Task:
+    """Level 1: ``balance="centre"`` holds the CoM's ground projection where it starts over the
+    soles (:func:`nspi_sym.tasks.support_center`, 2 rows, always active); ``"polygon"`` keeps it
+    ``balance_margin`` inside the soles' polygon (:func:`sole_polygon`, set-based)."""
+    system, q0, robot = model.dynamics.system, model.q0, model.robot
+    if values["balance"] == "polygon":
+        return sole_polygon(system, q0, margin=values["balance_margin"])
+    mid = robot.center_of_mass()[0:2] - sum(robot.frame_position(f)[0:2] for f in SOLES) / len(SOLES)
+    start = np.asarray(ca.Function("c", [robot.q], [mid])(q0), dtype=float).ravel()
+    return tasks.support_center(system, feet=list(SOLES), target=start, name="balance")
 
 
 def _upper_body_pi(model: Model, values: dict, full_hand: Task):
@@ -394,7 +430,7 @@ def build(values: dict, controller: str) -> Setup:
     model = whole_body(values)
     robot, dyn, q0 = model.robot, model.dynamics, model.q0
     system = dyn.system
-    balance = sole_polygon(system, q0, margin=values["balance_margin"])
+    balance = balance_task(model, values)
     pd_hand = ns.PD(values["goal_kp"], values["goal_kd"])
     levels = _levels(
         system, values, pd_hand, centre=values["wall_centre"], target=values["target"], q_joints=q0[7:], balance=balance
@@ -405,7 +441,8 @@ def build(values: dict, controller: str) -> Setup:
     elif controller != "pd":
         running, terminal, weights = _costs(levels, values)
         levels = _with_hand(levels, sc.level_controller(controller, pd_hand, values, running, terminal, weights))
-    h = _hierarchy(system, levels, values, "humanoid_reach")
+    metric = joint_metric(model) if values["input_metric"] == "mass" else None
+    h = _hierarchy(system, levels, values, "humanoid_reach", metric)
     points = ca.horzcat(*(robot.frame_position(link) for link in CHAIN_LINKS))
     chain = ca.Function("talos_arm_chain", [robot.q], [points])
     chain = ca.Function("talos_arm_chain", [system.x], [chain(system.x[: robot.nq])], ["x"], ["points"])

@@ -62,7 +62,8 @@ def test_start_stands_at_rest_under_the_hierarchy():
     assert np.max(np.abs(np.asarray(xdot(pd_setup.x0, u, s.params.vector())))) < 1e-6
 
 
-def test_balance_rows_are_the_distances_to_the_soles_polygon(pd_setup):
+def test_balance_rows_are_the_distances_to_the_soles_polygon():
+    pd_setup = build_setup("humanoid-reach", "pd", {"balance": "polygon"})
     h = pd_setup.hierarchy
     robot = h.system.robot
     q0 = pd_setup.x0[: robot.nq]
