@@ -139,52 +139,62 @@ def stance_margins(system, feet, q0, limits: StanceLimits) -> dict[str, ca.Funct
     }
 
 
-def _fixed_parameters(dyn, expr: ca.SX) -> ca.SX:
-    """``expr`` with the contact dynamics' parameters (the Baumgarte anchors) at their values."""
+def _fixed_parameters(dyn, expr: ca.SX, torque_offset=None) -> ca.SX:
+    """``expr`` with the contact dynamics' parameters (the Baumgarte anchors) at their values and,
+    with ``torque_offset`` (an SX of ``dyn.system.x``, N·m), the torques τ = u + τ₀(x)."""
     params = dyn.system.params
-    if params.size == 0:
-        return expr
-    return ca.substitute(expr, params.symbol, ca.DM(params.vector()))
+    if params.size:
+        expr = ca.substitute(expr, params.symbol, ca.DM(params.vector()))
+    if torque_offset is not None:
+        s = dyn.system
+        offset = ca.SX(torque_offset)
+        if offset.shape != (s.nu, 1):
+            raise ConfigError(f"torque_offset has shape {offset.shape}; give {s.nu} joint torques (N·m) of the state")
+        expr = ca.substitute(expr, s.u, s.u + offset)
+    return expr
 
 
-def force_margins(dyn, mu: float) -> dict[str, ca.Function]:
+def force_margins(dyn, mu: float, torque_offset=None) -> dict[str, ca.Function]:
     """``Setup.margins`` of (x, u) (module docstring): ``friction_cone`` = μ f_n − ‖f_t‖ and
-    ``normal_force`` = f_n (N, one per contact of ``dyn``), with the friction coefficient ``mu``."""
+    ``normal_force`` = f_n (N, one per contact of ``dyn``), with the friction coefficient ``mu``.
+    ``torque_offset``: τ₀(x) (SX of the state, N·m) when the hierarchy's input is u = τ − τ₀(x)."""
     mu = positive(mu, "mu", hint=" (the floor's friction coefficient)")
     s = dyn.system
-    cone = _fixed_parameters(dyn, dyn.friction_margins(mu))
-    normal = _fixed_parameters(dyn, dyn.normal_forces())
+    cone = _fixed_parameters(dyn, dyn.friction_margins(mu), torque_offset)
+    normal = _fixed_parameters(dyn, dyn.normal_forces(), torque_offset)
     return {
         "friction_cone": ca.Function("friction_cone", [s.x, s.u], [cone], ["x", "u"], ["margin"]),
         "normal_force": ca.Function("normal_force", [s.x, s.u], [normal], ["x", "u"], ["margin"]),
     }
 
 
-def signals(dyn) -> dict[str, ca.Function]:
-    """``Setup.signals``: the model's contact forces λ(x, u) (N, world axes, the rows of ``dyn``),
+def signals(dyn, torque_offset=None) -> dict[str, ca.Function]:
+    """``Setup.signals``: the model's contact forces λ(x, u) (N, world axes, the rows of ``dyn``; τ =
+    u + ``torque_offset``),
     the CoM (m) and the contact frames' positions (m, 3 per contact)."""
     s, robot = dyn.system, dyn.robot
     feet = ca.vertcat(*(robot.frame_position(c.frame) for c in dyn.contacts))
     return {
         SIGNAL_FORCES: ca.Function(
-            "contact_forces", [s.x, s.u], [_fixed_parameters(dyn, dyn.forces)], ["x", "u"], ["f"]
+            "contact_forces", [s.x, s.u], [_fixed_parameters(dyn, dyn.forces, torque_offset)], ["x", "u"], ["f"]
         ),
         SIGNAL_COM: ca.Function("com", [s.x], [robot.center_of_mass()], ["x"], ["com"]),
         SIGNAL_FEET: ca.Function("feet", [s.x], [feet], ["x"], ["feet"]),
     }
 
 
-def setup_fields(dyn, limits: StanceLimits, mu: float, q0=None) -> dict:
+def setup_fields(dyn, limits: StanceLimits, mu: float, q0=None, torque_offset=None) -> dict:
     """``margins``, ``signals`` and ``figures`` of a legged scenario's Setup (``Setup(..., **fields)``):
     the stance margins of ``dyn``'s contact frames from ``q0`` (default: ``dyn.q0``), the force margins
-    with friction ``mu``, the signals and the figures."""
+    with friction ``mu``, the signals and the figures; ``torque_offset`` (SX of the state, N·m):
+    the hierarchy's input is u = τ − τ₀(x) (e.g. gravity fed forward), the forces are at τ."""
     if not isinstance(limits, StanceLimits):
         raise ConfigError(f"setup_fields: limits={limits!r} must be a legged.StanceLimits")
     feet = [c.frame for c in dyn.contacts]
     q0 = dyn.q0 if q0 is None else q0
     return {
-        "margins": {**stance_margins(dyn.system, feet, q0, limits), **force_margins(dyn, mu)},
-        "signals": signals(dyn),
+        "margins": {**stance_margins(dyn.system, feet, q0, limits), **force_margins(dyn, mu, torque_offset)},
+        "signals": signals(dyn, torque_offset),
         "figures": figure_function(feet, mu),
     }
 
@@ -305,6 +315,7 @@ def floor_plant(
     spheres: dict | None = None,
     boxes=(),
     elliptic: bool = True,
+    torque_offset=None,
     description: str | None = None,
 ) -> GroundForces:
     """The floating-base robot of ``system`` in MuJoCo (module docstring): the URDF ``urdf`` on a free
@@ -313,7 +324,10 @@ def floor_plant(
     floor at ``floor_height`` (m; default −``foot_radius``: the spheres rest on it when the foot
     frames are at z = 0) with sliding friction ``friction``, the boxes ``boxes`` ((centre,
     half-extents), m) as obstacles, MuJoCo steps of ``physics_dt`` (s), the elliptic cone with
-    ``impratio`` 10 (``elliptic=False``: MuJoCo's default pyramidal cone, which lets the feet creep)."""
+    ``impratio`` 10 (``elliptic=False``: MuJoCo's default pyramidal cone, which lets the feet creep).
+    ``torque_offset``: a casadi.Function x → τ₀ (N·m, one per joint) added to the input at every
+    control step (ctrl = u + τ₀(x) at the step's measured state, held over it), for a design system
+    whose input is u = τ − τ₀(x) (e.g. the joints' gravity torques fed forward)."""
     import mujoco
 
     from ..plants import MujocoPlant, add_box, add_floor, add_spheres, load_spec
@@ -332,7 +346,27 @@ def floor_plant(
     if elliptic:
         spec.option.cone = mujoco.mjtCone.mjCONE_ELLIPTIC
         spec.option.impratio = ELLIPTIC_IMPRATIO
-    plant = MujocoPlant(system, spec, physics_dt=physics_dt, description=description or f"{Path(urdf).name} on a floor")
+    input_map = None
+    if torque_offset is not None:
+        if torque_offset.n_in() != 1 or torque_offset.size1_out(0) != system.nu:
+            raise ConfigError(
+                f"floor_plant: torque_offset must be a casadi.Function x -> {system.nu} joint torques, got "
+                f"{torque_offset.n_in()} input(s) and {torque_offset.size1_out(0)} output(s)"
+            )
+        held: dict = {}
+
+        def input_map(u, model, data):  # ctrl = u + τ₀(x), x measured now
+            return np.asarray(u, dtype=float) + np.asarray(torque_offset(held["plant"].measure()), dtype=float).ravel()
+
+    plant = MujocoPlant(
+        system,
+        spec,
+        physics_dt=physics_dt,
+        input_map=input_map,
+        description=description or f"{Path(urdf).name} on a floor",
+    )
+    if torque_offset is not None:
+        held["plant"] = plant
     return GroundForces(plant, feet, friction if friction > 0 else 1.0)
 
 

@@ -226,7 +226,7 @@ PARAMETERS = {
     "damping": ScenarioParam(0.001, "pseudo-inverse damping μ", minimum=0.0),
     "projector": ScenarioParam("augmented", "null-space projector", choices=("successive", "augmented")),
     **sc.cost_parameters(100.0, "p − p_target", terminal=1000.0, zone="the obstacle's zone"),
-    "T": ScenarioParam(2.5, "duration", "s", positive=True),
+    "T": ScenarioParam(2.0, "duration", "s", positive=True),
     "dt": ScenarioParam(0.02, "time step Δt (explicit Euler)", "s", positive=True),
     "tolerance": ScenarioParam(0.02, "success: the swing foot within this of the target at T", "m", positive=True),
     "friction": ScenarioParam(
@@ -235,7 +235,7 @@ PARAMETERS = {
     "min_base_height": ScenarioParam(0.12, "success: the base above this height (fallen below)", "m"),
     "max_base_tilt": ScenarioParam(0.35, "success: the base tilted at most this", "rad", positive=True),
     "max_foot_slip": ScenarioParam(0.01, "success: every stance foot within this of its start", "m", positive=True),
-    **sc.sampling_parameters(samples=200, noise_variance=0.001, alpha=1.0, horizon=15, task_space=True),
+    **sc.sampling_parameters(samples=100, noise_variance=3e-5, alpha=1.0, horizon=15, task_space=True),
     "plant.physics_dt": ScenarioParam(0.0005, "MuJoCo plant: physics step inside Δt", "s", positive=True),
 }
 PARAMETERS["pi.importance_sampling"] = ScenarioParam(
@@ -260,12 +260,33 @@ def geometry(values: dict, q0: np.ndarray, robot) -> dict:
     return {"foot": foot, "target": target, "centre": centre, "half": half}
 
 
+def joint_gravity(robot) -> ca.SX:
+    """τ_g(q) (N·m, one per joint): the joint rows of the generalized gravity g(q) = b(q, 0), the
+    torques that hold each joint's subtree against gravity."""
+    g = ca.substitute(robot.bias_forces(), robot.v, ca.SX.zeros(robot.nv))
+    return g[6:]
+
+
+def gravity_fed_forward(dyn) -> ns.ControlAffineSystem:
+    """``dyn.system`` with the input u = τ − τ_g(q) (:func:`joint_gravity`): f ← f + G τ_g, so a
+    level's zero input holds the swing leg up (the path integral's samples start from zero and
+    would otherwise let it fall, about 20 cm in 0.2 s) and the PD levels see the same drift."""
+    s, robot = dyn.system, dyn.robot
+    system = ns.ControlAffineSystem(
+        x=s.x, u=s.u, f=s.f + ca.mtimes(s.G, joint_gravity(robot)), G=s.G, q=s.q, name=f"{s.name}_gff",
+        params=s.params, groups=s.groups,
+    )  # fmt: skip
+    system.retract, system.project = s.retract, s.project
+    system.robot, system.control, system.contacts = robot, "torque", dyn
+    return system
+
+
 def build(values: dict, controller: str) -> Setup:
     robot = solo12(values["gravity"])
     q0 = start_configuration(robot, values["lift"], values["start_margin"])
     g = geometry(values, q0, robot)
     dyn = ContactDynamics(robot, STANCE, q0=q0, baumgarte=tuple(values["baumgarte"]), name="solo12_three_feet")
-    s = dyn.system
+    s = gravity_fed_forward(dyn)
     c0 = np.asarray(_function(robot, [robot.center_of_mass()])(q0), dtype=float).ravel()
     pd = ns.PD
     balance = tasks.support_polygon(s, STANCE, margin=values["balance_margin"], q0=q0)
@@ -314,7 +335,7 @@ def build(values: dict, controller: str) -> Setup:
         name="quadruped_reach",
     )
     stance = legged.StanceLimits(values["min_base_height"], values["max_base_tilt"], values["max_foot_slip"])
-    fields = legged.setup_fields(dyn, stance, mu=values["friction"])
+    fields = legged.setup_fields(dyn, stance, mu=values["friction"], torque_offset=joint_gravity(robot))
     lo, hi = robot.lower_limits, robot.upper_limits
     q = robot.q_joints
     fields["margins"]["joint_limit_margin"] = ca.Function(
@@ -341,8 +362,10 @@ def mujoco_plant(setup: Setup):
     """Solo12 in MuJoCo on a floor with the obstacle (:func:`nspi_sym.campaigns.legged.floor_plant`)."""
     v = setup.values
     shins = {body: rows for body, rows in SPHERES.items() if body != SWING_FOOT}
+    system = setup.hierarchy.system
+    robot = system.robot
     return legged.floor_plant(
-        setup.hierarchy.system,
+        system,
         urdf_path(),
         FEET,
         FOOT_RADIUS,
@@ -350,6 +373,7 @@ def mujoco_plant(setup: Setup):
         physics_dt=v["plant.physics_dt"],
         spheres=shins,
         boxes=setup.boxes,
+        torque_offset=ca.Function("joint_gravity", [system.x], [joint_gravity(robot)]),
         description="solo12.urdf on a floor with a low obstacle",
     )
 
