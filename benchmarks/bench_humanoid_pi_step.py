@@ -6,11 +6,13 @@ the start state; the median over ``--steps`` consecutive calls of ``policy.comma
 weights, update, and with a rollout model its state and input maps) after one warm-up call.
 Configurations (``--configs``):
 
-* ``upper_body_float64``, ``upper_body_float32``: rollouts on the reduced model, the torso and
-  right arm as a fixed-base chain (``pi.rollout="upper_body"``, the scenario's default), float64
+* ``upper_body_float64``, ``upper_body_float32``: rollouts on the reduced model, the right arm
+  as a fixed-base chain (``pi.rollout="upper_body"``, the scenario's default), float64
   or float32 lanes;
 * ``whole_body_float32``: rollouts of the whole-body hierarchy itself (contact dynamics of the
-  27-rate robot and all five levels); its lane kernel takes minutes to compile.
+  27-rate robot and all five levels); over the lane backend's instruction limit, so CasADi's
+  generated code, which takes many minutes to compile (not in the default ``--configs``; its
+  rollout step's instruction count is recorded symbolically either way).
 
 Also recorded: the instructions of one rollout step (the step function's SX), the compile time
 of each sampler (from the cache as it was: ``--empty-cache`` times a cold build), and the
@@ -79,6 +81,18 @@ def pi_step(overrides: dict, steps: int) -> dict:
     }
 
 
+def whole_body_instructions(overrides: dict) -> int:
+    """Instructions of one rollout step of the whole-body hierarchy (symbolic; nothing compiled)."""
+    from nspi_sym.campaigns.trial import build_setup
+    from nspi_sym.controllers.pi_sampler import PathIntegralPolicy
+
+    setup = build_setup("humanoid-reach", "pi", {**overrides, "pi.rollout": "whole_body"})
+    h = setup.hierarchy
+    level = next(e for e in h.levels if e.external_slice is not None)
+    step, _ = PathIntegralPolicy.symbolic(level.controller, h, level.index).rollout_functions()
+    return int(step.n_instructions())
+
+
 def pd_step(repeat: int) -> dict:
     from nspi_sym.campaigns.trial import build_setup
     from nspi_sym.codegen.compile import compile_function
@@ -109,7 +123,9 @@ def main(argv=None) -> int:
     ap.add_argument("--horizon", type=int, default=25)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--steps", type=int, default=10, help="timed control steps (after one warm-up)")
-    ap.add_argument("--configs", default=",".join(CONFIGS), help=f"comma-separated, of {list(CONFIGS)}")
+    ap.add_argument(
+        "--configs", default="upper_body_float64,upper_body_float32", help=f"comma-separated, of {list(CONFIGS)}"
+    )
     ap.add_argument("--pd-repeat", type=int, default=2000)
     ap.add_argument("--empty-cache", action="store_true", help="compile into an empty cache (cold build times)")
     ap.add_argument("--out", default=str(RESULTS / "humanoid_pi_step.json"))
@@ -133,6 +149,8 @@ def main(argv=None) -> int:
             f"instructions per rollout step; sampler compile {c['sampler_compile_s']:.0f} s)",
             flush=True,
         )
+    whole = whole_body_instructions(base)
+    print(f"whole-body rollout step: {whole} instructions", flush=True)
     pd = pd_step(args.pd_repeat)
     best = min(configs, key=lambda k: configs[k]["ms_median"]) if configs else None
     result = {
@@ -143,6 +161,7 @@ def main(argv=None) -> int:
         "threads": args.threads,
         "configs": configs,
         "fastest": best,
+        "whole_body_rollout_step_instructions": whole,
         "pd_step": pd,
         "targets": {"pi_step_ms_max": TARGET_PI_MS, "pd_step_ms_max": TARGET_PD_MS},
         "pass": bool(

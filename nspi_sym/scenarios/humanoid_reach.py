@@ -14,7 +14,7 @@ pseudo-inverses weighted by the joint block W of M(q₀) (``input_metric``), dam
    it while approaching it). The set-based form leaves the CoM free inside: the hand's torques
    then accelerate the whole body, the model's centre of pressure leaves the soles (its contacts
    are bilateral) and on MuJoCo the robot tips within 30 ms; holding the CoM keeps it inside;
-2. joint limits (PD, K_p = 400, K_d = 40) of the torso and the right arm (18 rows, active within
+2. joint limits (PD, K_p = 400, K_d = 40) of the right arm (14 rows, active within
    ``limit_margin`` of a joint's range while moving toward the limit);
 3. collision (PD, K_p = 100, K_d = 20): six spheres of the right forearm and gripper (``SPHERES``)
    against the wall, an axis-aligned box, active within ``threshold`` while approaching it;
@@ -30,15 +30,16 @@ every level stops in front of it; the way is over the top (an arm pose with ever
 the wall reaches the target: the forearm over the wall's top, the gripper down behind it).
 
 The path-integral level plans on a reduced model (``pi.rollout="upper_body"``, the default):
-the torso and the right arm as a fixed-base chain (legs, base and left arm locked at the start
-pose; 9 joints, torque level, τ = L₀u + g(q) with L₀L₀ᵀ = M(q₀)), with the same joint-limit,
+the right arm as a fixed-base chain (legs, torso, base and left arm locked at the start pose;
+7 joints, torque level, τ = L₀u + g(q) with L₀L₀ᵀ = M(q₀)), with the same joint-limit,
 collision, hand and posture levels, the wall and the target shifted into its base frame. Its
 estimate ũ_r is the reduced model's input; the whole-body hierarchy executes the hand
 acceleration it predicts: v = Λ⁺(δ_r + Λ_r ũ_r − δ) (Λ, δ the hand level's terms in the
 whole-body model, Λ_r, δ_r in the reduced one; :class:`nspi_sym.controllers.path_integral.RolloutModel`).
-``pi.rollout="whole_body"`` rolls out the whole-body hierarchy itself (its step costs about ten
-times more; benchmarks/bench_humanoid_pi_step.py). The reduced model holds while the base stays
-where it started: the balance level keeps it there within millimetres on the design model.
+``pi.rollout="whole_body"`` rolls out the whole-body hierarchy itself (its rollout step has
+several times the instructions, over the lane backend's limit: benchmarks/bench_humanoid_pi_step.py).
+The reduced model holds while the base stays where it started (the chain's frame is the base at
+the start): the balance level holds the CoM, not the base, so a lean of the body is a model error.
 
 Stance metrics (``Setup.margins`` from :mod:`nspi_sym.campaigns.legged`, negative = violated,
 each fails a trial): ``base_height`` (m, the base at most ``fall_height`` below its start),
@@ -59,6 +60,7 @@ import nspi_sym as ns
 from nspi_sym import tasks
 from nspi_sym.campaigns import legged
 from nspi_sym.campaigns import scenario_blocks as sc
+from nspi_sym.campaigns.presets import load_presets
 from nspi_sym.campaigns.scenario import Scenario, ScenarioParam, Setup
 from nspi_sym.codegen.compile import compile_function
 from nspi_sym.controllers.path_integral import RolloutModel
@@ -116,7 +118,7 @@ def talos(gravity=(0.0, 0.0, -9.81)) -> Robot:
 
 
 def upper_body(q0, robot: Robot, gravity=(0.0, 0.0, -9.81)) -> Robot:
-    """The torso and the right arm of Talos as a fixed-base chain: every other joint of ``robot``
+    """The right arm of Talos (:data:`UPPER_BODY`) as a fixed-base chain: every other joint of ``robot``
     locked at its value in ``q0`` (the whole-body start configuration); the base link is the root."""
     lock = dict(LOCKED)
     for k, name in enumerate(robot.joint_names):
@@ -236,7 +238,7 @@ PARAMETERS = {
     **sc.sampling_parameters(samples=500, noise_variance=0.09, alpha=10.0, horizon=25, task_space=True),
     "pi.rollout": ScenarioParam(
         "upper_body",
-        "path integral: the model its rollouts run on, the torso and right arm as a fixed-base chain whose "
+        "path integral: the model its rollouts run on, the right arm as a fixed-base chain whose "
         "predicted hand acceleration the whole body executes ('upper_body'), or the whole-body hierarchy",
         choices=("upper_body", "whole_body"),
     ),
@@ -492,6 +494,8 @@ def mujoco_plant(setup: Setup):
     )
 
 
+PRESETS = load_presets("humanoid-reach")
+
 SCENARIO = Scenario(
     name="humanoid-reach",
     description="Talos standing on two flat soles (contact dynamics, torque level): balance > joint limits > "
@@ -499,6 +503,7 @@ SCENARIO = Scenario(
     "posture (PD)",
     parameters=PARAMETERS,
     build_fn=build,
+    presets=PRESETS,
     noise_groups=sc.JOINT_NOISE,
     plants={"mujoco": mujoco_plant},
 )
