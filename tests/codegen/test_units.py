@@ -5,7 +5,10 @@
 * the split library computes what the single function computes and what CasADi's own
   evaluation gives: to rounding at -O3, bit for bit at -O1 (the flags of code that large);
 * a function large enough to be split has its own cache key;
-* compile_function builds split libraries the same way; a failing compiler is a CompileError.
+* compile_function builds split libraries the same way; a failing compiler is a CompileError;
+* lane code of many segments is cut into units of about equal cost, computing bit for bit what
+  one unit computes;
+* the compiler slots let at most n compilers run at once, the costliest waiting one first.
 """
 
 from __future__ import annotations
