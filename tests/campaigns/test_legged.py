@@ -183,3 +183,22 @@ def test_bad_input_is_named(solo):
     fixed = Robot.from_urdf(solo12_urdf()).system("torque")
     with pytest.raises(ModelError, match="not a floating-base robot"):
         legged.stance_margins(fixed, STANCE, q0, LIMITS)
+
+
+def test_forces_with_a_torque_offset_are_at_the_full_torque(solo):
+    robot, dyn, q0 = solo
+    offset = 0.1 * dyn.system.x[7:19]  # τ₀(x), any function of the state
+    m = legged.force_margins(dyn, mu=1.0, torque_offset=offset)
+    s = legged.signals(dyn, torque_offset=offset)
+    rng = np.random.default_rng(5)
+    for x in random_states(robot, q0, n=3, seed=6):
+        u = rng.normal(0, 1.0, 12)
+        lam = dyn.forces_at(x, u + 0.1 * x[7:19]).reshape(3, 3)
+        np.testing.assert_allclose(np.asarray(s[legged.SIGNAL_FORCES](x, u)).ravel(), lam.ravel(), rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(np.asarray(m["normal_force"](x, u)).ravel(), lam[:, 2], rtol=1e-9, atol=1e-9)
+    with pytest.raises(ConfigError, match="torque_offset has shape"):
+        legged.force_margins(dyn, mu=1.0, torque_offset=dyn.system.x[7:10])
+    pytest.importorskip("mujoco")
+    bad = ca.Function("bad", [dyn.system.x], [dyn.system.x[7:10]])
+    with pytest.raises(ConfigError, match="torque_offset must be a casadi.Function x -> 12"):
+        legged.floor_plant(dyn.system, solo12_urdf(), FEET, 0.016, torque_offset=bad)
