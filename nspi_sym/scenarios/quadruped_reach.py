@@ -13,8 +13,10 @@ task; the paper's projected composition drifts on a legged robot):
 * the feet contacts, in the dynamics;
 * ``support_polygon`` (PD): the CoM's ground projection kept ``balance_margin`` inside the stance
   feet's triangle (:func:`nspi_sym.tasks.support_polygon`, a row per edge, active near it);
-* ``base`` (PD): the base upright (:func:`~nspi_sym.tasks.base_orientation`) and the CoM's height
-  at its start (:func:`~nspi_sym.tasks.center_of_mass`);
+* ``base`` (PD): the base upright (:func:`~nspi_sym.tasks.base_orientation`) and the CoM at its
+  start (:func:`~nspi_sym.tasks.center_of_mass`, x, y and z): with the base's six directions held,
+  the swing leg's three are the swing foot's (without the CoM's x, y the path integral's input
+  swung the CoM out of the triangle before the polygon's rows could stop it);
 * ``joint_limits`` (PD): every joint within ``limit_margin`` of its range's ends;
 * ``collision`` (PD): the swing leg's foot sphere (r = 1.6 cm, the foot's) and three shin spheres
   (:data:`SPHERES`) against the obstacle, an axis-aligned box (``obstacle_centre``,
@@ -235,7 +237,7 @@ PARAMETERS = {
     "min_base_height": ScenarioParam(0.12, "success: the base above this height (fallen below)", "m"),
     "max_base_tilt": ScenarioParam(0.35, "success: the base tilted at most this", "rad", positive=True),
     "max_foot_slip": ScenarioParam(0.01, "success: every stance foot within this of its start", "m", positive=True),
-    **sc.sampling_parameters(samples=100, noise_variance=3e-5, alpha=1.0, horizon=15, task_space=True),
+    **sc.sampling_parameters(samples=32, noise_variance=3e-5, alpha=1.0, horizon=12, task_space=True),
     "plant.physics_dt": ScenarioParam(0.0005, "MuJoCo plant: physics step inside Δt", "s", positive=True),
 }
 PARAMETERS["pi.importance_sampling"] = ScenarioParam(
@@ -290,7 +292,7 @@ def build(values: dict, controller: str) -> Setup:
     c0 = np.asarray(_function(robot, [robot.center_of_mass()])(q0), dtype=float).ravel()
     pd = ns.PD
     balance = tasks.support_polygon(s, STANCE, margin=values["balance_margin"], q0=q0)
-    base = [tasks.base_orientation(s), tasks.center_of_mass(s, axes="z", target=[c0[2]], name="com_height")]
+    base = [tasks.base_orientation(s), tasks.center_of_mass(s, axes="xyz", target=c0.tolist(), name="com")]
     limits = tasks.joint_limits(s, margin=values["limit_margin"], joints=SWING_JOINTS)
     collision = tasks.collision_distance(
         s,
