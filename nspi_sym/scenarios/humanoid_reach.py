@@ -242,6 +242,12 @@ PARAMETERS = {
         "predicted hand acceleration the whole body executes ('upper_body'), or the whole-body hierarchy",
         choices=("upper_body", "whole_body"),
     ),
+    "pi.rollout_damping": ScenarioParam(
+        0.01,
+        "path integral: pseudo-inverse damping μ of the arm chain's hierarchy (its input mass-scaled, as "
+        "panda-reach's; with the whole body's 1e-3 the gripper's nearly parallel sphere rows blow the rollouts up)",
+        minimum=0.0,
+    ),
     "friction": ScenarioParam(1.0, "floor friction coefficient μ (metrics; the MuJoCo floor)", positive=True),
     "fall_height": ScenarioParam(0.1, "fallen: the base this far below its start height", "m", positive=True),
     "fall_tilt": ScenarioParam(0.3, "fallen: the base tilted by more than this", "rad", positive=True),
@@ -329,14 +335,14 @@ def _costs(levels, values: dict):
     return running, w_T.symbol * ca.sumsqr(error), [w, w_T, w_c]
 
 
-def _hierarchy(system, levels, values, name, metric=None):
+def _hierarchy(system, levels, values, name, metric=None, damping=None):
     return ns.Hierarchy(
         system,
         levels,
         projector="augmented",
         composition="compensated",
         derivatives="directional",
-        damping=values["damping"],
+        damping=values["damping"] if damping is None else damping,
         rank_tol=values["rank_tol"],
         metric=metric,
         name=name,
@@ -382,7 +388,7 @@ def _upper_body_pi(model: Model, values: dict, full_hand: Task):
     )
     running, terminal, weights = _costs(levels, values)
     ctrl = sc.level_controller("pi", None, values, running, terminal, weights)
-    h_r = _hierarchy(system, _with_hand(levels, ctrl), values, "talos_upper_body")
+    h_r = _hierarchy(system, _with_hand(levels, ctrl), values, "talos_upper_body", damping=values["pi.rollout_damping"])
     # x_r = (q_r, v_r): the chain's joints of the whole-body state
     nq = robot.nq
     rows = [7 + i for i in index] + [nq + 6 + i for i in index]
