@@ -57,6 +57,7 @@ import nspi_sym as ns
 from nspi_sym import tasks
 from nspi_sym.campaigns import legged
 from nspi_sym.campaigns import scenario_blocks as sc
+from nspi_sym.campaigns.presets import load_presets
 from nspi_sym.campaigns.scenario import Scenario, ScenarioParam, Setup
 from nspi_sym.errors import ConfigError, ModelError
 from nspi_sym.robots import ContactDynamics, Robot
@@ -386,6 +387,7 @@ SCENARIO = Scenario(
     "limits > swing-leg spheres vs a low obstacle (PD) > front-left foot to a target behind it (PD or PI) > posture",
     parameters=PARAMETERS,
     build_fn=build,
+    presets=load_presets("quadruped-reach"),
     noise_groups=sc.JOINT_NOISE,
     plants={"mujoco": mujoco_plant},
 )
