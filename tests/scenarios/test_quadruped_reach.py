@@ -98,7 +98,9 @@ def test_every_metric_against_numpy(pd_setup, pd_run):
     start = positions(robot, x[0, : robot.nq], qr.STANCE)[:2]
     slip = np.array([np.linalg.norm(positions(robot, xk[: robot.nq], qr.STANCE)[:2] - start, axis=0) for xk in x])
     np.testing.assert_allclose(arrays["margin_foot_slip"], v["max_foot_slip"] - slip, atol=1e-12)
-    lam = np.array([dyn.forces_at(x[k], u[k]) for k in range(len(u))]).reshape(len(u), 3, 3)
+    gravity = ca.Function("g", [robot.q], [qr.joint_gravity(robot)])  # u = τ − τ_g(q): the forces are at τ
+    tau = [u[k] + np.asarray(gravity(x[k, : robot.nq])).ravel() for k in range(len(u))]
+    lam = np.array([dyn.forces_at(x[k], tau[k]) for k in range(len(u))]).reshape(len(u), 3, 3)
     np.testing.assert_allclose(arrays["signal_contact_forces"], lam.reshape(len(u), 9), rtol=1e-8, atol=1e-8)
     cone = v["friction"] * lam[:, :, 2] - np.linalg.norm(lam[:, :, :2], axis=2)
     np.testing.assert_allclose(arrays["margin_friction_cone"], cone, rtol=1e-8, atol=1e-8)
