@@ -183,11 +183,12 @@ def signals(dyn, torque_offset=None) -> dict[str, ca.Function]:
     }
 
 
-def setup_fields(dyn, limits: StanceLimits, mu: float, q0=None, torque_offset=None) -> dict:
+def setup_fields(dyn, limits: StanceLimits, mu: float, q0=None, torque_offset=None, plant_feet=None) -> dict:
     """``margins``, ``signals`` and ``figures`` of a legged scenario's Setup (``Setup(..., **fields)``):
     the stance margins of ``dyn``'s contact frames from ``q0`` (default: ``dyn.q0``), the force margins
     with friction ``mu``, the signals and the figures; ``torque_offset`` (SX of the state, N·m):
-    the hierarchy's input is u = τ − τ₀(x) (e.g. gravity fed forward), the forces are at τ."""
+    the hierarchy's input is u = τ − τ₀(x) (e.g. gravity fed forward), the forces are at τ;
+    ``plant_feet``: the feet (bodies) the floor plant measures, in its order (default: the contacts')."""
     if not isinstance(limits, StanceLimits):
         raise ConfigError(f"setup_fields: limits={limits!r} must be a legged.StanceLimits")
     feet = [c.frame for c in dyn.contacts]
@@ -195,7 +196,7 @@ def setup_fields(dyn, limits: StanceLimits, mu: float, q0=None, torque_offset=No
     return {
         "margins": {**stance_margins(dyn.system, feet, q0, limits), **force_margins(dyn, mu, torque_offset)},
         "signals": signals(dyn, torque_offset),
-        "figures": figure_function(feet, mu),
+        "figures": figure_function(feet, mu, plant_feet),
     }
 
 
@@ -428,11 +429,16 @@ def top_view(setup, trials: dict[str, list[dict]], feet: list[str], path, title:
     return save_png(fig, path)
 
 
-def contact_force_figure(trials: dict[str, list[dict]], feet: list[str], mu: float, path, title: str = "") -> Path:
+def contact_force_figure(
+    trials: dict[str, list[dict]], feet: list[str], mu: float, path, title: str = "", plant_feet=None
+) -> Path:
     """Each stance foot's normal force over time (the model's λ, solid; MuJoCo's measured force,
     dotted, when stored) and the friction-cone margin μ f_n − ‖f_t‖ of the model's forces (N), every
-    trial, per controller."""
+    trial, per controller. ``plant_feet``: the order of the feet in ``stats_plant.foot_forces``
+    (default ``feet``)."""
     n = len(feet)
+    plant_feet = list(feet if plant_feet is None else plant_feet)
+    column = {f: plant_feet.index(f) for f in feet if f in plant_feet}
     fig = new_figure(8.0, 1.6 * (n + 1) + 0.8)
     axes = fig.subplots(n + 1, 1, squeeze=False, sharex=True).ravel()
     for name, arrays in trials.items():
@@ -445,11 +451,13 @@ def contact_force_figure(trials: dict[str, list[dict]], feet: list[str], mu: flo
                 for j in range(n):
                     axes[j].plot(t[: len(lam)], lam[:, 3 * j + 2], color=c, lw=0.8, alpha=0.5, label=label)
             measured = a.get("stats_plant.foot_forces")
-            if measured is not None and np.ndim(measured) == 2 and np.shape(measured)[1] >= 3 * n:
+            if measured is not None and np.ndim(measured) == 2 and np.shape(measured)[1] == 3 * len(plant_feet):
                 measured = np.asarray(measured, dtype=float)
-                for j in range(n):
+                for j, foot in enumerate(feet):
+                    if foot not in column:
+                        continue
                     axes[j].plot(
-                        t[1 : 1 + len(measured)], measured[:, 3 * j + 2], color=c, lw=0.8, ls=":", alpha=0.6,
+                        t[1 : 1 + len(measured)], measured[:, 3 * column[foot] + 2], color=c, lw=0.8, ls=":", alpha=0.6,
                         label=f"{name} (MuJoCo)" if k == 0 else None,
                     )  # fmt: skip
             if "margin_friction_cone" in a:
@@ -471,8 +479,9 @@ def contact_force_figure(trials: dict[str, list[dict]], feet: list[str], mu: flo
     return save_png(fig, path)
 
 
-def figure_function(feet: list[str], mu: float):
-    """``Setup.figures``: (setup, trials, directory) → the top view and the contact-force figure."""
+def figure_function(feet: list[str], mu: float, plant_feet=None):
+    """``Setup.figures``: (setup, trials, directory) → the top view and the contact-force figure
+    (``plant_feet``: the order of the floor plant's measured feet, default ``feet``)."""
     feet, mu = list(feet), positive(mu, "mu", hint=" (the floor's friction coefficient)")
 
     def figures(setup, trials, directory) -> list[tuple[str, Path, str]]:
@@ -486,7 +495,7 @@ def figure_function(feet: list[str], mu: float):
             ),
             (
                 "contact_forces",
-                contact_force_figure(trials, feet, mu, directory / "contact_forces.png"),
+                contact_force_figure(trials, feet, mu, directory / "contact_forces.png", plant_feet=plant_feet),
                 "Each stance foot's normal force over time (the model's λ(x, u) solid, MuJoCo's measured force "
                 "dotted) and the smallest friction-cone margin of the model's forces (below 0: outside the cone).",
             ),

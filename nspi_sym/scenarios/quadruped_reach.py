@@ -338,7 +338,9 @@ def build(values: dict, controller: str) -> Setup:
         name="quadruped_reach",
     )
     stance = legged.StanceLimits(values["min_base_height"], values["max_base_tilt"], values["max_foot_slip"])
-    fields = legged.setup_fields(dyn, stance, mu=values["friction"], torque_offset=joint_gravity(robot))
+    fields = legged.setup_fields(
+        dyn, stance, mu=values["friction"], torque_offset=joint_gravity(robot), plant_feet=FEET
+    )
     lo, hi = robot.lower_limits, robot.upper_limits
     q = robot.q_joints
     fields["margins"]["joint_limit_margin"] = ca.Function(

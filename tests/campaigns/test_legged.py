@@ -138,7 +138,7 @@ def test_mujoco_measures_the_weight_on_the_feet_and_their_cone_margins(solo):
 
 def test_the_figures_are_written(solo, tmp_path):
     robot, dyn, q0 = solo
-    fields = legged.setup_fields(dyn, LIMITS, mu=1.0)
+    fields = legged.setup_fields(dyn, LIMITS, mu=1.0, plant_feet=FEET)  # the plant measures all four feet
     x = np.array(random_states(robot, q0, n=5, seed=4))
     u = np.zeros((4, 12))
     arrays = {"x": x, "t": np.arange(5) * 0.01}
