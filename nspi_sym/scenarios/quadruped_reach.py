@@ -4,9 +4,11 @@ The robot is example-robot-data's Solo12 (``solo12.urdf``, 2.5 kg, hips 39 cm ap
 legs of two 16 cm links) on a free-flyer base, a :class:`nspi_sym.robots.Robot` whose joint
 ranges are the scenario's :data:`JOINT_RANGES` (the URDF's ±10 rad are placeholders). Three feet
 (front right, hind left, hind right: :data:`STANCE`) are held by the contact-consistent dynamics
-(:class:`~nspi_sym.robots.ContactDynamics`, point contacts, Baumgarte K_p = 400 1/s², K_d = 40 1/s
-against the integration's drift): x = (q, v) (19 + 18), u = the 12 joint torques (N·m), and
-18 − 9 = 9 directions of motion remain (the base's pose and the swing leg). The hierarchy, highest
+(:class:`~nspi_sym.robots.ContactDynamics`, point contacts, Baumgarte K_p = 0, K_d = 40 1/s: MuJoCo's
+soft contacts sink below the anchors, and a position term asks for accelerations that never come):
+x = (q, v) (19 + 18), u = τ − τ_g(q) with τ the 12 joint torques (N·m) and τ_g their gravity
+torques fed forward (:func:`gravity_fed_forward`), and 18 − 9 = 9 directions of motion remain (the
+base's pose and the swing leg). The hierarchy, highest
 priority first (``composition="compensated"``: each level corrects what the levels above do to its
 task; the paper's projected composition drifts on a legged robot):
 
@@ -17,7 +19,8 @@ task; the paper's projected composition drifts on a legged robot):
   start (:func:`~nspi_sym.tasks.center_of_mass`, x, y and z): with the base's six directions held,
   the swing leg's three are the swing foot's (without the CoM's x, y the path integral's input
   swung the CoM out of the triangle before the polygon's rows could stop it);
-* ``joint_limits`` (PD): every joint within ``limit_margin`` of its range's ends;
+* ``joint_limits`` (PD): the swing leg's joints (:data:`SWING_JOINTS`) within ``limit_margin`` of
+  their range's ends (the stance legs' motion is the base's, held above);
 * ``collision`` (PD): the swing leg's foot sphere (r = 1.6 cm, the foot's) and three shin spheres
   (:data:`SPHERES`) against the obstacle, an axis-aligned box (``obstacle_centre``,
   ``obstacle_half_extents``), clearance ``safe_distance`` wanted within ``threshold``;
@@ -28,13 +31,14 @@ task; the paper's projected composition drifts on a legged robot):
 Geometry (defaults). The start (:func:`start_configuration`, solved once by least squares on the
 design model): the three stance feet where Solo12 stands (knees at 0.8/−1.6 rad), the swing foot
 lifted ``lift`` (2 cm) above its place, the base upright at its standing height, the CoM's ground
-projection ``start_margin`` (4 cm) inside the stance triangle. The target lies ``reach`` ahead of
+projection ``start_margin`` (7 cm) inside the stance triangle. The target lies ``reach`` ahead of
 the swing foot's start, 1 cm above the ground; between them stands the obstacle, a 2 cm thick,
 20 cm wide box from the floor to 5 cm high. For a robot whose hips stand 22 cm high, "PD stalls"
 means: it stops in front of the obstacle's face, at least 5 cm from the target (the face is a
 stable local minimum of the foot's distance within the allowed set, as the Panda's wall is); the
-way to the target is over the top, which the path integral finds (M = 500, H = 30 steps = 0.3 s).
-Δt = 10 ms, T = 2.5 s; success: the swing foot within ``tolerance`` (2 cm) of the target at T,
+way to the target is over the top, which the path integral is to find (M = 32, H = 12 steps =
+0.24 s: the rollout step is above the SIMD lanes kernel's size, so the step is slow).
+Δt = 20 ms, T = 2 s; success: the swing foot within ``tolerance`` (2 cm) of the target at T,
 no collision, and the stance margins of :mod:`nspi_sym.campaigns.legged` held: base above
 ``min_base_height``, tilted at most ``max_base_tilt``, no stance foot more than 1 cm from its start,
 every model contact force inside its friction cone (``friction``, μ = 1) and pushing (f_n ≥ 0).
