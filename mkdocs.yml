@@ -24,6 +24,7 @@ nav:
       - Robots in contact: contacts.md
       - The Panda reaching past a wall: panda-reach.md
       - Solo12 reaching over a low obstacle: quadruped-reach.md
+      - Talos reaching behind a wall: humanoid-reach.md
       - Controllers and plants: plants.md
       - Export to C: export.md
       - Presets: presets.md
