@@ -239,6 +239,14 @@ class RolloutModel:
                     f"{self.hierarchy.params.size} parameters"
                 )
 
+    def run_values(self, p, input_limits, same_model: bool):
+        """The rollouts' (p, input limits) from the simulation's: ``params`` (default: the rollout
+        hierarchy's values, or the simulation's p on the level's own hierarchy) and, on another
+        hierarchy, ``input_limits``."""
+        if self.params is not None or not same_model:
+            p = self.hierarchy.parameter_vector() if self.params is None else self.params
+        return p, (input_limits if same_model else self.input_limits)
+
     def check_outer(self, hierarchy, level_index: int) -> None:
         """Whether the maps fit the level ``level_index`` of ``hierarchy`` (the level's own)."""
         nx, nu = hierarchy.system.nx, hierarchy.system.nu

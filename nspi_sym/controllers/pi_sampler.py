@@ -9,9 +9,7 @@ zero copies through ``Function.buffer()``. Samples are split into fixed chunks; 
 threads take chunks w, w + T, ...; each chunk has its own random stream, so results are
 identical for a given seed whatever the number of threads. Only a chunk's state and one
 block of its noise are held at once (plus ε_0, or all noise when importance sampling needs it).
-
-With a rollout model (``PathIntegral(rollout=RolloutModel(...))``) everything above runs on the
-rollout hierarchy at x_r = s(x); the level's input in its own hierarchy is m(x, ũ_r).
+With ``PathIntegral(rollout=RolloutModel(...))`` all of it runs on the rollout model's hierarchy.
 """
 
 from __future__ import annotations
@@ -36,8 +34,7 @@ class PathIntegralPolicy(Policy):
     def __init__(self, ctrl: ExternalController, hierarchy, level_index: int):
         self._bind_level(ctrl, hierarchy, level_index)
         self._compile(*self._step_functions())
-        self._projector = ca.Function("pi_G2", self.h.inputs, [self.G2])
-        self._pool = None
+        self._projector, self._pool = ca.Function("pi_G2", self.h.inputs, [self.G2]), None
 
     @classmethod
     def symbolic(cls, ctrl: ExternalController, hierarchy, level_index: int) -> PathIntegralPolicy:
@@ -215,10 +212,8 @@ class PathIntegralPolicy(Policy):
         ctrl = self.ctrl
         self.dt = float(dt)
         self.n_total = int(round((T - t0) / dt))
-        if self.rollout is not None and (self.rollout.params is not None or not self.same_model):
-            p = self.h.parameter_vector() if self.rollout.params is None else self.rollout.params
-        if self.rollout is not None and not self.same_model:
-            input_limits = self.rollout.input_limits
+        if self.rollout is not None:
+            p, input_limits = self.rollout.run_values(p, input_limits, self.same_model)
         self.p = np.ascontiguousarray(p, dtype=float)
         if self.p.size != self.h.params.size:
             raise ConfigError(f"p has {self.p.size} entries; the hierarchy has {self.h.params.size} parameters")
@@ -310,8 +305,7 @@ class PathIntegralPolicy(Policy):
         mem = np.ascontiguousarray(mem, dtype=float)
         v_now = np.zeros(self.h.n_v) if v is None else np.array(v, dtype=float)
         if self.rollout is not None:  # the rollouts start at x_r = s(x)
-            if self.rollout.state_map is not None:
-                x = np.asarray(self.rollout.state_map(x), dtype=float).ravel()
+            x = x if self.rollout.state_map is None else np.asarray(self.rollout.state_map(x), dtype=float).ravel()
             if not self.same_model:
                 mem = np.ascontiguousarray(self.h.initial_memory(x, self.p), dtype=float).ravel()
                 v_now = np.zeros(self.h.n_v)

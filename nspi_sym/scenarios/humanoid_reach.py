@@ -70,7 +70,6 @@ from nspi_sym.params import ParameterSet, parameter
 from nspi_sym.robots import ContactDynamics, Robot
 from nspi_sym.robots.contact import convex_hull
 from nspi_sym.task import Task
-from nspi_sym.tasks._robot import approach_test, robot_activation, robot_of
 
 from .panda_reach import robot_system, robots_directory
 
@@ -160,8 +159,9 @@ def sole_polygon(
     active while σ_ij < margin and c approaches the edge: the maths of
     :func:`nspi_sym.tasks.support_polygon`, whose polygon corners are frames, with sole corners.
     Parameter ``{name}.margin``."""
-    robot = robot_of(system)
-    approach = approach_test(approach, "sole_polygon")
+    robot = system.robot
+    if approach not in ("velocity", None):
+        raise ConfigError(f"sole_polygon: approach={approach!r} must be 'velocity' or None")
     corners = [c[0:2] for c in sole_corners(robot, rectangle)]
     at_q0 = np.array([np.asarray(v, dtype=float).ravel() for v in ca.Function("c", [robot.q], corners)(q0)])
     hull = convex_hull(at_q0)
@@ -176,7 +176,10 @@ def sole_polygon(
     h = ca.vertcat(*rows)
     m = parameter(f"{name}.margin", margin)
     target = m.symbol * ca.SX.ones(len(rows), 1)
-    act = robot_activation(system, "hard", h, target, approach, 0.0)
+    margins = [target - h]
+    if approach == "velocity":  # and c moves toward the edge along the drift: σ̇ = (∂σ/∂x) f < 0
+        margins.append(-ca.mtimes(ca.jacobian(h, system.x), system.f))
+    act = tasks.hard_activation(*margins)
     return Task(name=name, h=h, target=target, params=ParameterSet([m]), activation=act)
 
 
