@@ -200,7 +200,9 @@ PARAMETERS = {
     "reach": ScenarioParam(
         0.13, "the target's distance ahead (+x) of the swing foot's start", "m", minimum=0.0, maximum=0.3
     ),
-    "target_height": ScenarioParam(0.01, "the target's height above the ground (the feet frames' z = 0)", "m"),
+    "target_height": ScenarioParam(
+        0.01, "the target's height above the ground (the feet frames' z = 0)", "m", minimum=0.0
+    ),
     "obstacle_offset": ScenarioParam(
         0.065, "the obstacle's centre this far ahead of the swing foot's start", "m", positive=True
     ),
@@ -239,7 +241,7 @@ PARAMETERS = {
     "friction": ScenarioParam(
         1.0, "the floor's friction coefficient μ (MuJoCo's floor, the cone margin)", positive=True
     ),
-    "min_base_height": ScenarioParam(0.12, "success: the base above this height (fallen below)", "m"),
+    "min_base_height": ScenarioParam(0.12, "success: the base above this height (fallen below)", "m", positive=True),
     "max_base_tilt": ScenarioParam(0.35, "success: the base tilted at most this", "rad", positive=True),
     "max_foot_slip": ScenarioParam(0.01, "success: every stance foot within this of its start", "m", positive=True),
     **sc.sampling_parameters(samples=32, noise_variance=3e-5, alpha=1.0, horizon=12, task_space=True),
