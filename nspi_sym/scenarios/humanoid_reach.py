@@ -70,6 +70,7 @@ from nspi_sym.params import ParameterSet, parameter
 from nspi_sym.robots import ContactDynamics, Robot
 from nspi_sym.robots.contact import convex_hull
 from nspi_sym.task import Task
+from nspi_sym.tasks.contacts import edge_distances
 
 from .panda_reach import robot_system, robots_directory
 
@@ -167,15 +168,9 @@ def sole_polygon(
     hull = convex_hull(at_q0)
     if len(hull) < 3:
         raise ModelError(f"sole_polygon: the sole corners {at_q0.round(3).tolist()} span no polygon at q0")
-    order = [int(np.argmin(np.linalg.norm(at_q0 - corner, axis=1))) for corner in hull]
-    c = robot.center_of_mass()[0:2]
-    rows = []
-    for a, b in zip(order, order[1:] + order[:1]):
-        edge, off = corners[b] - corners[a], c - corners[a]
-        rows.append((edge[0] * off[1] - edge[1] * off[0]) / ca.norm_2(edge))
-    h = ca.vertcat(*rows)
+    h = edge_distances(corners, at_q0, hull, robot.center_of_mass()[0:2])
     m = parameter(f"{name}.margin", margin)
-    target = m.symbol * ca.SX.ones(len(rows), 1)
+    target = m.symbol * ca.SX.ones(h.size1(), 1)
     margins = [target - h]
     if approach == "velocity":  # and c moves toward the edge along the drift: σ̇ = (∂σ/∂x) f < 0
         margins.append(-ca.mtimes(ca.jacobian(h, system.x), system.f))

@@ -80,6 +80,19 @@ def support_center(system, feet=None, target=(0.0, 0.0), name: str = "support_ce
     return Task(name=name, h=h, target=g.symbol, params=ParameterSet([g]))
 
 
+def edge_distances(points: list[ca.SX], at_q0: np.ndarray, hull: np.ndarray, c: ca.SX) -> ca.SX:
+    """σ_ij = (p_j − p_i) × (c − p_i) / ‖p_j − p_i‖ (m, positive inside) for each edge (p_i, p_j) of
+    ``hull`` (the convex hull of ``at_q0``, the points' ground positions at q0, counter-clockwise):
+    the signed distances of the ground point ``c`` (SX, 2) to the edges' lines, with the corners
+    ``points`` (SX, 2 each) at the current state."""
+    order = [int(np.argmin(np.linalg.norm(at_q0 - corner, axis=1))) for corner in hull]
+    rows = []
+    for a, b in zip(order, order[1:] + order[:1]):
+        edge, off = points[b] - points[a], c - points[a]
+        rows.append((edge[0] * off[1] - edge[1] * off[0]) / ca.norm_2(edge))
+    return ca.vertcat(*rows)
+
+
 def support_polygon(
     system,
     feet=None,
@@ -118,14 +131,8 @@ def support_polygon(
             f"support_polygon: the feet {[c.frame for c in items]} are on one line at q0 (ground positions "
             f"{at_q0.round(4).tolist()}): they span no polygon; give q0 where they do"
         )
-    order = [int(np.argmin(np.linalg.norm(at_q0 - corner, axis=1))) for corner in hull]
-    c = robot.center_of_mass()[0:2]
-    rows = []
-    for a, b in zip(order, order[1:] + order[:1]):
-        edge, off = ground[b] - ground[a], c - ground[a]
-        rows.append((edge[0] * off[1] - edge[1] * off[0]) / ca.norm_2(edge))
-    h = ca.vertcat(*rows)
+    h = edge_distances(ground, at_q0, hull, robot.center_of_mass()[0:2])
     m = parameter(f"{name}.margin", margin)
-    target = m.symbol * ca.SX.ones(len(rows), 1)
+    target = m.symbol * ca.SX.ones(h.size1(), 1)
     act = robot_activation(system, activation, h, target, approach, sharpness)
     return Task(name=name, h=h, target=target, params=ParameterSet([m]), activation=act, smooth=activation == "smooth")
