@@ -39,6 +39,8 @@ one the level belongs to (a reduced model: e.g. a humanoid's upper body as a fix
 at the state x_r = s(x) of the state map s; the estimate ũ_r is an input of that hierarchy's
 level, and the level's input in its own hierarchy is v_k = m(x, ũ_r) (the input map m, e.g. the
 task acceleration the reduced model predicts for ũ_r, executed by the whole-body hierarchy).
+A parameter map π gives the rollout hierarchy's parameters p_r = π(x) at each control step (the
+reduced model follows the state, e.g. the world geometry in a moving frame of the robot).
 With the identity maps and the level's own hierarchy this is the PI step above, bit for bit.
 
 Horizons: ``horizon=None`` is the paper's shrinking horizon (each step rolls out from t to
@@ -173,6 +175,17 @@ class RolloutModel:
     params : the rollout hierarchy's parameter vector; None: its parameters' values
         (``hierarchy.parameter_vector()``), or, when ``hierarchy`` is the level's own hierarchy,
         the simulation's p.
+    params_map : π, a ``casadi.Function`` x ↦ p_r from the state of the level's own hierarchy to
+        the rollout hierarchy's whole parameter vector (n_p,r), evaluated once per control step
+        before the rollouts: a reduced model that follows the state (e.g. the world geometry
+        expressed in a moving frame of the robot). None (default): the parameters of ``params``
+        for every step. A constant π equal to them is the same step to the last bit. Not with
+        ``params`` (π gives every entry).
+    dt : Δt_r (s), the rollouts' Euler step, when it is not the control period Δt: a horizon of H
+        steps then looks H·Δt_r ahead. Δt_r ≥ Δt, with a fixed horizon. The noise is ŝ ε/√Δt_r per
+        rollout step, and after each control step the nominal sequence ū advances by Δt/Δt_r of a
+        rollout step (ū_i ← (1 − r) ū_i + r ū_{i+1}, r = Δt/Δt_r, ū_H = 0: linear between steps).
+        None (default): Δt; Δt_r = Δt is the same step to the last bit.
     input_limits : (u_min, u_max) of the rollout hierarchy's input, clipped in the rollouts as
         :func:`nspi_sym.simulate` clips u; None: none, or the simulation's when ``hierarchy`` is
         the level's own.
@@ -189,6 +202,8 @@ class RolloutModel:
     input_map: ca.Function | None = None
     params: object = None
     input_limits: tuple | None = None
+    params_map: ca.Function | None = None
+    dt: float | None = None
 
     def __post_init__(self):
         levels = getattr(self.hierarchy, "levels", None)
@@ -211,21 +226,33 @@ class RolloutModel:
             )
         self.index = entry.index
         system = self.hierarchy.system
-        for name, fn, n_out in (("state_map", self.state_map, system.nx), ("input_map", self.input_map, None)):
+        maps = (
+            ("state_map", self.state_map, system.nx, "x -> x_r", "state"),
+            ("input_map", self.input_map, None, "(x, u_r) -> v_k", None),
+            ("params_map", self.params_map, self.hierarchy.params.size, "x -> p_r", "parameter vector"),
+        )
+        for name, fn, n_out, signature, what in maps:
             if fn is None:
                 continue
             if not isinstance(fn, ca.Function):
-                raise ConfigError(f"RolloutModel: {name}={fn!r} must be a casadi.Function or None (the identity)")
-            want_in = 1 if name == "state_map" else 2
+                none = "the identity" if name != "params_map" else "the fixed params"
+                raise ConfigError(f"RolloutModel: {name}={fn!r} must be a casadi.Function or None ({none})")
+            want_in = 2 if name == "input_map" else 1
             if fn.n_in() != want_in or fn.n_out() != 1:
                 raise ConfigError(
-                    f"RolloutModel: {name} has {fn.n_in()} inputs and {fn.n_out()} outputs; it must be "
-                    + ("x -> x_r" if name == "state_map" else "(x, u_r) -> v_k")
+                    f"RolloutModel: {name} has {fn.n_in()} inputs and {fn.n_out()} outputs; it must be {signature}"
                 )
-            if name == "state_map" and fn.numel_out(0) != n_out:
+            if n_out is not None and fn.numel_out(0) != n_out:
                 raise ConfigError(
-                    f"RolloutModel: state_map gives {fn.numel_out(0)} numbers; the rollout hierarchy's state has {n_out}"
+                    f"RolloutModel: {name} gives {fn.numel_out(0)} numbers; the rollout hierarchy's {what} has {n_out}"
                 )
+        if self.dt is not None:
+            self.dt = checks.positive(self.dt, "dt", owner="RolloutModel: ", hint=" (s, the rollouts' Euler step Δt_r)")
+        if self.params_map is not None and self.params is not None:
+            raise ConfigError(
+                "RolloutModel: params and params_map both given; params_map gives the whole parameter vector at "
+                "every control step, so leave params=None"
+            )
         if self.input_map is not None and self.input_map.numel_in(1) != system.nu:
             raise ConfigError(
                 f"RolloutModel: input_map's second input has {self.input_map.numel_in(1)} numbers; the rollout "
@@ -247,11 +274,38 @@ class RolloutModel:
             p = self.hierarchy.parameter_vector() if self.params is None else self.params
         return p, (input_limits if same_model else self.input_limits)
 
+    def rollout_step(self, dt: float, horizon: int | None) -> float:
+        """Δt_r, the rollouts' Euler step, for the control period ``dt`` (s) and the level's ``horizon``."""
+        if self.dt is None:
+            return dt
+        if horizon is None:
+            raise ConfigError(
+                f"RolloutModel: dt={self.dt:g} s needs a fixed horizon (H steps of Δt_r); the shrinking horizon "
+                f"counts control steps of Δt = {dt:g} s. Give the PathIntegral horizon=H"
+            )
+        if self.dt < dt * (1 - 1e-12):
+            raise ConfigError(
+                f"RolloutModel: dt={self.dt:g} s is shorter than the control period Δt = {dt:g} s; give dt >= Δt"
+                f" or None"
+            )
+        return self.dt
+
+    def start(self, x, p: np.ndarray) -> np.ndarray:
+        """The rollouts' start x_r = s(x) of one control step; with a ``params_map`` π, the
+        rollouts' parameter vector ``p`` is set to π(x) in place first."""
+        if self.params_map is not None:
+            p[:] = np.asarray(self.params_map(x), dtype=float).ravel()
+        return x if self.state_map is None else np.asarray(self.state_map(x), dtype=float).ravel()
+
     def check_outer(self, hierarchy, level_index: int) -> None:
         """Whether the maps fit the level ``level_index`` of ``hierarchy`` (the level's own)."""
         nx, nu = hierarchy.system.nx, hierarchy.system.nu
         inner = self.hierarchy.system
-        sm, im = self.state_map, self.input_map
+        sm, im, pm = self.state_map, self.input_map, self.params_map
+        if pm is not None and pm.numel_in(0) != nx:
+            raise ConfigError(
+                f"RolloutModel: params_map takes {pm.numel_in(0)} numbers; the hierarchy's state has {nx}"
+            )
         if sm is None and inner.nx != nx:
             raise ConfigError(
                 f"RolloutModel: without a state_map the rollout state ({inner.nx}) must have the size of the "

@@ -210,11 +210,13 @@ class PathIntegralPolicy(Policy):
                 f"PathIntegral rollouts use explicit Euler like the paper; simulate with method='euler', not {method!r}"
             )
         ctrl = self.ctrl
-        self.dt = float(dt)
+        self.dt = float(dt)  # the rollouts' Euler step: Δt, or a rollout model's own Δt_r
         self.n_total = int(round((T - t0) / dt))
         if self.rollout is not None:
             p, input_limits = self.rollout.run_values(p, input_limits, self.same_model)
-        self.p = np.ascontiguousarray(p, dtype=float)
+            self.dt = self.rollout.rollout_step(self.dt, ctrl.horizon)
+        self.ratio = float(dt) / self.dt  # the nominal advances by Δt/Δt_r rollout steps per control step
+        self.p = np.array(p, dtype=float, order="C")  # a copy: a params map rewrites it in place
         if self.p.size != self.h.params.size:
             raise ConfigError(f"p has {self.p.size} entries; the hierarchy has {self.h.params.size} parameters")
         M, c, L = ctrl.samples, self.chunk, self.L
@@ -304,8 +306,8 @@ class PathIntegralPolicy(Policy):
         x_own = x
         mem = np.ascontiguousarray(mem, dtype=float)
         v_now = np.zeros(self.h.n_v) if v is None else np.array(v, dtype=float)
-        if self.rollout is not None:  # the rollouts start at x_r = s(x)
-            x = x if self.rollout.state_map is None else np.asarray(self.rollout.state_map(x), dtype=float).ravel()
+        if self.rollout is not None:  # the rollouts start at x_r = s(x), with p_r = π(x) given a params map
+            x = self.rollout.start(x, self.p)
             if not self.same_model:
                 mem = np.ascontiguousarray(self.h.initial_memory(x, self.p), dtype=float).ravel()
                 v_now = np.zeros(self.h.n_v)
@@ -348,9 +350,9 @@ class PathIntegralPolicy(Policy):
             self.nominal[: n_blocks * B] += delta * masks.reshape(-1, 1)
             if self._smooth is not None:
                 self.nominal[:H] = self._smooth.smooth(self.nominal[:H])
-            u_tilde = self.nominal[0].copy()
-            self.nominal[:-1] = self.nominal[1:].copy()
-            self.nominal[-1] = 0.0
+            u_tilde, r, n = self.nominal[0].copy(), self.ratio, self.nominal
+            n[:-1] = n[1:].copy() if r == 1 else (1 - r) * n[:-1] + r * n[1:]  # ū(t + Δt), linear between steps
+            n[-1] = 0.0 if r == 1 else (1 - r) * n[-1]
         else:
             u_tilde = scale * np.einsum("gil,gl->i", self.eps0, w_lane)
             if self._smooth is not None:
@@ -359,13 +361,9 @@ class PathIntegralPolicy(Policy):
         u_tilde = np.linalg.pinv(G2, rcond=1e-10) @ (G2 @ u_tilde)
         if self._smooth is not None:
             self._smooth.applied(u_tilde)
-        self.stats["ess"].append(ess)
-        self.stats["lam"].append(lam)
-        self.stats["entropy"].append(entropy)
-        self.stats["dropped"].append(dropped)
-        self.stats["min_cost"].append(float(np.min(S[finite])))
-        self.stats["rollout_ms"].append(rollout_ms)
-        self.stats["horizon"].append(H)
+        now = (ess, lam, entropy, dropped, float(np.min(S[finite])), rollout_ms, H)
+        for key, value in zip(("ess", "lam", "entropy", "dropped", "min_cost", "rollout_ms", "horizon"), now):
+            self.stats[key].append(value)
         if self.rollout is not None and self.rollout.input_map is not None:  # v_k = m(x, ũ_r)
             return np.asarray(self.rollout.input_map(x_own, u_tilde), dtype=float).ravel()
         return u_tilde
