@@ -96,7 +96,7 @@ def _body(fn: ca.Function, source, target, L: int, work: str = "double") -> list
 
     One loop per instruction vectorises reliably and ran 2-3x faster than one loop around
     the whole body. Long bodies are compiled in pieces (:func:`_segments`); compile time is
-    then about 1-2 ms per instruction, and :func:`lane_fold_kernel` takes functions up to
+    then about 0.6 ms per instruction (at :data:`~.lanes.LANE_FLAGS`), and :func:`lane_fold_kernel` takes functions up to
     ``MAX_INSTRUCTIONS``. ``work``: the C type of the work variables, "double" or "float"
     (constants rounded to float, the float variants of the math functions).
     """

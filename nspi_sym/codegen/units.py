@@ -53,7 +53,7 @@ _STATEMENT = re.compile(r"^  (a\d+=[^{};]*|if \(res\[\d+\]!=0\) res\[\d+\]\[\d+\
 _VARIABLE = re.compile(r"\ba(\d+)\b")
 _SEGMENT = re.compile(r"^static __attribute__\(\(noinline\)\) void (\w+)\((.*)\) \{$")
 UNIT_SEGMENTS = 24  # lane code of more segment functions than this is built in several units ...
-UNIT_LOOPS = 2_000  # ... of about this many instruction loops each (about 2.5 s of -O3)
+UNIT_LOOPS = 2_000  # ... of about this many instruction loops each (about 1.2 s at the lane flags)
 _LOOP = '_Pragma("omp simd")'  # one per instruction of lane code
 _PIECE_ARGS = "(casadi_real* restrict A, const casadi_real** restrict arg, casadi_real** restrict res)"
 _HIDDEN = '__attribute__((visibility("hidden"))) void '
@@ -140,10 +140,11 @@ def split_segments(source: str) -> tuple[str, list[str]]:
     helpers); the main unit keeps the header, their prototypes and the kernel. No other units
     if the code has at most :data:`UNIT_SEGMENTS` segments.
 
-    Where the cuts fall did not change a bit of the ``panda-reach`` kernel's costs (12 control
-    steps of 1000 rollouts in 5, 9 and 13 units), but whether the code is cut at all did
-    (the two-agents PI kernel, 3 segments, moves in the last bits in two units), so whether to
-    cut stays decided by the number of segments and the cut code's cache key names that rule."""
+    Neither where the cuts fall nor whether the code is cut at all changes a bit: lane code is
+    compiled without contracting products into multiply-adds (:data:`~.lanes.LANE_FLAGS`), so
+    each unit computes its instructions' own operations (the two-agents PI kernel, 3 segments,
+    gives the same inputs whole and in units). Whether to cut is decided by the number of
+    segments, and the cut code's cache key names that rule."""
     lines = source.split("\n")
     starts = [i for i, line in enumerate(lines) if _SEGMENT.match(line)]
     if not starts:

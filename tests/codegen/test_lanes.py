@@ -253,3 +253,36 @@ def test_float32_rounds_constants_and_overflows_beyond_float_range():
     out = np.zeros((1, 1, L))
     kern(kern.pointers((np.zeros((1, 1, L)), np.zeros((1, 1, 1, L)), np.zeros(1))), kern.pointers((out,)), 1, 1)
     assert out[0, 0, 0] == float(np.float32(0.1))  # the constant rounded to float, then widened
+
+
+def test_arithmetic_is_the_functions_own_operation_for_operation(monkeypatch):
+    """Without transcendental functions the kernel's results are CasADi's interpreted evaluation
+    to the last bit: every product is rounded before the sum that uses it, as in the SX algorithm
+    (no fused multiply-add contracted by the compiler, whatever it forwards between loops)."""
+    _segment(monkeypatch, 64)
+    z, e, c = ca.SX.sym("z", 4), ca.SX.sym("e", 2), ca.SX.sym("c", 3)
+    a = z[0] * z[1] + z[2]  # product-then-sum chains, the shape a compiler contracts into FMAs
+    b = a * c[0] + z[3] * e[0] - z[1] * c[1]
+    nxt = ca.vertcat(a * b + c[2], b / (1 + a * a) - z[2] * e[1], z[0] * z[3] + a * c[1], b * b - a * z[1])
+    step = ca.Function("step", [z, e, c], [nxt])
+    final = ca.Function("final", [z, c], [z * c[0] + z[::-1]])
+    kern = lane_fold_kernel(step, final, lanes=L)
+    assert kern is not None
+    rng = np.random.default_rng(3)
+    G, T = 2, 6
+    z0, E, C = rng.normal(size=(G * L, 4)) * 0.5, rng.normal(size=(G * L, T, 2)) * 0.1, np.array([0.9, -0.3, 0.2])
+    out = np.zeros((G, 4, L))
+    args = (
+        np.ascontiguousarray(z0.reshape(G, L, 4).transpose(0, 2, 1)),
+        np.ascontiguousarray(E.reshape(G, L, T, 2).transpose(0, 2, 3, 1)),
+        C,
+    )
+    kern(kern.pointers(args), kern.pointers((out,)), G, T)
+    got = out.transpose(0, 2, 1).reshape(G * L, 4)
+    ref = np.empty_like(z0)
+    for j in range(G * L):
+        x = z0[j]
+        for t in range(T):
+            x = step(x, E[j, t], C).full().ravel()
+        ref[j] = final(x, C).full().ravel()
+    assert np.all(np.isfinite(ref)) and np.array_equal(got, ref)
