@@ -85,7 +85,7 @@ def compile_derived(recipe: bytes, derive: Callable[[], ca.Function], flags=comp
         if built.exception() is not None:
             recorded.set_exception(built.exception())
             return
-        _write(record, pending.key, pending.symbolic.name())
+        write_record(record, pending.key, pending.symbolic.name())
         recorded.set_result(built.result())
 
     pending.add_done_callback(finish)
@@ -94,15 +94,20 @@ def compile_derived(recipe: bytes, derive: Callable[[], ca.Function], flags=comp
 
 def _follow(record: Path) -> ca.Function | None:
     """The verified library a record names, loaded; None if there is no usable one."""
+    entry = read_record(record)
+    return None if entry is None else compile.load_cached(*entry)
+
+
+def read_record(record: Path) -> tuple[str, str] | None:
+    """(key, function) of a record, or None if it is absent or unreadable."""
     try:
         entry = json.loads(record.read_text(encoding="utf-8"))
-        key, name = str(entry["key"]), str(entry["function"])
+        return str(entry["key"]), str(entry["function"])
     except (OSError, ValueError, KeyError, TypeError):
         return None
-    return compile.load_cached(key, name)
 
 
-def _write(record: Path, key: str, name: str) -> None:
+def write_record(record: Path, key: str, name: str) -> None:
     """Write the record atomically (a reader sees the whole record or none)."""
     tmp = record.with_name(f".{record.name}.tmp-{os.getpid()}")
     try:

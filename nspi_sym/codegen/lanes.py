@@ -2,6 +2,8 @@
 
 :func:`lane_fold_kernel` returns a :class:`LaneKernel`, or None (with one warning) when no C
 compiler or vector math library is available; callers then fall back to CasADi's code.
+:func:`recorded_fold_kernel` finds a kernel built before by a *recipe* (bytes that determine
+the step and final functions, :mod:`.derived`), without building those functions.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import casadi as ca
 import numpy as np
 
 from ..errors import CompileError, ConfigError
-from . import cache, units
+from . import cache, derived, lane_source, units
 from .compile import cache_dir, find_compiler, toolchain_identity
 from .lane_source import PRECISIONS, SEGMENT, SIMD_MATH, emit_fold_c
 from .philox import PHILOX4X32_C, PHILOX_C
@@ -62,8 +64,7 @@ class LaneKernel:
     """
 
     def __init__(self, lib: ctypes.CDLL, symbol: str, lanes: int, philox: bool = False):
-        self.lanes = lanes
-        self.philox = philox
+        self.lanes, self.philox, self.symbol = lanes, philox, symbol
         self._call = getattr(lib, symbol)
         self._call.restype = None
         self._call.argtypes = [
@@ -150,7 +151,7 @@ def lane_fold_kernel(
         known = _loaded.get(key)
     if known is not None:
         return _outcome(LaneKernel(known, symbol, lanes, philox or philox4x32), "")
-    lib_path = cache_dir() / f"{symbol}.so"
+    lib_path = _library_path(symbol)
     failure: list[str] = []
 
     def build() -> bool:
@@ -178,13 +179,70 @@ def lane_fold_kernel(
         _warn_once(f"{reason}; using CasADi's generated code instead")
         return _outcome(None, reason)
     try:
-        lib = ctypes.CDLL(str(lib_path))
+        lib = _load(key, lib_path)
     except OSError as exc:  # e.g. built elsewhere against a vector math library missing here
         _warn_once(f"loading lane code failed ({exc}); using CasADi's generated code")
         return _outcome(None, f"loading lane code failed ({exc})")
+    return _outcome(LaneKernel(lib, symbol, lanes, philox or philox4x32), "")
+
+
+def recorded_fold_kernel(
+    recipe: bytes, functions, lanes: int = 8, **options
+) -> tuple[LaneKernel | None, tuple[ca.Function, ca.Function] | None]:
+    """(kernel, None) when a kernel was built before for ``recipe``, loaded without building its
+    functions; otherwise (:func:`lane_fold_kernel` ``(*functions(), lanes, **options)``, the
+    functions), the kernel recorded under the recipe once it is built.
+
+    ``recipe``: bytes that determine ``functions()`` completely (the serialised expressions they
+    are made of and the source of the code that makes them, :mod:`.derived`); the record's key
+    also covers the options, the lane code's emitter and flags and the toolchain, and it names
+    the kernel by its own key, so a record is followed only to a kernel of this emitter, built
+    with these flags. ``functions``: a callable returning (step, final)."""
+    found = record = None
+    if lanes_policy()[0] == "lanes":
+        what = repr((_EMITTER_VERSION, SEGMENT, lanes, sorted(options.items()), units.UNIT_SEGMENTS))
+        record = derived.record_path(
+            derived.recipe_key(recipe + what.encode() + derived.module_source(lane_source), LANE_FLAGS)
+        )
+        found = _follow(record, lanes, options)
+    if found is not None:
+        return _outcome(found, ""), None
+    step, final = functions()
+    kernel = lane_fold_kernel(step, final, lanes, **options)
+    if kernel is not None and record is not None and cache.check(_library_path(kernel.symbol)) is None:
+        derived.write_record(record, kernel.symbol.removeprefix("nspi_fold_"), kernel.symbol)
+    return kernel, (step, final)
+
+
+def _library_path(symbol: str) -> Path:
+    return cache_dir() / f"{symbol}.so"
+
+
+def _load(key: str, lib_path: Path) -> ctypes.CDLL:
+    with _lock:
+        known = _loaded.get(key)
+    if known is not None:
+        return known
+    lib = ctypes.CDLL(str(lib_path))
     with _lock:
         _loaded[key] = lib
-    return _outcome(LaneKernel(lib, symbol, lanes, philox or philox4x32), "")
+    return lib
+
+
+def _follow(record: Path, lanes: int, options: dict) -> LaneKernel | None:
+    """The verified kernel a record names, loaded; None if there is no usable one."""
+    entry = derived.read_record(record)
+    if entry is None or not entry[1].startswith("nspi_fold_"):
+        return None
+    key, symbol = entry
+    lib_path = _library_path(symbol)
+    if cache.check(lib_path) is not None:
+        return None
+    try:
+        lib = _load(key, lib_path)
+    except OSError:
+        return None
+    return LaneKernel(lib, symbol, lanes, bool(options.get("philox") or options.get("philox4x32")))
 
 
 def lanes_policy() -> tuple[str, str]:

@@ -23,9 +23,10 @@ import casadi as ca
 import numpy as np
 
 from ..codegen.compile import compile_function
-from ..codegen.lanes import lane_fold_kernel
+from ..codegen.lanes import recorded_fold_kernel
 from ..errors import ConfigError, ModelError
 from .base import ExternalController, Policy
+from .pi_recipe import rollout_recipe
 
 
 class PathIntegralPolicy(Policy):
@@ -33,7 +34,7 @@ class PathIntegralPolicy(Policy):
 
     def __init__(self, ctrl: ExternalController, hierarchy, level_index: int):
         self._bind_level(ctrl, hierarchy, level_index)
-        self._compile(*self._step_functions())
+        self._compile()
         self._projector, self._pool = ca.Function("pi_G2", self.h.inputs, [self.G2]), None
 
     @classmethod
@@ -94,14 +95,15 @@ class PathIntegralPolicy(Policy):
             G_tilde = ca.mtimes(system.G, ca.jacobian(hierarchy.u, v_k))
         self.G2 = G_tilde[system.actuated_rows(), :]
 
-    def _compile(self, step: ca.Function, final: ca.Function) -> None:
+    def _compile(self) -> None:
+        """The lane kernel, found by its recipe (:mod:`.pi_recipe`) before its functions are built."""
         ctrl = self.ctrl
-        self._lanes = None
+        self._lanes, functions = None, None
         self.philox = ctrl.rng in ("philox", "philox4x32")  # counter-based noise drawn in the kernel
         if ctrl.backend in ("auto", "lanes"):
-            self._lanes = lane_fold_kernel(
-                step,
-                final,
+            self._lanes, functions = recorded_fold_kernel(
+                rollout_recipe(self),
+                self._step_functions,
                 ctrl.lanes,
                 box_muller=not self.philox,
                 philox=ctrl.rng == "philox",
@@ -123,7 +125,7 @@ class PathIntegralPolicy(Policy):
         self.n_draw = 2 * (-(-self.nu // 2)) if box else self.nu
         self.chunk = -(-ctrl.chunk // self.L) * self.L
         if self._lanes is None:
-            self._kernel = self._casadi_block(step, final)
+            self._kernel = self._casadi_block(*(functions or self._step_functions()))
 
     # ---------------------------------------------------------------- symbolic
     def rollout_functions(self) -> tuple[ca.Function, ca.Function]:

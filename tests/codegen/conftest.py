@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from nspi_sym.codegen import compile as compile_mod
+from nspi_sym.codegen import lanes
 from support.codegen import N, obstacle_terms
 
 
@@ -39,9 +40,10 @@ def reference(terms_fn, states):
 
 @pytest.fixture
 def empty_cache(tmp_path, monkeypatch):
-    """NSPI_SYM_CACHE -> an empty tmp dir, and no in-memory loaded libraries."""
+    """NSPI_SYM_CACHE -> an empty tmp dir, and no in-memory loaded libraries (CasADi's and lane kernels)."""
     cache = tmp_path / "cache"
     monkeypatch.setenv("NSPI_SYM_CACHE", str(cache))
     monkeypatch.setattr(compile_mod, "_loaded", {})
+    monkeypatch.setattr(lanes, "_loaded", {})
     monkeypatch.delenv("NSPI_SYM_NO_COMPILE", raising=False)
     return cache

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import os
+
 import casadi as ca
 import numpy as np
 import pytest
 
-from nspi_sym.codegen import lane_source, lanes
+from nspi_sym.codegen import cache, lane_source, lanes
 from nspi_sym.codegen.lanes import emit_fold_c, lane_fold_kernel
 from nspi_sym.errors import ConfigError
 
@@ -286,3 +288,63 @@ def test_arithmetic_is_the_functions_own_operation_for_operation(monkeypatch):
             x = step(x, E[j, t], C).full().ravel()
         ref[j] = final(x, C).full().ravel()
     assert np.all(np.isfinite(ref)) and np.array_equal(got, ref)
+
+
+class Functions:
+    """(step, final) of :func:`_functions`, counting the calls that build them."""
+
+    def __init__(self):
+        self.calls = 0
+
+    def __call__(self):
+        self.calls += 1
+        return _functions()
+
+
+def _run_kernel(kern):
+    rng = np.random.default_rng(5)
+    G, T = 2, 4
+    args = (rng.normal(size=(G, 3, L)), rng.normal(size=(G, T, 2, L)), rng.normal(size=(T, 1)), np.array([0.3, -0.7]))
+    out = np.zeros((G, 3, L))
+    kern(kern.pointers(args), kern.pointers((out,)), G, T)
+    return out
+
+
+def test_a_recorded_kernel_is_found_by_its_recipe_without_building_its_functions(empty_cache, monkeypatch):
+    """The second request of a recipe loads the kernel (the in-memory table cleared, as in a new
+    process) and builds nothing; another recipe, or other options, build their own kernel."""
+    first = Functions()
+    kern, functions = lanes.recorded_fold_kernel(b"recipe one", first, L)
+    assert kern is not None and functions is not None and first.calls == 1
+    expected = _run_kernel(kern)
+    monkeypatch.setattr(lanes, "_loaded", {})
+    again = Functions()
+    found, functions = lanes.recorded_fold_kernel(b"recipe one", again, L)
+    assert found is not None and functions is None and again.calls == 0
+    assert found.symbol == kern.symbol and np.array_equal(_run_kernel(found), expected)
+    other = Functions()
+    assert lanes.recorded_fold_kernel(b"recipe two", other, L)[1] is not None and other.calls == 1
+    boxed = Functions()
+    kern_box, _ = lanes.recorded_fold_kernel(b"recipe one", boxed, L, box_muller=True)
+    assert boxed.calls == 1 and kern_box.symbol != kern.symbol
+
+
+def test_a_record_naming_a_damaged_kernel_is_not_followed(empty_cache, monkeypatch):
+    kern, _ = lanes.recorded_fold_kernel(b"damaged", Functions(), L)
+    library = empty_cache / f"{kern.symbol}.so"
+    damaged = library.with_suffix(".damaged")  # a new file in its place: the loaded one stays mapped
+    damaged.write_bytes(b"not a library")
+    os.replace(damaged, library)
+    monkeypatch.setattr(lanes, "_loaded", {})
+    rebuilt = Functions()
+    kern_again, functions = lanes.recorded_fold_kernel(b"damaged", rebuilt, L)
+    assert rebuilt.calls == 1 and functions is not None and kern_again is not None
+    assert cache.check(library) is None  # rebuilt and verified
+    assert np.all(np.isfinite(_run_kernel(kern_again)))
+
+
+def test_without_lanes_the_functions_are_built_for_casadis_code(empty_cache, monkeypatch):
+    monkeypatch.setenv("NSPI_SYM_NO_LANES", "1")
+    made = Functions()
+    kern, functions = lanes.recorded_fold_kernel(b"no lanes", made, L)
+    assert kern is None and made.calls == 1 and functions[0].name() == "step"
