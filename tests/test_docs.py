@@ -88,6 +88,17 @@ def test_a_missing_key_names_the_page_and_the_key(tmp_path):
         render_docs.render(text, page, render_docs.Results(ROOT))
 
 
+def test_every_missing_file_is_named_in_one_run(tmp_path):
+    root = _copy_of_the_repository(tmp_path)
+    shutil.rmtree(root / "results" / "two-agents-options")
+    (root / "benchmarks" / "results" / "crocoddyl.json").unlink()
+    with pytest.raises(render_docs.RenderError) as raised:
+        render_docs.render_all(root)
+    message = str(raised.value)
+    assert "results/two-agents-options" in message and "crocoddyl.json" in message
+    assert "README.md" in message and "docs/results.md" in message
+
+
 def test_each_block_names_the_commit_and_machine_of_its_files():
     text = (ROOT / "docs" / "results.md").read_text()
     blocks = render_docs.BLOCK.findall(text)

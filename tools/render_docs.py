@@ -234,26 +234,40 @@ def render(text: str, page: Path, results: Results | None = None) -> str:
     """``text`` (the content of ``page``) with every render block's body rendered anew."""
     results = results or Results()
     name = page.relative_to(results.root) if page.is_relative_to(results.root) else page
+    errors = []
 
     def block(match: re.Match) -> str:
         line = text.count("\n", 0, match.start()) + 1
         where = f"{name}:{line}"
         template = match["template"]
-        body, runs = _render_template(template, results, page, where)
-        tail = f"\n\n{_provenance(runs, results, page, where)}" if runs else ""
+        try:
+            body, runs = _render_template(template, results, page, where)
+            tail = f"\n\n{_provenance(runs, results, page, where)}" if runs else ""
+        except RenderError as exc:  # every block is tried: one run says every missing file and key
+            errors.append(str(exc))
+            return match[0]
         return f"<!-- render\n{template}\n-->\n\n{body.strip()}{tail}\n\n<!-- end render -->"
 
-    return BLOCK.sub(block, text)
+    out = BLOCK.sub(block, text)
+    if errors:
+        raise RenderError("\n".join(errors))
+    return out
 
 
 def render_all(root: Path = ROOT) -> dict[Path, tuple[str, str]]:
-    """Every page with render blocks: its path → (its text, its rendering)."""
+    """Every page with render blocks: its path → (its text, its rendering). A RenderError names
+    every block, of every page, that cannot be rendered."""
     results = Results(root)
-    out = {}
+    out, errors = {}, []
     for page in pages(root):
         text = page.read_text(encoding="utf-8")
         if "<!-- render\n" in text:
-            out[page] = (text, render(text, page, results))
+            try:
+                out[page] = (text, render(text, page, results))
+            except RenderError as exc:
+                errors.append(str(exc))
+    if errors:
+        raise RenderError("\n".join(errors))
     return out
 
 
@@ -264,7 +278,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         rendered = render_all()
     except RenderError as exc:
-        print(f"render_docs: {exc}", file=sys.stderr)
+        for line in str(exc).splitlines():
+            print(f"render_docs: {line}", file=sys.stderr)
         return 2
     stale = [page for page, (text, new) in rendered.items() if text != new]
     for page in stale:
