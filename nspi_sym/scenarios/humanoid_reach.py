@@ -29,17 +29,18 @@ wall's face is a stable local minimum of the hand's distance within the allowed 
 every level stops in front of it; the way is over the top (an arm pose with every sphere clear of
 the wall reaches the target: the forearm over the wall's top, the gripper down behind it).
 
-The path-integral level plans on a reduced model (``pi.rollout="upper_body"``, the default):
-the right arm as a fixed-base chain (legs, torso, base and left arm locked at the start pose;
-7 joints, torque level, τ = L₀u + g(q) with L₀L₀ᵀ = M(q₀)), with the same joint-limit,
-collision, hand and posture levels, the wall and the target shifted into its base frame. Its
-estimate ũ_r is the reduced model's input; the whole-body hierarchy executes the hand
-acceleration it predicts: v = Λ⁺(δ_r + Λ_r ũ_r − δ) (Λ, δ the hand level's terms in the
-whole-body model, Λ_r, δ_r in the reduced one; :class:`nspi_sym.controllers.path_integral.RolloutModel`).
-``pi.rollout="whole_body"`` rolls out the whole-body hierarchy itself (its rollout step has
-several times the instructions, over the lane backend's limit: benchmarks/bench_humanoid_pi_step.py).
-The reduced model holds while the base stays where it started (the chain's frame is the base at
-the start): the balance level holds the CoM, not the base, so a lean of the body is a model error.
+The path-integral level plans on a reduced model (``pi.rollout="upper_body"``, the default;
+:mod:`nspi_sym.scenarios.humanoid_arm`): the right arm as a fixed-base chain (legs, torso, base
+and left arm locked at the start pose; 7 joints, torque level, τ = L₀u + g(q) with L₀L₀ᵀ =
+M(q₀)), with the same joint-limit, collision, hand and posture levels; the wall and the target
+in its root frame where the torso sees them at each control step (``pi.rollout_frame="torso"``,
+a parameter map of the state; ``"start"``: the base at the start), its rollouts stepping at
+``pi.rollout_dt``. The whole body executes the hand acceleration a the chain predicts for its
+estimate ũ_r, a = R(δ_r + Λ_r ũ_r) bounded to ``pi.hand_acceleration_limit``, as v = Λ⁺(a − δ)
+(Λ, δ the hand level's terms in the whole body, Λ_r, δ_r in the chain, R the torso's rotation;
+Λ⁺ over the right arm's inputs alone with ``pi.executed_by="arm"``;
+:class:`nspi_sym.controllers.path_integral.RolloutModel`). ``pi.rollout="whole_body"`` rolls out
+the whole-body hierarchy itself (over the lane backend's limit: benchmarks/bench_humanoid_pi_step.py).
 
 Stance metrics (``Setup.margins`` from :mod:`nspi_sym.campaigns.legged`, negative = violated,
 each fails a trial): ``base_height`` (m, the base at most ``fall_height`` below its start),
@@ -62,9 +63,7 @@ from nspi_sym.campaigns import legged
 from nspi_sym.campaigns import scenario_blocks as sc
 from nspi_sym.campaigns.presets import load_presets
 from nspi_sym.campaigns.scenario import Scenario, ScenarioParam, Setup
-from nspi_sym.codegen.compile import compile_function
 from nspi_sym.controllers.path_integral import RolloutModel
-from nspi_sym.derive import derive
 from nspi_sym.errors import ConfigError, ModelError
 from nspi_sym.params import ParameterSet, parameter
 from nspi_sym.robots import ContactDynamics, Robot
@@ -72,6 +71,7 @@ from nspi_sym.robots.contact import convex_hull
 from nspi_sym.task import Task
 from nspi_sym.tasks.contacts import edge_distances
 
+from . import humanoid_arm as arm
 from .panda_reach import robot_system, robots_directory
 
 URDF = "talos_data/robots/talos_reduced.urdf"
@@ -115,16 +115,6 @@ JOINT_MARGIN_METRIC = "joint_limit_margin"
 def talos(gravity=(0.0, 0.0, -9.81)) -> Robot:
     """Talos on a free flyer, head, grippers and left arm locked (:data:`LOCKED`), with ``gravity``."""
     return Robot.from_urdf(str(robots_directory() / URDF), floating_base=True, locked_joints=LOCKED, gravity=gravity)
-
-
-def upper_body(q0, robot: Robot, gravity=(0.0, 0.0, -9.81)) -> Robot:
-    """The right arm of Talos (:data:`UPPER_BODY`) as a fixed-base chain: every other joint of ``robot``
-    locked at its value in ``q0`` (the whole-body start configuration); the base link is the root."""
-    lock = dict(LOCKED)
-    for k, name in enumerate(robot.joint_names):
-        if name not in UPPER_BODY:
-            lock[name] = float(q0[7 + k])
-    return Robot.from_urdf(str(robots_directory() / URDF), locked_joints=lock, gravity=gravity)
 
 
 def start_configuration(robot: Robot, start: dict) -> np.ndarray:
@@ -240,12 +230,7 @@ PARAMETERS = {
         "predicted hand acceleration the whole body executes ('upper_body'), or the whole-body hierarchy",
         choices=("upper_body", "whole_body"),
     ),
-    "pi.rollout_damping": ScenarioParam(
-        0.01,
-        "path integral: pseudo-inverse damping μ of the arm chain's hierarchy (its input mass-scaled, as "
-        "panda-reach's; with the whole body's 1e-3 the gripper's nearly parallel sphere rows blow the rollouts up)",
-        minimum=0.0,
-    ),
+    **arm.PARAMETERS,
     "friction": ScenarioParam(1.0, "floor friction coefficient μ (metrics; the MuJoCo floor)", positive=True),
     "fall_height": ScenarioParam(0.1, "fallen: the base this far below its start height", "m", positive=True),
     "fall_tilt": ScenarioParam(0.3, "fallen: the base tilted by more than this", "rad", positive=True),
@@ -369,43 +354,38 @@ def balance_task(model: Model, values: dict) -> Task:
 
 def _upper_body_pi(model: Model, values: dict, full_hand: Task):
     """The path integral on the upper-body chain: its controller, with ``rollout`` the chain's
-    hierarchy and the maps from and to the whole body (whose hand task is ``full_hand``)."""
-    robot, q0 = model.robot, model.q0
-    chain = upper_body(q0, robot, values["gravity"])
-    index = [robot.joint_names.index(n) for n in chain.joint_names]
-    q_r0 = q0[7:][index]
+    hierarchy and the maps from and to the whole body (whose hand task is ``full_hand``;
+    :mod:`nspi_sym.scenarios.humanoid_arm`)."""
+    robot, q0, x = model.robot, model.q0, model.dynamics.system.x
+    chain = arm.fixed_base_chain(str(robots_directory() / URDF), robot, q0, UPPER_BODY, LOCKED, values["gravity"])
+    rows = arm.arm_rows(robot, chain)
+    q_r0 = model.x0[rows[: chain.nq]]
     system = robot_system(chain, "torque", "mass", q_r0, gravity_compensation=True)
-    base = q0[:3]  # the chain's root is the base link at the start: the world geometry in its frame
-    levels = _levels(
-        system,
-        values,
-        None,
-        centre=list(np.asarray(values["wall_centre"], dtype=float) - base),
-        target=list(np.asarray(values["target"], dtype=float) - base),
-        q_joints=q_r0,
-    )
+    to_chain, rotation = arm.torso_frame_map(robot, chain, CHAIN_LINKS[0], x[: robot.nq])
+    moving = {"collision.centre": to_chain(values["wall_centre"]), "hand.target": to_chain(values["target"])}
+    centre, target = (np.asarray(v, dtype=float).ravel() for v in ca.Function("p", [x], [*moving.values()])(model.x0))
+    levels = _levels(system, values, None, centre=list(centre), target=list(target), q_joints=q_r0)
     running, terminal, weights = _costs(levels, values)
     ctrl = sc.level_controller("pi", None, values, running, terminal, weights)
     h_r = _hierarchy(system, _with_hand(levels, ctrl), values, "talos_upper_body", damping=values["pi.rollout_damping"])
-    # x_r = (q_r, v_r): the chain's joints of the whole-body state
-    nq = robot.nq
-    rows = [7 + i for i in index] + [nq + 6 + i for i in index]
-    full_system = model.dynamics.system
-    x = full_system.x
-    state_map = ca.Function("upper_body_state", [x], [x[rows]], ["x"], ["x_r"])
-    # v = Λ⁺(δ_r + Λ_r ũ_r − δ): the hand acceleration the chain predicts, executed by the whole
-    # body (Λ has full row rank 3 away from the arm's singular poses)
-    u_r = ca.SX.sym("u_r", system.nu)
-    inner = h_r.level("hand")
-    outer = derive(full_system, full_hand.h, full_hand.params, name="hand", derivatives="directional")
-    predicted = ca.substitute(inner.delta + ca.mtimes(inner.Lambda, u_r), system.x, x[rows])
-    Lam, delta = outer.expr["Lambda"], outer.expr["delta"]
-    v = ca.mtimes(Lam.T, ca.solve(ca.mtimes(Lam, Lam.T), predicted - delta))
-    # the contact anchors (Baumgarte terms in δ) at their values
-    if model.dynamics.params.size:
-        v = ca.substitute(v, model.dynamics.params.symbol, model.dynamics.params.vector())
-    input_map = compile_function(ca.Function("upper_body_input", [x, u_r], [v], ["x", "u_r"], ["v"]))
-    ctrl.rollout = RolloutModel(h_r, "hand", state_map=state_map, input_map=input_map)
+    torso = values["pi.rollout_frame"] == "torso"  # the wall and the target as the torso sees them now
+    ctrl.rollout = RolloutModel(
+        h_r,
+        "hand",
+        state_map=ca.Function("upper_body_state", [x], [x[rows]], ["x"], ["x_r"]),
+        input_map=arm.hand_input_map(
+            model.dynamics,
+            full_hand,
+            h_r.level("hand"),
+            system.x,
+            rows,
+            rotation if torso else None,
+            limit=values["pi.hand_acceleration_limit"],
+            inputs=None if values["pi.executed_by"] == "body" else [robot.joint_names.index(n) for n in UPPER_BODY],
+        ),
+        params_map=arm.parameter_map(h_r, x, moving) if torso else None,
+        dt=values["pi.rollout_dt"] or None,
+    )
     return ctrl
 
 

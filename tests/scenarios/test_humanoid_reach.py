@@ -94,6 +94,72 @@ def test_input_map_executes_the_chains_hand_acceleration(pi_setup):
     np.testing.assert_allclose(a, a_r, rtol=1e-9, atol=1e-9)
 
 
+def _moved(setup, rng):
+    """A state of ``setup``'s robot with the base shifted, turned and tilted, the joints off their
+    start and moving."""
+    robot = setup.hierarchy.system.robot
+    x = setup.x0.copy()
+    x[:3] += [0.03, -0.02, -0.04]
+    axis = rng.standard_normal(3)
+    half = 0.5 * 0.2 * axis / np.linalg.norm(axis)  # 0.2 rad about a random axis
+    x[3:7] = [*np.sin(np.linalg.norm(half)) * half / np.linalg.norm(half), np.cos(np.linalg.norm(half))]
+    x[7 : robot.nq] += 0.1 * rng.standard_normal(robot.nq - 7)
+    x[robot.nq + 6 :] = 0.1 * rng.standard_normal(robot.nv - 6)
+    return x
+
+
+def test_the_params_map_puts_the_target_where_the_torso_sees_it(pi_setup):
+    # the chain's hand-to-target and hand-to-wall vectors at π(x) are the whole body's, turned into
+    # the chain's root axes: the same lengths however the base has moved; at the start π(x₀) is
+    # the fixed parameters of the base at the start (pi.rollout_frame="start")
+    h = pi_setup.hierarchy
+    rollout = h.level("hand").controller.rollout
+    h_r = rollout.hierarchy
+    start = build_setup("humanoid-reach", "pi", {"pi.samples": 16, "pi.horizon": 2, "pi.rollout_frame": "start"})
+    fixed = start.hierarchy.level("hand").controller.rollout
+    assert fixed.params_map is None
+    at_start = np.asarray(rollout.params_map(pi_setup.x0)).ravel()
+    np.testing.assert_allclose(at_start, fixed.hierarchy.parameter_vector(), rtol=0, atol=1e-12)
+    x = _moved(pi_setup, np.random.default_rng(1))
+    p_r = h_r.params.unpack(np.asarray(rollout.params_map(x)).ravel())
+    hand_r = ca.Function("p", [h_r.system.x], [h_r.level("hand").sigma])(rollout.state_map(x))
+    hand = ca.Function("p", [h.system.x], [h.level("hand").sigma])(x)
+    for chain_point, world_point in ((p_r["hand.target"], "target"), (p_r["collision.centre"], "wall_centre")):
+        seen = np.linalg.norm(np.asarray(hand_r).ravel() - chain_point)
+        assert seen == pytest.approx(np.linalg.norm(np.asarray(hand).ravel() - pi_setup.values[world_point]), abs=1e-9)
+
+
+@pytest.mark.parametrize("executed_by", ["body", "arm"])
+def test_the_whole_body_executes_the_turned_and_bounded_hand_acceleration(executed_by):
+    # a = R a_r, the chain's hand acceleration in the world's axes, bounded in norm; with
+    # executed_by="arm" only the right arm's torques carry it
+    limit = 2.0
+    values = {"pi.samples": 16, "pi.horizon": 2, "pi.executed_by": executed_by, "pi.hand_acceleration_limit": limit}
+    setup = build_setup("humanoid-reach", "pi", values)
+    h = setup.hierarchy
+    rollout = h.level("hand").controller.rollout
+    h_r = rollout.hierarchy
+    rng = np.random.default_rng(2)
+    x = _moved(setup, rng)
+    inner, outer = h_r.level("hand"), h.level("hand")
+    predicted = ca.Function("a", [h_r.system.x, h_r.p, h_r.v], [inner.delta + ca.mtimes(inner.Lambda, h_r.v)])
+    executed = ca.Function("a", [h.system.x, h.p, h.v], [outer.delta + ca.mtimes(outer.Lambda, h.v)])
+    torso, robot = hr.CHAIN_LINKS[0], h.system.robot
+    R = np.asarray(ca.Function("R", [robot.q], [robot.frame_rotation(torso)])(x[: robot.nq]))
+    R0 = np.asarray(ca.Function("R", [robot.q], [robot.frame_rotation(torso)])(setup.x0[: robot.nq]))
+    x_r, p_r = rollout.state_map(x), rollout.params_map(x)
+    for scale in (1e-3, 10.0):  # within the bound and beyond it
+        u_r = scale * rng.standard_normal(7)
+        v = np.asarray(rollout.input_map(x, u_r)).ravel()
+        a_r = R @ R0.T @ np.asarray(predicted(x_r, p_r, u_r)).ravel()
+        a = np.asarray(executed(x, h.parameter_vector(), v)).ravel()
+        want = a_r * min(1.0, limit / np.linalg.norm(a_r))
+        np.testing.assert_allclose(a, want, rtol=1e-8, atol=1e-8)
+        if executed_by == "arm":
+            others = [i for i, n in enumerate(robot.joint_names) if n not in hr.UPPER_BODY]
+            assert np.all(v[others] == 0)
+
+
 def test_bad_wall_is_a_config_error():
     with pytest.raises(ConfigError, match="wall_half_extents"):
         build_setup("humanoid-reach", "pd", {"wall_half_extents": [0.02, 0.0, 0.08]})
