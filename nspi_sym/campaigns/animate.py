@@ -73,7 +73,7 @@ def animate_trial(setup, arrays: dict, path, title: str = "", fps: int = 20, max
     arrow_len = 0.05 * max(xl[1] - xl[0], yl[1] - yl[0])
     artists = []
     if chain is not None:
-        (trail,) = ax.plot([], [], color="tab:blue", lw=1.2, alpha=0.7, label="end-effector path")
+        (trail,) = ax.plot([], [], color="tab:blue", lw=1.2, alpha=0.7, label=f"{robot_plots.tip_label(setup)} path")
         (arm,) = ax.plot([], [], "-o", color="tab:blue", lw=3, ms=5, label="arm")
         artists = [trail, arm]
     else:

@@ -151,7 +151,7 @@ def paths(setup, trials: dict[str, list[dict]], path, title: str = "") -> Path:
                     color=color(name),
                     alpha=0.45,
                     lw=1.0,
-                    label="end effector" if t_i == 0 else None,
+                    label=robot_plots.tip_label(setup) if t_i == 0 else None,
                 )
                 if t_i == 0:
                     for pose, shade, lab in ((chain[0], "0.4", "first pose"), (chain[-1], color(name), "last pose")):

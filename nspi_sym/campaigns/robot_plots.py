@@ -33,6 +33,12 @@ def is_3d(setup) -> bool:
     return fn is not None and fn.size1_out(0) == 3
 
 
+def tip_label(setup) -> str:
+    """What the chain's last point is, for legends: the goal task's name ("end effector",
+    "swing foot", "hand"), whose error decides success."""
+    return str(getattr(setup, "goal_level", "") or "last point").replace("_", " ")
+
+
 def chain_points(setup, X: np.ndarray) -> np.ndarray:
     """(N, P, 3) points of ``Setup.chain`` (m) at the N states of ``X``."""
     X = np.atleast_2d(np.asarray(X, dtype=float))
@@ -109,7 +115,7 @@ def paths(setup, trials: dict[str, list[dict]], path, title: str = "") -> Path:
         for t_i, chain in enumerate(chains[name]):
             ee = chain[:, -1, :]
             ax.plot(
-                ee[:, 0], ee[:, 1], ee[:, 2], color=c, alpha=0.5, lw=1.0, label="end effector" if t_i == 0 else None
+                ee[:, 0], ee[:, 1], ee[:, 2], color=c, alpha=0.5, lw=1.0, label=tip_label(setup) if t_i == 0 else None
             )
         if chains[name]:
             first = chains[name][0]
@@ -197,7 +203,7 @@ def animate_trial(setup, arrays: dict, path, title: str = "", fps: int = 20, max
     ax = fig.add_subplot(projection="3d")
     _draw_scene(ax, setup)
     _axes3d(ax, scene_bounds(setup, chain.reshape(-1, 3)))
-    (trail,) = ax.plot([], [], [], color="tab:blue", lw=1.2, alpha=0.7, label="end-effector path")
+    (trail,) = ax.plot([], [], [], color="tab:blue", lw=1.2, alpha=0.7, label=f"{tip_label(setup)} path")
     (arm,) = ax.plot([], [], [], "-o", color="tab:blue", lw=3, ms=4, label="arm")
     ax.legend(loc="upper left", fontsize=7)
     stamp = ax.set_title("", fontsize=9)

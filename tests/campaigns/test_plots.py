@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from nspi_sym.campaigns import plots, summary, trial
+from nspi_sym.campaigns import plots, robot_plots, summary, trial
 from nspi_sym.campaigns.animate import animate_trial
 from nspi_sym.campaigns.spec import trial_seed
 
@@ -86,6 +86,13 @@ def test_arm_figures_use_its_chain(tmp_path):
     np.testing.assert_allclose(pts[:, 0], 0.0)  # the base
     np.testing.assert_allclose(np.linalg.norm(pts[:, 1], axis=1), 1.0)  # elbow on the unit circle
     assert_png(plots.paths(setup, trials, tmp_path / "arm_paths.png"))
+
+
+def test_the_chain_tip_is_named_by_the_goal_task():
+    setup = trial.build_setup("planar-arm", "pd", {"T": 1.0, "dt": 0.02})
+    assert robot_plots.tip_label(setup) == setup.goal_level.replace("_", " ")
+    setup.goal_level = "swing_foot"
+    assert robot_plots.tip_label(setup) == "swing foot"
 
 
 def test_animation_is_a_gif_with_frames(two_agents, tmp_path):
