@@ -28,8 +28,8 @@ from .philox import PHILOX4X32_C, PHILOX_C
 __all__ = ["LANE_FLAGS", "PRECISIONS", "LaneKernel", "emit_fold_c", "lane_fold_kernel", "lanes_policy", "take_outcomes"]
 
 # -O1 with -ffp-contract=off: every lane loop is still vectorised (``omp simd`` forces it) and the
-# kernels run as fast as at -O3 (``panda-reach``: 80.3 against 80.1 ms per PI step), but GCC compiles
-# them about 3x faster, and no product is fused into a multiply-add: at -O3 GCC forwarded some
+# kernels run about as fast as at -O3, but GCC compiles them about 3x faster
+# (benchmarks/bench_lane_flags.py), and no product is fused into a multiply-add: at -O3 GCC forwarded some
 # work variables from one instruction's loop to the next and contracted there, so results depended
 # on which stores it forwarded (and on where the code was cut into units), not only on the SX
 # algorithm. Now the arithmetic is the function's own, operation for operation.
