@@ -52,6 +52,14 @@ PARAMETERS = {
         "whole body's joints ('body') or of the right arm's alone ('arm'; the levels above project it)",
         choices=("body", "arm"),
     ),
+    "pi.rollout_input_limit": ScenarioParam(
+        0.0,
+        "path integral on the arm chain: its rollouts' input (mass-scaled torques, τ = L₀u + g) clipped to "
+        "±this (RolloutModel.input_limits); 0 = not clipped",
+        "√(kg)·m/s²",
+        minimum=0.0,
+        maximum=1e6,
+    ),
     "pi.rollout_damping": ScenarioParam(
         0.01,
         "path integral: pseudo-inverse damping μ of the arm chain's hierarchy (its input mass-scaled, as "

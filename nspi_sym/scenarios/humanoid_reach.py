@@ -385,6 +385,7 @@ def _upper_body_pi(model: Model, values: dict, full_hand: Task):
         ),
         params_map=arm.parameter_map(h_r, x, moving) if torso else None,
         dt=values["pi.rollout_dt"] or None,
+        input_limits=(-limit, limit) if (limit := values["pi.rollout_input_limit"]) else None,
     )
     return ctrl
 

@@ -135,9 +135,10 @@ def test_the_whole_body_executes_the_turned_and_bounded_hand_acceleration(execut
     # executed_by="arm" only the right arm's torques carry it
     limit = 2.0
     values = {"pi.samples": 16, "pi.horizon": 2, "pi.executed_by": executed_by, "pi.hand_acceleration_limit": limit}
-    setup = build_setup("humanoid-reach", "pi", values)
+    setup = build_setup("humanoid-reach", "pi", {**values, "pi.rollout_input_limit": 5.0})
     h = setup.hierarchy
     rollout = h.level("hand").controller.rollout
+    assert rollout.input_limits == (-5.0, 5.0)  # the chain's rollouts clip their input
     h_r = rollout.hierarchy
     rng = np.random.default_rng(2)
     x = _moved(setup, rng)
