@@ -90,21 +90,20 @@ def main(argv=None) -> int:
         np.r_[np.full(n, np.inf), 1e-4 * np.ones(3)],
         score=lambda s: s[-1],
     )
-    closest = {}
+    closest = []
     reach = ca.nlpsol("reach", "ipopt", {"x": q, "f": ca.sumsqr(error), "g": clearance}, opts)
     err_fn = ca.Function("e", [q], [ca.norm_2(error), clearance])
     for d in (float(v) for v in args.distances.split(",") if v):
         best = best_of(
             reach, starts, [], lo, hi, np.full(n, d), np.full(n, np.inf), score=lambda s: -float(err_fn(s)[0])
         )
-        e, c = (None, None) if best is None else (float(err_fn(best)[0]), np.asarray(err_fn(best)[1]).ravel())
-        closest[f"{d:g}"] = {
-            "hand_error_m": e,
-            "pose": None if best is None else best.tolist(),
-            "clearances_m": c.tolist() if c is not None else None,
-        }
+        row = {"distance_m": d, "hand_error_m": None, "pose": None, "clearances_m": None}
+        if best is not None:
+            e, c = err_fn(best)
+            row.update(hand_error_m=float(e), pose=best.tolist(), clearances_m=np.asarray(c).ravel().tolist())
+        closest.append(row)
         print(
-            f"every sphere at least {d:g} m from the wall: the hand comes within {e if e is None else round(e, 4)} m of the target"
+            f"every sphere at least {d:g} m from the wall: the hand comes within {row['hand_error_m']} m of the target"
         )
     result = {
         "what": "humanoid-reach: the largest smallest clearance of the arm's spheres with the hand at the target, and the "
