@@ -39,6 +39,10 @@ What each part is:
   ground-contact force on each foot (``info["foot_forces"]``, N, world axes, 3 per foot, at the
   step's last physics step) and its cone margin (``info["foot_friction_margin"]``, N), stored by a
   trial as ``stats_plant.foot_forces`` and ``stats_plant.foot_friction_margin``.
+* **A limb's rollout model** (:func:`chain_maps`): the state and input maps of a path-integral
+  level whose rollouts run on a fixed-base chain of some joints (a leg, an arm): the chain's
+  joints of x, and the whole body's level input that executes the task acceleration the chain
+  predicts.
 * **Figures** (:func:`figure_function`, ``Setup.figures``): a top view (the stance feet's support
   polygon, the CoM's ground path of every trial, the last chain point's path, the obstacles'
   footprints) and the contact forces over time (each stance foot's normal force, the model's and,
@@ -221,6 +225,48 @@ def chain_function(system, legs: list[list[str]], last: int = -1) -> ca.Function
     order += list(legs[last])
     points = ca.horzcat(*(robot.frame_position(f) for f in order))
     return ca.Function("legged_chain", [system.x], [points], ["x"], ["points"])
+
+
+def chain_maps(system, task, rollout, level: str, joints: list[str], name: str = "chain"):
+    """The state and input maps of a :class:`~nspi_sym.controllers.path_integral.RolloutModel` whose
+    rollout hierarchy ``rollout`` is a fixed-base chain of the floating-base ``system``'s ``joints``
+    (the chain's joints, in its order): s(x) = x_r = (q_r, v_r), those joints' angles and rates of
+    x; m(x, ũ_r) = Λ⁺(δ_r + Λ_r ũ_r − δ), the input of the whole body's level whose task is ``task``
+    that gives it the task acceleration the chain's level ``level`` predicts for the chain's input
+    ũ_r (Λ, δ that task's terms in ``system``, Λ_r, δ_r the level's in the chain, at x_r = s(x);
+    Λ⁺ = Λᵀ(ΛΛᵀ)⁻¹, Λ of full row rank). With the task-space input of a compensated hierarchy the
+    whole body's task acceleration δ + Λv is then the chain's δ_r + Λ_r ũ_r. ``system``'s
+    parameters (e.g. contact anchors) enter at their values. Returns (state_map, input_map), the
+    input map compiled."""
+    from ..codegen.compile import compile_function
+    from ..derive import derive
+
+    robot = _robot(system)
+    missing = [j for j in joints if j not in robot.joint_names]
+    if missing or not joints:
+        raise ConfigError(
+            f"chain_maps: joints={joints!r} must name joints of the robot; its joints: {robot.joint_names}"
+        )
+    index = [robot.joint_names.index(j) for j in joints]
+    n_base = robot.nq - len(robot.joint_names)  # 7: position and quaternion
+    rows = [n_base + i for i in index] + [robot.nq + robot.nv - len(robot.joint_names) + i for i in index]
+    x = system.x
+    chain = rollout.system
+    if chain.nx != len(rows):
+        raise ConfigError(
+            f"chain_maps: the rollout hierarchy's state has {chain.nx} numbers, the joints give {len(rows)}"
+        )
+    state_map = ca.Function(f"{name}_state", [x], [x[rows]], ["x"], ["x_r"])
+    u_r = ca.SX.sym("u_r", chain.nu)
+    inner = rollout.level(level)
+    predicted = ca.substitute(inner.delta + ca.mtimes(inner.Lambda, u_r), chain.x, x[rows])
+    outer = derive(system, task.h, task.params, name=task.name, derivatives="directional")
+    Lam, delta = outer.expr["Lambda"], outer.expr["delta"]
+    v = ca.mtimes(Lam.T, ca.solve(ca.mtimes(Lam, Lam.T), predicted - delta))
+    if system.params.size:
+        v = ca.substitute(v, system.params.symbol, system.params.vector())
+    input_map = compile_function(ca.Function(f"{name}_input", [x, u_r], [v], ["x", "u_r"], ["v"]))
+    return state_map, input_map
 
 
 # ---------------------------------------------------------------------- MuJoCo

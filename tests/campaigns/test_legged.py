@@ -202,3 +202,9 @@ def test_forces_with_a_torque_offset_are_at_the_full_torque(solo):
     bad = ca.Function("bad", [dyn.system.x], [dyn.system.x[7:10]])
     with pytest.raises(ConfigError, match="torque_offset must be a casadi.Function x -> 12"):
         legged.floor_plant(dyn.system, solo12_urdf(), FEET, 0.016, torque_offset=bad)
+
+
+def test_chain_maps_names_unknown_joints(solo):
+    robot, dyn, q0 = solo
+    with pytest.raises(ConfigError, match="chain_maps: joints="):
+        legged.chain_maps(dyn.system, None, None, "swing_foot", ["FL_NOPE"])
