@@ -124,6 +124,44 @@ def test_pi_builds_and_runs_a_few_steps():
     assert "margin_friction_cone" in arrays and "signal_contact_forces" in arrays
 
 
+def test_pi_rolls_out_on_the_swing_leg_and_the_whole_body_executes_its_foot_acceleration():
+    setup = build_setup("quadruped-reach", "pi", {"pi.samples": 8, "pi.horizon": 3})
+    h = setup.hierarchy
+    rollout = h.level("swing_foot").controller.rollout
+    h_r = rollout.hierarchy
+    assert h_r.system.nu == 3 and [e.task.name for e in h_r.levels] == LEVELS[2:]
+    assert h_r.system.robot.joint_names == qr.SWING_JOINTS
+    np.testing.assert_allclose(rollout.input_limits[1], setup.values["pi.input_limit"])
+    robot = h.system.robot
+    rng = np.random.default_rng(0)
+    x = setup.x0.copy()
+    x[robot.nq + 6 :] = 0.1 * rng.standard_normal(12)  # joints moving
+    u_r = rng.standard_normal(3)
+    v = np.asarray(rollout.input_map(x, u_r)).ravel()
+    x_r = np.asarray(rollout.state_map(x)).ravel()
+    rows = [robot.joint_names.index(j) for j in qr.SWING_JOINTS]
+    np.testing.assert_array_equal(x_r, np.concatenate([x[7:19][rows], x[robot.nq + 6 :][rows]]))
+    inner, outer = h_r.level("swing_foot"), h.level("swing_foot")
+    predicted = ca.Function("a", [h_r.system.x, h_r.p], [inner.delta + ca.mtimes(inner.Lambda, ca.DM(u_r))])
+    executed = ca.Function("a", [h.system.x, h.p], [outer.delta + ca.mtimes(outer.Lambda, ca.DM(v))])
+    a_r = np.asarray(predicted(x_r, h_r.parameter_vector())).ravel()
+    a = np.asarray(executed(x, h.parameter_vector())).ravel()
+    np.testing.assert_allclose(a, a_r, rtol=1e-9, atol=1e-9)
+    # the chain's foot is the whole body's, seen from the base at its start
+    foot = ca.Function("p", [h_r.system.x], [h_r.level("swing_foot").task.h])
+    p_r = np.asarray(foot(x_r)).ravel()
+    p = positions(robot, x[: robot.nq], [qr.SWING_FOOT]).ravel()
+    np.testing.assert_allclose(p_r + setup.x0[:3], p, atol=1e-12)
+
+
+def test_floor_rows_guard_the_swing_foot_but_are_not_an_obstacle(pd_setup):
+    h = pd_setup.hierarchy
+    collision = h.level("collision").task
+    assert collision.dim == 5 and collision.clearance.size1() == 4  # box rows only in the clearance
+    sigma = ca.Function("s", [h.system.x, h.p], [collision.h])(pd_setup.x0, h.parameter_vector())
+    assert float(sigma[-1]) == pytest.approx(pd_setup.values["lift"], abs=1e-6)  # the foot's height above the floor
+
+
 def test_mujoco_holds_the_three_feet_and_measures_their_forces():
     pytest.importorskip("mujoco")
     out = run_trial(
@@ -156,7 +194,7 @@ def test_bad_parameters_are_named():
     with pytest.raises(ConfigError, match="obstacle_half_extents"):
         qr.SCENARIO.build("pd", {"obstacle_half_extents": [0.0, 0.1, 0.03]})
     with pytest.raises(ConfigError, match="must end before the target"):
-        qr.SCENARIO.build("pd", {"reach": 0.07})
+        qr.SCENARIO.build("pd", {"reach": 0.05})
     with pytest.raises(ConfigError, match="lift"):
         qr.SCENARIO.build("pd", {"lift": 0.5})
     with pytest.raises(ModelError, match="no start configuration"):
