@@ -3,12 +3,14 @@
 Builds the scenario's PI setup at its defaults (or ``--set NAME=VALUE``), steps
 ``nspi_sym.Controller`` in closed loop with the design model (explicit Euler, Δt of the scenario)
 for ``--steps`` control steps from the start, and times every step (ms, wall time, the sampler's
-threads as the scenario sets them). Records M, H, the rollout step's instruction count (the
-hierarchy's u and the dynamics, what every sample evaluates at every rollout step), the sampler's
-backend (the SIMD lanes kernel or, for a step this large, CasADi's generated code), and the median and 95th percentile of the step time; the first step (which loads the
+threads as the scenario sets them). Records M, H, the rollout model (``pi.rollout``: the swing leg's
+chain or the whole body), the rollout step's instruction count (the rollout hierarchy's u and
+dynamics, what every sample evaluates at every rollout step) and the whole body's for comparison,
+the sampler's backend (the SIMD lanes kernel or, for a step over its size, CasADi's generated
+code), and the median and 95th percentile of the step time; the first step (which loads the
 compiled rollouts) is left out. Writes benchmarks/results/quadruped_reach_pi_step.json.
 
-Run:  python benchmarks/quadruped_reach_pi_step.py [--steps 40] [--set pi.samples=500 --set pi.horizon=25]
+Run:  python benchmarks/quadruped_reach_pi_step.py [--steps 40] [--set pi.rollout=whole_body --set pi.samples=32]
 """
 
 from __future__ import annotations
@@ -42,8 +44,14 @@ def main(argv=None) -> int:
     setup = build_setup("quadruped-reach", "pi", overrides)
     build_s = time.perf_counter() - t0
     h, v = setup.hierarchy, setup.values
-    x, mem, vin, p = h.inputs
-    instructions = ca.Function("rollout_step", [x, mem, vin, p], [h.system.f + ca.mtimes(h.system.G, h.u)])
+
+    def step_instructions(hierarchy) -> int:
+        x, mem, vin, p = hierarchy.inputs
+        s = hierarchy.system
+        return int(ca.Function("rollout_step", [x, mem, vin, p], [s.f + ca.mtimes(s.G, hierarchy.u)]).n_instructions())
+
+    rollout = h.level(setup.goal_level).controller.rollout
+    rollout_instructions = step_instructions(h if rollout is None else rollout.hierarchy)
     plant = ns.DesignPlant(h.system, setup.method)
     ms = []
     with ns.Controller(h, dt=setup.dt, seed=0) as ctrl:
@@ -59,15 +67,18 @@ def main(argv=None) -> int:
     timed = np.asarray(ms[1:], dtype=float)
     result = {
         "what": "quadruped-reach: the PI control step of Solo12's swing-foot level (six-level compensated hierarchy "
-        "on the three-feet contact-consistent dynamics), closed loop on the design model from the start",
+        "on the three-feet contact-consistent dynamics, rollouts on the model pi.rollout), closed loop on the "
+        "design model from the start",
         "samples": v["pi.samples"],
         "horizon": v["pi.horizon"],
         "dt": setup.dt,
         "precision": v["sampler.precision"],
         "threads": v["sampler.threads"],
         # the SIMD lanes kernel takes rollout steps up to MAX_INSTRUCTIONS; larger ones run CasADi's generated code
-        "backend": "lanes" if instructions.n_instructions() <= MAX_INSTRUCTIONS else "casadi",
-        "rollout_step_instructions": int(instructions.n_instructions()),
+        "rollout": v["pi.rollout"],
+        "backend": "lanes" if rollout_instructions <= MAX_INSTRUCTIONS else "casadi",
+        "rollout_step_instructions": rollout_instructions,
+        "whole_body_step_instructions": step_instructions(h),
         "rollout_steps_per_control_step": int(v["pi.samples"] * v["pi.horizon"]),
         "build_s": build_s,
         "first_reset_s": load_s,
