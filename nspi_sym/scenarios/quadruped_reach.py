@@ -268,7 +268,11 @@ PARAMETERS = {
     "goal_kd": ScenarioParam(10.0, "swing-foot task K_d (PD)", "1/s", minimum=0.0),
     "posture_kp": ScenarioParam(4.0, "posture task K_p", "1/s²", minimum=0.0),
     "posture_kd": ScenarioParam(4.0, "posture task K_d", "1/s", minimum=0.0),
-    "damping": ScenarioParam(0.001, "pseudo-inverse damping μ", minimum=0.0),
+    "damping": ScenarioParam(
+        0.01,
+        "pseudo-inverse damping μ of the whole body (at 1e-3 a knee reaching its joint-limit band blew MuJoCo up)",
+        minimum=0.0,
+    ),
     "projector": ScenarioParam("augmented", "null-space projector", choices=("successive", "augmented")),
     **sc.cost_parameters(1000.0, "p − p_target", terminal=1e4, zone="the obstacle's zone"),
     "cost.velocity_weight": ScenarioParam(
