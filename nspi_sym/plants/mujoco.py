@@ -239,10 +239,17 @@ class MujocoPlant:
             raise ModelError(f"input_map gave ctrl={ctrl.tolist()}; MuJoCo needs {model.nu} finite actuator controls")
         data.ctrl[:] = ctrl
         warnings = [data.warning[w].number for w in self._bad]
+        bad = list(zip(self._bad, warnings))
+        t_start, qpos, qvel, failed_at = data.time, data.qpos.copy(), data.qvel.copy(), None
         contacts, depth, touching, ground = 0, 0.0, 0, 0
         is_world, is_floor = self._is_world, self._is_floor
         for _ in range(n):
+            t_before = data.time
             mj.mj_step(model, data)
+            if any(data.warning[w].number > before for w, before in bad):
+                # MuJoCo has reset its state (and time) already: the step from t_before is where it broke
+                failed_at = t_before + model.opt.timestep
+                break
             if data.ncon:
                 geom = data.contact.geom
                 ground = max(ground, int((is_floor[geom[:, 0]] | is_floor[geom[:, 1]]).sum()))
@@ -252,14 +259,16 @@ class MujocoPlant:
                     touching += 1
                     contacts = max(contacts, k)
                     depth = max(depth, float(-data.contact.dist[hit].min()))
-        x = self.measure()
-        grew = [w for w, before in zip(self._bad, warnings) if data.warning[w].number > before]
-        if grew or not np.all(np.isfinite(x)):
+        x = self.measure() if failed_at is None else None
+        if failed_at is not None or not np.all(np.isfinite(x)):
             self._started = False
-            names = [mj.mjtWarning(w).name for w in grew]
+            names = [mj.mjtWarning(w).name for w, before in bad if data.warning[w].number > before]
+            failed_at = data.time if failed_at is None else failed_at
+            data.qpos[:], data.qvel[:], data.time = qpos, qvel, t_start
             raise FloatingPointError(  # an outcome of the closed loop (a trial counts it as diverged)
-                f"MuJoCo's state went non-finite (NaN or diverged; MuJoCo warnings {names}) at t = {data.time:g} s "
-                f"in {self.source}: x = {x.tolist()}; reduce physics_dt or the input (u = {u.tolist()})"
+                f"MuJoCo's state went non-finite (NaN or diverged; MuJoCo warnings {names}) in the physics step "
+                f"ending at t = {failed_at:g} s in {self.source}, x = {self.measure().tolist()} at the start of "
+                f"this control period (t = {t_start:g} s); reduce physics_dt or the input (u = {u.tolist()})"
             )
         self.info = {
             "contacts": contacts,

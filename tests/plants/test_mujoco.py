@@ -4,6 +4,7 @@ the Menagerie properties are what they say, and bad input fails with a clear err
 from __future__ import annotations
 
 import json
+import re
 
 import casadi as ca
 import numpy as np
@@ -213,6 +214,27 @@ def test_a_state_that_goes_nan_is_reported_as_a_divergence(tmp_path, monkeypatch
     plant.reset([0.0, 0.0])
     with pytest.raises(FloatingPointError, match=r"input to the MuJoCo plant is not finite: u = \[nan\]"):
         plant.step([np.nan], 0.005)
+
+
+def test_a_divergence_is_reported_at_the_physics_step_where_it_happened(tmp_path, monkeypatch):
+    """MuJoCo resets its state (and time) when an acceleration blows up; the message names the
+    physics step that blew up and the state at the start of the control period, not the reset's."""
+    monkeypatch.chdir(tmp_path)
+    path = tmp_path / "slider.xml"
+    path.write_text(SLIDER)
+    plant = MujocoPlant(slider_system(), path, state_map=["slide"])
+    x_start = plant.reset([0.1, 0.0])
+    for _ in range(3):
+        x_start = plant.step([0.0], 0.005)
+    t_start = plant.data.time
+    plant.data.qvel[0] = np.nan
+    with pytest.raises(FloatingPointError) as raised:
+        plant.step([0.0], 0.005)
+    message = str(raised.value)
+    ending = float(re.search(r"physics step ending at t = ([\d.e-]+) s", message)[1])
+    assert t_start < ending <= t_start + 0.005 + 1e-12
+    # the state the period started from (the NaN rate set into it), not MuJoCo's reset state
+    assert f"x = [{float(x_start[0])!r}, nan] at the start of this control period (t = {t_start:g} s)" in message
 
 
 def test_models_that_do_not_compile(tmp_path):
