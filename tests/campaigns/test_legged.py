@@ -208,3 +208,12 @@ def test_chain_maps_names_unknown_joints(solo):
     robot, dyn, q0 = solo
     with pytest.raises(ConfigError, match="chain_maps: joints="):
         legged.chain_maps(dyn.system, None, None, "swing_foot", ["FL_NOPE"])
+
+
+def test_building_a_legged_scenario_does_not_import_matplotlib():
+    """The figures import matplotlib when they are drawn (about 0.6 s of a cached build otherwise)."""
+    import subprocess
+    import sys
+
+    code = "import sys, nspi_sym.campaigns.legged; sys.exit('matplotlib' in sys.modules)"
+    assert subprocess.run([sys.executable, "-c", code]).returncode == 0

@@ -16,6 +16,7 @@ from nspi_sym.campaigns.trial import build_setup, run_trial, simulate_setup, tri
 from nspi_sym.errors import ConfigError, ModelError
 from nspi_sym.robots.contact import support_polygon_margin
 from nspi_sym.scenarios import quadruped_reach as qr
+from nspi_sym.scenarios import solo12
 
 try:
     qr.urdf_path()
@@ -45,7 +46,7 @@ def test_start_has_three_feet_down_the_swing_foot_lifted_and_the_com_inside(pd_s
     v = pd_setup.values
     robot = pd_setup.contact_dynamics.robot
     q0 = pd_setup.x0[: robot.nq]
-    stand = qr.standing(robot)
+    stand = solo12.standing(robot)
     p, p_stand = positions(robot, q0, qr.FEET), positions(robot, stand, qr.FEET)
     stance = [qr.FEET.index(f) for f in qr.STANCE]
     swing = qr.FEET.index(qr.SWING_FOOT)
