@@ -143,8 +143,15 @@ def obstacle_parameters(
             "'moving toward the obstacle' tested on the heading (reference code) or the velocity (safe when reversing)",
             choices=("heading", "velocity"),
         ),
-        "obstacle_kp": ScenarioParam(kp, "obstacle task K_p", "1/s²", minimum=0.0),
-        "obstacle_kd": ScenarioParam(kd, "obstacle task K_d", "1/s", minimum=0.0),
+        **gain_parameters("obstacle", kp, kd, "obstacle task"),
+    }
+
+
+def gain_parameters(level: str, kp: float, kd: float, task: str) -> dict[str, ScenarioParam]:
+    """``<level>_kp`` and ``<level>_kd``: the PD gains K_p (1/s²) and K_d (1/s) of ``task``'s level."""
+    return {
+        f"{level}_kp": ScenarioParam(kp, f"{task} K_p", "1/s²", minimum=0.0),
+        f"{level}_kd": ScenarioParam(kd, f"{task} K_d", "1/s", minimum=0.0),
     }
 
 

@@ -191,22 +191,17 @@ PARAMETERS = {
     "balance_margin": ScenarioParam(
         0.03, "the CoM's ground projection kept this far inside the soles' polygon", "m", positive=True
     ),
-    "balance_kp": ScenarioParam(25.0, "balance task K_p", "1/s²", minimum=0.0),
-    "balance_kd": ScenarioParam(10.0, "balance task K_d", "1/s", minimum=0.0),
+    **sc.gain_parameters("balance", 25.0, 10.0, "balance task"),
     "limit_margin": ScenarioParam(
         0.1,
         "joint-limit rows active within this fraction of each joint's range, in (0, 0.5)",
         positive=True,
         maximum=0.5,
     ),
-    "limit_kp": ScenarioParam(400.0, "joint-limit task K_p", "1/s²", minimum=0.0),
-    "limit_kd": ScenarioParam(40.0, "joint-limit task K_d", "1/s", minimum=0.0),
-    "collision_kp": ScenarioParam(100.0, "collision task K_p", "1/s²", minimum=0.0),
-    "collision_kd": ScenarioParam(20.0, "collision task K_d", "1/s", minimum=0.0),
-    "goal_kp": ScenarioParam(16.0, "hand task K_p (PD)", "1/s²", minimum=0.0),
-    "goal_kd": ScenarioParam(8.0, "hand task K_d (PD)", "1/s", minimum=0.0),
-    "posture_kp": ScenarioParam(25.0, "posture task K_p", "1/s²", minimum=0.0),
-    "posture_kd": ScenarioParam(10.0, "posture task K_d", "1/s", minimum=0.0),
+    **sc.gain_parameters("limit", 400.0, 40.0, "joint-limit task"),
+    **sc.gain_parameters("collision", 100.0, 20.0, "collision task"),
+    **sc.gain_parameters("goal", 16.0, 8.0, "hand task (PD)"),
+    **sc.gain_parameters("posture", 25.0, 10.0, "posture task"),
     "damping": ScenarioParam(
         1e-3,
         "pseudo-inverse damping μ (0 = exact rank-revealing; the gripper's spheres' rows are nearly parallel)",
@@ -215,8 +210,7 @@ PARAMETERS = {
     "rank_tol": ScenarioParam(1e-6, "pseudo-inverses: singular values below this (relative) count as 0", positive=True),
     # Baumgarte terms enter every level's drift: on MuJoCo's soft contacts the loop through them
     # (the soles' sinking and rebound) diverges within 10 ms, so they are off by default
-    "contact_kp": ScenarioParam(0.0, "soles' Baumgarte stabilisation K_p", "1/s²", minimum=0.0),
-    "contact_kd": ScenarioParam(0.0, "soles' Baumgarte stabilisation K_d", "1/s", minimum=0.0),
+    **sc.gain_parameters("contact", 0.0, 0.0, "soles' Baumgarte stabilisation"),
     **sc.cost_parameters(100.0, "p − p_target", terminal=1000.0, zone="the wall's zone"),
     "T": ScenarioParam(4.0, "duration", "s", positive=True),
     "dt": ScenarioParam(

@@ -132,20 +132,16 @@ PARAMETERS = {
     "threshold": ScenarioParam(
         0.05, "a sphere's row is active within this clearance (and approaching)", "m", positive=True
     ),
-    "collision_kp": ScenarioParam(100.0, "collision task K_p", "1/s²", minimum=0.0),
-    "collision_kd": ScenarioParam(20.0, "collision task K_d", "1/s", minimum=0.0),
+    **sc.gain_parameters("collision", 100.0, 20.0, "collision task"),
     "limit_margin": ScenarioParam(
         0.1,
         "joint-limit rows active within this fraction of each joint's range, in (0, 0.5)",
         positive=True,
         maximum=0.5,
     ),
-    "limit_kp": ScenarioParam(400.0, "joint-limit task K_p", "1/s²", minimum=0.0),
-    "limit_kd": ScenarioParam(40.0, "joint-limit task K_d", "1/s", minimum=0.0),
-    "goal_kp": ScenarioParam(16.0, "end-effector task K_p (PD)", "1/s²", minimum=0.0),
-    "goal_kd": ScenarioParam(8.0, "end-effector task K_d (PD)", "1/s", minimum=0.0),
-    "posture_kp": ScenarioParam(4.0, "posture task K_p", "1/s²", minimum=0.0),
-    "posture_kd": ScenarioParam(4.0, "posture task K_d", "1/s", minimum=0.0),
+    **sc.gain_parameters("limit", 400.0, 40.0, "joint-limit task"),
+    **sc.gain_parameters("goal", 16.0, 8.0, "end-effector task (PD)"),
+    **sc.gain_parameters("posture", 4.0, 4.0, "posture task"),
     "damping": ScenarioParam(0.01, "pseudo-inverse damping μ (0 = exact rank-revealing)", minimum=0.0),
     "projector": ScenarioParam("successive", "null-space projector", choices=("successive", "augmented")),
     "derivatives": ScenarioParam(

@@ -158,20 +158,12 @@ PARAMETERS = {
         0.1, "joint-limit rows active within this fraction of each joint's range", positive=True, maximum=0.5
     ),
     "baumgarte": ScenarioParam([0.0, 40.0], "contact drift stabilisation (K_p, K_d)", "1/s², 1/s", minimum=0.0),
-    "balance_kp": ScenarioParam(100.0, "support-polygon task K_p", "1/s²", minimum=0.0),
-    "balance_kd": ScenarioParam(20.0, "support-polygon task K_d", "1/s", minimum=0.0),
-    "base_kp": ScenarioParam(100.0, "base task (orientation, CoM height) K_p", "1/s²", minimum=0.0),
-    "base_kd": ScenarioParam(20.0, "base task K_d", "1/s", minimum=0.0),
-    "limit_kp": ScenarioParam(400.0, "joint-limit task K_p", "1/s²", minimum=0.0),
-    "limit_kd": ScenarioParam(40.0, "joint-limit task K_d", "1/s", minimum=0.0),
-    "collision_kp": ScenarioParam(
-        400.0, "collision task K_p (the obstacle's and the floor's rows)", "1/s²", minimum=0.0
-    ),
-    "collision_kd": ScenarioParam(40.0, "collision task K_d", "1/s", minimum=0.0),
-    "goal_kp": ScenarioParam(25.0, "swing-foot task K_p (PD)", "1/s²", minimum=0.0),
-    "goal_kd": ScenarioParam(10.0, "swing-foot task K_d (PD)", "1/s", minimum=0.0),
-    "posture_kp": ScenarioParam(4.0, "posture task K_p", "1/s²", minimum=0.0),
-    "posture_kd": ScenarioParam(4.0, "posture task K_d", "1/s", minimum=0.0),
+    **sc.gain_parameters("balance", 100.0, 20.0, "support-polygon task"),
+    **sc.gain_parameters("base", 100.0, 20.0, "base task (orientation, CoM height)"),
+    **sc.gain_parameters("limit", 400.0, 40.0, "joint-limit task"),
+    **sc.gain_parameters("collision", 400.0, 40.0, "collision task (the obstacle's and the floor's rows)"),
+    **sc.gain_parameters("goal", 25.0, 10.0, "swing-foot task (PD)"),
+    **sc.gain_parameters("posture", 4.0, 4.0, "posture task"),
     "damping": ScenarioParam(
         0.01,
         "pseudo-inverse damping μ of the whole body (at 1e-3 a knee reaching its joint-limit band blew MuJoCo up)",
