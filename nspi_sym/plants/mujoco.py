@@ -238,16 +238,16 @@ class MujocoPlant:
         if ctrl.size != model.nu or not np.all(np.isfinite(ctrl)):
             raise ModelError(f"input_map gave ctrl={ctrl.tolist()}; MuJoCo needs {model.nu} finite actuator controls")
         data.ctrl[:] = ctrl
-        warnings = [data.warning[w].number for w in self._bad]
-        bad = list(zip(self._bad, warnings))
+        bad = [(w, data.warning[w].number) for w in self._bad]  # each warning and its count before the period
         t_start, qpos, qvel, failed_at = data.time, data.qpos.copy(), data.qvel.copy(), None
         contacts, depth, touching, ground = 0, 0.0, 0, 0
         is_world, is_floor = self._is_world, self._is_floor
         for _ in range(n):
             t_before = data.time
             mj.mj_step(model, data)
-            if any(data.warning[w].number > before for w, before in bad):
-                # MuJoCo has reset its state (and time) already: the step from t_before is where it broke
+            if data.time <= t_before:
+                # MuJoCo reset its state and time (a bad position, velocity or acceleration, which it
+                # warns of): the step from t_before is where it broke
                 failed_at = t_before + model.opt.timestep
                 break
             if data.ncon:
@@ -260,7 +260,11 @@ class MujocoPlant:
                     contacts = max(contacts, k)
                     depth = max(depth, float(-data.contact.dist[hit].min()))
         x = self.measure() if failed_at is None else None
-        if failed_at is not None or not np.all(np.isfinite(x)):
+        if (
+            failed_at is not None
+            or any(data.warning[w].number > before for w, before in bad)
+            or not np.all(np.isfinite(x))
+        ):
             self._started = False
             names = [mj.mjtWarning(w).name for w, before in bad if data.warning[w].number > before]
             failed_at = data.time if failed_at is None else failed_at
