@@ -21,6 +21,11 @@ a shrinking horizon (``horizon=None``); receding-horizon levels need no T.
 
 Input limits are applied after the projection, as in :func:`nspi_sym.simulate`: an active limit
 breaks strict priority (see docs/hierarchy.md).
+
+``input_filter`` (e.g. :class:`~nspi_sym.controllers.contact_forces.ContactForceFilter`) changes
+the clipped u last, from the measured state: ``u = input_filter.filter(x, u)`` (it is reset with
+the parameters and the input limits). Where it returns u itself the step is unchanged; where it
+changes u, the predicted state is the design model's step with that u held over Δt.
 """
 
 from __future__ import annotations
@@ -121,6 +126,15 @@ def closed_loop_step_function(h: Hierarchy, method: str = "euler", with_defined:
     )
 
 
+def held_step_function(h: Hierarchy, method: str = "euler") -> ca.Function:
+    """(x, u, p, dt) -> x_next: the design model's step with the input u held over Δt."""
+    x, _, _, p = h.inputs
+    u, dt = ca.SX.sym("u", h.system.nu), ca.SX.sym("dt")
+    F = ca.Function("rhs", [x, u, p], [h.system.f + ca.mtimes(h.system.G, u)])
+    x_next = explicit_step(lambda xx: F(xx, u, p), x, dt, method, h.system)
+    return ca.Function(f"{h.name}_held_{method}", [x, u, p, dt], [x_next], ["x", "u", "p", "dt"], ["x_next"])
+
+
 class Controller:
     """A hierarchy's control law, stepped from outside: ``u = step(t, x)`` every Δt seconds.
 
@@ -128,7 +142,8 @@ class Controller:
     hierarchy's parameters by name; ``seed`` seeds every stochastic level (each external level
     gets its own stream, as :func:`nspi_sym.simulate` does); ``input_limits`` is
     ``(u_min, u_max)`` (numbers or n_u vectors) or None; ``method`` is the integrator of the
-    controllers' internal models (``"euler"``: the paper's; iLQR also takes ``"rk4"``).
+    controllers' internal models (``"euler"``: the paper's; iLQR also takes ``"rk4"``);
+    ``input_filter`` changes u last (module docstring), e.g. a ContactForceFilter.
     """
 
     def __init__(
@@ -140,6 +155,7 @@ class Controller:
         seed: int | None = 0,
         input_limits=None,
         method: str = "euler",
+        input_filter=None,
     ):
         if not isinstance(hierarchy, Hierarchy):
             raise ConfigError(f"Controller needs a Hierarchy, got {type(hierarchy).__name__}")
@@ -156,6 +172,12 @@ class Controller:
         self.p = parameter_values(hierarchy, params, dt)
         # built in the background: the levels' own code (bound at reset) compiles beside it
         self._step = BufferedCall(compile_later(closed_loop_step_function(hierarchy, method)))
+        if input_filter is not None and not callable(getattr(input_filter, "filter", None)):
+            raise ConfigError(f"input_filter={input_filter!r} needs filter(x, u) and reset(params, input_limits)")
+        self.input_filter = input_filter
+        self._held = (
+            None if input_filter is None else BufferedCall(compile_later(held_step_function(hierarchy, method)))
+        )
         self._dt = np.array([dt])
         self._policies: list[tuple[Any, Any, bool]] = []
         self.memory = np.zeros(hierarchy.n_mem)  # PD memory for the next step
@@ -207,6 +229,8 @@ class Controller:
             )
             takes_v = "v" in inspect.signature(pol.command).parameters
             self._policies.append((e, pol, takes_v))
+        if self.input_filter is not None:
+            self.input_filter.reset(h.params.unpack(self.p), (self.u_min, self.u_max))
         self.stats = {"step_ms": []}
         self._started = True
 
@@ -253,6 +277,11 @@ class Controller:
             else:
                 v[e.external_slice] = pol.command(i, t, x, self.memory)
         x_next, u, mem_next, defined = self._step(x, self.memory, v, self.p, self._dt, self.u_min, self.u_max)
+        if self.input_filter is not None:
+            filtered = self.input_filter.filter(x, u)
+            if filtered is not u:
+                u = np.asarray(filtered, dtype=float)
+                (x_next,) = self._held(x, u, self.p, self._dt)
         self.memory = mem_next.copy()
         self.defined = defined.copy()
         self.predicted = x_next.copy()
@@ -264,4 +293,6 @@ class Controller:
         for e, pol, _ in self._policies:
             for key, val in getattr(pol, "stats", {}).items():
                 out[f"{e.task.name}.{key}"] = np.asarray(val)
+        for key, val in getattr(self.input_filter, "stats", {}).items():
+            out[f"input_filter.{key}"] = np.asarray(val)
         return out

@@ -300,6 +300,7 @@ def simulate(
     input_limits=None,
     progress=None,
     plant: Plant | None = None,
+    input_filter=None,
 ) -> SimulationResult:
     """Simulate ``hierarchy`` from ``x0`` for ``T`` seconds with step ``dt`` (s).
 
@@ -313,6 +314,8 @@ def simulate(
     ``seed`` seeds every stochastic controller (each external level gets its own stream).
     ``input_limits`` is ``(u_min, u_max)`` (each a number or an n_u vector) or None.
     ``progress`` is an optional callable ``progress(step, n_steps)``.
+    ``input_filter`` changes each step's u last (:class:`~nspi_sym.controller.Controller`), e.g. a
+    :class:`~nspi_sym.controllers.contact_forces.ContactForceFilter`; its statistics are ``input_filter.*``.
     Every argument is checked first (:func:`check_run`), before anything is compiled or
     allocated; a level whose terms are undefined at a visited state (a singular point of its
     task map) draws one :class:`~nspi_sym.derive.SingularTermsWarning` per simulation.
@@ -320,7 +323,9 @@ def simulate(
     plan = check_run(hierarchy, x0, T, dt, method, params, seed, input_limits)
     h, p = plan.hierarchy, plan.p
     n_steps, dt = plan.n_steps, plan.dt
-    ctrl = Controller(h, dt, params=params, seed=plan.seed, input_limits=input_limits, method=method)
+    ctrl = Controller(
+        h, dt, params=params, seed=plan.seed, input_limits=input_limits, method=method, input_filter=input_filter
+    )
     if plant is None:
         plant = ModelPlant(ctrl)
     elif plant.system.nx != h.system.nx or plant.system.nu != h.system.nu:
