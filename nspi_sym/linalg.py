@@ -124,14 +124,24 @@ def _cholesky(M: ca.SX, floor: float) -> list[list]:
     Structural zeros of M below its profile stay exact zeros in L (SX folds 0·x and x + 0), so
     no work is spent on them. A pivot is never below the smallest eigenvalue in exact
     arithmetic, so clamping it at ``floor`` only guards against round-off.
+
+    Column by column: L[j][j] = √max(M_jj − Σ_{k<j} L_jk², floor) and, for the rows below at
+    once, L[i][j] = (M_ij − Σ_{k<j} L_ik L_jk) / L_jj, the sums one product of SX matrices
+    (summed over k in increasing order from 0, the same operations as a scalar loop's).
     """
     m = M.size1()
     L: list[list[Any]] = [[None] * (i + 1) for i in range(m)]
+    F = ca.SX.zeros(m, m)  # the factor so far (dense: entries found to be 0 are the constant 0)
     for j in range(m):
-        d = M[j, j] - sum((L[j][k] * L[j][k] for k in range(j)), ca.SX(0))
+        row = F[j, :j].T  # L[j][0..j-1]
+        d = M[j, j] - ca.dot(row, row)
         L[j][j] = ca.sqrt(ca.fmax(d, floor))
-        for i in range(j + 1, m):
-            L[i][j] = (M[i, j] - sum((L[i][k] * L[j][k] for k in range(j)), ca.SX(0))) / L[j][j]
+        if j + 1 < m:
+            below = ca.densify(M[j + 1 :, j] - ca.mtimes(F[j + 1 :, :j], row)) / L[j][j]
+            F[j + 1 :, j] = below
+            for i in range(j + 1, m):
+                L[i][j] = below[i - j - 1]
+        F[j, j] = L[j][j]
     return L
 
 
@@ -146,15 +156,18 @@ def _lower_matrix(L: list[list]) -> ca.SX:
 
 
 def _cholesky_solve(L: list[list], B: ca.SX) -> ca.SX:
-    """M⁻¹ B = L⁻ᵀ L⁻¹ B by forward then backward substitution, row by row of B."""
-    m = len(L)
-    Y: list[Any] = [None] * m  # L Y = B
+    """M⁻¹ B = L⁻ᵀ L⁻¹ B by forward then backward substitution, row by row of B: row i of
+    L Y = B is Y_i = (B_i − Σ_{k<i} L_ik Y_k) / L_ii, each sum one product of SX matrices
+    (summed over k in increasing order from 0, the same operations as a scalar loop's)."""
+    m, c = len(L), B.size2()
+    Y = ca.SX.zeros(m, c)  # L Y = B (dense: entries found to be 0 are the constant 0)
     for i in range(m):
-        Y[i] = (B[i, :] - sum((L[i][k] * Y[k] for k in range(i)), ca.SX.zeros(1, B.size2()))) / L[i][i]
-    X: list[Any] = [None] * m  # Lᵀ X = Y
+        Y[i, :] = ca.densify(B[i, :] - ca.mtimes(ca.horzcat(*L[i][:i]), Y[:i, :])) / L[i][i]
+    X = ca.SX.zeros(m, c)  # Lᵀ X = Y
     for i in reversed(range(m)):
-        X[i] = (Y[i] - sum((L[k][i] * X[k] for k in range(i + 1, m)), ca.SX.zeros(1, B.size2()))) / L[i][i]
-    return ca.vertcat(*X)
+        column = ca.horzcat(*(L[k][i] for k in range(i + 1, m)))
+        X[i, :] = ca.densify(Y[i, :] - ca.mtimes(column, X[i + 1 :, :])) / L[i][i]
+    return X
 
 
 def pinv(A: ca.SX, damping: float = 0.0, rank_tol: float = 1e-9) -> ca.SX:
