@@ -1,0 +1,330 @@
+"""A contact-force level: the composed input changed as little as possible to keep the contact
+forces inside their linearised friction cones, solved as a quadratic programme.
+
+On contact-consistent dynamics (:class:`~nspi_sym.robots.contact.ContactDynamics`, x = (q, v),
+u the joint torques, N·m) the contact forces are affine in the input, λ(x, u) = λ₀(x) + Λ_λ(x) u
+(with ``torque_offset`` τ₀(x): τ = u + τ₀, as a hierarchy with gravity fed forward has it). The
+linearised cones (:mod:`.contact_force_cone`: each point contact's inscribed pyramid, each flat
+contact's wrench cone, every row in N) are rows A(x) λ ≥ 0; with the normal rows f_z (N):
+
+    u* = argmin_u ½ (u − u_h)ᵀ W (u − u_h)
+         s.t.  A(x) λ(x, u) ≥ m   (friction rows, ``margin`` m, N),
+               f_z(x, u) ≥ f_min  (one normal row per contact, ``min_normal``, N),
+               u_min ≤ u ≤ u_max  (the controller's input limits),
+
+where u_h is the input the hierarchy composes (clipped to its limits). In the rows' terms,
+C(x) u ≥ d(x) with C = A Λ_λ and d = (m; f_min) − A (λ₀ + Λ_λ τ₀). It is the standard minimum-change
+safety filter (the form of the whole-body QP controllers' force constraints): where u_h already
+meets every row, u* = u_h exactly (the same array, not a solve's round-off) and the hierarchy is
+unchanged; where rows are active, u* is the input nearest u_h (in W, default the identity: N·m)
+that meets them, so the lower levels' effect is kept as far as the cone allows. The contacts
+above it stay exact at any u (J_c G_c = 0 in the dynamics: the filter changes τ, the dynamics
+hold the contacts); the task levels below lose strict priority where a row is active, as they
+do at an active input limit.
+
+The weight: W (``weight``, default I) alone makes the change the smallest in torque, which lets
+any level give way first: on a standing Solo12 asked to shift its CoM faster than friction
+allows, the base then pitches away within 0.1 s. With ``hierarchy`` (the levels below), the
+weight is W(x) = Σ_k r^(K−k) Λ_kᵀΛ_k / ‖Λ_k‖²_F + W/r (levels k = 1 … K, Λ_k activated, r =
+``priority_ratio``): a change of a higher level's task acceleration costs r times one of the
+next level's, and torques that move no task (the internal forces of a robot on several feet)
+cost least, so the cone is met first by the internal forces, then by the lowest levels.
+
+The QP is CasADi's ``conic`` interface (``solver="qpoases"``, the default: qpOASES, an
+active-set solver with hot starts, shipped with CasADi; ``"osqp"`` and ``"proxqp"`` also ship
+with it). qpOASES is hot-started from the previous step's working set (its own memory between
+calls) and given the previous solution and multipliers. Degenerate active sets, more active rows
+than their rank (both faces of a lightly loaded foot's pyramid and its normal row at the apex),
+are the case where a hand-written primal–dual iteration cycles; qpOASES handles them with its
+linear-independence tests (``enableFullLITests``, on here) and, as a strictly convex QP, has a
+unique u* whatever the multipliers.
+
+Infeasible rows (more than friction and the input limits allow; ``infeasible="raise"``, the
+default): a :class:`~nspi_sym.errors.ModelError` naming the state's worst row and what to change.
+``infeasible="soften"``: the rows get slacks s ≥ 0, C u + s ≥ d, and the QP minimises
+½ (u − u_h)ᵀ W (u − u_h) + ½ ρ ‖s‖² (ρ = ``soften_weight`` times W's largest entry): as ρ grows
+this tends to the input of least violation (the smallest ‖s‖) nearest u_h; it is always feasible,
+so the input is finite; ``stats["violation"]`` records ‖s‖_∞ (N).
+
+Use: ``Controller(h, dt, input_filter=ContactForceFilter(h.system, mu=0.7))`` or
+``simulate(h, ..., input_filter=...)``: the filter runs after the hierarchy at every step, on
+the measured state, and the controller's recorded u and predicted state are the filtered ones.
+"""
+
+from __future__ import annotations
+
+import time
+
+import casadi as ca
+import numpy as np
+
+from ..checks import choice, non_negative, positive
+from ..codegen.background import compile_later
+from ..codegen.compile import BufferedCall
+from ..errors import ConfigError, ModelError
+from .contact_force_cone import cone_rows
+
+SOLVERS = ("qpoases", "osqp", "proxqp")
+ACTIVE_TOL = 1e-7  # N: a row within this of its bound counts as active in the statistics
+FEASIBLE_TOL = 1e-6  # N: a solution whose rows miss their bounds by more is not accepted
+QPOASES_OPTIONS = {"printLevel": "none", "enableFullLITests": True, "terminationTolerance": 1e-12, "nWSR": 2000}
+
+
+def contact_dynamics(system):
+    """The :class:`~nspi_sym.robots.contact.ContactDynamics` of ``system`` (a ContactDynamics or a
+    system with ``system.contacts``), or a clear ConfigError."""
+    from ..robots.contact import ContactDynamics
+
+    if isinstance(system, ContactDynamics):
+        return system
+    dyn = getattr(system, "contacts", None)
+    if not isinstance(dyn, ContactDynamics):
+        raise ConfigError(
+            f"ContactForceFilter needs contact-consistent dynamics: a ContactDynamics or its system "
+            f"(system.contacts), got {type(system).__name__} {getattr(system, 'name', '')!r}"
+        )
+    return dyn
+
+
+class ContactForceFilter:
+    """The contact-force level (module docstring) for the system of ``system`` (its ContactDynamics
+    or a system with ``system.contacts`` whose x and u are the dynamics' symbols).
+
+    Parameters
+    ----------
+    mu : the friction coefficient.
+    margin : N, what each friction row keeps in reserve (m ≥ 0).
+    min_normal : N, the least normal force of each contact (f_min ≥ 0; default: ``margin``).
+    faces : the faces of each point contact's inscribed pyramid (≥ 3).
+    soles : ``{frame: (forward, back, half_width)}`` (m) for the flat contacts' rectangles.
+    weight : W, a number, n_u numbers (diagonal) or an n_u × n_u positive definite matrix (default I).
+    torque_offset : SX of the state (n_u, N·m) when the input is u = τ − τ₀(x), else None.
+    hierarchy : the hierarchy whose u is filtered: its levels weight the change (module docstring);
+        ``priority_ratio`` r, the weight of a level over the next.
+    solver : ``"qpoases"`` (default), ``"osqp"`` or ``"proxqp"`` (CasADi's conic plugins).
+    infeasible : ``"raise"`` or ``"soften"`` (module docstring); ``soften_weight``: ρ / max W.
+    compiled : evaluate C(x), d(x) as compiled C code (built in the background, cached on disk).
+
+    Per call (:meth:`filter`) ``stats`` gets ``active`` (1 if the QP ran), ``active_rows``,
+    ``solve_ms``, ``change`` (‖u* − u_h‖, N·m), ``min_row`` (min of C u* − d, N) and ``violation``.
+    """
+
+    def __init__(
+        self,
+        system,
+        mu: float,
+        *,
+        margin: float = 1.0,
+        min_normal: float | None = None,
+        faces: int = 4,
+        soles: dict | None = None,
+        weight=None,
+        torque_offset=None,
+        hierarchy=None,
+        priority_ratio: float = 1e3,
+        solver: str = "qpoases",
+        infeasible: str = "raise",
+        soften_weight: float = 1e6,
+        compiled: bool = True,
+    ):
+        self.dyn = dyn = contact_dynamics(system)
+        s = dyn.system
+        if not isinstance(system, type(dyn)) and (
+            not ca.is_equal(ca.SX(system.x), s.x) or not ca.is_equal(ca.SX(system.u), s.u)
+        ):
+            raise ConfigError(f"system {system.name!r}: its x and u must be its contact dynamics' symbols")
+        self.mu = positive(mu, "mu", hint=" (the friction coefficient)")
+        self.margin = non_negative(margin, "margin", hint=" (N kept in reserve by each friction row)")
+        f_min = self.margin if min_normal is None else min_normal
+        self.min_normal = non_negative(f_min, "min_normal", hint=" (N, the least normal force)")
+        self.solver = choice(solver, "solver", SOLVERS, hint=" (CasADi conic plugins)")
+        self.infeasible = choice(infeasible, "infeasible", ("raise", "soften"))
+        self.soften_weight = positive(soften_weight, "soften_weight")
+        self.nu = s.nu
+        self.W = weight_matrix(weight, s.nu, s.input_names)
+        self.hierarchy = hierarchy
+        self.priority_ratio = positive(priority_ratio, "priority_ratio", hint=" (weight of a level over the next)")
+        forces = dyn.forces
+        if torque_offset is not None:
+            offset = ca.SX(torque_offset)
+            if offset.shape != (s.nu, 1):
+                raise ConfigError(f"torque_offset has shape {offset.shape}; give {s.nu} joint torques (N·m) of x")
+            forces = ca.substitute(forces, s.u, s.u + offset)
+        cones = cone_rows(dyn, forces, self.mu, faces, soles)
+        self.row_names = cones.friction_names + cones.normal_names
+        rows = ca.vertcat(cones.friction, cones.normal)
+        bounds = np.concatenate([np.full(cones.friction.numel(), self.margin), np.full(cones.normal.numel(), f_min)])
+        self.n_rows = rows.numel()
+        C = ca.jacobian(rows, s.u)
+        d = ca.DM(bounds) - ca.substitute(rows, s.u, ca.SX.zeros(s.nu))
+        W = ca.DM(self.W) if hierarchy is None else self._level_weight(hierarchy)
+        p = s.params.symbol if hierarchy is None else hierarchy.p
+        try:
+            fn = ca.Function(
+                f"{s.name}_cone_rows",
+                [s.x, p],
+                [ca.densify(C), ca.densify(d), ca.densify(W)],
+                ["x", "p"],
+                ["C", "d", "W"],
+            )
+        except RuntimeError as exc:
+            raise ConfigError(
+                f"ContactForceFilter: the cone rows or the levels' weights depend on more than the state and the "
+                f"parameters ({exc}); give the hierarchy whose system is this one"
+            ) from None
+        self.terms_function = fn
+        self._terms = BufferedCall(compile_later(fn) if compiled else fn)
+        self.reset()
+
+    # ------------------------------------------------------------------ set-up
+    def _level_weight(self, h) -> ca.SX:
+        """W(x) = Σ_k r^(K−1−k) Λ_kᵀΛ_k / ‖Λ_k‖_F² + r^(−1) W₀ (module docstring)."""
+        if h.system.nu != self.nu:
+            raise ConfigError(f"hierarchy {h.name!r} has {h.system.nu} inputs; the filter's system has {self.nu}")
+        K, r = len(h.levels), self.priority_ratio
+        W = ca.DM(self.W) / r
+        for k, e in enumerate(h.levels):
+            Lam = e.Lambda
+            W = W + r ** (K - 1 - k) * ca.mtimes(Lam.T, Lam) / (ca.sumsqr(Lam) + 1e-300)
+        return W
+
+    def _conic(self, n: int) -> ca.Function:
+        opts = {"error_on_fail": False}
+        if self.solver == "qpoases":
+            opts.update(QPOASES_OPTIONS)
+        elif self.solver == "osqp":
+            opts["osqp"] = {"verbose": False, "eps_abs": 1e-10, "eps_rel": 1e-10, "polish": True, "max_iter": 20000}
+            opts["warm_start_primal"] = opts["warm_start_dual"] = True
+        else:
+            opts["proxqp"] = {"eps_abs": 1e-10}
+            opts["warm_start_primal"] = opts["warm_start_dual"] = True
+        shape = {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity.dense(self.n_rows, n)}
+        return ca.conic(f"contact_force_qp_{n}", self.solver, shape, opts)
+
+    def reset(self, params: dict | None = None, input_limits=None) -> None:
+        """Start a run: the system's parameters from ``params`` (name → value; others at their
+        defaults), the input limits ``(u_min, u_max)`` (None: unlimited); forgets the warm start."""
+        sp = self.dyn.system.params if self.hierarchy is None else self.hierarchy.params
+        self.p = sp.vector({k: v for k, v in (params or {}).items() if k in sp})
+        lo, hi = (np.full(self.nu, -np.inf), np.full(self.nu, np.inf)) if input_limits is None else input_limits
+        self.u_min = np.broadcast_to(np.asarray(lo, dtype=float), (self.nu,)).copy()
+        self.u_max = np.broadcast_to(np.asarray(hi, dtype=float), (self.nu,)).copy()
+        self._x0, self._lam0 = np.zeros(self.nu), np.zeros(self.n_rows)
+        self._qp = self._conic(self.nu)  # a fresh solver: no working set from an earlier run
+        self._soft = None
+        self.stats: dict[str, list] = {k: [] for k in ("active", "active_rows", "solve_ms", "change", "min_row")}
+        self.stats["violation"] = []
+        self.active = False
+
+    # ------------------------------------------------------------------ per step
+    def terms(self, x) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(C, d, W) at state ``x``: the rows C u ≥ d (N) on the input and the QP's weight."""
+        C, d, W = self._terms(np.ascontiguousarray(x, dtype=float), self.p)
+        return C.reshape(self.nu, self.n_rows).T.copy(), d.copy(), W.reshape(self.nu, self.nu).copy()
+
+    def filter(self, x, u) -> np.ndarray:
+        """u* (n_u) at the measured state ``x`` for the composed input ``u`` (``u`` itself, the same
+        array, when every row holds; module docstring)."""
+        C, d, W = self.terms(x)
+        u = np.asarray(u, dtype=float)
+        slack = C @ u - d
+        if np.all(slack >= 0) and np.all(u >= self.u_min) and np.all(u <= self.u_max):
+            self.active = False
+            self._record(0, 0, 0.0, 0.0, float(slack.min()), 0.0)
+            return u
+        start = time.perf_counter()
+        sol = self._solve(C, d, W, u)
+        violation = 0.0
+        if sol is None:
+            if self.infeasible == "raise":
+                worst = int(np.argmin(slack))
+                raise ModelError(
+                    f"ContactForceFilter: no input keeps the contact forces in their cones at this state "
+                    f"(the QP is infeasible; the composed input misses row {self.row_names[worst]!r} by "
+                    f"{-slack[worst]:.4g} N, {int((slack < 0).sum())} rows missed); lower margin={self.margin} or "
+                    f"min_normal={self.min_normal}, widen the input limits, or use infeasible='soften'"
+                )
+            sol, violation = self._soften(C, d, W, u)
+        ms = (time.perf_counter() - start) * 1e3
+        rows = C @ sol - d
+        self.active = True
+        self._record(
+            1, int((rows <= ACTIVE_TOL).sum()), ms, float(np.linalg.norm(sol - u)), float(rows.min()), violation
+        )
+        return sol
+
+    __call__ = filter
+
+    def _record(self, active, n_active, ms, change, min_row, violation) -> None:
+        for key, val in zip(self.stats, (active, n_active, ms, change, min_row, violation)):
+            self.stats[key].append(val)
+
+    def _solve(self, C, d, W, u) -> np.ndarray | None:
+        out = self._qp(
+            h=W,
+            g=-W @ u,
+            a=C,
+            lba=d,
+            uba=np.inf,
+            lbx=self.u_min,
+            ubx=self.u_max,
+            x0=self._x0,
+            lam_a0=self._lam0,
+        )
+        sol = np.asarray(out["x"], dtype=float).ravel()
+        ok = bool(self._qp.stats().get("success", False)) and np.all(np.isfinite(sol))
+        if not ok or np.min(C @ sol - d) < -FEASIBLE_TOL:
+            self._qp = self._conic(self.nu)  # a failed solve leaves no working set to start from
+            return None
+        self._x0, self._lam0 = sol, np.asarray(out["lam_a"], dtype=float).ravel()
+        return sol
+
+    def _soften(self, C, d, W, u) -> tuple[np.ndarray, float]:
+        n, r = self.nu, self.n_rows
+        rho = self.soften_weight * float(np.abs(W).max())
+        H = np.block([[W, np.zeros((n, r))], [np.zeros((r, n)), rho * np.eye(r)]])
+        if self._soft is None:
+            self._soft = self._conic(n + r)
+        out = self._soft(
+            h=H,
+            g=np.concatenate([-W @ u, np.zeros(r)]),
+            a=np.hstack([C, np.eye(r)]),
+            lba=d,
+            uba=np.inf,
+            lbx=np.concatenate([self.u_min, np.zeros(r)]),
+            ubx=np.concatenate([self.u_max, np.full(r, np.inf)]),
+        )
+        z = np.asarray(out["x"], dtype=float).ravel()
+        if not (self._soft.stats().get("success", False) and np.all(np.isfinite(z))):
+            raise ModelError(
+                f"ContactForceFilter: the softened QP failed at this state ({self._soft.stats().get('return_status')}); "
+                f"check that the input limits are finite numbers with u_min ≤ u_max"
+            )
+        return z[:n], float(np.max(z[n:], initial=0.0))
+
+    def __repr__(self) -> str:
+        return (
+            f"ContactForceFilter({self.dyn.system.name!r}, mu={self.mu}, margin={self.margin}, "
+            f"min_normal={self.min_normal}, rows={self.n_rows}, solver={self.solver!r})"
+        )
+
+
+def weight_matrix(weight, n: int, names) -> np.ndarray:
+    """W (n × n, symmetric positive definite) from a number, n numbers (diagonal) or a matrix."""
+    if weight is None:
+        return np.eye(n)
+    try:
+        W = np.asarray(weight, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"weight={weight!r} must be a number, {n} numbers or an {n} × {n} matrix") from None
+    if W.ndim == 0 or W.size == 1:
+        W = float(W.reshape(-1)[0]) * np.eye(n)
+    elif W.shape == (n,):
+        W = np.diag(W)
+    if W.shape != (n, n) or not np.all(np.isfinite(W)) or not np.allclose(W, W.T):
+        raise ConfigError(
+            f"weight has shape {W.shape}; give a number, {n} numbers {list(names)} or a symmetric {n} × {n}"
+        )
+    if np.linalg.eigvalsh(W).min() <= 0:
+        raise ConfigError("weight must be positive definite (the QP's objective ½ (u − u_h)ᵀ W (u − u_h))")
+    return W
