@@ -216,3 +216,21 @@ def test_an_inactive_filter_leaves_the_closed_loop_unchanged_bit_for_bit():
     assert same.stats["input_filter.active"].sum() == 0
     np.testing.assert_array_equal(same.u, free.u)
     np.testing.assert_array_equal(same.x, free.x)
+
+
+def test_flat_soles_on_talos_match_the_reference():
+    from support.contact import TALOS, TALOS_SOLES, built
+
+    dyn = built(TALOS, TALOS_SOLES)
+    filt = ContactForceFilter(dyn, MU, margin=1.0, soles={f: (0.1, 0.1, 0.065) for f, _ in TALOS_SOLES}, compiled=False)
+    assert filt.n_rows == 2 * 17
+    x0 = np.concatenate([dyn.q0, np.zeros(dyn.robot.nv)])
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        x = x0.copy()
+        x[dyn.robot.nq :] = rng.uniform(-0.3, 0.3, dyn.robot.nv)
+        u_h = rng.uniform(-20, 20, dyn.system.nu)
+        C, d, W = filt.terms(x)
+        u = filt.filter(x, u_h)
+        assert filt.active and np.min(C @ u - d) >= -1e-9
+        assert np.abs(u - reference(C, d, W, u_h)).max() <= 1e-6
