@@ -106,7 +106,8 @@ class ContactForceFilter:
     compiled : evaluate C(x), d(x) as compiled C code (built in the background, cached on disk).
 
     Per call (:meth:`filter`) ``stats`` gets ``active`` (1 if the QP ran), ``active_rows``,
-    ``solve_ms``, ``change`` (‖u* − u_h‖, N·m), ``min_row`` (min of C u* − d, N) and ``violation``.
+    ``solve_ms``, ``change`` (‖u* − u_h‖, N·m), ``min_row`` (min of C u* − d, N), ``violation`` (N)
+    and ``iterations`` (the solver's; 0 for a hot start whose working set still holds).
     """
 
     def __init__(
@@ -212,8 +213,9 @@ class ContactForceFilter:
         self._x0, self._lam0 = np.zeros(self.nu), np.zeros(self.n_rows)
         self._qp = self._conic(self.nu)  # a fresh solver: no working set from an earlier run
         self._soft = None
-        self.stats: dict[str, list] = {k: [] for k in ("active", "active_rows", "solve_ms", "change", "min_row")}
-        self.stats["violation"] = []
+        keys = ("active", "active_rows", "solve_ms", "change", "min_row", "violation", "iterations")
+        self.stats: dict[str, list] = {k: [] for k in keys}
+        self._iterations = 0
         self.active = False
 
     # ------------------------------------------------------------------ per step
@@ -230,7 +232,7 @@ class ContactForceFilter:
         slack = C @ u - d
         if np.all(slack >= 0) and np.all(u >= self.u_min) and np.all(u <= self.u_max):
             self.active = False
-            self._record(0, 0, 0.0, 0.0, float(slack.min()), 0.0)
+            self._record(0, 0, 0.0, 0.0, float(slack.min()), 0.0, 0)
             return u
         start = time.perf_counter()
         sol = self._solve(C, d, W, u)
@@ -248,18 +250,25 @@ class ContactForceFilter:
         ms = (time.perf_counter() - start) * 1e3
         rows = C @ sol - d
         self.active = True
-        self._record(
-            1, int((rows <= ACTIVE_TOL).sum()), ms, float(np.linalg.norm(sol - u)), float(rows.min()), violation
-        )
+        change = float(np.linalg.norm(sol - u))
+        self._record(1, int((rows <= ACTIVE_TOL).sum()), ms, change, float(rows.min()), violation, self._iterations)
         return sol
 
     __call__ = filter
 
-    def _record(self, active, n_active, ms, change, min_row, violation) -> None:
-        for key, val in zip(self.stats, (active, n_active, ms, change, min_row, violation)):
+    def _record(self, *values) -> None:
+        for key, val in zip(self.stats, values):
             self.stats[key].append(val)
 
     def _solve(self, C, d, W, u) -> np.ndarray | None:
+        sol = self._solve_once(C, d, W, u)
+        if sol is None:  # a hot start gone wrong, or infeasible: once more from a cold start
+            self._qp = self._conic(self.nu)
+            self._x0, self._lam0 = np.zeros(self.nu), np.zeros(self.n_rows)
+            sol = self._solve_once(C, d, W, u)
+        return sol
+
+    def _solve_once(self, C, d, W, u) -> np.ndarray | None:
         out = self._qp(
             h=W,
             g=-W @ u,
@@ -272,9 +281,10 @@ class ContactForceFilter:
             lam_a0=self._lam0,
         )
         sol = np.asarray(out["x"], dtype=float).ravel()
-        ok = bool(self._qp.stats().get("success", False)) and np.all(np.isfinite(sol))
+        stats = self._qp.stats()
+        self._iterations = int(stats.get("iter_count", -1))
+        ok = bool(stats.get("success", False)) and np.all(np.isfinite(sol))
         if not ok or np.min(C @ sol - d) < -FEASIBLE_TOL:
-            self._qp = self._conic(self.nu)  # a failed solve leaves no working set to start from
             return None
         self._x0, self._lam0 = sol, np.asarray(out["lam_a"], dtype=float).ravel()
         return sol
@@ -295,6 +305,7 @@ class ContactForceFilter:
             ubx=np.concatenate([self.u_max, np.full(r, np.inf)]),
         )
         z = np.asarray(out["x"], dtype=float).ravel()
+        self._iterations = int(self._soft.stats().get("iter_count", -1))
         if not (self._soft.stats().get("success", False) and np.all(np.isfinite(z))):
             raise ModelError(
                 f"ContactForceFilter: the softened QP failed at this state ({self._soft.stats().get('return_status')}); "

@@ -70,9 +70,10 @@ def test_inactive_returns_the_input_itself(solo):
         assert loose.stats["active"][-1] == 0
 
 
-def test_active_rows_hold_and_match_the_reference(solo):
+@pytest.mark.parametrize("solver", ["qpoases", "osqp", "proxqp"])
+def test_active_rows_hold_and_match_the_reference(solo, solver):
     dyn, x0 = solo
-    filt = ContactForceFilter(dyn, MU, margin=1.0, min_normal=0.5, compiled=False)
+    filt = ContactForceFilter(dyn, MU, margin=1.0, min_normal=0.5, solver=solver, compiled=False)
     rng = np.random.default_rng(1)
     for _ in range(10):
         x, u_h = random_state(x0, rng), rng.uniform(-4, 4, 12)
@@ -84,6 +85,20 @@ def test_active_rows_hold_and_match_the_reference(solo):
         # C u − d is the forces' rows: the filtered forces inside the pyramids with the margin
         f = dyn.forces_at(x, u).reshape(4, 3)
         assert np.all(MU * np.cos(np.pi / 4) * f[:, 2] - np.abs(f[:, :2]).max(axis=1) >= 1.0 - 1e-9)
+
+
+def test_qpoases_is_hot_started_from_the_last_working_set(solo):
+    dyn, x0 = solo
+    filt = ContactForceFilter(dyn, MU, margin=1.0, compiled=False)
+    rng = np.random.default_rng(6)
+    x, u_h = random_state(x0, rng), rng.uniform(-4, 4, 12)
+    for k in range(5):  # a slowly moving state and input, as from one control step to the next
+        filt.filter(x + 1e-4 * k, u_h + 1e-3 * k)
+    cold, *warm = filt.stats["iterations"]
+    assert cold > 0 and max(warm) < cold
+    filt.reset()
+    filt.filter(x, u_h)
+    assert filt.stats["iterations"] == [cold]  # reset forgets the working set
 
 
 def test_input_limits_and_a_weight_are_part_of_the_qp(solo):
