@@ -107,7 +107,8 @@ class ContactForceFilter:
 
     Per call (:meth:`filter`) ``stats`` gets ``active`` (1 if the QP ran), ``active_rows``,
     ``solve_ms``, ``change`` (‖u* − u_h‖, N·m), ``min_row`` (min of C u* − d, N), ``violation`` (N)
-    and ``iterations`` (the solver's; 0 for a hot start whose working set still holds).
+    ``iterations`` (the solver's; 0 for a hot start whose working set still holds) and ``solver_ms``
+    (the solver's own wall time, without CasADi's call from Python, which ``solve_ms`` includes).
     """
 
     def __init__(
@@ -213,9 +214,9 @@ class ContactForceFilter:
         self._x0, self._lam0 = np.zeros(self.nu), np.zeros(self.n_rows)
         self._qp = self._conic(self.nu)  # a fresh solver: no working set from an earlier run
         self._soft = None
-        keys = ("active", "active_rows", "solve_ms", "change", "min_row", "violation", "iterations")
+        keys = ("active", "active_rows", "solve_ms", "change", "min_row", "violation", "iterations", "solver_ms")
         self.stats: dict[str, list] = {k: [] for k in keys}
-        self._iterations = 0
+        self._iterations, self._solver_ms = 0, 0.0
         self.active = False
 
     # ------------------------------------------------------------------ per step
@@ -232,7 +233,7 @@ class ContactForceFilter:
         slack = C @ u - d
         if np.all(slack >= 0) and np.all(u >= self.u_min) and np.all(u <= self.u_max):
             self.active = False
-            self._record(0, 0, 0.0, 0.0, float(slack.min()), 0.0, 0)
+            self._record(0, 0, 0.0, 0.0, float(slack.min()), 0.0, 0, 0.0)
             return u
         start = time.perf_counter()
         sol = self._solve(C, d, W, u)
@@ -251,7 +252,16 @@ class ContactForceFilter:
         rows = C @ sol - d
         self.active = True
         change = float(np.linalg.norm(sol - u))
-        self._record(1, int((rows <= ACTIVE_TOL).sum()), ms, change, float(rows.min()), violation, self._iterations)
+        self._record(
+            1,
+            int((rows <= ACTIVE_TOL).sum()),
+            ms,
+            change,
+            float(rows.min()),
+            violation,
+            self._iterations,
+            self._solver_ms,
+        )
         return sol
 
     __call__ = filter
@@ -283,6 +293,7 @@ class ContactForceFilter:
         sol = np.asarray(out["x"], dtype=float).ravel()
         stats = self._qp.stats()
         self._iterations = int(stats.get("iter_count", -1))
+        self._solver_ms = 1e3 * float(stats.get("t_wall_solver", np.nan))
         ok = bool(stats.get("success", False)) and np.all(np.isfinite(sol))
         if not ok or np.min(C @ sol - d) < -FEASIBLE_TOL:
             return None
@@ -306,6 +317,7 @@ class ContactForceFilter:
         )
         z = np.asarray(out["x"], dtype=float).ravel()
         self._iterations = int(self._soft.stats().get("iter_count", -1))
+        self._solver_ms = 1e3 * float(self._soft.stats().get("t_wall_solver", np.nan))
         if not (self._soft.stats().get("success", False) and np.all(np.isfinite(z))):
             raise ModelError(
                 f"ContactForceFilter: the softened QP failed at this state ({self._soft.stats().get('return_status')}); "
