@@ -10,14 +10,17 @@
 * :mod:`.smoothing`: Savitzky–Golay / low-pass smoothing of a sampled level input.
 * :mod:`.mppi`: plain MPPI on the whole system with the tasks as costs (no hierarchy), on the
   path-integral sampler.
+* :mod:`.contact_forces`: the contact-force level, a QP that keeps a legged robot's contact forces
+  inside their linearised cones (:mod:`.contact_force_cone`), an input filter of the controller.
 
 May import the core (``nspi_sym.system``, ``.hierarchy``, ``.simulate``, ...) and
 :mod:`nspi_sym.codegen`; never :mod:`nspi_sym.campaigns` or the CLI.
 """
 
 from .base import ExternalController, Policy, scalar_cost
+from .contact_forces import ContactForceFilter
 from .ilqr import ILQR
 from .path_integral import PathIntegral, Sampler
 from .pd import PD
 
-__all__ = ["ILQR", "PD", "ExternalController", "PathIntegral", "Policy", "Sampler", "scalar_cost"]
+__all__ = ["ILQR", "PD", "ContactForceFilter", "ExternalController", "PathIntegral", "Policy", "Sampler", "scalar_cost"]
