@@ -249,3 +249,20 @@ def test_flat_soles_on_talos_match_the_reference():
         u = filt.filter(x, u_h)
         assert filt.active and np.min(C @ u - d) >= -1e-9
         assert np.abs(u - reference(C, d, W, u_h)).max() <= 1e-6
+
+
+def test_a_torque_offset_shifts_the_input(solo):
+    """With u = τ − τ₀(x) (gravity fed forward, say) the rows are those of τ = u + τ₀."""
+    dyn, x0 = solo
+    offset = 0.3 * ca.sin(dyn.system.x[7:19])  # any τ₀(x), N·m
+    shifted = ContactForceFilter(dyn, MU, torque_offset=offset, compiled=False)
+    plain = ContactForceFilter(dyn, MU, compiled=False)
+    tau0 = ca.Function("tau0", [dyn.system.x], [offset])
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        x, u = random_state(x0, rng), rng.uniform(-4, 4, 12)
+        (C, d, _), (C0, d0, _) = shifted.terms(x), plain.terms(x)
+        tau = u + np.asarray(tau0(x)).ravel()
+        np.testing.assert_allclose(C @ u - d, C0 @ tau - d0, atol=1e-10)
+    with pytest.raises(ConfigError, match="torque_offset has shape"):
+        ContactForceFilter(dyn, MU, torque_offset=ca.SX.zeros(3), compiled=False)
