@@ -190,6 +190,12 @@ class ContactForceFilter:
             W = W + r ** (K - 1 - k) * ca.mtimes(Lam.T, Lam) / (ca.sumsqr(Lam) + 1e-300)
         return W
 
+    def _new_solver(self) -> None:
+        """A new QP solver (no working set), called through a buffer (:class:`QPBuffer`): a call
+        from Python without converting its arguments, a third of the time of a call by keywords."""
+        self._qp = QPBuffer(self._conic(self.nu))
+        self._uba, self._lam_x0, self._none = np.full(self.n_rows, np.inf), np.zeros(self.nu), np.zeros(0)
+
     def _conic(self, n: int) -> ca.Function:
         opts = {"error_on_fail": False}
         if self.solver == "qpoases":
@@ -212,7 +218,7 @@ class ContactForceFilter:
         self.u_min = np.broadcast_to(np.asarray(lo, dtype=float), (self.nu,)).copy()
         self.u_max = np.broadcast_to(np.asarray(hi, dtype=float), (self.nu,)).copy()
         self._x0, self._lam0 = np.zeros(self.nu), np.zeros(self.n_rows)
-        self._qp = self._conic(self.nu)  # a fresh solver: no working set from an earlier run
+        self._new_solver()  # a fresh solver: no working set from an earlier run
         self._soft = None
         keys = ("active", "active_rows", "solve_ms", "change", "min_row", "violation", "iterations", "solver_ms")
         self.stats: dict[str, list] = {k: [] for k in keys}
@@ -273,31 +279,25 @@ class ContactForceFilter:
     def _solve(self, C, d, W, u) -> np.ndarray | None:
         sol = self._solve_once(C, d, W, u)
         if sol is None:  # a hot start gone wrong, or infeasible: once more from a cold start
-            self._qp = self._conic(self.nu)
+            self._new_solver()
             self._x0, self._lam0 = np.zeros(self.nu), np.zeros(self.n_rows)
             sol = self._solve_once(C, d, W, u)
         return sol
 
     def _solve_once(self, C, d, W, u) -> np.ndarray | None:
-        out = self._qp(
-            h=W,
-            g=-W @ u,
-            a=C,
-            lba=d,
-            uba=np.inf,
-            lbx=self.u_min,
-            ubx=self.u_max,
-            x0=self._x0,
-            lam_a0=self._lam0,
-        )
-        sol = np.asarray(out["x"], dtype=float).ravel()
+        # the conic's inputs in order: h, g, a (column-major), lba, uba, lbx, ubx, x0, lam_x0, lam_a0, q, p
+        x, lam_a = self._qp(
+            W, -W @ u, np.ascontiguousarray(C.T), d, self._uba, self.u_min, self.u_max,
+            self._x0, self._lam_x0, self._lam0, self._none, self._none,
+        )  # fmt: skip
+        sol = x.copy()
         stats = self._qp.stats()
         self._iterations = int(stats.get("iter_count", -1))
         self._solver_ms = 1e3 * float(stats.get("t_wall_solver", np.nan))
         ok = bool(stats.get("success", False)) and np.all(np.isfinite(sol))
         if not ok or np.min(C @ sol - d) < -FEASIBLE_TOL:
             return None
-        self._x0, self._lam0 = sol, np.asarray(out["lam_a"], dtype=float).ravel()
+        self._x0, self._lam0 = sol, lam_a.copy()
         return sol
 
     def _soften(self, C, d, W, u) -> tuple[np.ndarray, float]:
@@ -330,6 +330,30 @@ class ContactForceFilter:
             f"ContactForceFilter({self.dyn.system.name!r}, mu={self.mu}, margin={self.margin}, "
             f"min_normal={self.min_normal}, rows={self.n_rows}, solver={self.solver!r})"
         )
+
+
+class QPBuffer:
+    """A CasADi conic called through one buffer (``Function.buffer``): its inputs in order (h, g, a
+    column-major, lba, uba, lbx, ubx, x0, lam_x0, lam_a0, q, p), the outputs x and lam_a; the
+    buffer keeps one solver memory, so qpOASES's working set carries from one call to the next."""
+
+    def __init__(self, fn: ca.Function):
+        self.fn = fn
+        self._buf, self._trigger = fn.buffer()
+        self.x, self.lam_a = np.zeros(fn.nnz_out("x")), np.zeros(fn.nnz_out("lam_a"))
+        self._outs = [self.x, np.zeros(1), self.lam_a, np.zeros(fn.nnz_out("lam_x"))]
+        for i, arr in enumerate(self._outs):
+            self._buf.set_res(i, memoryview(arr))
+
+    def __call__(self, *args) -> tuple[np.ndarray, np.ndarray]:
+        keep = [np.ascontiguousarray(a, dtype=float).reshape(-1) for a in args]
+        for i, arr in enumerate(keep):
+            self._buf.set_arg(i, memoryview(arr))
+        self._trigger()
+        return self.x, self.lam_a
+
+    def stats(self) -> dict:
+        return self._buf.stats()
 
 
 def weight_matrix(weight, n: int, names) -> np.ndarray:
