@@ -21,7 +21,9 @@ brute-force reference (the least-distance programme by NNLS, every 10th step).
 K_d = 40 1/s under an upright base (the case of docs/contacts.md), μ = 0.3, 0.3 s on the design
 model (RK4, 1 ms): the steps whose model forces leave the friction cone without the filter and
 with it (``hierarchy=`` weights), the smallest friction margin (N) and the base's largest tilt
-error, and the filter's active steps.
+error, and the filter's active steps; ``closed_loop.mujoco``, the same for 0.5 s on MuJoCo
+(``legged.floor_plant``, floor friction μ, when mujoco is installed): whether the loop diverged,
+the feet's largest slip (m) and MuJoCo's measured friction margin (N).
 
 Writes benchmarks/results/contact_force_filter.json.
 
@@ -31,6 +33,7 @@ Writes benchmarks/results/contact_force_filter.json.
 from __future__ import annotations
 
 import argparse
+import re
 import sys
 import time
 
@@ -169,6 +172,47 @@ def closed_loop() -> dict:
         out[label] = row
         print(f"closed loop {label} the filter: {row}")
     out["steps"] = len(r.u)
+    if requires("bench_contact_force_filter (MuJoCo)", "mujoco", hint="pip install mujoco"):
+        out["mujoco"] = mujoco_loop(dyn, h, x0, mu)
+    return out
+
+
+def mujoco_loop(dyn, h, x0, mu) -> dict:
+    """The closed loop on MuJoCo (legged.floor_plant: 1.6 cm foot spheres, floor friction μ, elliptic
+    cone, 0.5 ms physics steps), 0.5 s, without and with the filter."""
+    import casadi as ca
+
+    import nspi_sym as ns
+    from nspi_sym.campaigns import legged
+    from nspi_sym.controllers.contact_forces import ContactForceFilter
+    from nspi_sym.scenarios.solo12 import FEET, FOOT_RADIUS, urdf_path
+
+    robot = dyn.robot
+    feet = ca.Function("feet", [robot.q], [ca.horzcat(*(robot.frame_position(f) for f in FEET))])
+    out = {"T_s": 0.5, "physics_dt_s": 5e-4, "friction": mu}
+    for label, filt in (("without", None), ("with", ContactForceFilter(dyn, mu, margin=0.5, hierarchy=h))):
+        plant = legged.floor_plant(h.system, urdf_path(), FEET, FOOT_RADIUS, friction=mu, physics_dt=5e-4)
+        try:
+            r = ns.simulate(h, x0, T=0.5, dt=1e-3, method="rk4", plant=plant, input_filter=filt)
+        except FloatingPointError as exc:  # MuJoCo's state went non-finite
+            at = re.search(r"ending at t = ([0-9.e+-]+) s", str(exc))
+            out[label] = {"diverged": True, "diverged_at_s": float(at.group(1)) if at else None}
+            print(f"MuJoCo {label} the filter: diverged")
+            continue
+        p0 = np.asarray(feet(r.x[0, : robot.nq]))
+        slip = max(float(np.abs(np.asarray(feet(x[: robot.nq])) - p0)[:2].max()) for x in r.x)
+        margin = np.asarray(r.stats["plant.foot_friction_margin"])
+        m = dyn.metrics(r.x[:-1], r.u, mu=mu)
+        out[label] = {
+            "diverged": False,
+            "model_friction_violations": m["friction_violations"],
+            "mujoco_min_friction_margin_N": float(margin.min()),
+            "mujoco_steps_outside_cone": int((margin.min(axis=1) < 0).sum()),
+            "foot_slip_max_m": slip,
+            "base_orientation_error_max": float(np.abs(r.errors[:, 0]).max()),
+            "com_error_end_m": float(r.errors[-1, 1]),
+        }
+        print(f"MuJoCo {label} the filter: {out[label]}")
     return out
 
 

@@ -194,6 +194,7 @@ class ContactForceFilter:
         """A new QP solver (no working set), called through a buffer (:class:`QPBuffer`): a call
         from Python without converting its arguments, a third of the time of a call by keywords."""
         self._qp = QPBuffer(self._conic(self.nu))
+        self._solver_total = 0.0
         self._uba, self._lam_x0, self._none = np.full(self.n_rows, np.inf), np.zeros(self.nu), np.zeros(0)
 
     def _conic(self, n: int) -> ca.Function:
@@ -293,7 +294,8 @@ class ContactForceFilter:
         sol = x.copy()
         stats = self._qp.stats()
         self._iterations = int(stats.get("iter_count", -1))
-        self._solver_ms = 1e3 * float(stats.get("t_wall_solver", np.nan))
+        total = float(stats.get("t_wall_solver", np.nan))  # the buffer's memory sums it over its calls
+        self._solver_ms, self._solver_total = 1e3 * (total - self._solver_total), total
         ok = bool(stats.get("success", False)) and np.all(np.isfinite(sol))
         if not ok or np.min(C @ sol - d) < -FEASIBLE_TOL:
             return None
