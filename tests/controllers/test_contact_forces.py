@@ -266,3 +266,27 @@ def test_a_torque_offset_shifts_the_input(solo):
         np.testing.assert_allclose(C @ u - d, C0 @ tau - d0, atol=1e-10)
     with pytest.raises(ConfigError, match="torque_offset has shape"):
         ContactForceFilter(dyn, MU, torque_offset=ca.SX.zeros(3), compiled=False)
+
+
+def test_on_mujoco_the_filtered_loop_stands_where_the_unfiltered_one_slips():
+    pytest.importorskip("mujoco")
+    from nspi_sym.campaigns import legged
+    from nspi_sym.scenarios.solo12 import FEET, FOOT_RADIUS, urdf_path
+
+    dyn, h, x0 = shifting_solo12()
+    mu, robot = 0.3, dyn.robot
+    feet = ca.Function("feet", [robot.q], [ca.horzcat(*(robot.frame_position(f) for f in FEET))])
+
+    def run(filt):
+        plant = legged.floor_plant(h.system, urdf_path(), FEET, FOOT_RADIUS, friction=mu, physics_dt=5e-4)
+        r = ns.simulate(h, x0, T=0.3, dt=1e-3, method="rk4", plant=plant, input_filter=filt)
+        p0 = np.asarray(feet(r.x[0, : robot.nq]))
+        return r, max(float(np.abs(np.asarray(feet(x[: robot.nq])) - p0)[:2].max()) for x in r.x)
+
+    try:
+        _, slip = run(None)
+        assert slip > 0.01
+    except FloatingPointError:  # the slipping feet make MuJoCo's state diverge
+        pass
+    r, slip = run(ContactForceFilter(dyn, mu, margin=0.5, hierarchy=h, compiled=False))
+    assert slip < 0.01 and dyn.metrics(r.x[:-1], r.u, mu=mu)["friction_violations"] == 0
