@@ -290,3 +290,36 @@ def test_on_mujoco_the_filtered_loop_stands_where_the_unfiltered_one_slips():
         pass
     r, slip = run(ContactForceFilter(dyn, mu, margin=0.5, hierarchy=h, compiled=False))
     assert slip < 0.01 and dyn.metrics(r.x[:-1], r.u, mu=mu)["friction_violations"] == 0
+
+
+class Recorder:
+    """An input filter that records (x, u_h, u*) of the filter it wraps."""
+
+    def __init__(self, filt):
+        self.filt, self.calls = filt, []
+
+    def reset(self, params, input_limits):
+        self.filt.reset(params, input_limits)
+
+    def filter(self, x, u):
+        out = self.filt.filter(x, u)
+        self.calls.append((x.copy(), np.array(u), np.array(out)))
+        return out
+
+
+def test_the_degenerate_set_of_the_closed_form_attempt_solves():
+    """The CoM shift with W = I (the smallest change in torque): after 40 ms both front feet sit at
+    the apex of their margin-shifted pyramids, all their faces active: 12 active rows of rank 10,
+    where a primal–dual active-set iteration cycled. qpOASES's u* equals the reference at every step."""
+    dyn, h, x0 = shifting_solo12()
+    rec = Recorder(ContactForceFilter(dyn, 0.3, margin=0.5, compiled=False))
+    ns.simulate(h, x0, T=0.05, dt=0.001, method="rk4", input_filter=rec)
+    sets = []
+    for x, u_h, u in rec.calls:
+        C, d, W = rec.filt.terms(x)
+        rows = C @ u - d
+        active = np.flatnonzero(rows <= 1e-7)
+        sets.append((len(active), int(np.linalg.matrix_rank(C[active], tol=1e-8))))
+        assert rows.min() >= -1e-9
+        assert np.abs(u - reference(C, d, W, u_h)).max() <= 1e-6
+    assert (12, 10) in sets
