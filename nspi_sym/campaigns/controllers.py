@@ -31,10 +31,12 @@ from .scenario import LEVEL_KINDS, Setup
 
 
 def run_hierarchy(setup: Setup, seed: int, plant) -> SimulationResult:
-    """The scenario's hierarchy in closed loop with ``plant`` (None: the design model)."""
+    """The scenario's hierarchy in closed loop with ``plant`` (None: the design model), its input
+    filtered by ``setup.input_filter`` when the scenario set one (e.g. a ContactForceFilter)."""
     return simulate(
-        setup.hierarchy, setup.x0, setup.T, setup.dt, params=setup.params, seed=seed, method=setup.method, plant=plant
-    )
+        setup.hierarchy, setup.x0, setup.T, setup.dt, params=setup.params, seed=seed, method=setup.method, plant=plant,
+        input_filter=getattr(setup, "input_filter", None),
+    )  # fmt: skip
 
 
 def run_whole_problem(setup: Setup, seed: int, plant) -> SimulationResult:
