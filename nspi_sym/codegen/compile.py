@@ -8,7 +8,8 @@ compiler (path and version), the CPU's instruction-set flags (code is built with
 ``-march=native``) and the CasADi version, so a second run compiles nothing. A library is written to
 a temporary name and renamed into place, with a checksum file written last; it is loaded only
 after its size and SHA-256 match that file, and a damaged one is rebuilt after one warning
-(:mod:`.cache`), so no process loads a half-written or corrupted library. Without a C compiler the function is returned as is (CasADi's own
+(:mod:`.cache`), so no process loads a half-written or corrupted library. A function with a
+recipe (:func:`.derived.attach_recipe`) is looked up by its record first, unserialised. Without a C compiler the function is returned as is (CasADi's own
 evaluation) after one warning. :func:`.background.compile_later` starts the same build in a background
 thread and returns at once, so the libraries a run needs (closed-loop step, diagnostics, a
 controller's own code) compile side by side while Python derives the next one; their
@@ -54,8 +55,7 @@ AUTO_CHUNK_MAX = 8192  # ... and at most
 _warned_no_compiler = False
 _lock = threading.Lock()
 _loaded: dict[str, ca.Function] = {}
-
-
+RECIPE_ATTRIBUTE = "nspi_sym_recipe"  # a function's recipe lookup: .derived.attach_recipe
 _private_cache: dict[str, Path] = {}  # unwritable cache directory -> this process's temporary stand-in
 _private_lock = threading.Lock()
 
@@ -223,15 +223,21 @@ def plan(fn: ca.Function, flags, verbose: bool = False, stacklevel: int = 2):
             )
             _warned_no_compiler = True
         return fn, None, None
+    lookup = getattr(fn, RECIPE_ATTRIBUTE, None)  # follow(fn, flags), remember(fn, flags, key)
+    if lookup is not None and (found := lookup.follow(fn, flags)) is not None:  # fn not serialised
+        return found[0], found[1], None
+    remember = (lambda key: None) if lookup is None else (lambda key: lookup.remember(fn, flags, key))
     key = function_key(fn, flags)
     with _lock:
         if key in _loaded:
+            remember(key)
             return _loaded[key], key, None
     cname = f"nspi_{key}"
     directory = cache_dir()
     lib = directory / f"{cname}.so"
     found = load_cached(key, fn.name())
     if found is not None:
+        remember(key)
         return found, key, None
 
     def job() -> ca.Function:
@@ -242,6 +248,7 @@ def plan(fn: ca.Function, flags, verbose: bool = False, stacklevel: int = 2):
         loaded = ca.external(fn.name(), str(lib))
         with _lock:
             _loaded[key] = loaded
+        remember(key)  # after the library is published and verified
         return loaded
 
     return None, key, job

@@ -19,24 +19,39 @@ built for this toolchain under these rules. A recipe that misses an input of the
 derivation could hand back a library of other inputs: recipes therefore hash inputs as
 serialised CasADi expressions (exact) and the deriving code as whole source files, not a
 version number someone must remember to bump.
+
+A function that :func:`~.compile.compile_function` is handed (not derived through
+:func:`compile_derived`) can carry its recipe too (:func:`attach_recipe`): the function is then
+built (cheap) but its library is found by the recipe's record instead of by its serialisation
+(for the whole-body control function of ``humanoid-reach``, 4·10⁵ instructions, 0.45 s). The
+record also holds the function's name and instruction count, compared with the function in hand
+before the record is followed. The recipe of a whole build (:func:`build_recipe`) is what
+determines a scenario's hierarchy: the source of every file of the package, the arguments of the
+build and the data files it read (URDF texts, noted by their readers with :func:`note_input`
+while :func:`recording_inputs` is open), with the versions of Python and NumPy.
 """
 
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import hashlib
 import json
 import os
+import platform
+import sys
 from collections.abc import Callable
 from concurrent.futures import Future
 from pathlib import Path
 
 import casadi as ca
+import numpy as np
 
 from . import compile, units
 from .background import compile_later
 
 RECORD_PREFIX = "nspi_recipe_"
+_inputs: contextvars.ContextVar[list[bytes] | None] = contextvars.ContextVar("nspi_sym_build_inputs", default=None)
 
 
 def module_source(module) -> bytes:
@@ -107,15 +122,125 @@ def read_record(record: Path) -> tuple[str, str] | None:
         return None
 
 
-def write_record(record: Path, key: str, name: str) -> None:
-    """Write the record atomically (a reader sees the whole record or none)."""
+def _record_instructions(record: Path) -> int | None:
+    """The instruction count a record holds (:func:`write_record`'s ``instructions``), or None."""
+    try:
+        return int(json.loads(record.read_text(encoding="utf-8"))["instructions"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def write_record(record: Path, key: str, name: str, instructions: int | None = None) -> None:
+    """Write the record atomically (a reader sees the whole record or none); ``instructions``,
+    the function's instruction count, is checked by :meth:`Recipe.follow`."""
     tmp = record.with_name(f".{record.name}.tmp-{os.getpid()}")
+    entry: dict = {"key": key, "function": name}
+    if instructions is not None:
+        entry["instructions"] = instructions
     try:
         with open(tmp, "w", encoding="utf-8") as fh:
-            json.dump({"key": key, "function": name}, fh)
+            json.dump(entry, fh)
         os.replace(tmp, record)
     except OSError:
         pass  # an unwritable cache: the next run derives again, which is only slower
     finally:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
+
+
+def attach_recipe(fn: ca.Function, recipe: bytes) -> ca.Function:
+    """``fn`` marked as determined completely by ``recipe`` (bytes): :func:`~.compile.compile_function`
+    and :func:`~.background.compile_later` then find its library by the recipe's record
+    (:meth:`Recipe.follow`) without serialising ``fn``. A recipe that misses an input of ``fn``
+    could hand back the library of another function: attach only recipes that cover everything
+    ``fn`` is built from (:func:`build_recipe`). Returns ``fn``."""
+    setattr(fn, compile.RECIPE_ATTRIBUTE, Recipe(bytes(recipe)))
+    return fn
+
+
+def recipe_of(fn: ca.Function) -> bytes | None:
+    """The recipe :func:`attach_recipe` gave ``fn``, or None."""
+    found = getattr(fn, compile.RECIPE_ATTRIBUTE, None)
+    return None if found is None else found.recipe
+
+
+def _instructions(fn: ca.Function) -> int:
+    return int(fn.n_instructions()) if fn.is_a("SXFunction") else -1
+
+
+class Recipe:
+    """The recipe of a function in hand (:func:`attach_recipe`) and its record in the cache."""
+
+    def __init__(self, recipe: bytes):
+        self.recipe = recipe
+
+    def follow(self, fn: ca.Function, flags) -> tuple[ca.Function, str] | None:
+        """(the loaded library, its key) when the record names a verified library of a function
+        with ``fn``'s name and instruction count; None otherwise (no record, a record of another
+        function or of a missing or damaged library)."""
+        record = record_path(recipe_key(self.recipe, flags))
+        entry = read_record(record)
+        if entry is None or entry[1] != fn.name() or _record_instructions(record) != _instructions(fn):
+            return None
+        found = compile.load_cached(*entry)
+        return None if found is None else (found, entry[0])
+
+    def remember(self, fn: ca.Function, flags, key: str) -> None:
+        """Write the record naming ``fn``'s library ``key``."""
+        write_record(record_path(recipe_key(self.recipe, flags)), key, fn.name(), _instructions(fn))
+
+
+@contextlib.contextmanager
+def recording_inputs():
+    """Collect what readers of model data note (:func:`note_input`) while the block runs;
+    yields the list of their SHA-256 digests, in the order read."""
+    token = _inputs.set([])
+    try:
+        yield _inputs.get()
+    finally:
+        _inputs.reset(token)
+
+
+def note_input(data: bytes) -> None:
+    """Called by every reader of a build's data files (the URDF parser) with the bytes it read:
+    part of the recipe of the build being recorded (:func:`recording_inputs`), if any."""
+    seen = _inputs.get()
+    if seen is not None:
+        seen.append(hashlib.sha256(data).digest())
+
+
+def package_source(root: Path) -> bytes:
+    """SHA-256 of every file under ``root`` (a package's folder; its relative path and bytes,
+    in sorted order, ``__pycache__`` left out): any edit of the package changes it."""
+    h = hashlib.sha256()
+    for path in sorted(root.rglob("*")):
+        if path.is_file() and "__pycache__" not in path.parts:
+            h.update(path.relative_to(root).as_posix().encode() + b"\0")
+            h.update(hashlib.sha256(path.read_bytes()).digest())
+    return h.digest()
+
+
+def _canonical(value) -> str | None:
+    """An exact text of ``value`` (None, bool, int, float, str and lists, tuples and str-keyed
+    dicts of them; floats by their shortest round-trip repr), or None for anything else."""
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return f"{type(value).__name__}:{value!r}"
+    if isinstance(value, (list, tuple)):
+        items = [_canonical(v) for v in value]
+        return None if None in items else f"{type(value).__name__}[{','.join(items)}]"
+    if isinstance(value, dict) and all(isinstance(k, str) for k in value):
+        items = [(k, _canonical(value[k])) for k in sorted(value)]
+        return None if any(v is None for _, v in items) else "dict{" + ",".join(f"{k!r}:{v}" for k, v in items) + "}"
+    return None
+
+
+def build_recipe(what: str, arguments, root: Path, inputs: list[bytes]) -> bytes | None:
+    """The recipe of a build by the code under ``root`` (a package's folder) from ``arguments``
+    (plain values, :func:`_canonical`) and the data ``inputs`` it read (digests noted while
+    :func:`recording_inputs` was open), with the versions of Python and NumPy; None when an
+    argument has no exact text."""
+    args = _canonical(arguments)
+    if args is None:
+        return None
+    versions = (sys.version, np.__version__, platform.libc_ver())
+    return b"|".join([what.encode(), args.encode(), package_source(root), b"".join(inputs), repr(versions).encode()])

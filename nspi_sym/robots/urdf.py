@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from nspi_sym.codegen.derived import note_input
 from nspi_sym.errors import ModelError
 
 SUPPORTED_JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed")
@@ -305,12 +306,15 @@ def _read(source) -> tuple[ET.Element, str]:
         path = os.fspath(source)
         if not os.path.isfile(path):
             raise ModelError(f"URDF file {path!r} does not exist (give a path to a .urdf file or the XML text itself)")
+        data = Path(path).read_bytes()
+        note_input(data)  # part of the recipe of a build being recorded (nspi_sym.codegen.derived)
         try:
-            return ET.parse(path).getroot(), path
+            return ET.fromstring(data), path
         except ET.ParseError as exc:
             raise ModelError(f"URDF file {path!r} does not parse as XML: {exc}") from None
     if not isinstance(source, str):
         raise ModelError(f"from_urdf needs a path or an XML string, got {type(source).__name__}")
+    note_input(source.encode())
     try:
         return ET.fromstring(source), "<string>"
     except ET.ParseError as exc:
