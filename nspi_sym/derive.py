@@ -55,20 +55,29 @@ def _rows_identically_zero(A: ca.SX, G: ca.SX, inputs: list[ca.SX], samples: lis
     entry whose terms are all exactly 0 at every sample (underflow) is taken as structure says:
     nonzero. Samples: states in [−2, 2] and at magnitudes 10⁻³..10³, parameters around their
     defaults (see :func:`_samples`).
+
+    The samples are taken in order until every row is decided: a row all of whose entries are
+    structurally zero needs none, a row with an entry that is not cancelled at some sample is
+    nonzero whatever the others show (the verdicts only ever move one way), so a task whose
+    input terms are structurally zero (L_G h of a configuration task) or plainly nonzero
+    evaluates the probe once or not at all, with the verdict of all the samples.
     """
     L = ca.simplify(ca.mtimes(A, G))
     m, nu = L.size1(), L.size2()
     structural = [[L[i, k].is_zero() for k in range(nu)] for i in range(m)]
-    fun = ca.Function("zero_probe", inputs, [L, A, G])
+    free = ~np.array(structural, dtype=bool).reshape(m, nu)  # the entries the samples decide
     cancelled = np.ones((m, nu), dtype=bool)
     seen_scale = np.zeros((m, nu), dtype=bool)
-    for point in samples:
+    fun = ca.Function("zero_probe", inputs, [L, A, G]) if free.any() else None
+    for point in samples if fun is not None else []:
         Lv, Av, Gv = (np.asarray(o.full(), dtype=float) for o in fun(*point))
         scale = np.abs(Av) @ np.abs(Gv)
         with np.errstate(invalid="ignore"):
             small = np.abs(Lv) <= _REL_TOL * scale
         seen_scale |= scale > 0
         cancelled &= small | ~np.isfinite(Lv)
+        if np.all(~free.any(axis=1) | (free & ~cancelled).any(axis=1)):  # every row decided
+            break
     rows = []
     for i in range(m):
         zero = True
@@ -115,16 +124,24 @@ class TermFunction:
     Every other attribute (``call``, ``n_instructions``, ``serialize``...) is the Function's.
     """
 
-    def __init__(self, function: ca.Function, system: ControlAffineSystem, params: ParameterSet):
-        self.function = function
+    def __init__(self, function, system: ControlAffineSystem, params: ParameterSet):
+        # the Function, or what builds it, (name, inputs, expression, input names, output name),
+        # on first use: most terms are never called as functions, only their expressions used
+        self._function = function
         self._system = system
         self._params = params
 
+    @property
+    def function(self) -> ca.Function:
+        if not isinstance(self._function, ca.Function):
+            name, inputs, value, names_in, key = self._function
+            self._function = ca.Function(name, inputs, [value], names_in, [key])
+        return self._function
+
     def __getattr__(self, name):
-        function = self.__dict__.get("function")
-        if function is None or name.startswith("__"):  # e.g. while unpickling, before __init__ ran
+        if "_function" not in self.__dict__ or name.startswith("__"):  # e.g. while unpickling, before __init__ ran
             raise AttributeError(name)
-        return getattr(function, name)
+        return getattr(self.function, name)
 
     def __repr__(self) -> str:
         return f"TermFunction({self.function.name()})"
@@ -303,7 +320,7 @@ def derive(
     }
     names_in = ["x"] + (["p"] if all_params.size else [])
     funcs = {
-        key: TermFunction(ca.Function(f"{name}_{key}", inputs, [value], names_in, [key]), system, all_params)
+        key: TermFunction((f"{name}_{key}", inputs, value, names_in, key), system, all_params)
         for key, value in expr.items()
     }
     return TaskTerms(system=system, relative_degree=degree, params=all_params, expr=expr, **funcs)
