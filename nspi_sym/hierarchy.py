@@ -78,6 +78,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from .codegen.derived import attach_recipe
 from .derive import TaskTerms, check_derivative_form, derive
 from .errors import ConfigError, DerivationError, ModelError
 from .linalg import PseudoInverse, blended_projection
@@ -105,12 +106,9 @@ class Level:
 
 def _all_finite(parts: list[ca.SX]) -> ca.SX:
     """1 where every entry of ``parts`` is finite, else 0 (SX; NaN and ±inf fail |v| < inf)."""
-    ok = ca.SX(1)
-    for part in parts:
-        for i in range(part.numel()):
-            entry = part[i]
-            if not entry.is_constant():
-                ok = ca.logic_and(ok, ca.fabs(entry) < np.inf)
+    ok, entries = ca.SX(1), [e for e in ca.vertsplit(ca.vertcat(*map(ca.vec, parts))) if not e.is_constant()]
+    for bounded in ca.vertsplit(ca.fabs(ca.vertcat(*entries)) < np.inf) if entries else []:  # in order
+        ok = ca.logic_and(ok, bounded)
     return ok
 
 
@@ -279,6 +277,7 @@ class Hierarchy:
                     f"build it from the system's symbols (e.g. robot.mass_matrix() of the robot the system came from)"
                 )
         self.levels: list[LevelTerms] = []
+        self.recipe: bytes | None = None  # what determines the hierarchy (codegen.derived.build_recipe), if known
         self._build(levels)
 
     # ------------------------------------------------------------------ build
@@ -472,7 +471,8 @@ class Hierarchy:
     def control_function(self) -> ca.Function:
         """(x, mem, v, p) -> (u, mem_next): the hierarchy's input and the PD memory update."""
         if "control" not in self._functions:
-            self._functions["control"] = self.function("control", [self.u, self.mem_next], ["u", "mem_next"])
+            fn = self.function("control", [self.u, self.mem_next], ["u", "mem_next"])
+            self._functions["control"] = fn if self.recipe is None else attach_recipe(fn, self.recipe + b"|control")
         return self._functions["control"]
 
     def diagnostics_function(self) -> ca.Function:
@@ -484,9 +484,8 @@ class Hierarchy:
             )
             clear = [e.task.clearance for e in self.levels if e.task.clearance is not None]
             clearance = ca.vertcat(*clear) if clear else ca.SX(0, 1)
-            self._functions["diag"] = self.function(
-                "diagnostics", [errs, acts, clearance], ["errors", "activation", "clearance"]
-            )
+            fn = self.function("diagnostics", [errs, acts, clearance], ["errors", "activation", "clearance"])
+            self._functions["diag"] = fn if self.recipe is None else attach_recipe(fn, self.recipe + b"|diagnostics")
         return self._functions["diag"]
 
     def task_acceleration(self, level) -> ca.SX:
