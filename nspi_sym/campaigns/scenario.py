@@ -14,9 +14,11 @@ from __future__ import annotations
 import ast
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
+from ..codegen.derived import build_recipe, recording_inputs
 from ..errors import ConfigError
 from ..hierarchy import Hierarchy
 from ..simulate import check_run
@@ -25,6 +27,8 @@ from .parameter_names import canonical
 # what a scenario's optimised level can be: PD, path integral or iLQR (level_controller); each
 # controller of nspi_sym.campaigns.controllers.CONTROLLERS names the one it builds
 LEVEL_KINDS = ("pd", "pi", "ilqr")
+PACKAGE = __name__.split(".")[0]
+PACKAGE_ROOT = Path(__file__).resolve().parents[1]  # the package's folder, whose source a build's recipe covers
 
 
 @dataclass(frozen=True)
@@ -213,12 +217,22 @@ class Scenario:
         if controller not in LEVEL_KINDS:
             raise ConfigError(f"controller {controller!r} is not one of {list(LEVEL_KINDS)}")
         values = self.values(overrides)
-        setup = self.build_fn(values, controller)
+        with recording_inputs() as read:  # the URDF texts the build parses
+            setup = self.build_fn(values, controller)
+        setup.hierarchy.recipe = self.recipe(values, controller, read)
         setup.values = values
         setup.plants, setup.noise_groups = dict(self.plants), tuple(self.noise_groups)
         # everything a trial needs, checked now: a bad value fails before the first trial starts
         check_run(setup.hierarchy, setup.x0, setup.T, setup.dt, setup.method, setup.params)
         return setup
+
+    def recipe(self, values: dict, controller: str, read: list[bytes]) -> bytes | None:
+        """What determines the hierarchy of a build (:func:`nspi_sym.codegen.derived.build_recipe`):
+        the package's source, this scenario's name, ``controller`` and ``values`` and the data
+        files ``read``; None for a build function outside the package (its code is not covered)."""
+        if not getattr(self.build_fn, "__module__", "").startswith(PACKAGE + "."):
+            return None
+        return build_recipe(f"scenario {self.name}", {"controller": controller, "values": values}, PACKAGE_ROOT, read)
 
     def describe(self) -> dict:
         return {

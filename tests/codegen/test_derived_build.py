@@ -1,0 +1,155 @@
+"""A scenario build's compiled functions found by the build's recipe (nspi_sym.codegen.derived).
+
+* an identical rebuild finds the control function's library by the recipe's record without
+  serialising the function (in this process with the in-memory table cleared), and computes what
+  the first build's library computes;
+* a changed task parameter default, a changed structure (another projector) and a changed
+  source file of the package each change the recipe, so the record is not followed: the function
+  is found by its serialisation (the same library when the function is the same, a new one
+  when it is not);
+* a record of a function with another instruction count (a module changed while the process
+  runs) is not followed;
+* the recipe covers the URDF texts the build parses, and a build function outside the package
+  gets no recipe (its code is not covered);
+* :func:`build_recipe` has no recipe for arguments without an exact text (an array).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from nspi_sym.campaigns import scenario as scenario_mod
+from nspi_sym.codegen import compile as compile_mod
+from nspi_sym.codegen.compile import compile_function, find_compiler
+from nspi_sym.codegen.derived import (
+    RECORD_PREFIX,
+    Recipe,
+    build_recipe,
+    note_input,
+    package_source,
+    recipe_of,
+    recording_inputs,
+)
+from nspi_sym.robots.urdf import parse_urdf
+from nspi_sym.scenarios import get
+
+pytestmark = pytest.mark.skipif(find_compiler() is None, reason="no C compiler")
+URDF = """<robot name="one"><link name="base"/><link name="tip"/>
+<joint name="j" type="revolute"><parent link="base"/><child link="tip"/><axis xyz="0 0 1"/>
+<limit lower="-1" upper="1" effort="1" velocity="1"/></joint></robot>"""
+
+
+def _records(cache):
+    return sorted(cache.glob(f"{RECORD_PREFIX}*.json"))
+
+
+def _control(overrides=None):
+    return get("planar-arm").build("pd", overrides or {}).hierarchy.control_function()
+
+
+def _no_serialising(monkeypatch):
+    def refuse(fn, flags):
+        raise AssertionError(f"{fn.name()} was serialised for its key")
+
+    monkeypatch.setattr(compile_mod, "function_key", refuse)
+
+
+def _point(fn):
+    rng = np.random.default_rng(3)
+    return [rng.uniform(-1, 1, fn.nnz_in(i)) for i in range(fn.n_in())]
+
+
+def test_an_identical_rebuild_finds_the_library_by_the_recipe(empty_cache, monkeypatch):
+    first = compile_function(_control())
+    (record,) = _records(empty_cache)
+    assert json.loads(record.read_text())["instructions"] == _control().n_instructions()
+    monkeypatch.setattr(compile_mod, "_loaded", {})
+    _no_serialising(monkeypatch)
+    fn = _control()
+    again = compile_function(fn)
+    args = _point(fn)
+    for a, b, c in zip(again(*args), first(*args), fn(*args)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+        np.testing.assert_allclose(np.asarray(a), np.asarray(c), rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "change",
+    [{"target": [1.1, 0.4]}, {"projector": "augmented"}],
+    ids=["task parameter default", "structure"],
+)
+def test_a_changed_build_misses(empty_cache, monkeypatch, change):
+    base = _control()
+    compile_function(base)
+    fn = _control(change)
+    assert recipe_of(fn) != recipe_of(base)
+    assert Recipe(recipe_of(fn)).follow(fn, compile_mod.DEFAULT_FLAGS) is None
+    keys = []
+    real = compile_mod.function_key
+    monkeypatch.setattr(compile_mod, "function_key", lambda f, flags: keys.append(real(f, flags)) or keys[-1])
+    compiled = compile_function(fn)
+    same = fn.serialize() == base.serialize()
+    assert len(keys) == 1 and (keys[0] == real(base, compile_mod.DEFAULT_FLAGS)) == same
+    assert len(_records(empty_cache)) == 2  # the changed build's record, written once its library was found
+    args = _point(fn)
+    np.testing.assert_allclose(np.asarray(compiled(*args)[0]), np.asarray(fn(*args)[0]), rtol=1e-12, atol=1e-12)
+
+
+def test_a_changed_source_file_misses(empty_cache, monkeypatch, tmp_path):
+    fn = _control()
+    compile_function(fn)
+    copy = tmp_path / "nspi_sym"
+    shutil.copytree(scenario_mod.PACKAGE_ROOT, copy, ignore=shutil.ignore_patterns("__pycache__"))
+    assert package_source(copy) == package_source(scenario_mod.PACKAGE_ROOT)
+    (copy / "linalg.py").write_text((copy / "linalg.py").read_text() + "\n# edited\n")
+    assert package_source(copy) != package_source(scenario_mod.PACKAGE_ROOT)
+    monkeypatch.setattr(scenario_mod, "PACKAGE_ROOT", copy)
+    edited = _control()
+    assert recipe_of(edited) != recipe_of(fn)
+    assert Recipe(recipe_of(edited)).follow(edited, compile_mod.DEFAULT_FLAGS) is None
+
+
+def test_a_record_of_another_function_is_not_followed(empty_cache, monkeypatch):
+    fn = _control()
+    compile_function(fn)
+    (record,) = _records(empty_cache)
+    entry = json.loads(record.read_text())
+    record.write_text(json.dumps({**entry, "instructions": entry["instructions"] + 1}))
+    monkeypatch.setattr(compile_mod, "_loaded", {})
+    assert Recipe(recipe_of(fn)).follow(fn, compile_mod.DEFAULT_FLAGS) is None
+    compile_function(_control())  # found by its serialisation; the record is written anew
+    assert json.loads(record.read_text())["instructions"] == entry["instructions"]
+
+
+def test_the_recipe_covers_the_urdf_texts_read(tmp_path):
+    path = tmp_path / "one.urdf"
+    path.write_text(URDF)
+    with recording_inputs() as read:
+        parse_urdf(str(path))
+        parse_urdf(URDF.replace("-1", "-2"))
+    assert read == [hashlib.sha256(URDF.encode()).digest(), hashlib.sha256(URDF.replace("-1", "-2").encode()).digest()]
+    note_input(b"outside a recording: noted nowhere")
+    root = scenario_mod.PACKAGE_ROOT
+    assert build_recipe("b", {"a": 1.0}, root, read[:1]) != build_recipe("b", {"a": 1.0}, root, read[1:])
+
+
+def test_a_build_function_outside_the_package_gets_no_recipe():
+    arm = get("planar-arm")
+    outside = scenario_mod.Scenario(
+        "outside", "a copy built from here", arm.parameters, lambda v, c: arm.build_fn(v, c)
+    )
+    assert outside.build("pd").hierarchy.recipe is None
+    assert arm.build("pd").hierarchy.recipe is not None
+
+
+def test_arguments_without_an_exact_text_have_no_recipe():
+    root = scenario_mod.PACKAGE_ROOT
+    assert build_recipe("b", {"a": np.zeros(3)}, root, []) is None
+    assert build_recipe("b", {"a": [1.0, (2, "x")]}, root, []) is not None
+    assert build_recipe("b", {"a": 0.1}, root, []) != build_recipe("b", {"a": float(np.nextafter(0.1, 1))}, root, [])
+    assert build_recipe("b", {"a": (1,)}, root, []) != build_recipe("b", {"a": [1]}, root, [])
