@@ -34,8 +34,9 @@ The QP is CasADi's ``conic`` interface (``solver="qpoases"``, the default: qpOAS
 active-set solver with hot starts, shipped with CasADi; ``"osqp"`` and ``"proxqp"`` also ship
 with it). qpOASES is hot-started from the previous step's working set (its own memory between
 calls) and given the previous solution and multipliers. Degenerate active sets, more active rows
-than their rank (both faces of a lightly loaded foot's pyramid and its normal row at the apex),
-are the case where a hand-written primal–dual iteration cycles; qpOASES handles them with its
+than their rank (on a standing Solo12: both front feet at the apexes of their margin-shifted
+pyramids, all faces active, 12 rows of rank 10), are where a hand-written primal–dual iteration
+cycles; qpOASES handles them with its
 linear-independence tests (``enableFullLITests``, on here) and, as a strictly convex QP, has a
 unique u* whatever the multipliers.
 
@@ -46,7 +47,7 @@ default): a :class:`~nspi_sym.errors.ModelError` naming the state's worst row an
 this tends to the input of least violation (the smallest ‖s‖) nearest u_h; it is always feasible,
 so the input is finite; ``stats["violation"]`` records ‖s‖_∞ (N).
 
-Use: ``Controller(h, dt, input_filter=ContactForceFilter(h.system, mu=0.7))`` or
+Use: ``Controller(h, dt, input_filter=ContactForceFilter(h.system, mu=0.7, hierarchy=h))`` or
 ``simulate(h, ..., input_filter=...)``: the filter runs after the hierarchy at every step, on
 the measured state, and the controller's recorded u and predicted state are the filtered ones.
 """

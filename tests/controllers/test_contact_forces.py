@@ -323,3 +323,9 @@ def test_the_degenerate_set_of_the_closed_form_attempt_solves():
         assert rows.min() >= -1e-9
         assert np.abs(u - reference(C, d, W, u_h)).max() <= 1e-6
     assert (12, 10) in sets
+
+
+def test_the_controller_names_a_filter_without_filter():
+    _, h, _ = shifting_solo12(25.0, 10.0, 0.03)
+    with pytest.raises(ConfigError, match="input_filter=.*needs filter"):
+        ns.Controller(h, 0.001, input_filter=object())
