@@ -40,6 +40,7 @@ import numpy as np
 from . import checks
 from .codegen.background import compile_later
 from .codegen.compile import BufferedCall
+from .codegen.derived import attach_recipe
 from .errors import ConfigError
 from .hierarchy import Hierarchy
 from .plant import check_vector, explicit_step
@@ -117,13 +118,16 @@ def closed_loop_step_function(h: Hierarchy, method: str = "euler", with_defined:
     rhs = h.system.f + ca.mtimes(h.system.G, clipped)
     F = ca.Function("rhs", [x, mem, v, p, lo, hi], [rhs])
     x_next = explicit_step(lambda xx: F(xx, mem, v, p, lo, hi), x, dt, method, h.system)
-    return ca.Function(
+    fn = ca.Function(
         f"{h.name}_step_{method}" + ("_checked" if with_defined else ""),
         [x, mem, v, p, dt, lo, hi],
         [x_next, clipped, h.mem_next] + ([h.defined] if with_defined else []),
         ["x", "mem", "v", "p", "dt", "u_min", "u_max"],
         ["x_next", "u", "mem_next"] + (["defined"] if with_defined else []),
     )
+    # found in the cache by the hierarchy's recipe, when it has one (Hierarchy.recipe), unserialised
+    recipe = getattr(h, "recipe", None)
+    return fn if recipe is None else attach_recipe(fn, recipe + f"|step {method} {with_defined}".encode())
 
 
 def held_step_function(h: Hierarchy, method: str = "euler") -> ca.Function:
