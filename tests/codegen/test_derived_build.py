@@ -25,6 +25,7 @@ import pytest
 
 from nspi_sym.campaigns import scenario as scenario_mod
 from nspi_sym.codegen import compile as compile_mod
+from nspi_sym.codegen.background import compile_later
 from nspi_sym.codegen.compile import compile_function, find_compiler
 from nspi_sym.codegen.derived import (
     RECORD_PREFIX,
@@ -35,6 +36,7 @@ from nspi_sym.codegen.derived import (
     recipe_of,
     recording_inputs,
 )
+from nspi_sym.controller import closed_loop_step_function
 from nspi_sym.robots.urdf import parse_urdf
 from nspi_sym.scenarios import get
 
@@ -153,3 +155,19 @@ def test_arguments_without_an_exact_text_have_no_recipe():
     assert build_recipe("b", {"a": [1.0, (2, "x")]}, root, []) is not None
     assert build_recipe("b", {"a": 0.1}, root, []) != build_recipe("b", {"a": float(np.nextafter(0.1, 1))}, root, [])
     assert build_recipe("b", {"a": (1,)}, root, []) != build_recipe("b", {"a": [1]}, root, [])
+
+
+def test_the_closed_loop_step_and_diagnostics_are_found_by_the_recipe(empty_cache, monkeypatch):
+    def functions():
+        h = get("planar-arm").build("pd").hierarchy
+        return [closed_loop_step_function(h, "euler"), closed_loop_step_function(h, "rk4"), h.diagnostics_function()]
+
+    first = [compile_later(fn).result() for fn in functions()]
+    assert len(_records(empty_cache)) == 3
+    monkeypatch.setattr(compile_mod, "_loaded", {})
+    _no_serialising(monkeypatch)
+    for fn, before in zip(functions(), first):
+        again = compile_later(fn).result()
+        args = _point(fn)
+        for a, b in zip(again(*args), before(*args)):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
