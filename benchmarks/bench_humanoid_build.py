@@ -4,21 +4,26 @@ One build is what a trial needs before its first control step: the scenario's se
 symbolic whole-body model, the hierarchy, for PI the upper-body chain and its compiled input
 map), the compiled control function of the hierarchy, and for PI the compiled sampler (its lane
 kernel). ``--cold``: every compile into an empty cache (``NSPI_SYM_CACHE`` a fresh folder), then
-the same build again from that cache (warm). Without it only the warm build is timed (the cache
-as it is, after one untimed build). Per controller (pd, pi): seconds for the set-up, the
-control function, the sampler and in all.
+the same build from that cache (warm). Without it only the warm builds are timed (the cache as
+it is, after one untimed build). A warm build runs in a fresh Python process (nothing loaded in
+memory, every library on disk; the package imported before the clock starts, ``import_s``),
+``--warm-runs`` times: the median by total is reported, every run is kept. Per controller (pd,
+pi): seconds for the set-up, the control function, the sampler and in all.
 Targets: from an empty cache ≤ 180 s, warm ≤ 2 s. Writes benchmarks/results/humanoid_build.json.
 
-    python benchmarks/bench_humanoid_build.py [--cold]
+    python benchmarks/bench_humanoid_build.py [--cold] [--warm-runs 3]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 
 from results_io import RESULTS, Run, requires, write_results
 
@@ -46,10 +51,40 @@ def build(controller: str) -> dict:
     return {"setup_s": t_setup, "control_function_s": t_control, "sampler_s": t_sampler, "total_s": total}
 
 
+CHILD = """
+import json, sys, time
+t0 = time.perf_counter()
+from nspi_sym import scenarios
+from bench_humanoid_build import build
+scenarios.get("humanoid-reach")  # its module imported
+t_import = time.perf_counter() - t0
+print(json.dumps({**build(sys.argv[1]), "import_s": t_import}))
+"""
+
+
+def build_fresh(controller: str) -> dict:
+    """:func:`build` in a new Python process (the cache as ``NSPI_SYM_CACHE`` says)."""
+    out = subprocess.run(
+        [sys.executable, "-c", CHILD, controller],
+        capture_output=True,
+        text=True,
+        check=True,
+        cwd=Path(__file__).resolve().parent,
+    )
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def warm_builds(controller: str, runs: int) -> tuple[dict, list[dict]]:
+    """(the median run by total, every run) of ``runs`` warm builds in fresh processes."""
+    done = sorted((build_fresh(controller) for _ in range(runs)), key=lambda r: r["total_s"])
+    return done[(len(done) - 1) // 2], done
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cold", action="store_true", help="compile into an empty cache first")
     ap.add_argument("--controllers", default="pd,pi")
+    ap.add_argument("--warm-runs", type=int, default=3, help="warm builds per controller, each in a fresh process")
     ap.add_argument("--out", default=str(RESULTS / "humanoid_build.json"))
     args = ap.parse_args(argv)
     if not requires("bench_humanoid_build", "cmeel", hint="pip install example-robot-data"):
@@ -64,7 +99,7 @@ def main(argv=None) -> int:
             row["cold"] = build(controller)
         else:
             build(controller)  # untimed: fills the cache
-        row["warm"] = build(controller)
+        row["warm"], row["warm_runs"] = warm_builds(controller, args.warm_runs)
         out[controller] = row
         print(
             f"{controller}: "
@@ -75,7 +110,8 @@ def main(argv=None) -> int:
     worst_warm = max(r["warm"]["total_s"] for r in out.values())
     worst_cold = max(r["cold"]["total_s"] for r in out.values()) if args.cold else None
     result = {
-        "what": "building humanoid-reach: set-up, compiled control function and sampler, per controller",
+        "what": "building humanoid-reach: set-up, compiled control function and sampler, per controller (warm: in fresh "
+        "processes, the median of warm_runs)",
         "builds": out,
         "warm_s_max": worst_warm,
         "cold_s_max": worst_cold,
