@@ -20,7 +20,7 @@ brute-force reference (the least-distance programme by NNLS, every 10th step).
 ``closed_loop``: Solo12 standing, asked to move its CoM 5 cm forward with K_p = 400 1/s²,
 K_d = 40 1/s under an upright base (the case of docs/contacts.md), μ = 0.3, 0.3 s on the design
 model (RK4, 1 ms): the steps whose model forces leave the friction cone without the filter and
-with it (``hierarchy=`` weights), the smallest friction margin (N) and the base's largest tilt
+with it (``hierarchy=``: the change in priority order), the smallest friction margin (N) and the base's largest tilt
 error, and the filter's active steps; ``closed_loop.mujoco``, the same for 0.5 s on MuJoCo
 (``legged.floor_plant``, floor friction μ, when mujoco is installed): whether the loop diverged,
 the feet's largest slip (m) and MuJoCo's measured friction margin (N).

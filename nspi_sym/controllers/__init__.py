@@ -11,7 +11,7 @@
 * :mod:`.mppi`: plain MPPI on the whole system with the tasks as costs (no hierarchy), on the
   path-integral sampler.
 * :mod:`.contact_forces`: the contact-force level, a QP that keeps a legged robot's contact forces
-  inside their linearised cones (:mod:`.contact_force_cone`), an input filter of the controller.
+  inside their linearised cones (:mod:`.contact_forces_cone`), an input filter of the controller.
 
 May import the core (``nspi_sym.system``, ``.hierarchy``, ``.simulate``, ...) and
 :mod:`nspi_sym.codegen`; never :mod:`nspi_sym.campaigns` or the CLI.

@@ -4,7 +4,7 @@ forces inside their linearised friction cones, solved as a quadratic programme.
 On contact-consistent dynamics (:class:`~nspi_sym.robots.contact.ContactDynamics`, x = (q, v),
 u the joint torques, N·m) the contact forces are affine in the input, λ(x, u) = λ₀(x) + Λ_λ(x) u
 (with ``torque_offset`` τ₀(x): τ = u + τ₀, as a hierarchy with gravity fed forward has it). The
-linearised cones (:mod:`.contact_force_cone`: each point contact's inscribed pyramid, each flat
+linearised cones (:mod:`.contact_forces_cone`: each point contact's inscribed pyramid, each flat
 contact's wrench cone, every row in N) are rows A(x) λ ≥ 0; with the normal rows f_z (N):
 
     u* = argmin_u ½ (u − u_h)ᵀ W (u − u_h)
@@ -22,13 +22,16 @@ above it stay exact at any u (J_c G_c = 0 in the dynamics: the filter changes τ
 hold the contacts); the task levels below lose strict priority where a row is active, as they
 do at an active input limit.
 
-The weight: W (``weight``, default I) alone makes the change the smallest in torque, which lets
-any level give way first: on a standing Solo12 asked to shift its CoM faster than friction
-allows, the base then pitches away within 0.1 s. With ``hierarchy`` (the levels below), the
-weight is W(x) = Σ_k r^(K−k) Λ_kᵀΛ_k / ‖Λ_k‖²_F + W/r (levels k = 1 … K, Λ_k activated, r =
-``priority_ratio``): a change of a higher level's task acceleration costs r times one of the
-next level's, and torques that move no task (the internal forces of a robot on several feet)
-cost least, so the cone is met first by the internal forces, then by the lowest levels.
+The objective: W (``weight``, default I) alone makes the change the smallest in torque, which
+lets any level give way first: on a standing Solo12 asked to shift its CoM faster than friction
+allows, the base then pitches away and the loop diverges within 0.1 s. With ``hierarchy`` (the
+levels whose input is filtered) the change is chosen in priority order instead
+(:mod:`.contact_forces_priority`): first the change of level 1's task acceleration is made as
+small as the cone allows, then level 2's with level 1's kept, and so on, and last ½ ΔᵀWΔ in
+what is left, one QP per level that has to give way. The torques no level sees (the internal
+forces of a robot on several feet) are used first, then the lowest levels. A weighted sum of the
+levels' task errors (one QP) needs weights that differ by about 10³ per level for the same
+effect; with five levels its Hessian's condition number is 10¹² and qpOASES fails.
 
 The QP is CasADi's ``conic`` interface (``solver="qpoases"``, the default: qpOASES, an
 active-set solver with hot starts, shipped with CasADi; ``"osqp"`` and ``"proxqp"`` also ship
@@ -63,7 +66,8 @@ from ..checks import choice, non_negative, positive
 from ..codegen.background import compile_later
 from ..codegen.compile import BufferedCall
 from ..errors import ConfigError, ModelError
-from .contact_force_cone import cone_rows
+from .contact_forces_cone import cone_rows
+from .contact_forces_priority import lexicographic_change
 
 SOLVERS = ("qpoases", "osqp", "proxqp")
 ACTIVE_TOL = 1e-7  # N: a row within this of its bound counts as active in the statistics
@@ -100,8 +104,8 @@ class ContactForceFilter:
     soles : ``{frame: (forward, back, half_width)}`` (m) for the flat contacts' rectangles.
     weight : W, a number, n_u numbers (diagonal) or an n_u × n_u positive definite matrix (default I).
     torque_offset : SX of the state (n_u, N·m) when the input is u = τ − τ₀(x), else None.
-    hierarchy : the hierarchy whose u is filtered: its levels weight the change (module docstring);
-        ``priority_ratio`` r, the weight of a level over the next.
+    hierarchy : the hierarchy whose u is filtered: the change then goes in its levels' priority
+        order (module docstring); None: the smallest change in W.
     solver : ``"qpoases"`` (default), ``"osqp"`` or ``"proxqp"`` (CasADi's conic plugins).
     infeasible : ``"raise"`` or ``"soften"`` (module docstring); ``soften_weight``: ρ / max W.
     compiled : evaluate C(x), d(x) as compiled C code (built in the background, cached on disk).
@@ -124,7 +128,6 @@ class ContactForceFilter:
         weight=None,
         torque_offset=None,
         hierarchy=None,
-        priority_ratio: float = 1e3,
         solver: str = "qpoases",
         infeasible: str = "raise",
         soften_weight: float = 1e6,
@@ -146,7 +149,8 @@ class ContactForceFilter:
         self.nu = s.nu
         self.W = weight_matrix(weight, s.nu, s.input_names)
         self.hierarchy = hierarchy
-        self.priority_ratio = positive(priority_ratio, "priority_ratio", hint=" (weight of a level over the next)")
+        if hierarchy is not None and hierarchy.system.nu != s.nu:
+            raise ConfigError(f"hierarchy {hierarchy.name!r} has {hierarchy.system.nu} inputs; the system has {s.nu}")
         forces = dyn.forces
         if torque_offset is not None:
             offset = ca.SX(torque_offset)
@@ -160,15 +164,17 @@ class ContactForceFilter:
         self.n_rows = rows.numel()
         C = ca.jacobian(rows, s.u)
         d = ca.DM(bounds) - ca.substitute(rows, s.u, ca.SX.zeros(s.nu))
-        W = ca.DM(self.W) if hierarchy is None else self._level_weight(hierarchy)
         p = s.params.symbol if hierarchy is None else hierarchy.p
+        # activated, by priority; last the accelerations v̇ themselves: what no level watches moves last
+        levels = [] if hierarchy is None else [e.Lambda for e in hierarchy.levels] + [s.G[dyn.robot.nq :, :]]
+        self.level_dims = [int(L.size1()) for L in levels]
         try:
             fn = ca.Function(
                 f"{s.name}_cone_rows",
                 [s.x, p],
-                [ca.densify(C), ca.densify(d), ca.densify(W)],
+                [ca.densify(C), ca.densify(d), *(ca.densify(L) for L in levels)],
                 ["x", "p"],
-                ["C", "d", "W"],
+                ["C", "d", *(f"Lambda_{k + 1}" for k in range(len(levels)))],
             )
         except RuntimeError as exc:
             raise ConfigError(
@@ -180,17 +186,6 @@ class ContactForceFilter:
         self.reset()
 
     # ------------------------------------------------------------------ set-up
-    def _level_weight(self, h) -> ca.SX:
-        """W(x) = Σ_k r^(K−1−k) Λ_kᵀΛ_k / ‖Λ_k‖_F² + r^(−1) W₀ (module docstring)."""
-        if h.system.nu != self.nu:
-            raise ConfigError(f"hierarchy {h.name!r} has {h.system.nu} inputs; the filter's system has {self.nu}")
-        K, r = len(h.levels), self.priority_ratio
-        W = ca.DM(self.W) / r
-        for k, e in enumerate(h.levels):
-            Lam = e.Lambda
-            W = W + r ** (K - 1 - k) * ca.mtimes(Lam.T, Lam) / (ca.sumsqr(Lam) + 1e-300)
-        return W
-
     def _new_solver(self) -> None:
         """A new QP solver (no working set), called through a buffer (:class:`QPBuffer`): a call
         from Python without converting its arguments, a third of the time of a call by keywords."""
@@ -198,7 +193,7 @@ class ContactForceFilter:
         self._solver_total = 0.0
         self._uba, self._lam_x0, self._none = np.full(self.n_rows, np.inf), np.zeros(self.nu), np.zeros(0)
 
-    def _conic(self, n: int) -> ca.Function:
+    def _conic(self, n: int, rows: int | None = None) -> ca.Function:
         opts = {"error_on_fail": False}
         if self.solver == "qpoases":
             opts.update(QPOASES_OPTIONS)
@@ -208,8 +203,9 @@ class ContactForceFilter:
         else:
             opts["proxqp"] = {"eps_abs": 1e-10}
             opts["warm_start_primal"] = opts["warm_start_dual"] = True
-        shape = {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity.dense(self.n_rows, n)}
-        return ca.conic(f"contact_force_qp_{n}", self.solver, shape, opts)
+        rows = self.n_rows if rows is None else rows
+        shape = {"h": ca.Sparsity.dense(n, n), "a": ca.Sparsity.dense(rows, n)}
+        return ca.conic(f"contact_force_qp_{n}_{rows}", self.solver, shape, opts)
 
     def reset(self, params: dict | None = None, input_limits=None) -> None:
         """Start a run: the system's parameters from ``params`` (name → value; others at their
@@ -222,6 +218,7 @@ class ContactForceFilter:
         self._x0, self._lam0 = np.zeros(self.nu), np.zeros(self.n_rows)
         self._new_solver()  # a fresh solver: no working set from an earlier run
         self._soft = None
+        self._stages: dict = {}
         keys = ("active", "active_rows", "solve_ms", "change", "min_row", "violation", "iterations", "solver_ms")
         self.stats: dict[str, list] = {k: [] for k in keys}
         self._iterations, self._solver_ms = 0, 0.0
@@ -229,14 +226,22 @@ class ContactForceFilter:
 
     # ------------------------------------------------------------------ per step
     def terms(self, x) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(C, d, W) at state ``x``: the rows C u ≥ d (N) on the input and the QP's weight."""
-        C, d, W = self._terms(np.ascontiguousarray(x, dtype=float), self.p)
-        return C.reshape(self.nu, self.n_rows).T.copy(), d.copy(), W.reshape(self.nu, self.nu).copy()
+        """(C, d, W) at state ``x``: the rows C u ≥ d (N) on the input and the QP's weight W."""
+        return self._evaluate(x)[:3]
+
+    def levels(self, x) -> list[np.ndarray]:
+        """The hierarchy's activated Λ_k at state ``x``, highest priority first (``hierarchy=``)."""
+        return self._evaluate(x)[3]
+
+    def _evaluate(self, x):
+        C, d, *levels = self._terms(np.ascontiguousarray(x, dtype=float), self.p)
+        Ls = [L.reshape(self.nu, m).T.copy() for L, m in zip(levels, self.level_dims)]
+        return C.reshape(self.nu, self.n_rows).T.copy(), d.copy(), self.W, Ls
 
     def filter(self, x, u) -> np.ndarray:
         """u* (n_u) at the measured state ``x`` for the composed input ``u`` (``u`` itself, the same
         array, when every row holds; module docstring)."""
-        C, d, W = self.terms(x)
+        C, d, W, levels = self._evaluate(x)
         u = np.asarray(u, dtype=float)
         slack = C @ u - d
         if np.all(slack >= 0) and np.all(u >= self.u_min) and np.all(u <= self.u_max):
@@ -244,7 +249,14 @@ class ContactForceFilter:
             self._record(0, 0, 0.0, 0.0, float(slack.min()), 0.0, 0, 0.0)
             return u
         start = time.perf_counter()
-        sol = self._solve(C, d, W, u)
+        self._iterations, self._solver_ms = 0, 0.0
+        if self.hierarchy is None:
+            sol = self._solve(C, d, W, u)
+        else:
+            sol = lexicographic_change(self._stage, C, d, W, levels, u, self.u_min, self.u_max)
+            if sol is None:  # a hot start gone wrong, or infeasible: once more from cold starts
+                self._stages = {}
+                sol = lexicographic_change(self._stage, C, d, W, levels, u, self.u_min, self.u_max)
         violation = 0.0
         if sol is None:
             if self.infeasible == "raise":
@@ -277,6 +289,22 @@ class ContactForceFilter:
     def _record(self, *values) -> None:
         for key, val in zip(self.stats, values):
             self.stats[key].append(val)
+
+    def _stage(self, key, H, g, A, lba, uba) -> np.ndarray | None:
+        """One stage of :func:`.contact_forces_priority.lexicographic_change`, its solver kept per key."""
+        n, rows = A.shape[1], A.shape[0]
+        if key not in self._stages:
+            self._stages[key] = [QPBuffer(self._conic(n, rows)), 0.0]
+        qp, total = self._stages[key]
+        none, zeros = np.zeros(0), np.zeros(n)
+        z, _ = qp(H, g, np.ascontiguousarray(A.T), lba, uba, np.full(n, -np.inf), np.full(n, np.inf),
+                  zeros, zeros, np.zeros(rows), none, none)  # fmt: skip
+        stats = qp.stats()
+        now = float(stats.get("t_wall_solver", np.nan))
+        self._stages[key][1] = now
+        self._iterations += int(stats.get("iter_count", -1))
+        self._solver_ms += 1e3 * (now - total)
+        return z.copy() if stats.get("success", False) and np.all(np.isfinite(z)) else None
 
     def _solve(self, C, d, W, u) -> np.ndarray | None:
         sol = self._solve_once(C, d, W, u)

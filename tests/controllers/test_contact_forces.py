@@ -329,3 +329,48 @@ def test_the_controller_names_a_filter_without_filter():
     _, h, _ = shifting_solo12(25.0, 10.0, 0.03)
     with pytest.raises(ConfigError, match="input_filter=.*needs filter"):
         ns.Controller(h, 0.001, input_filter=object())
+
+
+def lexicographic_reference(C, d, W, levels, u_h):
+    """The priority-ordered change by scipy's SLSQP: stage by stage min ½‖Λ̂_k Δ‖² over the cone, each
+    stage's Λ̂_k Δ then held by equality rows (an orthonormal basis of Λ̂_k's rows), last min ½ ΔᵀWΔ."""
+    from scipy.optimize import minimize
+
+    cons = [{"type": "ineq", "fun": lambda D: C @ (u_h + D) - d, "jac": lambda D: C}]
+    D = np.zeros(len(u_h))
+    opts = {"ftol": 1e-16, "maxiter": 1000}
+    for L in levels:
+        if not np.any(L):
+            continue
+        U, s, Vt = np.linalg.svd(L / np.linalg.norm(L), full_matrices=False)
+        R = np.diag(s[s > 1e-9]) @ Vt[s > 1e-9]  # Λ̂ᵀΛ̂ = RᵀR with R of full row rank
+        res = minimize(lambda D, R=R: 0.5 * np.sum((R @ D) ** 2), D, jac=lambda D, R=R: R.T @ (R @ D),
+                       constraints=cons, method="SLSQP", options=opts)  # fmt: skip
+        D, e = res.x, R @ res.x
+        cons.append({"type": "eq", "fun": lambda D, R=R, e=e: R @ D - e, "jac": lambda D, R=R: R})
+    res = minimize(lambda D: 0.5 * D @ W @ D, D, jac=lambda D: W @ D, constraints=cons, method="SLSQP", options=opts)
+    return u_h + res.x
+
+
+def test_in_priority_order_the_change_matches_a_stagewise_reference():
+    dyn, h, x0 = shifting_solo12()
+    filt = ContactForceFilter(dyn, 0.3, margin=0.5, hierarchy=h, compiled=False)
+    control = h.control_function()
+    p, rng = h.parameter_vector(), np.random.default_rng(8)
+    for _ in range(5):
+        x = random_state(x0, rng)
+        u_h = np.asarray(control(x, h.initial_memory(x, p), np.zeros(h.n_v), p)[0]).ravel()
+        C, d, W = filt.terms(x)
+        levels = filt.levels(x)
+        assert np.min(C @ u_h - d) < 0
+        u = filt.filter(x, u_h)
+        assert np.min(C @ u - d) >= -1e-9
+        ref = lexicographic_reference(C, d, W, levels, u_h)
+        assert np.min(C @ ref - d) >= -1e-7
+        # each stage's optimum: every level's change of task acceleration, then the change's size
+        # (u* itself is not compared: where the cone leaves the internal forces a thin set, a 1e-8
+        # difference in a level's kept value moves it by hundredths of a N·m)
+        for L in levels:
+            Lh = L / np.linalg.norm(L)
+            assert np.linalg.norm(Lh @ (u - u_h)) == pytest.approx(np.linalg.norm(Lh @ (ref - u_h)), abs=1e-6)
+        assert 0.5 * np.sum((u - u_h) ** 2) <= 0.5 * np.sum((ref - u_h) ** 2) * (1 + 1e-6)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.optimize import linprog
 
-from nspi_sym.controllers.contact_force_cone import cone_rows, pyramid_rows, wrench_cone_matrix
+from nspi_sym.controllers.contact_forces_cone import cone_rows, pyramid_rows, wrench_cone_matrix
 from nspi_sym.errors import ConfigError
 from support.contact import TALOS, TALOS_SOLES, built
 from support.robots import needs_erd
