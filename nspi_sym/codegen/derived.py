@@ -28,7 +28,9 @@ record also holds the function's name and instruction count, compared with the f
 before the record is followed. The recipe of a whole build (:func:`build_recipe`) is what
 determines a scenario's hierarchy: the source of every file of the package, the arguments of the
 build and the data files it read (URDF texts, noted by their readers with :func:`note_input`
-while :func:`recording_inputs` is open), with the versions of Python and NumPy.
+while :func:`recording_inputs` is open), with the versions of Python and NumPy. A function
+compiled in the middle of such a build (a rollout model's input map) has the recipe of what the
+build has done so far (:func:`recipe_so_far`): the data it depends on was read before it was made.
 """
 
 from __future__ import annotations
@@ -51,7 +53,20 @@ from . import compile, units
 from .background import compile_later
 
 RECORD_PREFIX = "nspi_recipe_"
-_inputs: contextvars.ContextVar[list[bytes] | None] = contextvars.ContextVar("nspi_sym_build_inputs", default=None)
+
+
+class _Recording:
+    """A build being recorded: its recipe before any data was read (None: not covered), the
+    digests of the data read so far, how often each tag asked for its recipe so far, the
+    recording around it (whose build reads what this one reads)."""
+
+    def __init__(self, prefix: bytes | None, outer: _Recording | None):
+        self.prefix, self.outer = prefix, outer
+        self.read: list[bytes] = []
+        self.tags: dict[str, int] = {}
+
+
+_recording: contextvars.ContextVar[_Recording | None] = contextvars.ContextVar("nspi_sym_build", default=None)
 
 
 def module_source(module) -> bytes:
@@ -191,22 +206,39 @@ class Recipe:
 
 
 @contextlib.contextmanager
-def recording_inputs():
+def recording_inputs(prefix: bytes | None = None):
     """Collect what readers of model data note (:func:`note_input`) while the block runs;
-    yields the list of their SHA-256 digests, in the order read."""
-    token = _inputs.set([])
+    yields the list of their SHA-256 digests, in the order read. ``prefix``: the recipe of the
+    build before it read anything (:func:`build_recipe` with no inputs), for :func:`recipe_so_far`."""
+    recording = _Recording(prefix, _recording.get())
+    token = _recording.set(recording)
     try:
-        yield _inputs.get()
+        yield recording.read
     finally:
-        _inputs.reset(token)
+        _recording.reset(token)
 
 
 def note_input(data: bytes) -> None:
     """Called by every reader of a build's data files (the URDF parser) with the bytes it read:
-    part of the recipe of the build being recorded (:func:`recording_inputs`), if any."""
-    seen = _inputs.get()
-    if seen is not None:
-        seen.append(hashlib.sha256(data).digest())
+    part of the recipe of the builds being recorded (:func:`recording_inputs`), if any."""
+    recording = _recording.get()
+    digest = hashlib.sha256(data).digest()
+    while recording is not None:
+        recording.read.append(digest)
+        recording = recording.outer
+
+
+def recipe_so_far(tag: str) -> bytes | None:
+    """The recipe of a function a build makes while it is recorded (with a ``prefix``), for
+    :func:`attach_recipe`: what the build has computed so far is determined by its recipe before
+    it read anything and the data it has read since, and the function by ``tag`` (the caller's
+    name for it) and how many functions of that tag the build made before. None outside such a
+    recording."""
+    recording = _recording.get()
+    if recording is None or recording.prefix is None:
+        return None
+    n = recording.tags[tag] = recording.tags.get(tag, 0) + 1
+    return b"|".join([recording.prefix, b"".join(recording.read), f"{tag} #{n}".encode()])
 
 
 def package_source(root: Path) -> bytes:

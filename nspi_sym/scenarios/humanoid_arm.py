@@ -19,6 +19,7 @@ import numpy as np
 
 from nspi_sym.campaigns.scenario import ScenarioParam
 from nspi_sym.codegen.compile import compile_function
+from nspi_sym.codegen.derived import attach_recipe, recipe_so_far
 from nspi_sym.derive import derive
 from nspi_sym.robots import Robot
 from nspi_sym.task import Task
@@ -142,4 +143,6 @@ def hand_input_map(
     v = ca.mtimes(S, ca.mtimes(LS.T, ca.solve(ca.mtimes(LS, LS.T), predicted - delta)))
     if dynamics.params.size:  # the contact anchors (Baumgarte terms in δ)
         v = ca.substitute(v, dynamics.params.symbol, dynamics.params.vector())
-    return compile_function(ca.Function("upper_body_input", [x, u_r], [v], ["x", "u_r"], ["v"]))
+    fn = ca.Function("upper_body_input", [x, u_r], [v], ["x", "u_r"], ["v"])
+    so_far = recipe_so_far("humanoid_arm.hand_input_map")  # in a scenario build: found by its recipe
+    return compile_function(fn if so_far is None else attach_recipe(fn, so_far))

@@ -11,7 +11,10 @@
   runs) is not followed;
 * the recipe covers the URDF texts the build parses, and a build function outside the package
   gets no recipe (its code is not covered);
-* :func:`build_recipe` has no recipe for arguments without an exact text (an array).
+* :func:`build_recipe` has no recipe for arguments without an exact text (an array);
+* the closed-loop steps and the diagnostics of a build are found by its recipe too;
+* a function made during a recorded build (a rollout model's input map) has the recipe of the
+  build so far: the data read until then and the how-many-th function of its tag it is.
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ from nspi_sym.codegen.derived import (
     note_input,
     package_source,
     recipe_of,
+    recipe_so_far,
     recording_inputs,
 )
 from nspi_sym.controller import closed_loop_step_function
@@ -171,3 +175,21 @@ def test_the_closed_loop_step_and_diagnostics_are_found_by_the_recipe(empty_cach
         args = _point(fn)
         for a, b in zip(again(*args), before(*args)):
             np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_a_function_made_during_a_build_has_the_recipe_of_the_build_so_far():
+    assert recipe_so_far("map") is None  # no build recorded
+    with recording_inputs(None):
+        assert recipe_so_far("map") is None  # a build the recipe does not cover
+    with recording_inputs(b"build") as read:
+        first, second = recipe_so_far("map"), recipe_so_far("map")
+        note_input(b"a URDF")
+        after, other = recipe_so_far("map"), recipe_so_far("other map")
+        with recording_inputs(b"inner build") as inner:
+            note_input(b"another URDF")  # read for the inner build, and so for this one
+        assert len(inner) == 1 and len(read) == 2
+    assert len({first, second, after, other}) == 4
+    with recording_inputs(b"build"):
+        assert recipe_so_far("map") == first and recipe_so_far("map") == second
+        note_input(b"a URDF")
+        assert recipe_so_far("map") == after
