@@ -217,22 +217,24 @@ class Scenario:
         if controller not in LEVEL_KINDS:
             raise ConfigError(f"controller {controller!r} is not one of {list(LEVEL_KINDS)}")
         values = self.values(overrides)
-        with recording_inputs() as read:  # the URDF texts the build parses
+        recipe = self.recipe(values, controller)
+        with recording_inputs(recipe) as read:  # the URDF texts the build parses
             setup = self.build_fn(values, controller)
-        setup.hierarchy.recipe = self.recipe(values, controller, read)
+        setup.hierarchy.recipe = None if recipe is None else b"|".join([recipe, *read, b"hierarchy"])
         setup.values = values
         setup.plants, setup.noise_groups = dict(self.plants), tuple(self.noise_groups)
         # everything a trial needs, checked now: a bad value fails before the first trial starts
         check_run(setup.hierarchy, setup.x0, setup.T, setup.dt, setup.method, setup.params)
         return setup
 
-    def recipe(self, values: dict, controller: str, read: list[bytes]) -> bytes | None:
-        """What determines the hierarchy of a build (:func:`nspi_sym.codegen.derived.build_recipe`):
-        the package's source, this scenario's name, ``controller`` and ``values`` and the data
-        files ``read``; None for a build function outside the package (its code is not covered)."""
+    def recipe(self, values: dict, controller: str) -> bytes | None:
+        """What determines a build before it reads any data (:func:`nspi_sym.codegen.derived.build_recipe`):
+        the package's source, this scenario's name, ``controller`` and ``values``; with the
+        digests of the data files the build reads, its hierarchy's recipe. None for a build
+        function outside the package (its code is not covered)."""
         if not getattr(self.build_fn, "__module__", "").startswith(PACKAGE + "."):
             return None
-        return build_recipe(f"scenario {self.name}", {"controller": controller, "values": values}, PACKAGE_ROOT, read)
+        return build_recipe(f"scenario {self.name}", {"controller": controller, "values": values}, PACKAGE_ROOT, [])
 
     def describe(self) -> dict:
         return {
