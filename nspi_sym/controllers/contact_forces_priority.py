@@ -17,7 +17,8 @@ and then only after every level below it has given what it can; the change no le
 Stage k is a QP in z, Δ = Δ₀ + B z, with B an orthonormal basis of the directions the levels
 above leave (B = I first; after stage k, B ← B · null(Λ̂_k B)): Hessian (Λ̂_k B)ᵀ(Λ̂_k B) + εI
 (ε = ``REGULARISATION``, which biases e_k by about ε), the cone and the input limits as rows of B z.
-A stage is skipped when Δ₀ is already feasible and Λ_k Δ₀ = 0 (nothing can do better than 0).
+A stage is skipped when Δ₀ is already feasible and Λ_k Δ₀ = 0 (nothing can do better than 0), or
+when Λ̂_k B = 0 (the directions left move nothing the level sees).
 Each stage's solver is kept per (stage, size) and so hot-started from the previous step's.
 """
 
@@ -61,6 +62,8 @@ def lexicographic_change(solve, C, d, W, levels, u, lo, hi):
         if scale == 0.0:
             continue
         LB = (L / scale) @ B
+        if np.linalg.norm(LB) <= RANK_TOL:  # the directions left move nothing this level sees
+            continue
         r = (L / scale) @ delta
         if not (feasible and np.linalg.norm(r) <= RANK_TOL):
             z = stage((k, B.shape[1]), LB.T @ LB + REGULARISATION * np.eye(B.shape[1]), LB.T @ r)
