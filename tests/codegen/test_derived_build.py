@@ -9,8 +9,9 @@
   when it is not);
 * a record of a function with another instruction count (a module changed while the process
   runs) is not followed;
-* the recipe covers the URDF texts the build parses, and a build function outside the package
-  gets no recipe (its code is not covered);
+* the recipe covers the URDF texts the build parses (an edited copy of panda-reach's URDF
+  changes it), and a build function outside the package gets no recipe (its code is not
+  covered);
 * :func:`build_recipe` has no recipe for arguments without an exact text (an array);
 * the closed-loop steps and the diagnostics of a build are found by its recipe too;
 * a function made during a recorded build (a rollout model's input map) has the recipe of the
@@ -193,3 +194,24 @@ def test_a_function_made_during_a_build_has_the_recipe_of_the_build_so_far():
         assert recipe_so_far("map") == first and recipe_so_far("map") == second
         note_input(b"a URDF")
         assert recipe_so_far("map") == after
+
+
+def test_a_changed_urdf_file_changes_the_build_recipe(tmp_path, monkeypatch):
+    from nspi_sym.errors import ConfigError
+    from nspi_sym.scenarios import panda_reach
+
+    try:
+        robots = panda_reach.robots_directory()
+    except ConfigError as exc:
+        pytest.skip(f"{exc}")
+    text = (robots / panda_reach.URDF).read_text()
+    copy = tmp_path / panda_reach.URDF
+    copy.parent.mkdir(parents=True)
+    copy.write_text(text)
+    monkeypatch.setattr(panda_reach, "robots_directory", lambda: tmp_path)
+    same = get("panda-reach").build("pd").hierarchy.recipe
+    copy.write_text(text.replace("<robot", "<!-- an edited copy --><robot", 1))
+    edited = get("panda-reach").build("pd").hierarchy.recipe
+    monkeypatch.undo()
+    original = get("panda-reach").build("pd").hierarchy.recipe
+    assert same == original and edited != original
