@@ -17,6 +17,7 @@ Targets: from an empty cache ≤ 180 s, warm ≤ 2 s. Writes benchmarks/results/
 from __future__ import annotations
 
 import argparse
+import atexit
 import json
 import os
 import subprocess
@@ -90,8 +91,10 @@ def main(argv=None) -> int:
     if not requires("bench_humanoid_build", "cmeel", hint="pip install example-robot-data"):
         return 0
     run = Run()
-    if args.cold:
-        os.environ["NSPI_SYM_CACHE"] = tempfile.mkdtemp(prefix="nspi-humanoid-build-")
+    if args.cold:  # an empty cache, removed at exit (its libraries are only this run's)
+        empty = tempfile.TemporaryDirectory(prefix="nspi-humanoid-build-")
+        atexit.register(empty.cleanup)
+        os.environ["NSPI_SYM_CACHE"] = empty.name
     out = {}
     for controller in args.controllers.split(","):
         row = {}
