@@ -10,7 +10,7 @@ pseudo-inverses weighted by the joint block W of M(q₀) (``input_metric``), dam
 
 1. balance (PD, K_p = 25, K_d = 10): the CoM's ground projection held where it starts over the
    soles (``balance="centre"``), or kept ``balance_margin`` (m) inside the support polygon of
-   the two soles' rectangles (``"polygon"``, :func:`sole_polygon`: one row per edge, active near
+   the two soles' rectangles (``"polygon"``, :func:`~nspi_sym.scenarios.talos_soles.sole_polygon`: one row per edge, active near
    it while approaching it). The set-based form leaves the CoM free inside: the hand's torques
    then accelerate the whole body, the model's centre of pressure leaves the soles (its contacts
    are bilateral) and on MuJoCo the robot tips within 30 ms; holding the CoM keeps it inside;
@@ -23,11 +23,13 @@ pseudo-inverses weighted by the joint block W of M(q₀) (``input_metric``), dam
 5. posture (PD, K_p = K_d = ``posture_kp``, ``posture_kd``): every joint to its start angle.
 
 Geometry (defaults). Knees bent, the right hand at rest in front of the chest at (0.2, −0.3,
-1.05) m; the target 25 cm further forward at (0.45, −0.3, 1.05); between them a wall 4 cm thick,
-30 cm wide and 16 cm high, centred at (0.35, −0.3, 1.05). As for the Panda (panda-reach), the
-wall's face is a stable local minimum of the hand's distance within the allowed set, so PD on
-every level stops in front of it; the way is over the top (an arm pose with every sphere clear of
-the wall reaches the target: the forearm over the wall's top, the gripper down behind it).
+1.05) m; the target 32 cm further forward at (0.52, −0.3, 1.05), 15 cm behind the wall's back
+face; between them a wall 4 cm thick, 30 cm wide and 16 cm high, centred at (0.35, −0.3, 1.05).
+As for the Panda (panda-reach), the wall's face is a stable local minimum of the hand's distance
+within the allowed set, so PD on every level stops in front of it. With the hand at this target
+the arm's spheres can be 9 cm from the wall, more than the collision level's safe distance
+(benchmarks/bench_humanoid_target_clearance.py; at (0.45, −0.3, 1.05) at most 2 cm, so no pose
+the hierarchy holds had the hand within the tolerance).
 
 The path-integral level plans on a reduced model (``pi.rollout="upper_body"``, the default;
 :mod:`nspi_sym.scenarios.humanoid_arm`): the right arm as a fixed-base chain (legs, torso, base
@@ -64,18 +66,15 @@ from nspi_sym.campaigns import scenario_blocks as sc
 from nspi_sym.campaigns.presets import load_presets
 from nspi_sym.campaigns.scenario import Scenario, ScenarioParam, Setup
 from nspi_sym.controllers.path_integral import RolloutModel
-from nspi_sym.errors import ConfigError, ModelError
-from nspi_sym.params import ParameterSet, parameter
+from nspi_sym.errors import ConfigError
 from nspi_sym.robots import ContactDynamics, Robot
-from nspi_sym.robots.contact import convex_hull
-from nspi_sym.task import Task
-from nspi_sym.tasks.contacts import edge_distances
+from nspi_sym.task import Task, stack
 
 from . import humanoid_arm as arm
 from .panda_reach import robot_system, robots_directory
+from .talos_soles import SOLE_RECTANGLE, SOLES, sole_polygon
 
 URDF = "talos_data/robots/talos_reduced.urdf"
-SOLES = ("left_sole_link", "right_sole_link")
 HAND = "gripper_right_base_link"
 LEFT_ARM = {  # locked by the body (rad)
     "arm_left_1_joint": 0.0,
@@ -100,8 +99,6 @@ START = {
     "leg_right_5_joint": -0.4,
     **dict(zip(RIGHT_ARM, [-0.208, -0.705, 0.612, -1.664, -0.138, 1.08, -0.326])),
 }
-# the soles' contact rectangle in each sole frame: (forward, back, half width) (m)
-SOLE_RECTANGLE = (0.10, 0.10, 0.065)
 # collision spheres (centre in the link frame (m), radius (m)) on the forearm's axis from the
 # elbow to the wrist and along the gripper (its base, its body, its fingertips)
 SPHERES = {
@@ -129,48 +126,9 @@ def start_configuration(robot: Robot, start: dict) -> np.ndarray:
     return q0
 
 
-def sole_corners(robot, rectangle=SOLE_RECTANGLE) -> list[ca.SX]:
-    """The world positions (SX of q, m) of the four corners of each sole's contact rectangle."""
-    fwd, back, half = rectangle
-    out = []
-    for sole in SOLES:
-        p, R = robot.frame_position(sole), robot.frame_rotation(sole)
-        for cx, cy in ((fwd, half), (-back, half), (-back, -half), (fwd, -half)):
-            out.append(p + ca.mtimes(R, ca.DM([cx, cy, 0.0])))
-    return out
-
-
-def sole_polygon(
-    system, q0, margin: float = 0.03, rectangle=SOLE_RECTANGLE, approach: str | None = "velocity", name: str = "balance"
-) -> Task:
-    """Set-based balance task on flat feet: the CoM's ground projection c kept ``margin`` (m)
-    inside the support polygon of the soles' rectangles (``rectangle`` = (forward, back, half
-    width) in each sole frame). One row per edge (p_i, p_j) of the convex hull of the corners at
-    ``q0``, σ_ij = (p_j − p_i) × (c − p_i) / ‖p_j − p_i‖ (m, positive inside), desired ``margin``,
-    active while σ_ij < margin and c approaches the edge: the maths of
-    :func:`nspi_sym.tasks.support_polygon`, whose polygon corners are frames, with sole corners.
-    Parameter ``{name}.margin``."""
-    robot = system.robot
-    if approach not in ("velocity", None):
-        raise ConfigError(f"sole_polygon: approach={approach!r} must be 'velocity' or None")
-    corners = [c[0:2] for c in sole_corners(robot, rectangle)]
-    at_q0 = np.array([np.asarray(v, dtype=float).ravel() for v in ca.Function("c", [robot.q], corners)(q0)])
-    hull = convex_hull(at_q0)
-    if len(hull) < 3:
-        raise ModelError(f"sole_polygon: the sole corners {at_q0.round(3).tolist()} span no polygon at q0")
-    h = edge_distances(corners, at_q0, hull, robot.center_of_mass()[0:2])
-    m = parameter(f"{name}.margin", margin)
-    target = m.symbol * ca.SX.ones(h.size1(), 1)
-    margins = [target - h]
-    if approach == "velocity":  # and c moves toward the edge along the drift: σ̇ = (∂σ/∂x) f < 0
-        margins.append(-ca.mtimes(ca.jacobian(h, system.x), system.f))
-    act = tasks.hard_activation(*margins)
-    return Task(name=name, h=h, target=target, params=ParameterSet([m]), activation=act)
-
-
 PARAMETERS = {
     "gravity": ScenarioParam([0.0, 0.0, -9.81], "gravity in the world frame", "m/s²"),
-    "target": ScenarioParam([0.45, -0.3, 1.05], "right hand (gripper_right_base_link) target", "m"),
+    "target": ScenarioParam([0.52, -0.3, 1.05], "right hand (gripper_right_base_link) target", "m"),
     "wall_centre": ScenarioParam([0.35, -0.3, 1.05], "centre of the wall (an axis-aligned box)", "m"),
     "wall_half_extents": ScenarioParam([0.02, 0.15, 0.08], "half-extents of the wall along x, y, z", "m"),
     "safe_distance": ScenarioParam(0.06, "desired clearance of an active sphere from the wall", "m", positive=True),
@@ -187,6 +145,12 @@ PARAMETERS = {
         "mass",
         "whole body: pseudo-inverses weighted by the joint block of M(q0) ('mass') or Euclidean in τ ('identity')",
         choices=("mass", "identity"),
+    ),
+    "balance_hold": ScenarioParam(
+        "com",
+        "balance level: the CoM's ground projection alone ('com'), or with the base upright below it in the same level "
+        "('upright': tasks.base_orientation, 3 rows), so that the arm's reaction does not tilt the body",
+        choices=("com", "upright"),
     ),
     "balance_margin": ScenarioParam(
         0.03, "the CoM's ground projection kept this far inside the soles' polygon", "m", positive=True
@@ -231,6 +195,20 @@ PARAMETERS = {
     "plant.physics_dt": ScenarioParam(0.001, "MuJoCo plant: physics step inside Δt", "s", positive=True),
     "plant.sole_sphere": ScenarioParam(
         0.01, "MuJoCo plant: radius of the five contact spheres under each sole", "m", positive=True
+    ),
+    "plant.joint_friction": ScenarioParam(
+        None,
+        "MuJoCo plant: Coulomb friction (frictionloss) of every free joint; None = the URDF's (1 N·m on the torso and "
+        "arm joints), which the model does not have",
+        "N·m",
+        minimum=0.0,
+    ),
+    "plant.joint_damping": ScenarioParam(
+        None,
+        "MuJoCo plant: viscous damping of every free joint; None = the URDF's (1 N·m·s/rad on the torso and arm "
+        "joints), which the model does not have",
+        "N·m·s/rad",
+        minimum=0.0,
     ),
     "slip_tolerance": ScenarioParam(
         0.01, "a sole moved more than this in the ground plane slipped", "m", positive=True
@@ -337,13 +315,19 @@ def joint_metric(model: Model) -> ca.SX:
 def balance_task(model: Model, values: dict) -> Task:
     """Level 1: ``balance="centre"`` holds the CoM's ground projection where it starts over the
     soles (:func:`nspi_sym.tasks.support_center`, 2 rows, always active); ``"polygon"`` keeps it
-    ``balance_margin`` inside the soles' polygon (:func:`sole_polygon`, set-based)."""
+    ``balance_margin`` inside the soles' polygon (:func:`~nspi_sym.scenarios.talos_soles.sole_polygon`, set-based). With
+    ``balance_hold="upright"`` the base's orientation (:func:`nspi_sym.tasks.base_orientation`,
+    rad, 3 rows, upright desired) is stacked below them in the same level."""
     system, q0, robot = model.dynamics.system, model.q0, model.robot
     if values["balance"] == "polygon":
-        return sole_polygon(system, q0, margin=values["balance_margin"])
-    mid = robot.center_of_mass()[0:2] - sum(robot.frame_position(f)[0:2] for f in SOLES) / len(SOLES)
-    start = np.asarray(ca.Function("c", [robot.q], [mid])(q0), dtype=float).ravel()
-    return tasks.support_center(system, feet=list(SOLES), target=start, name="balance")
+        com = sole_polygon(system, q0, margin=values["balance_margin"])
+    else:
+        mid = robot.center_of_mass()[0:2] - sum(robot.frame_position(f)[0:2] for f in SOLES) / len(SOLES)
+        start = np.asarray(ca.Function("c", [robot.q], [mid])(q0), dtype=float).ravel()
+        com = tasks.support_center(system, feet=list(SOLES), target=start, name="balance")
+    if values["balance_hold"] == "com":
+        return com
+    return stack([com, tasks.base_orientation(system, name="upright")], name="balance")
 
 
 def _upper_body_pi(model: Model, values: dict, full_hand: Task):
@@ -450,13 +434,22 @@ def mujoco_plant(setup: Setup):
     """Talos of ``setup`` in MuJoCo on a floor (:func:`nspi_sym.campaigns.legged.floor_plant`): the
     locked joints welded at their values, each sole resting on five spheres of radius
     ``plant.sole_sphere`` (its frame's origin and the corners of :data:`SOLE_RECTANGLE`), floor
-    friction ``friction``, the elliptic cone with impratio 10, the arm's collision spheres and the wall."""
+    friction ``friction``, the elliptic cone with impratio 10, the arm's collision spheres and the wall.
+    The joints keep the URDF's damping and friction (``<dynamics>``), which the design model does
+    not have, unless ``plant.joint_damping`` / ``plant.joint_friction`` replace them on every free
+    joint (the plant's identity records each joint's values)."""
     from nspi_sym.plants import load_spec
     from nspi_sym.plants.mjspec import lock_joints
 
     v = setup.values
     spec = load_spec(str(robots_directory() / URDF))
     lock_joints(spec, LOCKED)
+    free = set(setup.hierarchy.system.robot.joint_names)
+    for joint in spec.joints:
+        if joint.name in free and v["plant.joint_friction"] is not None:
+            joint.frictionloss = v["plant.joint_friction"]
+        if joint.name in free and v["plant.joint_damping"] is not None:
+            joint.damping = [v["plant.joint_damping"], 0.0, 0.0]
     r = v["plant.sole_sphere"]
     fwd, back, half = SOLE_RECTANGLE
     corners = [((cx, cy, 0.0), r) for cx, cy in ((fwd, half), (-back, half), (-back, -half), (fwd, -half))]

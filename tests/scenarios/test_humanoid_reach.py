@@ -5,6 +5,8 @@ campaign is ``nspi compare humanoid-reach --controllers pd,pi --trials 20``."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -13,7 +15,7 @@ from nspi_sym.campaigns.trial import build_setup
 from nspi_sym.errors import ConfigError
 from nspi_sym.robots.contact import support_polygon_margin
 from nspi_sym.scenarios import humanoid_reach as hr
-from nspi_sym.scenarios import panda_reach
+from nspi_sym.scenarios import panda_reach, talos_soles
 
 try:
     panda_reach.robots_directory()
@@ -62,13 +64,53 @@ def test_start_stands_at_rest_under_the_hierarchy():
     assert np.max(np.abs(np.asarray(xdot(pd_setup.x0, u, s.params.vector())))) < 1e-6
 
 
+def test_balance_upright_stacks_the_base_orientation_below_the_com():
+    # balance_hold="upright": CoM xy over the soles, then the base's rotation vector, upright desired
+    setup = build_setup("humanoid-reach", "pd", {"balance_hold": "upright"})
+    h = setup.hierarchy
+    x = setup.x0.copy()
+    level = h.level("balance")
+    f = ca.Function("b", [h.system.x, h.p], [level.sigma, level.task.target])
+    p = h.parameter_vector()
+    rows, target = (np.asarray(v).ravel() for v in f(x, p))
+    assert rows.size == 5
+    np.testing.assert_allclose(rows, target, atol=1e-12)  # the start is where the level holds it
+    angle = 0.05  # the base turned about world x: its rotation vector is (angle, 0, 0)
+    x[3:7] = [np.sin(angle / 2), 0.0, 0.0, np.cos(angle / 2)]
+    np.testing.assert_allclose(np.asarray(f(x, p)[0]).ravel()[2:], [angle, 0.0, 0.0], atol=1e-12)
+    assert (
+        h.level("balance").sigma.numel() == 5
+        and build_setup("humanoid-reach", "pd", {}).hierarchy.level("balance").sigma.numel() == 2
+    )
+
+
+def test_the_mujoco_plant_keeps_or_replaces_the_urdfs_joint_losses(pd_setup):
+    pytest.importorskip("mujoco")
+    arm = hr.RIGHT_ARM
+    urdf = hr.mujoco_plant(pd_setup)
+    replaced = hr.mujoco_plant(
+        dataclasses.replace(
+            pd_setup, values={**pd_setup.values, "plant.joint_friction": 0.0, "plant.joint_damping": 0.25}
+        )
+    )
+    try:
+        joints, changed = urdf.identity()["joints"], replaced.identity()["joints"]
+        assert all(joints[j]["frictionloss"] == 1.0 and joints[j]["damping"] == 1.0 for j in arm)  # the URDF's
+        assert all(changed[j]["frictionloss"] == 0.0 and changed[j]["damping"] == 0.25 for j in joints)
+    finally:
+        urdf.close()
+        replaced.close()
+
+
 def test_balance_rows_are_the_distances_to_the_soles_polygon():
-    pd_setup = build_setup("humanoid-reach", "pd", {"balance": "polygon"})
+    pd_setup = build_setup("humanoid-reach", "pd", {"balance": "polygon", "balance_hold": "com"})
     h = pd_setup.hierarchy
     robot = h.system.robot
     q0 = pd_setup.x0[: robot.nq]
     rows = np.asarray(ca.Function("b", [h.system.x], [h.level("balance").sigma])(pd_setup.x0)).ravel()
-    corners = np.array([np.asarray(c).ravel()[:2] for c in ca.Function("c", [robot.q], hr.sole_corners(robot))(q0)])
+    corners = np.array(
+        [np.asarray(c).ravel()[:2] for c in ca.Function("c", [robot.q], talos_soles.sole_corners(robot))(q0)]
+    )
     com = np.asarray(ca.Function("c", [robot.q], [robot.center_of_mass()])(q0)).ravel()[:2]
     assert rows.size == 4  # the two soles side by side: a rectangle
     assert np.min(rows) == pytest.approx(support_polygon_margin(corners, com), abs=1e-12)
