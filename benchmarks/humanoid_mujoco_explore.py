@@ -45,7 +45,9 @@ def run(controller: str, plant: str, overrides: dict, seed: int = 0) -> dict:
     scenario = scenarios.get("humanoid-reach")
     values, _ = apply_preset(scenario, "recommended", {**overrides, "plant": plant})
     setup = trial.build_setup("humanoid-reach", controller, values)
+    keys = ("final_distance_m", "closest_distance_m", "min_base_height_m", "min_base_tilt_rad", "min_foot_slip_m")
     row = {"controller": controller, "plant": plant, "overrides": overrides, "seed": seed, "stopped": None}
+    row.update(dict.fromkeys((*keys, "min_clearance_m")))  # None (rendered "–") for a trial that stopped
     try:
         result = trial.simulate_setup(setup, controller, seed)
     except FloatingPointError as exc:
