@@ -35,7 +35,7 @@ def run_hierarchy(setup: Setup, seed: int, plant) -> SimulationResult:
     filtered by ``setup.input_filter`` when the scenario set one (e.g. a ContactForceFilter)."""
     return simulate(
         setup.hierarchy, setup.x0, setup.T, setup.dt, params=setup.params, seed=seed, method=setup.method, plant=plant,
-        input_filter=getattr(setup, "input_filter", None),
+        input_filter=setup.input_filter,
     )  # fmt: skip
 
 

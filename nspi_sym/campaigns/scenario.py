@@ -150,6 +150,9 @@ class Setup:
     # plants a trial may run on besides the design model: name -> factory(setup) -> Plant
     plants: dict = field(default_factory=dict)
     noise_groups: tuple = ()  # the state groups with a plant.noise.<group> value
+    # Optional object with filter(x, u) -> u (e.g. a controllers.ContactForceFilter) that changes a
+    # trial's composed input last, at each control step (Controller/simulate input_filter=)
+    input_filter: object = None
 
     @classmethod
     def of(cls, hierarchy: Hierarchy, values: dict, goal_level: str, **fields) -> Setup:

@@ -59,7 +59,11 @@ integral is to find. Δt = 20 ms, T = 3 s; success: the swing foot within ``tole
 target at T, no collision with the obstacle, and the stance margins of
 :mod:`nspi_sym.campaigns.legged` held: base above ``min_base_height``, tilted at most
 ``max_base_tilt``, no stance foot more than 1 cm from its start, every model contact force
-inside its friction cone (``friction``, μ = 1) and pushing (f_n ≥ 0).
+inside its friction cone (``friction``, μ = 1) and pushing (f_n ≥ 0). With
+``contact_force_filter`` a QP below the contacts
+(:class:`~nspi_sym.controllers.contact_forces.ContactForceFilter`, the levels' priority order)
+changes the composed input as little as it must to keep each stance foot's inscribed pyramid
+``contact_force_filter.margin`` (N) inside.
 
 MuJoCo plant (``plant=mujoco``): :func:`nspi_sym.campaigns.legged.floor_plant`: the URDF on a free
 joint, 1.6 cm spheres at the four feet (the floor 1.6 cm below the feet frames' z = 0, so the
@@ -81,6 +85,7 @@ from nspi_sym.campaigns import legged
 from nspi_sym.campaigns import scenario_blocks as sc
 from nspi_sym.campaigns.presets import load_presets
 from nspi_sym.campaigns.scenario import Scenario, ScenarioParam, Setup
+from nspi_sym.controllers.contact_forces import ContactForceFilter
 from nspi_sym.controllers.path_integral import RolloutModel
 from nspi_sym.errors import ConfigError
 from nspi_sym.robots import ContactDynamics, Robot
@@ -186,6 +191,14 @@ PARAMETERS = {
     "tolerance": ScenarioParam(0.02, "success: the swing foot within this of the target at T", "m", positive=True),
     "friction": ScenarioParam(
         1.0, "the floor's friction coefficient μ (MuJoCo's floor, the cone margin)", positive=True
+    ),
+    "contact_force_filter": ScenarioParam(
+        False,
+        "keep the stance feet's forces inside their friction pyramids (μ = friction) with a QP below the contacts "
+        "(controllers.ContactForceFilter, in the levels' priority order)",
+    ),
+    "contact_force_filter.margin": ScenarioParam(
+        1.0, "contact-force filter: each pyramid row kept this far inside", "N", minimum=0.0
     ),
     "min_base_height": ScenarioParam(0.12, "success: the base above this height (fallen below)", "m", positive=True),
     "max_base_tilt": ScenarioParam(0.35, "success: the base tilted at most this", "rad", positive=True),
@@ -445,6 +458,14 @@ def build(values: dict, controller: str) -> Setup:
         **fields,
     )
     setup.contact_dynamics = dyn
+    if values["contact_force_filter"]:
+        setup.input_filter = ContactForceFilter(
+            s,
+            values["friction"],
+            margin=values["contact_force_filter.margin"],
+            torque_offset=joint_gravity(robot),
+            hierarchy=hierarchy,
+        )
     return setup
 
 

@@ -200,3 +200,18 @@ def test_bad_parameters_are_named():
         qr.SCENARIO.build("pd", {"lift": 0.5})
     with pytest.raises(ModelError, match="no start configuration"):
         qr.start_configuration(qr.solo12(), lift=0.02, margin=0.2)
+
+
+def test_the_contact_force_filter_keeps_the_model_forces_in_their_cones():
+    # at floor friction 0.3 and a stiffer swing foot the PD hierarchy's forces leave the cone; with
+    # contact_force_filter the QP below the contacts keeps each stance foot's pyramid 1 N inside
+    values = {"T": 0.3, "friction": 0.3, "goal_kp": 100.0, "goal_kd": 20.0}
+    plain = build_setup("quadruped-reach", "pd", values)
+    filtered = build_setup("quadruped-reach", "pd", {**values, "contact_force_filter": True})
+    assert plain.input_filter is None and filtered.input_filter is not None
+    margins = {}
+    for name, setup in (("plain", plain), ("filtered", filtered)):
+        arrays = trial_arrays(setup, simulate_setup(setup, "pd", seed=0))
+        margins[name] = float(np.min(arrays["margin_friction_cone"]))
+    assert margins["plain"] < 0 < margins["filtered"]
+    assert np.min(arrays["margin_normal_force"]) > 0 and np.all(np.isfinite(arrays["x"]))
