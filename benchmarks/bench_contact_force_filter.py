@@ -132,28 +132,12 @@ def per_step(name, dyn, x0, options, scale, steps) -> dict:
 
 
 def closed_loop() -> dict:
-    import casadi as ca
-
     import nspi_sym as ns
-    from nspi_sym import tasks
     from nspi_sym.controllers.contact_forces import ContactForceFilter
-    from nspi_sym.robots import ContactDynamics
-    from nspi_sym.scenarios.solo12 import FEET, solo12, standing
+    from nspi_sym.scenarios.solo12 import com_shift
 
-    robot = solo12()
-    q0 = standing(robot)
-    dyn = ContactDynamics(robot, FEET, q0=q0, baumgarte=(400.0, 40.0), name="solo12_shift")
-    s = dyn.system
-    c0 = np.asarray(ca.Function("c", [robot.q], [robot.center_of_mass()])(q0), float).ravel()
-    com = [
-        tasks.support_center(s, FEET, target=(0.05, 0.0)),
-        tasks.center_of_mass(s, axes="z", target=[c0[2]], name="com_height"),
-    ]
-    levels = [(tasks.base_orientation(s), ns.PD(25.0, 10.0)), ns.Level(com, ns.PD(400.0, 40.0))]
-    h = ns.Hierarchy(
-        s, levels, projector="augmented", derivatives="directional", composition="compensated", name="solo12_shift"
-    )
-    x0, mu, out = np.concatenate([q0, np.zeros(robot.nv)]), 0.3, {"mu": 0.3, "T_s": 0.3, "dt_s": 1e-3}
+    dyn, h, x0 = com_shift()
+    mu, out = 0.3, {"mu": 0.3, "T_s": 0.3, "dt_s": 1e-3}
     for label, filt in (("without", None), ("with", ContactForceFilter(dyn, mu, margin=0.5, hierarchy=h))):
         r = ns.simulate(h, x0, T=0.3, dt=1e-3, method="rk4", input_filter=filt)
         m = dyn.metrics(r.x[:-1], r.u, mu=mu)

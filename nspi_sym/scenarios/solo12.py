@@ -2,7 +2,8 @@
 joint ranges on a free-flyer base, the standing pose and the three-feet start configuration.
 
 The robot stands on its four feet frames at z = 0 (each foot a sphere of :data:`FOOT_RADIUS`);
-the front-left leg (:data:`SWING`) is the one that swings.
+the front-left leg (:data:`SWING`) is the one that swings. :func:`com_shift` is a standing Solo12
+asked to move its centre of mass, the case the contact-force level is checked on.
 """
 
 from __future__ import annotations
@@ -126,3 +127,28 @@ def start_configuration(robot, lift: float, margin: float) -> np.ndarray:
             f"start_margin={margin} m (a foot misses by {miss:.4f} m); choose a smaller lift or margin"
         )
     return q
+
+
+def com_shift(kp: float = 400.0, kd: float = 40.0, shift: float = 0.05):
+    """A standing Solo12 on its four feet (:class:`~nspi_sym.robots.ContactDynamics`, Baumgarte
+    400, 40) asked to move its CoM's ground projection ``shift`` (m) forward of the feet's centre
+    at its standing height, with PD gains ``kp``, ``kd``, below an upright base (PD 25, 10): at
+    the defaults faster than friction μ = 0.3 allows. Returns (dynamics, hierarchy, x0)."""
+    import nspi_sym as ns
+    from nspi_sym import tasks
+    from nspi_sym.robots import ContactDynamics
+
+    robot = solo12()
+    q0 = standing(robot)
+    dyn = ContactDynamics(robot, FEET, q0=q0, baumgarte=(400.0, 40.0), name="solo12_shift")
+    s = dyn.system
+    c0 = np.asarray(q_function(robot, [robot.center_of_mass()])(q0), float).ravel()
+    com = [
+        tasks.support_center(s, FEET, target=(shift, 0.0)),
+        tasks.center_of_mass(s, axes="z", target=[c0[2]], name="com_height"),
+    ]
+    levels = [(tasks.base_orientation(s), ns.PD(25.0, 10.0)), ns.Level(com, ns.PD(kp, kd))]
+    h = ns.Hierarchy(
+        s, levels, projector="augmented", derivatives="directional", composition="compensated", name="solo12_shift"
+    )
+    return dyn, h, np.concatenate([q0, np.zeros(robot.nv)])

@@ -12,10 +12,10 @@ import pytest
 from scipy.optimize import nnls
 
 import nspi_sym as ns
-from nspi_sym import tasks
 from nspi_sym.controllers.contact_forces import ContactForceFilter
 from nspi_sym.errors import ConfigError, ModelError
 from nspi_sym.robots import ContactDynamics
+from nspi_sym.scenarios.solo12 import com_shift
 from support.robots import needs_erd
 
 pytestmark = [needs_erd, pytest.mark.usefixtures("interpreted")]
@@ -187,29 +187,8 @@ def test_bad_arguments_are_named(solo):
         ContactForceFilter(dyn, MU, soles={"FL_FOOT": (0.1, 0.1, 0.05)}, compiled=False)
 
 
-def shifting_solo12(kp=400.0, kd=40.0, shift=0.05):
-    """A standing Solo12 (Baumgarte 400, 40) asked to move its CoM ``shift`` (m) forward with PD gains
-    ``kp``, ``kd`` under an upright base; by default faster than friction μ = 0.3 allows."""
-    from nspi_sym.scenarios.solo12 import FEET, solo12, standing
-
-    robot = solo12()
-    q0 = standing(robot)
-    dyn = ContactDynamics(robot, FEET, q0=q0, baumgarte=(400.0, 40.0), name="solo12_shift")
-    s = dyn.system
-    c0 = np.asarray(ca.Function("c", [robot.q], [robot.center_of_mass()])(q0), float).ravel()
-    com = [
-        tasks.support_center(s, FEET, target=(shift, 0.0)),
-        tasks.center_of_mass(s, axes="z", target=[c0[2]], name="com_height"),
-    ]
-    levels = [(tasks.base_orientation(s), ns.PD(25.0, 10.0)), ns.Level(com, ns.PD(kp, kd))]
-    h = ns.Hierarchy(
-        s, levels, projector="augmented", derivatives="directional", composition="compensated", name="solo12_shift"
-    )
-    return dyn, h, np.concatenate([q0, np.zeros(robot.nv)])
-
-
 def test_a_closed_loop_leaves_the_cone_without_the_filter_and_stays_inside_with_it():
-    dyn, h, x0 = shifting_solo12()
+    dyn, h, x0 = com_shift()
     mu = 0.3
     free = ns.simulate(h, x0, T=0.3, dt=0.001, method="rk4")
     assert dyn.metrics(free.x[:-1], free.u, mu=mu)["friction_violations"] > 0
@@ -224,7 +203,7 @@ def test_a_closed_loop_leaves_the_cone_without_the_filter_and_stays_inside_with_
 
 
 def test_an_inactive_filter_leaves_the_closed_loop_unchanged_bit_for_bit():
-    dyn, h, x0 = shifting_solo12(25.0, 10.0, 0.03)
+    dyn, h, x0 = com_shift(25.0, 10.0, 0.03)
     free = ns.simulate(h, x0, T=0.02, dt=0.001, method="rk4")
     filt = ContactForceFilter(dyn, 10.0, margin=0.0, min_normal=0.0, hierarchy=h, compiled=False)
     same = ns.simulate(h, x0, T=0.02, dt=0.001, method="rk4", input_filter=filt)
@@ -273,7 +252,7 @@ def test_on_mujoco_the_filtered_loop_stands_where_the_unfiltered_one_slips():
     from nspi_sym.campaigns import legged
     from nspi_sym.scenarios.solo12 import FEET, FOOT_RADIUS, urdf_path
 
-    dyn, h, x0 = shifting_solo12()
+    dyn, h, x0 = com_shift()
     mu, robot = 0.3, dyn.robot
     feet = ca.Function("feet", [robot.q], [ca.horzcat(*(robot.frame_position(f) for f in FEET))])
 
@@ -311,7 +290,7 @@ def test_the_degenerate_set_of_the_closed_form_attempt_solves():
     """The CoM shift with W = I (the smallest change in torque): after 40 ms both front feet sit at
     the apex of their margin-shifted pyramids, all their faces active: 12 active rows of rank 10,
     where a primal–dual active-set iteration cycled. qpOASES's u* equals the reference at every step."""
-    dyn, h, x0 = shifting_solo12()
+    dyn, h, x0 = com_shift()
     rec = Recorder(ContactForceFilter(dyn, 0.3, margin=0.5, compiled=False))
     ns.simulate(h, x0, T=0.05, dt=0.001, method="rk4", input_filter=rec)
     sets = []
@@ -326,7 +305,7 @@ def test_the_degenerate_set_of_the_closed_form_attempt_solves():
 
 
 def test_the_controller_names_a_filter_without_filter():
-    _, h, _ = shifting_solo12(25.0, 10.0, 0.03)
+    _, h, _ = com_shift(25.0, 10.0, 0.03)
     with pytest.raises(ConfigError, match="input_filter=.*needs filter"):
         ns.Controller(h, 0.001, input_filter=object())
 
@@ -353,7 +332,7 @@ def lexicographic_reference(C, d, W, levels, u_h):
 
 
 def test_in_priority_order_the_change_matches_a_stagewise_reference():
-    dyn, h, x0 = shifting_solo12()
+    dyn, h, x0 = com_shift()
     filt = ContactForceFilter(dyn, 0.3, margin=0.5, hierarchy=h, compiled=False)
     control = h.control_function()
     p, rng = h.parameter_vector(), np.random.default_rng(8)
