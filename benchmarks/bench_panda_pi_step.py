@@ -24,12 +24,11 @@ exits with status 0.
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 import time
 
 import numpy as np
-from results_io import RESULTS, requires, write_results
+from results_io import RESULTS, Run, requires, write_results
 
 TOL = 1e-8
 
@@ -43,6 +42,7 @@ def main(argv=None) -> int:
     ap.add_argument("--check", type=int, default=4, help="rollouts recomputed by the reference")
     ap.add_argument("--out", default=str(RESULTS / "panda_pi_step.json"))
     args = ap.parse_args(argv)
+    run = Run()
     if not requires("bench_panda_pi_step", "pinocchio", hint="pip install pin"):  # the reference needs it
         return 0
     from panda_reference import panda_reach_reference
@@ -119,7 +119,7 @@ def main(argv=None) -> int:
         "pass": bool(ours_ms <= 50.0 and ref_ms / ours_ms >= 10.0 and worst <= TOL),
         "pass_float32": bool(f32_ms <= 50.0 and ref_ms / f32_ms >= 10.0),
         "steps_in_trial": n_steps,
-        "load": os.getloadavg(),
+        **run.record(),
     }
     write_results(args.out, result)
     print(
