@@ -53,7 +53,12 @@ def main(argv=None) -> int:
     H = args.horizon
     runs = {}
     for precision in ("float64", "float32"):
-        overrides = {"samples": args.samples, "horizon": H, "threads": args.threads, "precision": precision}
+        overrides = {
+            "pi.samples": args.samples,
+            "pi.horizon": H,
+            "sampler.threads": args.threads,
+            "sampler.precision": precision,
+        }
         setup = build_setup("panda-reach", "pi", overrides)
         values = panda_reach.SCENARIO.values(overrides)
         h = setup.hierarchy

@@ -48,7 +48,7 @@ def main() -> None:
                 horizon=100,
                 repeat=args.repeat,
                 threads=threads,
-                overrides={"precision": precision},
+                overrides={"sampler.precision": precision},
             )
             rounds[threads, precision].append(r)
             print(f"{precision} threads {threads}: median {r['median_ms']:.2f} ms, p95 {r['p95_ms']:.2f} ms")
