@@ -281,7 +281,7 @@ class Controller:
             else:
                 v[e.external_slice] = pol.command(i, t, x, self.memory)
         x_next, u, mem_next, defined = self._step(x, self.memory, v, self.p, self._dt, self.u_min, self.u_max)
-        if self.input_filter is not None:
+        if self.input_filter is not None and self._held is not None:  # the held step exists with the filter
             filtered = self.input_filter.filter(x, u)
             if filtered is not u:
                 u = np.asarray(filtered, dtype=float)

@@ -70,6 +70,7 @@ def _rows_identically_zero(A: ca.SX, G: ca.SX, inputs: list[ca.SX], samples: lis
     seen_scale = np.zeros((m, nu), dtype=bool)
     fun = ca.Function("zero_probe", inputs, [L, A, G]) if free.any() else None
     for point in samples if fun is not None else []:
+        assert fun is not None  # the loop runs only then
         Lv, Av, Gv = (np.asarray(o.full(), dtype=float) for o in fun(*point))
         scale = np.abs(Av) @ np.abs(Gv)
         with np.errstate(invalid="ignore"):
