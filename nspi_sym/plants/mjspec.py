@@ -132,6 +132,29 @@ def lock_joints(spec, locked: Mapping[str, float]) -> None:
             spec.delete(equality)
 
 
+def set_joint_properties(spec, joints=None, *, armature=None, damping=None, frictionloss=None) -> None:
+    """Give the joints named ``joints`` (default: every joint of ``spec``) the drive properties that
+    are not None: ``armature`` (kg·m²), viscous ``damping`` (N·m·s/rad) and Coulomb
+    ``frictionloss`` (N·m), each ≥ 0; the others keep the model's values (a URDF's
+    ``<dynamics damping friction>``)."""
+    by_name = {j.name: j for j in spec.joints}
+    names = list(by_name) if joints is None else list(joints)
+    missing = [n for n in names if n not in by_name]
+    if missing:
+        raise ModelError(f"joints {missing} are not joints of the MuJoCo model; its joints are {list(by_name)}")
+    for label, value in (("armature", armature), ("damping", damping), ("frictionloss", frictionloss)):
+        if value is not None and not (math.isfinite(value) and value >= 0):
+            raise ConfigError(f"{label}={value!r} must be a finite number >= 0")
+    for name in names:
+        joint = by_name[name]
+        if armature is not None:
+            joint.armature = float(armature)
+        if damping is not None:
+            joint.damping = [float(damping), 0.0, 0.0]
+        if frictionloss is not None:
+            joint.frictionloss = float(frictionloss)
+
+
 def add_box(spec, centre, half_extents, name: str = "obstacle") -> Any:
     """An axis-aligned box obstacle (centre, half-extents in m) in the world body."""
     mj = require_mujoco()

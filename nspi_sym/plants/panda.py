@@ -38,7 +38,7 @@ from nspi_sym import checks
 from nspi_sym.errors import ConfigError
 from nspi_sym.system import ControlAffineSystem
 
-from .mjspec import add_box, add_motors, add_spheres, integrator_value, load_spec, lock_joints
+from .mjspec import add_box, add_motors, add_spheres, integrator_value, load_spec, lock_joints, set_joint_properties
 from .mujoco import MujocoPlant
 
 ARM_JOINTS = [f"panda_joint{i}" for i in range(1, 8)]
@@ -117,10 +117,7 @@ def panda_plant(
         raise ConfigError("panda_plant: the robot was read from XML text; pass urdf=<path of the Panda URDF>")
     spec = load_spec(source)
     lock_joints(spec, {j.name: 0.0 for j in spec.joints if j.name not in robot.joint_names})
-    for joint in spec.joints:
-        joint.armature = props["armature"]
-        joint.damping = [props["damping"], 0.0, 0.0]
-        joint.frictionloss = props["frictionloss"]
+    set_joint_properties(spec, armature=props["armature"], damping=props["damping"], frictionloss=props["frictionloss"])
     joints = list(robot.joint_names)
     limits = props["force_limits"]
     if limits is not None and joints != ARM_JOINTS:

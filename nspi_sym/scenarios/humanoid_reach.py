@@ -10,10 +10,11 @@ pseudo-inverses weighted by the joint block W of M(q₀) (``input_metric``), dam
 
 1. balance (PD, K_p = 25, K_d = 10): the CoM's ground projection held where it starts over the
    soles (``balance="centre"``), or kept ``balance_margin`` (m) inside the support polygon of
-   the two soles' rectangles (``"polygon"``, :func:`~nspi_sym.scenarios.talos_soles.sole_polygon`: one row per edge, active near
-   it while approaching it). The set-based form leaves the CoM free inside: the hand's torques
-   then accelerate the whole body, the model's centre of pressure leaves the soles (its contacts
-   are bilateral) and on MuJoCo the robot tips within 30 ms; holding the CoM keeps it inside;
+   the two soles' rectangles (``"polygon"``, :func:`~nspi_sym.scenarios.talos_soles.sole_polygon`:
+   one row per edge, active near it while approaching it). The set-based form leaves the CoM free
+   inside: the hand's torques then accelerate the whole body, the model's centre of pressure
+   leaves the soles (its contacts are bilateral) and on MuJoCo the robot tips within 30 ms;
+   holding the CoM keeps it inside;
 2. joint limits (PD, K_p = 400, K_d = 40) of the right arm (14 rows, active within
    ``limit_margin`` of a joint's range while moving toward the limit);
 3. collision (PD, K_p = 100, K_d = 20): six spheres of the right forearm and gripper (``SPHERES``)
@@ -439,17 +440,17 @@ def mujoco_plant(setup: Setup):
     not have, unless ``plant.joint_damping`` / ``plant.joint_friction`` replace them on every free
     joint (the plant's identity records each joint's values)."""
     from nspi_sym.plants import load_spec
-    from nspi_sym.plants.mjspec import lock_joints
+    from nspi_sym.plants.mjspec import lock_joints, set_joint_properties
 
     v = setup.values
     spec = load_spec(str(robots_directory() / URDF))
     lock_joints(spec, LOCKED)
-    free = set(setup.hierarchy.system.robot.joint_names)
-    for joint in spec.joints:
-        if joint.name in free and v["plant.joint_friction"] is not None:
-            joint.frictionloss = v["plant.joint_friction"]
-        if joint.name in free and v["plant.joint_damping"] is not None:
-            joint.damping = [v["plant.joint_damping"], 0.0, 0.0]
+    set_joint_properties(
+        spec,
+        setup.hierarchy.system.robot.joint_names,
+        damping=v["plant.joint_damping"],
+        frictionloss=v["plant.joint_friction"],
+    )
     r = v["plant.sole_sphere"]
     fwd, back, half = SOLE_RECTANGLE
     corners = [((cx, cy, 0.0), r) for cx, cy in ((fwd, half), (-back, half), (-back, -half), (fwd, -half))]

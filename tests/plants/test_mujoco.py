@@ -17,6 +17,7 @@ from nspi_sym import scenarios  # noqa: E402
 from nspi_sym.errors import ConfigError, ModelError  # noqa: E402
 from nspi_sym.plant import DesignPlant  # noqa: E402
 from nspi_sym.plants import MujocoPlant, lock_joints, panda_plant  # noqa: E402
+from nspi_sym.plants.mjspec import set_joint_properties  # noqa: E402
 from nspi_sym.scenarios import panda_reach  # noqa: E402
 
 SLIDER = """<mujoco>
@@ -173,6 +174,25 @@ def test_locked_joints_weld_their_bodies_at_the_value():
     np.testing.assert_allclose(rest.xmat, data.xmat, atol=1e-12)
     with pytest.raises(ModelError, match=r"locked joints \['x'\] are not joints"):
         lock_joints(mujoco.MjSpec.from_string(chain), {"x": 0.0})
+
+
+def test_set_joint_properties_changes_only_what_it_is_given():
+    chain = """<mujoco><worldbody><body><joint name="a" damping="2" frictionloss="3"/><geom size=".1" mass="1"/>
+      <body pos="0 0 0.3"><joint name="b" damping="2" frictionloss="3"/><geom size=".1" mass="1"/></body>
+    </body></worldbody></mujoco>"""
+    spec = mujoco.MjSpec.from_string(chain)
+    set_joint_properties(spec, ["a"], frictionloss=0.5)
+    model = spec.compile()
+    np.testing.assert_array_equal(model.dof_frictionloss, [0.5, 3.0])  # b, not named, keeps its own
+    np.testing.assert_array_equal(model.dof_damping, [2.0, 2.0])  # damping not given: unchanged
+    set_joint_properties(spec, armature=0.1, damping=0.0)  # every joint
+    model = spec.compile()
+    np.testing.assert_array_equal(model.dof_armature, [0.1, 0.1])
+    np.testing.assert_array_equal(model.dof_damping, [0.0, 0.0])
+    with pytest.raises(ModelError, match=r"joints \['c'\] are not joints"):
+        set_joint_properties(spec, ["c"], damping=1.0)
+    with pytest.raises(ConfigError, match="damping=-1"):
+        set_joint_properties(spec, damping=-1.0)
 
 
 def test_joint_names_that_do_not_match(tmp_path, setup):
