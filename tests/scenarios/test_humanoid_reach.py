@@ -16,6 +16,7 @@ from nspi_sym.errors import ConfigError
 from nspi_sym.robots.contact import support_polygon_margin
 from nspi_sym.scenarios import humanoid_reach as hr
 from nspi_sym.scenarios import panda_reach, talos_soles
+from support.path_integral import executed_and_predicted
 
 try:
     panda_reach.robots_directory()
@@ -126,13 +127,7 @@ def test_input_map_executes_the_chains_hand_acceleration(pi_setup):
     x = pi_setup.x0.copy()
     x[h.system.robot.nq + 6 :] = 0.1 * rng.standard_normal(21)  # joints moving
     u_r = rng.standard_normal(7)
-    v = np.asarray(rollout.input_map(x, u_r)).ravel()
-    x_r = np.asarray(rollout.state_map(x)).ravel()
-    inner, outer = h_r.level("hand"), h.level("hand")
-    predicted = ca.Function("a", [h_r.system.x, h_r.p], [inner.delta + ca.mtimes(inner.Lambda, ca.DM(u_r))])
-    executed = ca.Function("a", [h.system.x, h.p], [outer.delta + ca.mtimes(outer.Lambda, ca.DM(v))])
-    a_r = np.asarray(predicted(x_r, h_r.parameter_vector())).ravel()
-    a = np.asarray(executed(x, h.parameter_vector())).ravel()
+    a, a_r = executed_and_predicted(h, rollout, "hand", x, u_r)
     np.testing.assert_allclose(a, a_r, rtol=1e-9, atol=1e-9)
 
 

@@ -17,6 +17,7 @@ from nspi_sym.errors import ConfigError, ModelError
 from nspi_sym.robots.contact import support_polygon_margin
 from nspi_sym.scenarios import quadruped_reach as qr
 from nspi_sym.scenarios import solo12
+from support.path_integral import executed_and_predicted
 
 try:
     qr.urdf_path()
@@ -138,15 +139,10 @@ def test_pi_rolls_out_on_the_swing_leg_and_the_whole_body_executes_its_foot_acce
     x = setup.x0.copy()
     x[robot.nq + 6 :] = 0.1 * rng.standard_normal(12)  # joints moving
     u_r = rng.standard_normal(3)
-    v = np.asarray(rollout.input_map(x, u_r)).ravel()
     x_r = np.asarray(rollout.state_map(x)).ravel()
     rows = [robot.joint_names.index(j) for j in qr.SWING_JOINTS]
     np.testing.assert_array_equal(x_r, np.concatenate([x[7:19][rows], x[robot.nq + 6 :][rows]]))
-    inner, outer = h_r.level("swing_foot"), h.level("swing_foot")
-    predicted = ca.Function("a", [h_r.system.x, h_r.p], [inner.delta + ca.mtimes(inner.Lambda, ca.DM(u_r))])
-    executed = ca.Function("a", [h.system.x, h.p], [outer.delta + ca.mtimes(outer.Lambda, ca.DM(v))])
-    a_r = np.asarray(predicted(x_r, h_r.parameter_vector())).ravel()
-    a = np.asarray(executed(x, h.parameter_vector())).ravel()
+    a, a_r = executed_and_predicted(h, rollout, "swing_foot", x, u_r)
     np.testing.assert_allclose(a, a_r, rtol=1e-9, atol=1e-9)
     # the chain's foot is the whole body's, seen from the base at its start
     foot = ca.Function("p", [h_r.system.x], [h_r.level("swing_foot").task.h])

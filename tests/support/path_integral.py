@@ -93,3 +93,18 @@ def level_input(h, x0, p, level: int, task_space: bool, u_tilde: np.ndarray) -> 
     G_tilde = G_N @ (np.linalg.pinv(Lam, rcond=1e-10) @ Lam if task_space else np.eye(system.nu))
     G2 = G_tilde[system.actuated_rows(), :]
     return np.linalg.pinv(G2, rcond=1e-10) @ (G2 @ u_tilde)
+
+
+def executed_and_predicted(h, rollout, level: str, x: np.ndarray, u_r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For a level whose rollouts run on a reduced model (``rollout``, a RolloutModel): the task
+    acceleration the whole hierarchy ``h`` executes at ``x`` with the mapped input v = input_map(x,
+    u_r), δ + Λv, and the one the reduced hierarchy predicts at its state_map(x) with u_r,
+    δ_r + Λ_r u_r."""
+    h_r = rollout.hierarchy
+    v = np.asarray(rollout.input_map(x, u_r)).ravel()
+    x_r = np.asarray(rollout.state_map(x)).ravel()
+    inner, outer = h_r.level(level), h.level(level)
+    predicted = ca.Function("a", [h_r.system.x, h_r.p], [inner.delta + ca.mtimes(inner.Lambda, ca.DM(u_r))])
+    executed = ca.Function("a", [h.system.x, h.p], [outer.delta + ca.mtimes(outer.Lambda, ca.DM(v))])
+    a_r = np.asarray(predicted(x_r, h_r.parameter_vector())).ravel()
+    return np.asarray(executed(x, h.parameter_vector())).ravel(), a_r
